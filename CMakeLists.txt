@@ -1,0 +1,135 @@
+cmake_minimum_required(VERSION 3.25)
+project(bh07 VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_C_STANDARD 99)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(BH07_BUILD_TESTS "Build the test suite" ON)
+option(BH07_BUILD_EXAMPLES "Build the examples" ON)
+option(BH07_BUILD_TOOLS "Build bh07-convert" ON)
+option(BH07_WERROR "Treat warnings as errors" OFF)
+option(BH07_AVX2_KERNELS "Compile the AVX2+FMA kernel path (chosen at run time)" ON)
+set(BH07_SANITIZE "" CACHE STRING "Sanitizers for every target, e.g. address,undefined or thread")
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.4 QUIET NO_MODULE)
+if(NOT TARGET Eigen3::Eigen)
+  message(FATAL_ERROR "bh07 needs Eigen >= 3.4 (Debian: apt-get install -y libeigen3-dev)")
+endif()
+find_package(CXSparse REQUIRED)
+find_package(Threads REQUIRED)
+
+set(BH07_WARNINGS -Wall -Wextra)
+if(BH07_WERROR)
+  list(APPEND BH07_WARNINGS -Werror)
+endif()
+if(BH07_SANITIZE)
+  add_compile_options(-fsanitize=${BH07_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${BH07_SANITIZE})
+endif()
+
+# ---------------------------------------------------------------------------------- library
+set(BH07_SOURCES
+  src/format/gguf.cpp
+  src/core/thread_pool.cpp
+  src/core/gemm.cpp
+  src/core/gemm_generic.cpp
+  src/core/gemm_avx2.cpp
+  src/core/ops.cpp
+  src/core/attention.cpp
+  src/core/block_mask.cpp
+  src/core/rng.cpp
+  src/model/hparams.cpp
+  src/model/weights.cpp
+  src/model/model.cpp
+  src/model/image_preprocess.cpp
+  src/model/vision.cpp
+  src/model/heads.cpp
+  src/model/mot.cpp
+  src/session/session.cpp
+  src/api/bh07_api.cpp
+)
+
+# One object library feeds both the shared and the static library.
+add_library(bh07_objects OBJECT ${BH07_SOURCES})
+target_include_directories(bh07_objects PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)
+target_link_libraries(bh07_objects PUBLIC Eigen3::Eigen CXSparse::CXSparse Threads::Threads)
+target_compile_options(bh07_objects PRIVATE ${BH07_WARNINGS})
+target_compile_definitions(bh07_objects PRIVATE BH07_BUILD BH07_VERSION_STRING="${PROJECT_VERSION}")
+set_target_properties(bh07_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
+  set_source_files_properties(src/core/gemm_avx2.cpp PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mfma;-ffp-contract=fast")
+  target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU)
+endif()
+
+add_library(bh07 SHARED $<TARGET_OBJECTS:bh07_objects>)
+add_library(bh07_static STATIC $<TARGET_OBJECTS:bh07_objects>)
+foreach(t bh07 bh07_static)
+  target_include_directories(${t} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(${t} PRIVATE CXSparse::CXSparse Threads::Threads)
+endforeach()
+set_target_properties(bh07 PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
+  CXX_VISIBILITY_PRESET hidden)
+# Only bh07_* leaves the shared library: the version script also hides what static libraries
+# (libstdc++ pieces, CXSparse) would otherwise re-export.
+target_link_options(bh07 PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/bh07.map"
+  "-Wl,--exclude-libs,ALL")
+set_target_properties(bh07_static PROPERTIES OUTPUT_NAME bh07)
+add_library(bh07::bh07 ALIAS bh07)
+add_library(bh07::bh07_static ALIAS bh07_static)
+
+# ---------------------------------------------------------------------------------- tools
+if(BH07_BUILD_TOOLS)
+  add_executable(bh07-convert
+    src/tools/convert_main.cpp
+    src/tools/json.cpp
+    src/tools/safetensors.cpp
+    src/tools/checkpoint.cpp
+    src/tools/presets.cpp)
+  target_link_libraries(bh07-convert PRIVATE bh07_objects)
+  target_compile_options(bh07-convert PRIVATE ${BH07_WARNINGS})
+  install(TARGETS bh07-convert RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
+
+if(BH07_BUILD_EXAMPLES)
+  add_subdirectory(examples/c)
+endif()
+
+if(BH07_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+# ---------------------------------------------------------------------------------- install
+install(TARGETS bh07 bh07_static EXPORT bh07Targets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES include/bh07.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT bh07Targets NAMESPACE bh07:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bh07)
+configure_package_config_file(cmake/bh07Config.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/bh07Config.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bh07)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bh07ConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bh07Config.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/bh07ConfigVersion.cmake
+  cmake/FindCXSparse.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bh07)
+configure_file(cmake/bh07.pc.in ${CMAKE_CURRENT_BINARY_DIR}/bh07.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bh07.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

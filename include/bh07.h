@@ -1,0 +1,256 @@
+/* bh07.h — C API of the bh07 runtime for the Being-H0.7 latent world-action policy.
+ *
+ * One control step, in the order the calls must come:
+ *
+ *     bh07_model *model;   bh07_model_load("policy.gguf", NULL, &model);        // once
+ *     bh07_session *sess;  bh07_session_create(model, NULL, &sess);              // once per robot
+ *     bh07_context_push_tokens(sess, ids, n_ids);      // instruction; kept until it changes
+ *     loop {
+ *         for each camera v: bh07_context_push_image(sess, &frame_v);            // newest frame
+ *         bh07_context_push_state(sess, state, info.state_dim);                  // proprioception
+ *         bh07_forward_latents(sess);                  // context + latent queries, K/V cached
+ *         bh07_sample_actions(sess, &sp, actions, info.chunk_len * info.action_dim);
+ *     }
+ *     bh07_session_free(sess); bh07_model_free(model);
+ *
+ * Conventions that hold for every call:
+ *  - Every call returns a bh07_status. On failure a message is available from
+ *    bh07_last_error() (this thread) and, for session calls, bh07_session_last_error().
+ *  - Out-parameters are written only on success; on failure they are left untouched.
+ *  - A failed call leaves the model and session usable: the state it had before the call, except
+ *    where a call's comment says otherwise.
+ *  - Free functions accept NULL.
+ *  - Params structs start with `struct_size`; fill them with the matching *_init() first. Fields
+ *    are only ever appended, so a program built against an older header keeps working.
+ *  - No call aborts, throws or exits on bad input (files, lengths, NaN/Inf values, call order).
+ *
+ * Threading:
+ *  - A bh07_model is immutable after load and may be shared by any number of sessions and threads.
+ *  - A bh07_session is used by one thread at a time (no internal locking). Its calls run on a
+ *    thread pool of n_threads owned by the session (the calling thread is one of them).
+ *  - Results are bitwise identical for any n_threads on the same machine and build.
+ *
+ * Memory:
+ *  - Weights are mapped read-only (or read once) at load and shared by all sessions.
+ *  - bh07_session_create plans and takes ALL the memory the session will use (one arena).
+ *    bh07_context_*, bh07_forward_latents, bh07_get_latents and bh07_sample_actions allocate
+ *    nothing on the heap; they are safe to call from a real-time control loop.
+ */
+#ifndef BH07_H
+#define BH07_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#if defined(_WIN32)
+#if defined(BH07_BUILD)
+#define BH07_API __declspec(dllexport)
+#else
+#define BH07_API
+#endif
+#else
+#define BH07_API __attribute__((visibility("default")))
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Bumped when a change breaks binary compatibility (never for appended fields or new calls). */
+#define BH07_ABI_VERSION 1
+
+typedef enum bh07_status {
+    BH07_OK = 0,
+    BH07_ERR_INVALID_ARGUMENT = 1, /* NULL where not allowed, wrong length, NaN/Inf, bad params     */
+    BH07_ERR_IO = 2,               /* a file cannot be opened, read or mapped                       */
+    BH07_ERR_FORMAT = 3,           /* not a valid bh07 model file, or internally inconsistent       */
+    BH07_ERR_UNSUPPORTED = 4,      /* valid, but not supported by this build (type, feature, CPU)   */
+    BH07_ERR_OUT_OF_MEMORY = 5,
+    BH07_ERR_CAPACITY = 6,         /* exceeds a session maximum (tokens, frames)                    */
+    BH07_ERR_STATE = 7,            /* call out of order, e.g. sampling before a latent forward      */
+    BH07_ERR_INTERNAL = 8
+} bh07_status;
+
+/* BH07_ABI_VERSION of the library actually linked; compare with the header's to detect skew. */
+BH07_API uint32_t bh07_abi_version(void);
+/* "MAJOR.MINOR.PATCH" of the library; static storage. */
+BH07_API const char *bh07_version_string(void);
+/* Short English name of a status ("ok", "invalid argument", ...); static storage, never NULL. */
+BH07_API const char *bh07_status_string(bh07_status status);
+/* Message of the last failed call made on this thread (never NULL; "" if none). Valid until the
+ * next failing call on this thread. */
+BH07_API const char *bh07_last_error(void);
+
+typedef struct bh07_model bh07_model;     /* immutable after load; shareable across threads */
+typedef struct bh07_session bh07_session; /* one thread at a time */
+
+typedef enum bh07_log_level {
+    BH07_LOG_DEBUG = 0,
+    BH07_LOG_INFO = 1,
+    BH07_LOG_WARN = 2,
+    BH07_LOG_ERROR = 3
+} bh07_log_level;
+/* Called synchronously from the thread making the call that logs; `message` is valid only for the
+ * duration of the callback. Never called from the control-loop calls. */
+typedef void (*bh07_log_fn)(bh07_log_level level, const char *message, void *user_data);
+
+/* ---------------------------------------------------------------------------------------------
+ * Model
+ * ------------------------------------------------------------------------------------------- */
+
+typedef struct bh07_model_params {
+    uint32_t struct_size; /* sizeof(bh07_model_params), set by bh07_model_params_init */
+    uint32_t use_mmap;    /* 1 (default): map weights read-only; 0: read into memory     */
+    bh07_log_fn log;      /* NULL: silent                                                 */
+    void *log_user_data;  /* passed back to `log` untouched                               */
+} bh07_model_params;
+/* Fills defaults: use_mmap = 1, no logging. */
+BH07_API void bh07_model_params_init(bh07_model_params *params);
+
+/* Opens a GGUF model file written by bh07-convert and validates all of it (header, metadata,
+ * tensor table, tensor extents, names and shapes) before using any byte.
+ * params may be NULL (defaults). On failure *out_model is left untouched.
+ * Statuses: INVALID_ARGUMENT (NULL path/out), IO (cannot open/map/read), FORMAT (not a bh07 model,
+ * truncated, inconsistent), UNSUPPORTED (a feature or tensor type this build lacks),
+ * OUT_OF_MEMORY. Tensors stored as f16/bf16 are widened to f32 at load (this build computes in
+ * f32); f32 tensors are used in place from the mapping. */
+BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
+                                     bh07_model **out_model);
+/* Frees the model. All sessions made from it must have been freed first. NULL is a no-op. */
+BH07_API void bh07_model_free(bh07_model *model);
+
+typedef struct bh07_model_info {
+    uint32_t struct_size;   /* caller sets sizeof(bh07_model_info) before the call */
+    uint32_t action_dim;    /* width of one action row (unified space: 200)        */
+    uint32_t state_dim;     /* width of the state vector (unified space: 200)      */
+    uint32_t chunk_len;     /* T: actions per chunk                                 */
+    uint32_t n_latents;     /* K: latent queries (0 for a model without them)       */
+    uint32_t latent_dim;    /* width of one latent hidden state                     */
+    uint32_t n_views;       /* cameras the model expects                            */
+    uint32_t n_frames;      /* H: frames per view in the observation window         */
+    uint32_t image_size;    /* model input side in pixels                           */
+    uint32_t default_steps; /* denoising steps used when a call asks for 0          */
+    uint32_t n_layers;      /* transformer layers                                   */
+    uint32_t has_tokenizer; /* 1 if bh07_context_push_text works for this model     */
+    uint64_t n_params;      /* parameters held by the runtime (dropped tensors not counted) */
+    uint32_t vocab_size;    /* appended in ABI 1: valid token ids are 0 .. vocab_size-1 */
+    uint32_t max_text_tokens; /* appended in ABI 1: the model's default instruction capacity */
+} bh07_model_info;
+/* Fills *out_info. Set out_info->struct_size first: only the fields that fit in it are written,
+ * so an older, shorter struct works too. INVALID_ARGUMENT if struct_size is smaller than the
+ * contract's first version of the struct. */
+BH07_API bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info);
+
+/* ---------------------------------------------------------------------------------------------
+ * Session: per-robot state (arena, thread pool, KV cache, frame window, RNG)
+ * ------------------------------------------------------------------------------------------- */
+
+typedef struct bh07_session_params {
+    uint32_t struct_size;     /* sizeof(bh07_session_params), set by _init             */
+    int32_t n_threads;        /* 0: one per core; >0 exactly that many; <0 invalid     */
+    uint32_t max_text_tokens; /* 0: the model's default (bh07_model_info.max_text_tokens) */
+} bh07_session_params;
+/* Fills defaults: n_threads = 0, max_text_tokens = 0. */
+BH07_API void bh07_session_params_init(bh07_session_params *params);
+
+/* All memory the session will ever use is planned and taken here, and its threads started.
+ * params may be NULL (defaults). The model must outlive the session.
+ * Statuses: INVALID_ARGUMENT, OUT_OF_MEMORY (the arena cannot be taken), INTERNAL. */
+BH07_API bh07_status bh07_session_create(const bh07_model *model, const bh07_session_params *params,
+                                         bh07_session **out_session);
+/* Stops the session's threads and frees its arena. NULL is a no-op. */
+BH07_API void bh07_session_free(bh07_session *session);
+/* Message of the last failed call on this session (never NULL; "" if none; "" for NULL). */
+BH07_API const char *bh07_session_last_error(const bh07_session *session);
+
+typedef struct bh07_memory_info {
+    uint32_t struct_size;
+    uint64_t arena_bytes;   /* activations, KV cache, frame cache: taken at create */
+    uint64_t weights_bytes; /* model tensors (mapped or read)                       */
+} bh07_memory_info;
+/* Fills *out_info (set struct_size first). Never allocates. */
+BH07_API bh07_status bh07_session_get_memory(const bh07_session *session,
+                                             bh07_memory_info *out_info);
+
+/* ---------------------------------------------------------------------------------------------
+ * Context. The instruction persists until reset or new text; the K/V of everything before the first
+ * observation token is reused across control steps. Each pushed image appends a frame to its
+ * view's window of the last n_frames; the state persists until the next push_state. None of these
+ * calls allocates.
+ *
+ * Observation window: frames are ordered oldest first, and within one frame time by view index.
+ * A view that has had fewer than n_frames pushes repeats its OLDEST pushed frame to fill the
+ * window (so a single push gives a window of n_frames copies of that frame).
+ * ------------------------------------------------------------------------------------------- */
+
+/* Forgets instruction, frames, state and cached K/V (the arena stays). */
+BH07_API bh07_status bh07_context_reset(bh07_session *session);
+/* Sets the instruction to these token ids (replacing any earlier one; n_ids == 0 clears it).
+ * INVALID_ARGUMENT for NULL ids with n_ids > 0 or an id outside 0 .. vocab_size-1;
+ * CAPACITY if n_ids exceeds the session's max_text_tokens. On failure the old instruction stays. */
+BH07_API bh07_status bh07_context_push_tokens(bh07_session *session, const int32_t *ids,
+                                              size_t n_ids);
+/* Tokenises utf8 with the model's tokenizer and sets it as the instruction.
+ * UNSUPPORTED when the model has no tokenizer (has_tokenizer == 0): use push_tokens. */
+BH07_API bh07_status bh07_context_push_text(bh07_session *session, const char *utf8);
+
+typedef struct bh07_image {
+    uint32_t struct_size;  /* sizeof(bh07_image)                      */
+    uint32_t view;         /* camera index, < n_views                 */
+    uint32_t width;
+    uint32_t height;
+    uint32_t stride_bytes; /* 0: width * 3                            */
+    const uint8_t *rgb;    /* interleaved RGB8, top row first         */
+} bh07_image;
+/* Preprocesses the frame (centre crop to a square, bilinear resize to image_size, ImageNet
+ * mean/std), runs the vision encoder once, and appends its tokens to the view's window. The
+ * pixels are not referenced after the call returns.
+ * INVALID_ARGUMENT for NULL, view >= n_views, zero width/height, stride < width*3, or sizes over
+ * 16384 px a side. */
+BH07_API bh07_status bh07_context_push_image(bh07_session *session, const bh07_image *image);
+/* n == state_dim; normalised unified-space values. INVALID_ARGUMENT for a wrong n or a NaN/Inf
+ * value (the previous state is kept). */
+BH07_API bh07_status bh07_context_push_state(bh07_session *session, const float *state, size_t n);
+
+/* ---------------------------------------------------------------------------------------------
+ * Inference
+ * ------------------------------------------------------------------------------------------- */
+
+/* Runs everything before the action tokens (context and latent queries) once and keeps its K/V.
+ * STATE if some view has no frame yet or no state was pushed since create/reset. */
+BH07_API bh07_status bh07_forward_latents(bh07_session *session);
+/* n == n_latents * latent_dim: the latent queries' last-layer hidden states (after the
+ * understanding expert's final RMSNorm), row-major. STATE before a bh07_forward_latents on the
+ * current context; INVALID_ARGUMENT for a wrong n or, when n_latents == 0, any call. */
+BH07_API bh07_status bh07_get_latents(const bh07_session *session, float *out, size_t n);
+
+typedef struct bh07_sample_params {
+    uint32_t struct_size;
+    uint32_t num_steps;   /* 0: the model's default_steps                                   */
+    uint64_t seed;        /* noise seed when noise == NULL; same seed, same noise           */
+    const float *noise;   /* optional chunk_len * action_dim initial noise                  */
+    const float *prefix;  /* optional prefix_len * action_dim actions kept fixed (inpainted) */
+    uint32_t prefix_len;  /* 0 .. chunk_len                                                 */
+} bh07_sample_params;
+/* Fills defaults: num_steps = 0, seed = 0, no noise, no prefix. */
+BH07_API void bh07_sample_params_init(bh07_sample_params *params);
+
+/* Flow-matching sampling over the cached context; n == chunk_len * action_dim, row-major
+ * (one row per step). Requires a bh07_forward_latents since the last context change.
+ *
+ * Euler from t = 0 (noise) to t = 1 (data) in num_steps steps of dt = 1/num_steps; the action
+ * encoder sees the timestep bucket floor(1000 * i / num_steps) at step i. With a prefix, the first
+ * prefix_len rows are overwritten with the prefix before and after every step and see timestep
+ * bucket 1000; they come out exactly equal to the prefix. Seeded noise is standard normal from a
+ * counter-based generator: element j of the chunk depends only on (seed, j) (see README).
+ * params may be NULL (defaults). The cached context is not changed: calling again with another
+ * seed samples another chunk for the same observation.
+ * INVALID_ARGUMENT for a wrong n, prefix_len > chunk_len, prefix_len > 0 with a NULL prefix,
+ * NaN/Inf in noise or prefix, num_steps > 1000; STATE before a forward. */
+BH07_API bh07_status bh07_sample_actions(bh07_session *session, const bh07_sample_params *params,
+                                         float *out_actions, size_t n);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* BH07_H */

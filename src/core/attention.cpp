@@ -1,0 +1,99 @@
+#include "core/attention.h"
+
+#include <cmath>
+#include <cstring>
+
+#include "core/block_mask.h"
+#include "core/thread_pool.h"
+
+namespace bh07 {
+
+namespace {
+
+float dot(const float *a, const float *b, int n) {
+    float s[8] = {};
+    int i = 0;
+    for (; i + 8 <= n; i += 8)
+        for (int l = 0; l < 8; ++l) s[l] += a[i + l] * b[i + l];
+    float r = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+    for (; i < n; ++i) r += a[i] * b[i];
+    return r;
+}
+
+// out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
+void softmax_weighted_sum(float *out_h, float *scores, const int32_t *keys, int n,
+                          const float *v, size_t vs, int head_dim) {
+    float mx = -INFINITY;
+    for (int j = 0; j < n; ++j) mx = scores[j] > mx ? scores[j] : mx;
+    float sum = 0.0f;
+    for (int j = 0; j < n; ++j) {
+        scores[j] = std::exp(scores[j] - mx);
+        sum += scores[j];
+    }
+    float inv = n > 0 ? 1.0f / sum : 0.0f;
+    for (int d = 0; d < head_dim; ++d) out_h[d] = 0.0f;
+    for (int j = 0; j < n; ++j) {
+        const float *vr = v + size_t(keys[j]) * vs;
+        float p = scores[j] * inv;
+        for (int d = 0; d < head_dim; ++d) out_h[d] += p * vr[d];
+    }
+}
+
+}  // namespace
+
+size_t attention_scratch_floats(int n_keys) { return size_t(n_keys) * 2 + 16; }
+
+void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
+                      const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
+                      int head_dim, const BlockMask &mask, const uint8_t *key_present,
+                      float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
+    const int group = n_heads / n_kv_heads;
+    const size_t qd = size_t(n_heads) * head_dim, kvd = size_t(n_kv_heads) * head_dim;
+    const float scale = 1.0f / std::sqrt(float(head_dim));
+    const int n_slots = mask.layout().n_slots, B = mask.block();
+    pool.parallel_for(n_q, [&](int r, int thread) {
+        float *scores = scratch + size_t(thread) * scratch_per_thread;
+        int32_t *keys = reinterpret_cast<int32_t *>(scores + n_slots);
+        const int qs = q_slots[r];
+        const int qb = qs / B;
+        // The visited keys are the same for every head: gather them once.
+        int n = 0;
+        for (int i = mask.col_begin(qb); i < mask.col_end(qb); ++i) {
+            int k0 = mask.key_block(i) * B, k1 = k0 + B < n_slots ? k0 + B : n_slots;
+            if (mask.kind(i) == BlockMask::kFull) {
+                for (int k = k0; k < k1; ++k) keys[n++] = k;
+            } else {
+                for (int k = k0; k < k1; ++k)
+                    if (key_present[k] && mask.allowed(qs, k)) keys[n++] = k;
+            }
+        }
+        for (int h = 0; h < n_heads; ++h) {
+            const float *qh = q + size_t(r) * qd + size_t(h) * head_dim;
+            const size_t koff = size_t(h / group) * head_dim;
+            for (int j = 0; j < n; ++j)
+                scores[j] = dot(qh, k_cache + size_t(keys[j]) * kvd + koff, head_dim) * scale;
+            softmax_weighted_sum(out + size_t(r) * qd + size_t(h) * head_dim, scores, keys, n,
+                                 v_cache + koff, kvd, head_dim);
+        }
+    });
+}
+
+void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim,
+                     float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
+    const size_t d = size_t(n_heads) * head_dim, row = 3 * d;
+    const float scale = 1.0f / std::sqrt(float(head_dim));
+    pool.parallel_for(n, [&](int r, int thread) {
+        float *scores = scratch + size_t(thread) * scratch_per_thread;
+        int32_t *keys = reinterpret_cast<int32_t *>(scores + n);
+        for (int j = 0; j < n; ++j) keys[j] = j;
+        for (int h = 0; h < n_heads; ++h) {
+            const float *qh = qkv + size_t(r) * row + size_t(h) * head_dim;
+            const float *kh = qkv + d + size_t(h) * head_dim;
+            for (int j = 0; j < n; ++j) scores[j] = dot(qh, kh + size_t(j) * row, head_dim) * scale;
+            softmax_weighted_sum(out + size_t(r) * d + size_t(h) * head_dim, scores, keys, n,
+                                 qkv + 2 * d + size_t(h) * head_dim, row, head_dim);
+        }
+    });
+}
+
+}  // namespace bh07

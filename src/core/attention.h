@@ -1,0 +1,31 @@
+// Scaled dot-product attention kernels. head_dim = D, n_heads = Hq, n_kv_heads = Hkv (GQA: query
+// head h reads kv head h / (Hq / Hkv)).
+//
+// masked_attention: queries q [n_q, Hq*D] at slots q_slots[n_q]; keys/values in a slot-indexed
+//   cache k_cache, v_cache [n_slots, Hkv*D]; only the blocks the BlockMask stores are visited,
+//   PARTIAL blocks check the rule and key_present[slot]. out [n_q, Hq*D].
+// dense_attention: the ViT's full attention over a fused qkv [n, 3, Hq, D] (InternViT layout),
+//   out [n, Hq*D].
+// scratch: per thread, `attention_scratch_floats(n_keys)` floats.
+// Softmax: max-subtracted, accumulated in float in key order; one task per query row.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace bh07 {
+
+class ThreadPool;
+class BlockMask;
+
+size_t attention_scratch_floats(int n_keys);
+
+void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
+                      const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
+                      int head_dim, const BlockMask &mask, const uint8_t *key_present,
+                      float *scratch, size_t scratch_per_thread, ThreadPool &pool);
+
+void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim,
+                     float *scratch, size_t scratch_per_thread, ThreadPool &pool);
+
+}  // namespace bh07

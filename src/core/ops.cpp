@@ -1,0 +1,89 @@
+#include "core/ops.h"
+
+#include <cmath>
+
+#include "core/thread_pool.h"
+
+namespace bh07 {
+
+namespace {
+constexpr int kRowsPerTask = 8;
+int row_tasks(int rows) { return (rows + kRowsPerTask - 1) / kRowsPerTask; }
+}  // namespace
+
+void layer_norm(float *y, const float *x, const float *w, const float *b, int rows, int dim,
+                float eps, ThreadPool &pool) {
+    pool.parallel_for(row_tasks(rows), [&](int t, int) {
+        for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r) {
+            const float *xr = x + size_t(r) * dim;
+            float *yr = y + size_t(r) * dim;
+            double mean = 0, var = 0;
+            for (int i = 0; i < dim; ++i) mean += xr[i];
+            mean /= dim;
+            for (int i = 0; i < dim; ++i) var += (xr[i] - mean) * (xr[i] - mean);
+            var /= dim;
+            float inv = float(1.0 / std::sqrt(var + double(eps)));
+            float m = float(mean);
+            for (int i = 0; i < dim; ++i) yr[i] = (xr[i] - m) * inv * w[i] + b[i];
+        }
+    });
+}
+
+void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float eps,
+              ThreadPool &pool) {
+    pool.parallel_for(row_tasks(rows), [&](int t, int) {
+        for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r) {
+            const float *xr = x + size_t(r) * dim;
+            float *yr = y + size_t(r) * dim;
+            double ss = 0;
+            for (int i = 0; i < dim; ++i) ss += double(xr[i]) * xr[i];
+            float inv = float(1.0 / std::sqrt(ss / dim + double(eps)));
+            for (int i = 0; i < dim; ++i) yr[i] = xr[i] * inv * w[i];
+        }
+    });
+}
+
+void gelu_inplace(float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) x[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
+}
+void silu_inplace(float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) x[i] = x[i] / (1.0f + std::exp(-x[i]));
+}
+void relu_inplace(float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) x[i] = x[i] > 0.0f ? x[i] : 0.0f;
+}
+void add_inplace(float *y, const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) y[i] += x[i];
+}
+void mul_inplace(float *y, const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) y[i] *= x[i];
+}
+void scale_add_inplace(float *y, const float *s, const float *x, int rows, int dim) {
+    for (int r = 0; r < rows; ++r)
+        for (int i = 0; i < dim; ++i) y[size_t(r) * dim + i] += s[i] * x[size_t(r) * dim + i];
+}
+
+void rope_table(float *cos_out, float *sin_out, int n_pos, int head_dim, double theta) {
+    int half = head_dim / 2;
+    for (int p = 0; p < n_pos; ++p)
+        for (int i = 0; i < half; ++i) {
+            double inv_freq = std::pow(theta, -2.0 * i / head_dim);
+            double a = double(p) * inv_freq;
+            cos_out[size_t(p) * half + i] = float(std::cos(a));
+            sin_out[size_t(p) * half + i] = float(std::sin(a));
+        }
+}
+
+void rope_apply(float *x, int n_heads, int head_dim, const float *c, const float *s) {
+    int half = head_dim / 2;
+    for (int h = 0; h < n_heads; ++h) {
+        float *xh = x + size_t(h) * head_dim;
+        for (int i = 0; i < half; ++i) {
+            float x1 = xh[i], x2 = xh[i + half];
+            xh[i] = x1 * c[i] - x2 * s[i];
+            xh[i + half] = x2 * c[i] + x1 * s[i];
+        }
+    }
+}
+
+}  // namespace bh07

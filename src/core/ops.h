@@ -1,0 +1,31 @@
+// Row-wise kernels. Shapes: x [rows, dim] row-major unless stated. All may run in place (y == x).
+// Reductions (means, variances) are accumulated in double in a fixed order.
+#pragma once
+
+#include <cstddef>
+
+namespace bh07 {
+
+class ThreadPool;
+
+// y = (x - mean) / sqrt(var + eps) * w + b      (biased variance, as torch.nn.LayerNorm)
+void layer_norm(float *y, const float *x, const float *w, const float *b, int rows, int dim,
+                float eps, ThreadPool &pool);
+// y = x / sqrt(mean(x^2) + eps) * w               (Qwen3 RMSNorm; also used per head for QK-norm)
+void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float eps,
+              ThreadPool &pool);
+
+void gelu_inplace(float *x, size_t n);  // exact (erf) GELU
+void silu_inplace(float *x, size_t n);  // x * sigmoid(x), a.k.a. swish
+void relu_inplace(float *x, size_t n);
+void add_inplace(float *y, const float *x, size_t n);           // y += x
+void mul_inplace(float *y, const float *x, size_t n);           // y *= x
+void scale_add_inplace(float *y, const float *s, const float *x, int rows, int dim);  // y += s*x per row
+
+// Rotary embedding table: cos/sin [n_pos, head_dim/2], angle = pos * theta^(-2i/head_dim),
+// computed in double and rounded once.
+void rope_table(float *cos_out, float *sin_out, int n_pos, int head_dim, double theta);
+// Rotate-half RoPE on one token's heads: x [n_heads, head_dim], table rows for its position.
+void rope_apply(float *x, int n_heads, int head_dim, const float *cos_row, const float *sin_row);
+
+}  // namespace bh07

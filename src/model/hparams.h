@@ -1,0 +1,79 @@
+// Hyper-parameters of a Being-H0.7 model, as stored in the GGUF metadata (keys "being-h07.*").
+// read() validates every value and every cross-constraint, so later code may trust them.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "base/status.h"
+
+namespace bh07 {
+
+namespace gguf {
+class File;
+class Writer;
+}  // namespace gguf
+
+extern const char *const kArchitecture;  // "being-h07"
+
+enum class Segment : uint8_t { kText, kObs, kState, kLatents, kActions };
+const char *segment_name(Segment s);
+
+struct VitParams {
+    uint32_t image_size = 0;  // input side in pixels
+    uint32_t patch_size = 0;
+    uint32_t dim = 0;
+    uint32_t n_layers = 0;
+    uint32_t n_heads = 0;
+    uint32_t mlp_dim = 0;
+    float ln_eps = 1e-6f;
+    bool use_cls = true;
+    bool layer_scale = true;
+    uint32_t shuffle = 2;  // pixel-shuffle factor per side (downsample ratio 0.5 -> 2)
+    std::string position_embedding = "learned";  // "learned" (InternViT); rotary: not in this build
+    uint32_t tubelet = 1;                        // frames per patch (V-JEPA: 2; not in this build)
+    std::vector<float> mean = {0.485f, 0.456f, 0.406f};
+    std::vector<float> std = {0.229f, 0.224f, 0.225f};
+
+    uint32_t grid() const { return image_size / patch_size; }  // patches per side
+    uint32_t n_patches() const { return grid() * grid(); }
+    uint32_t n_tokens() const { return n_patches() + (use_cls ? 1 : 0); }
+    uint32_t tokens_per_frame() const { return n_patches() / (shuffle * shuffle); }
+    uint32_t shuffled_dim() const { return dim * shuffle * shuffle; }
+};
+
+struct LlmParams {
+    uint32_t n_layers = 0;
+    uint32_t n_heads = 0;
+    uint32_t n_kv_heads = 0;
+    uint32_t head_dim = 0;
+    uint32_t vocab_size = 0;
+    float rms_eps = 1e-6f;
+    float rope_theta = 1e6f;
+    uint32_t und_dim = 0, und_mlp = 0;  // understanding expert (Qwen3-1.7B: 2048, 6144)
+    uint32_t act_dim = 0, act_mlp = 0;  // action expert (1024, 3072)
+    float connector_ln_eps = 1e-5f;
+};
+
+struct HParams {
+    std::string name;
+    VitParams vit;
+    LlmParams llm;
+    uint32_t action_dim = 200, state_dim = 200;
+    uint32_t chunk_len = 0;       // T
+    uint32_t default_steps = 4;   // Euler steps when a call asks for 0
+    uint32_t n_latents = 0;       // K
+    uint32_t n_views = 1, n_frames = 1;
+    bool action_bidirectional = false;
+    uint32_t max_text_tokens = 64;  // default instruction capacity of a session
+    std::vector<Segment> sequence;  // segment order; actions last
+
+    Status read(const gguf::File &f);
+    void write(gguf::Writer &w) const;
+    Status validate() const;
+};
+
+Status parse_sequence_template(const std::vector<std::string> &names, std::vector<Segment> *out);
+
+}  // namespace bh07

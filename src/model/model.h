@@ -1,0 +1,36 @@
+// A loaded, validated, immutable model: hyper-parameters, the GGUF file it came from, and the
+// f32 view of every tensor the runtime uses.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "base/status.h"
+#include "format/gguf.h"
+#include "model/hparams.h"
+#include "model/weights.h"
+
+namespace bh07 {
+
+class Model {
+public:
+    static Status load(const char *path, bool use_mmap, std::unique_ptr<Model> *out);
+
+    const HParams &hp() const { return hp_; }
+    const ModelWeights &w() const { return w_; }
+    uint64_t n_params() const { return n_params_; }
+    uint64_t weights_bytes() const { return weights_bytes_; }
+    const gguf::File &file() const { return *file_; }
+
+private:
+    friend struct LoadVisitor;
+    HParams hp_;
+    ModelWeights w_;
+    std::unique_ptr<gguf::File> file_;
+    std::vector<std::unique_ptr<float[]>> widened_;  // f16/bf16 tensors converted to f32
+    uint64_t n_params_ = 0, weights_bytes_ = 0;
+};
+
+}  // namespace bh07

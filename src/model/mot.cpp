@@ -1,0 +1,112 @@
+#include "model/mot.h"
+
+#include <cstring>
+
+#include "core/attention.h"
+#include "core/block_mask.h"
+#include "core/gemm.h"
+#include "core/ops.h"
+#include "core/thread_pool.h"
+
+namespace bh07 {
+
+void KvCache::plan(Arena &arena, const HParams &hp, int slots) {
+    n_slots = slots;
+    kvd = size_t(hp.llm.n_kv_heads) * hp.llm.head_dim;
+    k = arena.take<float>(size_t(hp.llm.n_layers) * slots * kvd);
+    v = arena.take<float>(size_t(hp.llm.n_layers) * slots * kvd);
+}
+
+namespace {
+void plan_expert(Arena &arena, ExpertScratch &e, int rows, int dim, int mlp, size_t qd,
+                 size_t kvd) {
+    e.max_rows = rows;
+    const size_t r = size_t(rows);
+    e.h = arena.take<float>(r * dim);
+    e.q = arena.take<float>(r * qd);
+    e.k = arena.take<float>(r * kvd);
+    e.v = arena.take<float>(r * kvd);
+    e.att = arena.take<float>(r * qd);
+    e.gate = arena.take<float>(r * mlp);
+    e.up = arena.take<float>(r * mlp);
+}
+
+// Attention-input half of a layer for one expert's rows: norms, q/k/v, QK-norm, RoPE, cache write.
+void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int rows, int dim,
+                 const int32_t *slots, const LlmParams &p, const MotContext &ctx, KvCache &kv,
+                 int layer, ThreadPool &pool) {
+    const int Dh = int(p.head_dim), Hq = int(p.n_heads), Hkv = int(p.n_kv_heads);
+    const int qd = Hq * Dh, kvd = Hkv * Dh;
+    rms_norm(e.h, x, l.in_norm, rows, dim, p.rms_eps, pool);
+    matmul(e.q, e.h, l.q.w, nullptr, rows, qd, dim, pool);
+    matmul(e.k, e.h, l.k.w, nullptr, rows, kvd, dim, pool);
+    matmul(e.v, e.h, l.v.w, nullptr, rows, kvd, dim, pool);
+    rms_norm(e.q, e.q, l.q_norm, rows * Hq, Dh, p.rms_eps, pool);
+    rms_norm(e.k, e.k, l.k_norm, rows * Hkv, Dh, p.rms_eps, pool);
+    float *kc = kv.k_layer(layer), *vc = kv.v_layer(layer);
+    const int half = Dh / 2;
+    for (int r = 0; r < rows; ++r) {
+        const int pos = ctx.positions[slots[r]];
+        const float *c = ctx.rope_cos + size_t(pos) * half, *s = ctx.rope_sin + size_t(pos) * half;
+        rope_apply(e.q + size_t(r) * qd, Hq, Dh, c, s);
+        rope_apply(e.k + size_t(r) * kvd, Hkv, Dh, c, s);
+        std::memcpy(kc + size_t(slots[r]) * kvd, e.k + size_t(r) * kvd, sizeof(float) * kvd);
+        std::memcpy(vc + size_t(slots[r]) * kvd, e.v + size_t(r) * kvd, sizeof(float) * kvd);
+    }
+}
+
+// Everything after attention for one expert's rows: output projection, MLP, residuals.
+void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, int dim, int mlp,
+                  const LlmParams &p, ThreadPool &pool) {
+    const int qd = int(p.n_heads * p.head_dim);
+    matmul(e.h, e.att, l.o.w, nullptr, rows, dim, qd, pool);
+    add_inplace(x, e.h, size_t(rows) * dim);
+    rms_norm(e.h, x, l.post_norm, rows, dim, p.rms_eps, pool);
+    matmul(e.gate, e.h, l.gate.w, nullptr, rows, mlp, dim, pool);
+    matmul(e.up, e.h, l.up.w, nullptr, rows, mlp, dim, pool);
+    silu_inplace(e.gate, size_t(rows) * mlp);
+    mul_inplace(e.gate, e.up, size_t(rows) * mlp);
+    matmul(e.h, e.gate, l.down.w, nullptr, rows, dim, mlp, pool);
+    add_inplace(x, e.h, size_t(rows) * dim);
+}
+}  // namespace
+
+void MotScratch::plan(Arena &arena, const HParams &hp, int max_und_rows, int max_act_rows,
+                      int n_slots, int n_threads) {
+    const LlmParams &p = hp.llm;
+    const size_t qd = size_t(p.n_heads) * p.head_dim, kvd = size_t(p.n_kv_heads) * p.head_dim;
+    plan_expert(arena, und, max_und_rows, int(p.und_dim), int(p.und_mlp), qd, kvd);
+    plan_expert(arena, act, max_act_rows, int(p.act_dim), int(p.act_mlp), qd, kvd);
+    attn_scratch_per_thread = attention_scratch_floats(n_slots);
+    attn_scratch = arena.take<float>(attn_scratch_per_thread * size_t(n_threads));
+}
+
+void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &ctx,
+                 const MotPass &pass, ThreadPool &pool) {
+    const HParams &hp = m.hp();
+    const LlmParams &p = hp.llm;
+    const int Hu = int(p.und_dim), Ha = int(p.act_dim);
+    const int Dh = int(p.head_dim), Hq = int(p.n_heads), Hkv = int(p.n_kv_heads);
+    for (int l = 0; l < int(p.n_layers); ++l) {
+        const MotLayer &L = m.w().layers[size_t(l)];
+        // All rows' K/V must be in the cache before any row attends.
+        if (pass.n_und)
+            project_qkv(L.und, s.und, pass.x_und, pass.n_und, Hu, pass.und_slots, p, ctx, kv, l, pool);
+        if (pass.n_act)
+            project_qkv(L.act, s.act, pass.x_act, pass.n_act, Ha, pass.act_slots, p, ctx, kv, l, pool);
+        if (pass.n_und)
+            masked_attention(s.und.att, s.und.q, pass.n_und, pass.und_slots, kv.k_layer(l),
+                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present,
+                             s.attn_scratch, s.attn_scratch_per_thread, pool);
+        if (pass.n_act)
+            masked_attention(s.act.att, s.act.q, pass.n_act, pass.act_slots, kv.k_layer(l),
+                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present,
+                             s.attn_scratch, s.attn_scratch_per_thread, pool);
+        if (pass.n_und) finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, int(p.und_mlp), p, pool);
+        if (pass.n_act) finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, int(p.act_mlp), p, pool);
+    }
+    if (pass.n_und) rms_norm(pass.x_und, pass.x_und, m.w().norm_und, pass.n_und, Hu, p.rms_eps, pool);
+    if (pass.n_act) rms_norm(pass.x_act, pass.x_act, m.w().norm_act, pass.n_act, Ha, p.rms_eps, pool);
+}
+
+}  // namespace bh07

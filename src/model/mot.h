@@ -1,0 +1,67 @@
+// Mixture-of-Transformers stack: two experts (understanding, width Hu; action, width Ha) that
+// each own their projections, norms and MLP, joined by ONE attention over the whole sequence.
+//
+// Shapes: q heads Hq, kv heads Hkv, head_dim Dh; qd = Hq*Dh, kvd = Hkv*Dh.
+//   per expert e, rows x_e [n_e, H_e]:
+//     h = RMSNorm(x_e); q = h Wq^T [n_e, qd]; k, v = h Wk^T, h Wv^T [n_e, kvd]
+//     q, k: per-head RMSNorm (QK-norm), then rotate-half RoPE at each row's position id
+//     k, v -> KV cache at each row's slot
+//   joint block-sparse attention of every row over the cache (GQA)
+//   per expert: x_e += o_proj(att); x_e += down(silu(gate(RMSNorm x_e)) * up(RMSNorm x_e))
+//   after the last layer: x_e = final RMSNorm_e(x_e)
+#pragma once
+
+#include <cstdint>
+
+#include "core/arena.h"
+#include "model/model.h"
+
+namespace bh07 {
+
+class ThreadPool;
+class BlockMask;
+
+struct KvCache {
+    float *k = nullptr, *v = nullptr;  // [n_layers, n_slots, kvd]
+    int n_slots = 0;
+    size_t kvd = 0;
+    void plan(Arena &arena, const HParams &hp, int slots);
+    float *k_layer(int l) const { return k + size_t(l) * n_slots * kvd; }
+    float *v_layer(int l) const { return v + size_t(l) * n_slots * kvd; }
+};
+
+struct ExpertScratch {
+    float *h = nullptr, *q = nullptr, *k = nullptr, *v = nullptr, *att = nullptr;
+    float *gate = nullptr, *up = nullptr;
+    int max_rows = 0;
+};
+
+struct MotScratch {
+    ExpertScratch und, act;
+    float *attn_scratch = nullptr;
+    size_t attn_scratch_per_thread = 0;
+    void plan(Arena &arena, const HParams &hp, int max_und_rows, int max_act_rows, int n_slots,
+              int n_threads);
+};
+
+// Where the rows of one pass sit in the sequence.
+struct MotContext {
+    const BlockMask *mask = nullptr;
+    const uint8_t *key_present = nullptr;  // [n_slots]
+    const int32_t *positions = nullptr;    // [n_slots] position id of each slot
+    const float *rope_cos = nullptr, *rope_sin = nullptr;  // [max_pos, Dh/2]
+};
+
+struct MotPass {
+    int n_und = 0;
+    const int32_t *und_slots = nullptr;
+    float *x_und = nullptr;  // [n_und, Hu]: embeddings in, final-normed hidden states out
+    int n_act = 0;
+    const int32_t *act_slots = nullptr;
+    float *x_act = nullptr;  // [n_act, Ha]
+};
+
+void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &ctx,
+                 const MotPass &pass, ThreadPool &pool);
+
+}  // namespace bh07

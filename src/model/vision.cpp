@@ -1,0 +1,92 @@
+#include "model/vision.h"
+
+#include <cstring>
+
+#include "core/attention.h"
+#include "core/gemm.h"
+#include "core/ops.h"
+#include "core/thread_pool.h"
+
+namespace bh07 {
+
+void VisionScratch::plan(Arena &arena, const HParams &hp, int n_threads) {
+    const VitParams &v = hp.vit;
+    const size_t N = v.n_tokens(), D = v.dim, P = v.n_patches(), p = v.patch_size;
+    image = arena.take<float>(3 * size_t(v.image_size) * v.image_size);
+    patches = arena.take<float>(P * 3 * p * p);
+    x = arena.take<float>(N * D);
+    h = arena.take<float>(N * D);
+    qkv = arena.take<float>(N * 3 * D);
+    att = arena.take<float>(N * D);
+    mlp = arena.take<float>(N * v.mlp_dim);
+    shuffled = arena.take<float>(P * D);
+    conn = arena.take<float>(size_t(v.tokens_per_frame()) * hp.llm.und_dim);
+    attn_scratch_per_thread = attention_scratch_floats(int(N));
+    attn_scratch = arena.take<float>(attn_scratch_per_thread * size_t(n_threads));
+}
+
+const float *vision_last_hidden(const VisionScratch &s, const HParams &hp) {
+    return s.x + (hp.vit.use_cls ? hp.vit.dim : 0);
+}
+
+void encode_frame(const Model &m, VisionScratch &s, const float *image, float *out,
+                  ThreadPool &pool) {
+    const HParams &hp = m.hp();
+    const VitParams &v = hp.vit;
+    const ModelWeights &w = m.w();
+    const int S = int(v.image_size), p = int(v.patch_size), g = int(v.grid());
+    const int D = int(v.dim), N = int(v.n_tokens()), P = int(v.n_patches());
+    const int cls = v.use_cls ? 1 : 0;
+
+    // Patchify: row (py, px), column (c, ky, kx) — the conv weight's flattening order.
+    for (int py = 0; py < g; ++py)
+        for (int px = 0; px < g; ++px) {
+            float *row = s.patches + size_t(py * g + px) * 3 * p * p;
+            for (int c = 0; c < 3; ++c)
+                for (int ky = 0; ky < p; ++ky)
+                    std::memcpy(row + (c * p + ky) * p,
+                                image + size_t(c) * S * S + size_t(py * p + ky) * S + px * p,
+                                sizeof(float) * p);
+        }
+    matmul(s.x + size_t(cls) * D, s.patches, w.patch.w, w.patch.b, P, D, w.patch.in, pool);
+    if (cls) std::memcpy(s.x, w.cls, sizeof(float) * D);
+    add_inplace(s.x, w.pos, size_t(N) * D);
+
+    const int F = int(v.mlp_dim);
+    for (const VitLayer &l : w.vit) {
+        layer_norm(s.h, s.x, l.norm1_w, l.norm1_b, N, D, v.ln_eps, pool);
+        matmul(s.qkv, s.h, l.qkv.w, l.qkv.b, N, 3 * D, D, pool);
+        dense_attention(s.att, s.qkv, N, int(v.n_heads), D / int(v.n_heads), s.attn_scratch,
+                        s.attn_scratch_per_thread, pool);
+        matmul(s.h, s.att, l.proj.w, l.proj.b, N, D, D, pool);
+        if (l.ls1) scale_add_inplace(s.x, l.ls1, s.h, N, D);
+        else add_inplace(s.x, s.h, size_t(N) * D);
+        layer_norm(s.h, s.x, l.norm2_w, l.norm2_b, N, D, v.ln_eps, pool);
+        matmul(s.mlp, s.h, l.fc1.w, l.fc1.b, N, F, D, pool);
+        gelu_inplace(s.mlp, size_t(N) * F);
+        matmul(s.h, s.mlp, l.fc2.w, l.fc2.b, N, D, F, pool);
+        if (l.ls2) scale_add_inplace(s.x, l.ls2, s.h, N, D);
+        else add_inplace(s.x, s.h, size_t(N) * D);
+    }
+
+    // Pixel shuffle (InternVL): token (a, b) of the s-times smaller grid takes channel block
+    // (dr * s + dc) from patch (s*a + dr, s*b + dc).
+    const float *grid = s.x + size_t(cls) * D;
+    const int sh = int(v.shuffle), g2 = g / sh, SD = D * sh * sh;
+    for (int a = 0; a < g2; ++a)
+        for (int b = 0; b < g2; ++b)
+            for (int dr = 0; dr < sh; ++dr)
+                for (int dc = 0; dc < sh; ++dc)
+                    std::memcpy(s.shuffled + size_t(a * g2 + b) * SD + size_t(dr * sh + dc) * D,
+                                grid + size_t((sh * a + dr) * g + sh * b + dc) * D,
+                                sizeof(float) * D);
+
+    const int T = g2 * g2, Hu = int(hp.llm.und_dim);
+    layer_norm(s.shuffled, s.shuffled, w.conn_ln_w, w.conn_ln_b, T, SD, hp.llm.connector_ln_eps,
+               pool);
+    matmul(s.conn, s.shuffled, w.conn1.w, w.conn1.b, T, Hu, SD, pool);
+    gelu_inplace(s.conn, size_t(T) * Hu);
+    matmul(out, s.conn, w.conn2.w, w.conn2.b, T, Hu, Hu, pool);
+}
+
+}  // namespace bh07

@@ -1,0 +1,74 @@
+// The model's tensors: where each lives (pointers into the mapped file or widened copies), and the
+// one list of every tensor's official name and PyTorch shape (visit_tensors). The loader, the
+// converter and the random-model generator all walk that list, so they cannot drift apart.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "model/hparams.h"
+
+namespace bh07 {
+
+// A Linear layer as stored by PyTorch: w [out, in] row-major, b [out] or nullptr.
+struct Linear {
+    const float *w = nullptr;
+    const float *b = nullptr;
+    int out = 0, in = 0;
+};
+
+struct VitLayer {
+    Linear qkv, proj, fc1, fc2;
+    const float *norm1_w = nullptr, *norm1_b = nullptr, *norm2_w = nullptr, *norm2_b = nullptr;
+    const float *ls1 = nullptr, *ls2 = nullptr;  // layer scale (nullptr when the model has none)
+};
+
+// One expert's share of a MoT layer.
+struct ExpertLayer {
+    Linear q, k, v, o, gate, up, down;
+    const float *q_norm = nullptr, *k_norm = nullptr;  // QK-norm weights [head_dim]
+    const float *in_norm = nullptr, *post_norm = nullptr;
+};
+
+struct MotLayer {
+    ExpertLayer und, act;
+};
+
+struct ModelWeights {
+    // vision
+    const float *cls = nullptr;  // [D]
+    Linear patch;                // conv weight [D, 3, p, p] seen as [D, 3*p*p]
+    const float *pos = nullptr;  // [n_tokens, D]
+    std::vector<VitLayer> vit;
+    // connector: LayerNorm(4D) -> Linear -> GELU -> Linear
+    const float *conn_ln_w = nullptr, *conn_ln_b = nullptr;
+    Linear conn1, conn2;
+    // transformer
+    const float *embed = nullptr;    // [vocab, und_dim]
+    const float *latents = nullptr;  // [K, und_dim]
+    std::vector<MotLayer> layers;
+    const float *norm_und = nullptr, *norm_act = nullptr;
+    // heads
+    Linear state1, state2;          // state encoder
+    Linear act1, act2, act3;        // action encoder W1, W2, W3
+    Linear dec1, dec2;              // action decoder
+};
+
+// How a random generator should initialise a tensor (the loader ignores it).
+enum class InitKind : uint8_t { kWeight, kBias, kNorm, kLayerScale, kEmbedding };
+
+struct TensorVisitor {
+    virtual ~TensorVisitor() = default;
+    // shape in PyTorch order; *slot receives the tensor's f32 data (loader only).
+    virtual void tensor(const std::string &name, const std::vector<uint64_t> &shape,
+                        InitKind kind, const float **slot) = 0;
+};
+
+// Walks every tensor the runtime uses, in a fixed order, with its official checkpoint name.
+void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v);
+
+// Official names the runtime knows but does not use (dropped by the converter).
+bool is_unused_tensor(const std::string &name);
+
+}  // namespace bh07

@@ -1,0 +1,352 @@
+#include "session/session.h"
+
+#include <cmath>
+#include <cstring>
+#include <thread>
+
+#include "core/gemm.h"
+#include "core/ops.h"
+#include "core/rng.h"
+#include "model/image_preprocess.h"
+
+namespace bh07 {
+
+namespace {
+constexpr int kMaskBlock = 32;           // attention block: slots per mask block
+constexpr uint32_t kMaxImageSide = 16384;
+constexpr uint32_t kMaxSteps = 1000;
+constexpr int kMaxThreads = 256;
+
+int seg(Segment s) { return int(s); }
+
+bool all_finite(const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(x[i])) return false;
+    return true;
+}
+}  // namespace
+
+Status Session::create(const Model &model, int n_threads, uint32_t max_text_tokens,
+                       std::unique_ptr<Session> *out) {
+    const HParams &hp = model.hp();
+    if (n_threads < 0 || n_threads > kMaxThreads)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "n_threads %d (0 .. %d)", n_threads,
+                          kMaxThreads);
+    if (n_threads == 0) {
+        n_threads = int(std::thread::hardware_concurrency());
+        if (n_threads <= 0) n_threads = 1;
+        if (n_threads > kMaxThreads) n_threads = kMaxThreads;
+    }
+    if (max_text_tokens > 65536)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "max_text_tokens %u (at most 65536)",
+                          max_text_tokens);
+    std::unique_ptr<Session> s(new Session(model));
+    bool has_text = false;
+    for (Segment g : hp.sequence) has_text |= g == Segment::kText;
+    s->max_text_ = has_text ? (max_text_tokens ? max_text_tokens : hp.max_text_tokens) : 0;
+
+    // Slot layout from the template.
+    const int tpf = int(hp.vit.tokens_per_frame());
+    int lens[5];
+    lens[seg(Segment::kText)] = int(s->max_text_);
+    lens[seg(Segment::kObs)] = int(hp.n_frames * hp.n_views) * tpf;
+    lens[seg(Segment::kState)] = 1;
+    lens[seg(Segment::kLatents)] = int(hp.n_latents);
+    lens[seg(Segment::kActions)] = int(hp.chunk_len);
+    int at = 0;
+    bool dynamic_seen = false;
+    for (Segment g : hp.sequence) {
+        s->seg_begin_[seg(g)] = at;
+        s->seg_len_[seg(g)] = lens[seg(g)];
+        if (g == Segment::kObs || g == Segment::kState) dynamic_seen = true;
+        at += lens[seg(g)];
+        if (!dynamic_seen) s->static_end_ = at;
+    }
+    s->n_slots_ = at;
+    s->max_und_rows_ = lens[seg(Segment::kText)] + lens[seg(Segment::kObs)] +
+                       lens[seg(Segment::kLatents)];
+    s->max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
+
+    MaskLayout ml;
+    ml.n_slots = s->n_slots_;
+    ml.variable_begin = s->seg_begin_[seg(Segment::kText)];
+    ml.variable_end = ml.variable_begin + s->seg_len_[seg(Segment::kText)];
+    ml.action_begin = s->seg_begin_[seg(Segment::kActions)];
+    ml.action_end = ml.action_begin + int(hp.chunk_len);
+    ml.action_bidirectional = hp.action_bidirectional;
+    BH07_TRY(s->mask_.build(ml, kMaskBlock));
+
+    s->pool_.reset(new ThreadPool(n_threads));
+    Arena counting;  // same carving code, no memory: gives the exact size
+    s->plan(counting);
+    if (!s->arena_.allocate(counting.used()))
+        return make_error(BH07_ERR_OUT_OF_MEMORY, "cannot allocate the session arena (%zu bytes)",
+                          counting.used());
+    s->plan(s->arena_);
+
+    rope_table(s->rope_cos_, s->rope_sin_, s->n_slots_, int(hp.llm.head_dim), hp.llm.rope_theta);
+    (void)gemm_path_name();  // decide the kernel path now, not inside the control loop
+    BH07_TRY(s->reset());
+    *out = std::move(s);
+    return Status::Ok();
+}
+
+void Session::plan(Arena &a) {
+    const HParams &hp = model_.hp();
+    const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim), threads = pool_->size();
+    const size_t T = hp.chunk_len, A = hp.action_dim;
+    vision_.plan(a, hp, threads);
+    mot_.plan(a, hp, max_und_rows_, max_act_rows_, n_slots_, threads);
+    heads_.plan(a, hp, max_act_rows_);
+    kv_.plan(a, hp, n_slots_);
+    frames_ = a.take<float>(size_t(hp.n_views) * hp.n_frames * hp.vit.tokens_per_frame() * Hu);
+    x_und_ = a.take<float>(size_t(max_und_rows_) * Hu);
+    x_act_ = a.take<float>(size_t(max_act_rows_) * Ha);
+    und_slots_ = a.take<int32_t>(size_t(max_und_rows_));
+    act_slots_ = a.take<int32_t>(size_t(max_act_rows_));
+    positions_ = a.take<int32_t>(size_t(n_slots_));
+    key_present_ = a.take<uint8_t>(size_t(n_slots_));
+    rope_cos_ = a.take<float>(size_t(n_slots_) * hp.llm.head_dim / 2);
+    rope_sin_ = a.take<float>(size_t(n_slots_) * hp.llm.head_dim / 2);
+    text_ = a.take<int32_t>(max_text_ ? max_text_ : 1);
+    state_ = a.take<float>(hp.state_dim);
+    latents_ = a.take<float>(size_t(hp.n_latents ? hp.n_latents : 1) * Hu);
+    x_t_ = a.take<float>(T * A);
+    velocity_ = a.take<float>(T * A);
+    bucket_ = a.take<int32_t>(T);
+    frames_pushed_ = a.take<uint32_t>(hp.n_views);
+    frame_head_ = a.take<uint32_t>(hp.n_views);
+}
+
+void Session::update_positions() {
+    const int t0 = seg_begin_[seg(Segment::kText)], t1 = t0 + seg_len_[seg(Segment::kText)];
+    int pos = 0;
+    for (int slot = 0; slot < n_slots_; ++slot) {
+        bool present = slot < t0 || slot >= t1 || slot - t0 < int(n_text_);
+        key_present_[slot] = present ? 1 : 0;
+        positions_[slot] = present ? pos++ : 0;
+    }
+}
+
+Status Session::reset() {
+    const HParams &hp = model_.hp();
+    n_text_ = 0;
+    has_state_ = false;
+    static_valid_ = false;
+    forward_valid_ = false;
+    for (uint32_t v = 0; v < hp.n_views; ++v) frames_pushed_[v] = frame_head_[v] = 0;
+    update_positions();
+    return Status::Ok();
+}
+
+Status Session::push_tokens(const int32_t *ids, size_t n) {
+    if (n > 0 && ids == nullptr)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "ids is NULL with n_ids = %zu", n);
+    if (n > max_text_)
+        return make_error(BH07_ERR_CAPACITY, "%zu instruction tokens exceed the session's %u", n,
+                          max_text_);
+    const uint32_t vocab = model_.hp().llm.vocab_size;
+    for (size_t i = 0; i < n; ++i)
+        if (ids[i] < 0 || uint32_t(ids[i]) >= vocab)
+            return make_error(BH07_ERR_INVALID_ARGUMENT, "token %zu is %d, outside 0 .. %u", i,
+                              ids[i], vocab - 1);
+    if (n == n_text_ && (n == 0 || std::memcmp(ids, text_, n * sizeof(int32_t)) == 0))
+        return Status::Ok();  // same instruction: its cached K/V stay valid
+    if (n) std::memcpy(text_, ids, n * sizeof(int32_t));
+    n_text_ = uint32_t(n);
+    update_positions();
+    static_valid_ = false;
+    forward_valid_ = false;
+    return Status::Ok();
+}
+
+Status Session::push_image(uint32_t view, uint32_t width, uint32_t height, uint32_t stride,
+                           const uint8_t *rgb) {
+    const HParams &hp = model_.hp();
+    if (rgb == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "image pixels are NULL");
+    if (view >= hp.n_views)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "view %u, the model has %u", view, hp.n_views);
+    if (width == 0 || height == 0 || width > kMaxImageSide || height > kMaxImageSide)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "image size %ux%u (1 .. %u a side)", width,
+                          height, kMaxImageSide);
+    if (stride == 0) stride = width * 3;
+    if (stride < width * 3)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "stride %u < width * 3 = %u", stride,
+                          width * 3);
+    const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
+    preprocess_image(rgb, int(width), int(height), int(stride), hp.vit, vision_.image);
+    float *dst = frames_ + (size_t(view) * hp.n_frames + frame_head_[view]) * frame;
+    encode_frame(model_, vision_, vision_.image, dst, *pool_);
+    frame_head_[view] = (frame_head_[view] + 1) % hp.n_frames;
+    if (frames_pushed_[view] < hp.n_frames) ++frames_pushed_[view];
+    forward_valid_ = false;
+    return Status::Ok();
+}
+
+Status Session::push_state(const float *state, size_t n) {
+    const HParams &hp = model_.hp();
+    if (state == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "state is NULL");
+    if (n != hp.state_dim)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "state has %zu values, the model takes %u", n,
+                          hp.state_dim);
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(state[i]))
+            return make_error(BH07_ERR_INVALID_ARGUMENT, "state[%zu] is not finite", i);
+    std::memcpy(state_, state, n * sizeof(float));
+    has_state_ = true;
+    forward_valid_ = false;
+    return Status::Ok();
+}
+
+int Session::window_ring_index(uint32_t view, uint32_t age) const {
+    const uint32_t H = model_.hp().n_frames, pushed = frames_pushed_[view];
+    if (pushed == 0) return -1;
+    if (pushed < H) {  // not wrapped yet: frames sit at 0 .. pushed-1, oldest repeated in front
+        uint32_t missing = H - pushed;
+        return int(age < missing ? 0 : age - missing);
+    }
+    return int((frame_head_[view] + age) % H);
+}
+
+const float *Session::window_frame(uint32_t view, uint32_t age) const {
+    const HParams &hp = model_.hp();
+    if (view >= hp.n_views || age >= hp.n_frames) return nullptr;
+    int ring = window_ring_index(view, age);
+    if (ring < 0) return nullptr;
+    const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
+    return frames_ + (size_t(view) * hp.n_frames + size_t(ring)) * frame;
+}
+
+Status Session::forward_latents() {
+    const HParams &hp = model_.hp();
+    for (uint32_t v = 0; v < hp.n_views; ++v)
+        if (frames_pushed_[v] == 0)
+            return make_error(BH07_ERR_STATE, "view %u has no frame: push one before the forward", v);
+    if (!has_state_) return make_error(BH07_ERR_STATE, "no state pushed since create/reset");
+
+    const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim);
+    const int tpf = int(hp.vit.tokens_per_frame());
+    const size_t frame = size_t(tpf) * Hu;
+    MotPass pass;
+    pass.x_und = x_und_;
+    pass.und_slots = und_slots_;
+    pass.x_act = x_act_;
+    pass.act_slots = act_slots_;
+    int nu = 0, na = 0, latent_row = -1;
+    for (Segment g : hp.sequence) {
+        const int b = seg_begin_[seg(g)];
+        if (static_valid_ && b < static_end_) continue;  // instruction K/V already cached
+        switch (g) {
+            case Segment::kText:
+                for (uint32_t i = 0; i < n_text_; ++i, ++nu) {
+                    und_slots_[nu] = b + int(i);
+                    std::memcpy(x_und_ + size_t(nu) * Hu, model_.w().embed + size_t(text_[i]) * Hu,
+                                sizeof(float) * Hu);
+                }
+                break;
+            case Segment::kObs:
+                for (uint32_t h = 0; h < hp.n_frames; ++h)
+                    for (uint32_t v = 0; v < hp.n_views; ++v) {
+                        const float *src = window_frame(v, h);
+                        for (int j = 0; j < tpf; ++j)
+                            und_slots_[nu + j] = b + int((h * hp.n_views + v) * tpf) + j;
+                        std::memcpy(x_und_ + size_t(nu) * Hu, src, sizeof(float) * frame);
+                        nu += tpf;
+                    }
+                break;
+            case Segment::kLatents:
+                latent_row = nu;
+                for (uint32_t k = 0; k < hp.n_latents; ++k, ++nu) {
+                    und_slots_[nu] = b + int(k);
+                    std::memcpy(x_und_ + size_t(nu) * Hu, model_.w().latents + size_t(k) * Hu,
+                                sizeof(float) * Hu);
+                }
+                break;
+            case Segment::kState:
+                act_slots_[na] = b;
+                encode_state(model_, heads_, state_, x_act_ + size_t(na) * Ha, *pool_);
+                ++na;
+                break;
+            case Segment::kActions:
+                break;
+        }
+    }
+    pass.n_und = nu;
+    pass.n_act = na;
+    MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
+    mot_forward(model_, mot_, kv_, ctx, pass, *pool_);
+    if (latent_row >= 0)
+        std::memcpy(latents_, x_und_ + size_t(latent_row) * Hu,
+                    sizeof(float) * hp.n_latents * Hu);
+    static_valid_ = true;
+    forward_valid_ = true;
+    return Status::Ok();
+}
+
+Status Session::get_latents(float *out, size_t n) const {
+    const HParams &hp = model_.hp();
+    if (hp.n_latents == 0)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "this model has no latent queries");
+    if (out == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "out is NULL");
+    const size_t want = size_t(hp.n_latents) * hp.llm.und_dim;
+    if (n != want)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "n is %zu, expected n_latents*latent_dim = %zu",
+                          n, want);
+    if (!forward_valid_)
+        return make_error(BH07_ERR_STATE, "no bh07_forward_latents since the context changed");
+    std::memcpy(out, latents_, want * sizeof(float));
+    return Status::Ok();
+}
+
+Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *noise,
+                               const float *prefix, uint32_t prefix_len, float *out, size_t n) {
+    const HParams &hp = model_.hp();
+    const size_t T = hp.chunk_len, A = hp.action_dim;
+    if (out == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "out_actions is NULL");
+    if (n != T * A)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "n is %zu, expected chunk_len*action_dim = %zu",
+                          n, T * A);
+    if (num_steps > kMaxSteps)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "num_steps %u (at most %u)", num_steps,
+                          kMaxSteps);
+    if (prefix_len > T)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %zu",
+                          prefix_len, T);
+    if (prefix_len > 0 && prefix == nullptr)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u", prefix_len);
+    if (noise && !all_finite(noise, T * A))
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "noise holds NaN/Inf");
+    if (prefix_len && !all_finite(prefix, size_t(prefix_len) * A))
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix holds NaN/Inf");
+    if (!forward_valid_)
+        return make_error(BH07_ERR_STATE, "no bh07_forward_latents since the context changed");
+
+    const uint32_t N = num_steps ? num_steps : hp.default_steps;
+    const size_t dprefix = size_t(prefix_len) * A;
+    if (noise) std::memcpy(x_t_, noise, T * A * sizeof(float));
+    else normal_noise(seed, x_t_, T * A);
+    const int a0 = seg_begin_[seg(Segment::kActions)];
+    for (size_t r = 0; r < T; ++r) act_slots_[r] = a0 + int(r);
+    MotPass pass;
+    pass.n_act = int(T);
+    pass.act_slots = act_slots_;
+    pass.x_act = x_act_;
+    MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
+    const float dt = 1.0f / float(N);
+    for (uint32_t i = 0; i < N; ++i) {
+        const int32_t b = int32_t((1000ull * i) / N);
+        for (size_t r = 0; r < T; ++r) bucket_[r] = r < prefix_len ? 1000 : b;
+        if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
+        encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, *pool_);
+        mot_forward(model_, mot_, kv_, ctx, pass, *pool_);
+        decode_actions(model_, heads_, x_act_, int(T), velocity_, *pool_);
+        for (size_t j = 0; j < T * A; ++j) x_t_[j] += dt * velocity_[j];
+        if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
+    }
+    if (!all_finite(x_t_, T * A))
+        return make_error(BH07_ERR_INTERNAL, "sampling produced NaN/Inf (inputs out of range?)");
+    std::memcpy(out, x_t_, T * A * sizeof(float));
+    return Status::Ok();
+}
+
+}  // namespace bh07

@@ -1,0 +1,99 @@
+// Session: one robot's inference state over a shared Model.
+//
+// Slot layout. The sequence is planned once, at creation, as a fixed array of slots: the
+// template's segments in order, each at its maximum length (text: max_text_tokens; obs:
+// n_frames * n_views * tokens_per_frame, time-major then view; state: 1; latents: K; actions: T).
+// Text slots beyond the current instruction are absent: they get no position id and are never
+// attended. Position ids are consecutive over present slots. The KV cache, the block mask and
+// all buffers are indexed by slot, so nothing is re-planned when the instruction changes.
+//
+// Caching. With the causal mask, segments before the first per-step segment (obs or state) — the
+// instruction, in the paper's layout — depend on nothing that changes per step; their K/V are
+// kept until the instruction changes. forward_latents computes the rest of the prefix; every
+// denoising step then runs only the T action rows against the cached K/V.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+
+#include "base/status.h"
+#include "core/arena.h"
+#include "core/block_mask.h"
+#include "core/thread_pool.h"
+#include "model/heads.h"
+#include "model/model.h"
+#include "model/mot.h"
+#include "model/vision.h"
+
+namespace bh07 {
+
+class Session {
+public:
+    static Status create(const Model &model, int n_threads, uint32_t max_text_tokens,
+                         std::unique_ptr<Session> *out);
+
+    Status reset();
+    Status push_tokens(const int32_t *ids, size_t n);
+    Status push_image(uint32_t view, uint32_t width, uint32_t height, uint32_t stride,
+                      const uint8_t *rgb);
+    Status push_state(const float *state, size_t n);
+    Status forward_latents();
+    Status get_latents(float *out, size_t n) const;
+    Status sample_actions(uint32_t num_steps, uint64_t seed, const float *noise,
+                          const float *prefix, uint32_t prefix_len, float *out, size_t n);
+
+    const Model &model() const { return model_; }
+    size_t arena_bytes() const { return arena_.capacity(); }
+    int n_threads() const { return pool_->size(); }
+    uint32_t max_text_tokens() const { return max_text_; }
+
+    // For tests: the connector tokens of the frame at window position `age` (0 = oldest) of a
+    // view, [tokens_per_frame, und_dim]; nullptr if the view has no frame.
+    const float *window_frame(uint32_t view, uint32_t age) const;
+
+private:
+    explicit Session(const Model &m) : model_(m) {}
+    void plan(Arena &arena);
+    void update_positions();
+    int window_ring_index(uint32_t view, uint32_t age) const;
+
+    const Model &model_;
+    std::unique_ptr<ThreadPool> pool_;
+    Arena arena_;
+    BlockMask mask_;
+
+    // layout (slots)
+    uint32_t max_text_ = 0;
+    int n_slots_ = 0;
+    int seg_begin_[5] = {0, 0, 0, 0, 0};
+    int seg_len_[5] = {0, 0, 0, 0, 0};
+    int static_end_ = 0;  // slots before this are the reusable instruction prefix
+    int max_und_rows_ = 0, max_act_rows_ = 0;
+
+    // arena-backed buffers
+    VisionScratch vision_;
+    MotScratch mot_;
+    HeadsScratch heads_;
+    KvCache kv_;
+    float *frames_ = nullptr;  // [views, n_frames (ring), tokens_per_frame, Hu]
+    float *x_und_ = nullptr, *x_act_ = nullptr;
+    int32_t *und_slots_ = nullptr, *act_slots_ = nullptr;
+    int32_t *positions_ = nullptr;
+    uint8_t *key_present_ = nullptr;
+    float *rope_cos_ = nullptr, *rope_sin_ = nullptr;
+    int32_t *text_ = nullptr;
+    float *state_ = nullptr;
+    float *latents_ = nullptr;
+    float *x_t_ = nullptr, *velocity_ = nullptr;
+    int32_t *bucket_ = nullptr;
+    uint32_t *frames_pushed_ = nullptr;  // per view, saturates at n_frames
+    uint32_t *frame_head_ = nullptr;     // per view, next ring index to write
+
+    // context state
+    uint32_t n_text_ = 0;
+    bool has_state_ = false;
+    bool static_valid_ = false;   // instruction K/V in the cache match the instruction
+    bool forward_valid_ = false;  // prefix K/V and latents match the whole context
+};
+
+}  // namespace bh07

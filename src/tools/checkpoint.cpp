@@ -1,0 +1,168 @@
+#include "tools/checkpoint.h"
+
+#include <dirent.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+namespace bh07 {
+
+namespace {
+
+struct Reader {
+    const json::Value &root;
+    Status st;
+    const json::Value *at(const json::Value *obj, const char *key) {
+        return obj ? obj->get(key) : nullptr;
+    }
+    uint32_t u32(const json::Value *obj, const char *key, const char *where, long dflt = -1) {
+        const json::Value *v = at(obj, key);
+        if (!v) {
+            if (dflt < 0 && st.ok())
+                st = make_error(BH07_ERR_FORMAT, "config.json: %s.%s is missing", where, key);
+            return uint32_t(dflt < 0 ? 0 : dflt);
+        }
+        if (!v->is_number() || v->num < 0 || v->num > 4294967295.0 || v->num != std::floor(v->num)) {
+            if (st.ok()) st = make_error(BH07_ERR_FORMAT, "config.json: %s.%s is not a count", where, key);
+            return 0;
+        }
+        return uint32_t(v->num);
+    }
+    float f32(const json::Value *obj, const char *key, float dflt) {
+        const json::Value *v = at(obj, key);
+        if (!v) return dflt;
+        if (!v->is_number()) {
+            if (st.ok()) st = make_error(BH07_ERR_FORMAT, "config.json: %s is not a number", key);
+            return dflt;
+        }
+        return float(v->num);
+    }
+    bool boolean(const json::Value *obj, const char *key, bool dflt) {
+        const json::Value *v = at(obj, key);
+        if (!v) return dflt;
+        if (v->type != json::Value::kBool) {
+            if (st.ok()) st = make_error(BH07_ERR_FORMAT, "config.json: %s is not a bool", key);
+            return dflt;
+        }
+        return v->b;
+    }
+};
+
+Status read_file(const std::string &path, std::string *out) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return make_error(BH07_ERR_IO, "cannot open '%s'", path.c_str());
+    std::stringstream ss;
+    ss << in.rdbuf();
+    *out = ss.str();
+    return Status::Ok();
+}
+
+}  // namespace
+
+Status hparams_from_config(const json::Value &cfg, HParams *out) {
+    Reader r{cfg, Status::Ok()};
+    HParams hp;
+    const json::Value *mt = cfg.get("model_type");
+    if (!mt || mt->type != json::Value::kString || mt->str != "beingh")
+        return make_error(BH07_ERR_FORMAT, "config.json: model_type is not \"beingh\"");
+    const json::Value *llm = cfg.get("llm_config"), *vit = cfg.get("vit_config");
+    if (!llm || !vit) return make_error(BH07_ERR_FORMAT, "config.json: llm_config/vit_config missing");
+    const json::Value *ex = llm->get("expert_config");
+    if (!ex) return make_error(BH07_ERR_FORMAT, "config.json: llm_config.expert_config missing");
+    LlmParams &l = hp.llm;
+    l.und_dim = r.u32(llm, "hidden_size", "llm_config");
+    l.und_mlp = r.u32(llm, "intermediate_size", "llm_config");
+    l.n_layers = r.u32(llm, "num_hidden_layers", "llm_config");
+    l.n_heads = r.u32(llm, "num_attention_heads", "llm_config");
+    l.n_kv_heads = r.u32(llm, "num_key_value_heads", "llm_config", l.n_heads);
+    l.head_dim = r.u32(llm, "head_dim", "llm_config", l.n_heads ? l.und_dim / l.n_heads : 0);
+    l.vocab_size = r.u32(llm, "vocab_size", "llm_config");
+    l.rms_eps = r.f32(llm, "rms_norm_eps", 1e-6f);
+    l.rope_theta = r.f32(llm, "rope_theta", 1e6f);
+    l.act_dim = r.u32(ex, "hidden_size", "expert_config");
+    l.act_mlp = r.u32(ex, "intermediate_size", "expert_config");
+    l.connector_ln_eps = r.f32(&cfg, "connector_layer_norm_eps", 1e-5f);
+    VitParams &v = hp.vit;
+    v.image_size = r.u32(vit, "image_size", "vit_config");
+    v.patch_size = r.u32(vit, "patch_size", "vit_config");
+    v.dim = r.u32(vit, "hidden_size", "vit_config");
+    v.n_layers = r.u32(vit, "num_hidden_layers", "vit_config");
+    v.n_heads = r.u32(vit, "num_attention_heads", "vit_config");
+    v.mlp_dim = r.u32(vit, "intermediate_size", "vit_config");
+    v.ln_eps = r.f32(vit, "layer_norm_eps", 1e-6f);
+    v.use_cls = r.boolean(vit, "use_cls", true);
+    v.layer_scale = r.boolean(vit, "layer_scale", true);
+    float ratio = r.f32(&cfg, "downsample_ratio", 0.5f);
+    if (!(ratio > 0.0f) || ratio > 1.0f || std::fabs(1.0f / ratio - std::round(1.0f / ratio)) > 1e-4f)
+        return make_error(BH07_ERR_FORMAT, "config.json: downsample_ratio %g is not 1/n", ratio);
+    v.shuffle = uint32_t(std::lround(1.0f / ratio));
+    for (const char *key : {"image_mean", "image_std"}) {
+        const json::Value *a = cfg.get(key);
+        if (!a) continue;
+        if (a->type != json::Value::kArray || a->arr.size() != 3)
+            return make_error(BH07_ERR_FORMAT, "config.json: %s needs 3 numbers", key);
+        std::vector<float> &dst = std::string(key) == "image_mean" ? v.mean : v.std;
+        for (size_t i = 0; i < 3; ++i) dst[i] = float(a->arr[i].num);
+    }
+    hp.chunk_len = r.u32(&cfg, "action_chunk_length", "config");
+    hp.default_steps = r.u32(&cfg, "num_inference_timesteps", "config", 4);
+    hp.action_dim = r.u32(&cfg, "max_action_dim", "config", 200);
+    hp.state_dim = r.u32(&cfg, "max_state_dim", "config", 200);
+    hp.n_latents = r.u32(&cfg, "num_latent_queries", "config", 0);
+    hp.n_views = r.u32(&cfg, "num_views", "config", 1);
+    hp.n_frames = r.u32(&cfg, "num_frames", "config", 1);
+    hp.max_text_tokens = r.u32(&cfg, "max_text_tokens", "config", 64);
+    hp.action_bidirectional = r.boolean(&cfg, "action_bidirectional", false);
+    BH07_TRY(r.st);
+    std::vector<std::string> seq;
+    if (const json::Value *t = cfg.get("sequence_template")) {
+        if (t->type != json::Value::kArray)
+            return make_error(BH07_ERR_FORMAT, "config.json: sequence_template is not an array");
+        for (const auto &e : t->arr) seq.push_back(e.str);
+    } else {
+        seq = {"text", "obs", "state"};
+        if (hp.n_latents) seq.push_back("latents");
+        seq.push_back("actions");
+    }
+    BH07_TRY(parse_sequence_template(seq, &hp.sequence));
+    if (const json::Value *n = cfg.get("name_or_path"); n && n->type == json::Value::kString)
+        hp.name = n->str;
+    BH07_TRY(with_context(hp.validate(), "config.json"));
+    *out = hp;
+    return Status::Ok();
+}
+
+Status Checkpoint::open(const std::string &dir) {
+    std::string text;
+    BH07_TRY(read_file(dir + "/config.json", &text));
+    json::Value cfg;
+    BH07_TRY(with_context(json::parse(text.data(), text.size(), &cfg), "config.json"));
+    BH07_TRY(hparams_from_config(cfg, &hp_));
+    if (hp_.name.empty()) hp_.name = dir.substr(dir.find_last_of('/') + 1);
+
+    std::vector<std::string> names;
+    DIR *d = opendir(dir.c_str());
+    if (!d) return make_error(BH07_ERR_IO, "cannot list '%s'", dir.c_str());
+    while (dirent *e = readdir(d)) {
+        std::string n = e->d_name;
+        if (n.size() > 12 && n.compare(n.size() - 12, 12, ".safetensors") == 0) names.push_back(n);
+    }
+    closedir(d);
+    std::sort(names.begin(), names.end());
+    if (names.empty()) return make_error(BH07_ERR_FORMAT, "no *.safetensors in '%s'", dir.c_str());
+    for (const auto &n : names) {
+        std::unique_ptr<SafetensorsFile> f;
+        BH07_TRY(SafetensorsFile::open(dir + "/" + n, &f));
+        for (const auto &kv : f->tensors()) {
+            if (index_.count(kv.first))
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' appears in two files", kv.first.c_str());
+            index_[kv.first] = &kv.second;
+        }
+        files_.push_back(std::move(f));
+    }
+    return Status::Ok();
+}
+
+}  // namespace bh07

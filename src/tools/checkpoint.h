@@ -1,0 +1,40 @@
+// The official Being-H checkpoint layout: a directory with config.json and *.safetensors.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "model/hparams.h"
+#include "tools/json.h"
+#include "tools/safetensors.h"
+
+namespace bh07 {
+
+// config.json -> hyper-parameters. Keys read (defaults in brackets):
+//   model_type "beingh"; llm_config.{hidden_size, intermediate_size, num_hidden_layers,
+//   num_attention_heads, num_key_value_heads, head_dim [hidden/heads], rms_norm_eps [1e-6],
+//   rope_theta [1e6], vocab_size}; llm_config.expert_config.{hidden_size, intermediate_size};
+//   vit_config.{image_size, patch_size, hidden_size, num_hidden_layers, num_attention_heads,
+//   intermediate_size, layer_norm_eps [1e-6], use_cls [true], layer_scale [true]};
+//   downsample_ratio [0.5]; action_chunk_length; num_inference_timesteps [4];
+//   max_action_dim [200]; max_state_dim [200]; num_latent_queries [0]; num_views [1];
+//   num_frames [1]; sequence_template [text, obs, state, (latents,) actions];
+//   action_bidirectional [false]; max_text_tokens [64]; connector_layer_norm_eps [1e-5];
+//   image_mean / image_std [ImageNet].
+Status hparams_from_config(const json::Value &cfg, HParams *hp);
+
+class Checkpoint {
+public:
+    Status open(const std::string &dir);
+    const HParams &hp() const { return hp_; }
+    const std::map<std::string, const SafeTensor *> &tensors() const { return index_; }
+
+private:
+    HParams hp_;
+    std::vector<std::unique_ptr<SafetensorsFile>> files_;
+    std::map<std::string, const SafeTensor *> index_;
+};
+
+}  // namespace bh07

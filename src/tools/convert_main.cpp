@@ -1,0 +1,194 @@
+// bh07-convert: official Being-H checkpoint (or a random preset) -> bh07 GGUF model file.
+//
+//   bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]
+//   bh07-convert --random tiny|wide|full OUT.gguf [--seed N] [--type ...] [--layers N] [--quiet]
+//
+// Type policy: tensors of one dimension (norm weights, biases, layer scales) always stay f32;
+// everything else takes --type (default f32).
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "base/half.h"
+#include "format/gguf.h"
+#include "model/hparams.h"
+#include "model/weights.h"
+#include "tools/checkpoint.h"
+#include "tools/presets.h"
+
+using namespace bh07;
+
+namespace {
+
+struct Planned {
+    std::string name;
+    std::vector<uint64_t> shape;
+    InitKind kind;
+    uint64_t n_elems;
+};
+
+struct Collect : TensorVisitor {
+    std::vector<Planned> list;
+    void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind kind,
+                const float **) override {
+        uint64_t n = 1;
+        for (auto d : shape) n *= d;
+        list.push_back({name, shape, kind, n});
+    }
+};
+
+void usage() {
+    std::fprintf(stderr,
+                 "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]\n"
+                 "       bh07-convert --random tiny|wide|full OUT.gguf [--seed N] [--type T]\n"
+                 "                    [--layers N] [--quiet]\n");
+}
+
+int fail(const Status &st) {
+    std::fprintf(stderr, "bh07-convert: %s\n", st.message);
+    return 1;
+}
+
+std::string shape_str(const std::vector<uint64_t> &s) {
+    std::string o = "[";
+    for (size_t i = 0; i < s.size(); ++i) o += (i ? ", " : "") + std::to_string(s[i]);
+    return o + "]";
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+    std::string src, out, preset, type = "f32";
+    uint64_t seed = 0;
+    long layers = -1;
+    bool quiet = false;
+    std::vector<std::string> pos;
+    for (int i = 1; i < argc; ++i) {
+        std::string a = argv[i];
+        auto next = [&]() -> const char * {
+            if (i + 1 >= argc) {
+                usage();
+                std::exit(2);
+            }
+            return argv[++i];
+        };
+        if (a == "--random") preset = next();
+        else if (a == "--type") type = next();
+        else if (a == "--seed") seed = std::strtoull(next(), nullptr, 10);
+        else if (a == "--layers") layers = std::strtol(next(), nullptr, 10);
+        else if (a == "--quiet") quiet = true;
+        else if (a == "-h" || a == "--help") { usage(); return 0; }
+        else if (!a.empty() && a[0] == '-') { usage(); return 2; }
+        else pos.push_back(a);
+    }
+    if ((preset.empty() && pos.size() != 2) || (!preset.empty() && pos.size() != 1)) {
+        usage();
+        return 2;
+    }
+    if (preset.empty()) src = pos[0];
+    out = pos.back();
+    uint32_t gtype;
+    if (type == "f32") gtype = gguf::GGML_F32;
+    else if (type == "f16") gtype = gguf::GGML_F16;
+    else if (type == "bf16") gtype = gguf::GGML_BF16;
+    else {
+        std::fprintf(stderr, "bh07-convert: --type %s: this build writes f32, f16 or bf16\n",
+                     type.c_str());
+        return 2;
+    }
+
+    HParams hp;
+    Checkpoint ckpt;
+    if (!preset.empty()) {
+        if (!preset_hparams(preset, &hp)) {
+            std::fprintf(stderr, "bh07-convert: unknown preset '%s' (tiny, wide, full)\n", preset.c_str());
+            return 2;
+        }
+        if (layers > 0) hp.vit.n_layers = hp.llm.n_layers = uint32_t(layers);
+    } else {
+        Status st = ckpt.open(src);
+        if (!st.ok()) return fail(st);
+        hp = ckpt.hp();
+    }
+    Status vst = hp.validate();
+    if (!vst.ok()) return fail(vst);
+
+    ModelWeights dummy;
+    Collect plan;
+    visit_tensors(hp, &dummy, plan);
+
+    if (preset.empty()) {  // check names and shapes before writing anything
+        std::string problems;
+        int n_problems = 0;
+        for (const Planned &p : plan.list) {
+            auto it = ckpt.tensors().find(p.name);
+            if (it == ckpt.tensors().end()) {
+                problems += "  missing: " + p.name + " " + shape_str(p.shape) + "\n";
+                ++n_problems;
+            } else if (it->second->shape != p.shape) {
+                problems += "  wrong shape: " + p.name + " is " + shape_str(it->second->shape) +
+                            ", expected " + shape_str(p.shape) + "\n";
+                ++n_problems;
+            }
+        }
+        for (const auto &kv : ckpt.tensors()) {
+            bool known = false;
+            for (const Planned &p : plan.list) known |= p.name == kv.first;
+            if (!known && !quiet)
+                std::fprintf(stderr, "bh07-convert: dropping %s tensor '%s'\n",
+                             is_unused_tensor(kv.first) ? "unused" : "unknown", kv.first.c_str());
+        }
+        if (n_problems) {
+            std::fprintf(stderr, "bh07-convert: %d tensor problem(s) in '%s':\n%s", n_problems,
+                         src.c_str(), problems.c_str());
+            return 1;
+        }
+    }
+
+    gguf::Writer w;
+    hp.write(w);
+    w.add_string("general.source", preset.empty() ? src : "random:" + preset);
+    uint64_t total = 0;
+    for (const Planned &p : plan.list) {
+        uint32_t t = p.shape.size() == 1 ? uint32_t(gguf::GGML_F32) : gtype;
+        Status st = w.add_tensor(p.name, t, p.shape);
+        if (!st.ok()) return fail(st);
+        total += w.tensor_bytes(w.n_tensors() - 1);
+    }
+
+    auto t0 = std::chrono::steady_clock::now();
+    uint64_t done = 0;
+    int last_pct = -1;
+    std::vector<float> f32;
+    Status st = w.write(out, [&](size_t i, uint8_t *dst, size_t n_bytes) -> Status {
+        const Planned &p = plan.list[i];
+        f32.resize(size_t(p.n_elems));
+        if (preset.empty()) safetensor_to_f32(*ckpt.tensors().at(p.name), f32.data());
+        else random_tensor(p.kind, p.shape, seed, i, f32.data());
+        if (n_bytes == f32.size() * 4) {
+            std::memcpy(dst, f32.data(), n_bytes);
+        } else {
+            uint16_t *h = reinterpret_cast<uint16_t *>(dst);
+            for (size_t j = 0; j < f32.size(); ++j)
+                h[j] = gtype == gguf::GGML_F16 ? f32_to_f16(f32[j]) : f32_to_bf16(f32[j]);
+        }
+        done += n_bytes;
+        int pct = int(100.0 * double(done) / double(total ? total : 1));
+        if (!quiet && total > (64u << 20) && pct / 5 != last_pct / 5) {
+            double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            std::fprintf(stderr, "\rbh07-convert: %3d%% (%llu / %llu MiB, %.1f s)", pct,
+                         (unsigned long long)(done >> 20), (unsigned long long)(total >> 20), s);
+            last_pct = pct;
+        }
+        return Status::Ok();
+    });
+    if (!quiet && total > (64u << 20)) std::fprintf(stderr, "\n");
+    if (!st.ok()) return fail(st);
+    if (!quiet)
+        std::fprintf(stderr, "bh07-convert: wrote %s: %zu tensors, %.1f MiB\n", out.c_str(),
+                     plan.list.size(), double(total) / (1 << 20));
+    return 0;
+}

@@ -1,0 +1,96 @@
+#include "tools/presets.h"
+
+#include <cmath>
+
+namespace bh07 {
+
+bool preset_hparams(const std::string &name, HParams *out) {
+    HParams hp;
+    hp.name = "bh07-random-" + name;
+    hp.action_dim = hp.state_dim = 200;
+    hp.default_steps = 4;
+    hp.vit.patch_size = 14;
+    hp.llm.rope_theta = 1e6f;
+    if (name == "tiny") {
+        hp.vit.image_size = 56;  // 4x4 patches -> 2x2 = 4 tokens per frame
+        hp.vit.dim = 32;
+        hp.vit.n_layers = 2;
+        hp.vit.n_heads = 2;
+        hp.vit.mlp_dim = 64;
+        hp.llm.n_layers = 2;
+        hp.llm.n_heads = 4;
+        hp.llm.n_kv_heads = 2;
+        hp.llm.head_dim = 16;
+        hp.llm.vocab_size = 256;
+        hp.llm.und_dim = 64;
+        hp.llm.und_mlp = 128;
+        hp.llm.act_dim = 32;
+        hp.llm.act_mlp = 64;
+        hp.chunk_len = 8;
+        hp.n_latents = 4;
+        hp.n_views = 2;
+        hp.n_frames = 2;
+        hp.max_text_tokens = 16;
+    } else if (name == "wide" || name == "full") {
+        const bool full = name == "full";
+        hp.vit.image_size = 224;
+        hp.vit.dim = 1024;
+        hp.vit.n_layers = full ? 24 : 2;
+        hp.vit.n_heads = 16;
+        hp.vit.mlp_dim = 4096;
+        hp.llm.n_layers = full ? 28 : 2;
+        hp.llm.n_heads = 16;
+        hp.llm.n_kv_heads = 8;
+        hp.llm.head_dim = 128;
+        hp.llm.vocab_size = full ? 151936 : 4096;
+        hp.llm.und_dim = 2048;
+        hp.llm.und_mlp = 6144;
+        hp.llm.act_dim = 1024;
+        hp.llm.act_mlp = 3072;
+        hp.chunk_len = 20;
+        hp.n_latents = 16;
+        hp.n_views = 2;
+        hp.n_frames = 4;
+        hp.max_text_tokens = full ? 128 : 64;
+    } else {
+        return false;
+    }
+    hp.sequence = {Segment::kText, Segment::kObs, Segment::kState, Segment::kLatents,
+                   Segment::kActions};
+    *out = hp;
+    return true;
+}
+
+namespace {
+uint64_t mix64(uint64_t z) {
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+}  // namespace
+
+void random_tensor(InitKind kind, const std::vector<uint64_t> &shape, uint64_t seed,
+                   uint64_t index, float *out) {
+    uint64_t n = 1, fan_in = 1;
+    for (size_t d = 0; d < shape.size(); ++d) {
+        n *= shape[d];
+        if (d > 0) fan_in *= shape[d];
+    }
+    double stdv = 1.0, mean = 0.0;
+    switch (kind) {
+        case InitKind::kWeight: stdv = 1.0 / std::sqrt(double(fan_in)); break;
+        case InitKind::kBias: stdv = 0.02; break;
+        case InitKind::kEmbedding: stdv = 0.5; break;
+        case InitKind::kNorm: mean = 1.0; stdv = 0.1 / std::sqrt(3.0); break;
+        case InitKind::kLayerScale: mean = 0.3; stdv = 0.1 / std::sqrt(3.0); break;
+    }
+    const double half_width = stdv * std::sqrt(3.0);  // uniform with that std
+    uint64_t state = mix64(seed ^ mix64(index + 0x632BE59BD9B4E019ull));
+    for (uint64_t i = 0; i < n; ++i) {
+        state += 0x9E3779B97F4A7C15ull;
+        double u = double(mix64(state) >> 11) * 0x1.0p-53;  // [0, 1)
+        out[i] = float(mean + (2.0 * u - 1.0) * half_width);
+    }
+}
+
+}  // namespace bh07

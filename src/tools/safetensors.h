@@ -1,0 +1,40 @@
+// Read-only safetensors file: u64 header length N, N bytes of JSON
+// {name: {"dtype", "shape", "data_offsets": [begin, end]}, "__metadata__": {...}}, then the data.
+// Every tensor's extent is checked against the file before use.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "base/status.h"
+
+namespace bh07 {
+
+struct SafeTensor {
+    std::string dtype;             // "F32", "F16", "BF16"
+    std::vector<uint64_t> shape;   // PyTorch order
+    const uint8_t *data = nullptr;
+    uint64_t n_bytes = 0;
+    uint64_t n_elems = 0;
+    std::string file;
+};
+
+class SafetensorsFile {
+public:
+    ~SafetensorsFile();
+    static Status open(const std::string &path, std::unique_ptr<SafetensorsFile> *out);
+    const std::map<std::string, SafeTensor> &tensors() const { return tensors_; }
+
+private:
+    const uint8_t *map_ = nullptr;
+    size_t size_ = 0;
+    std::map<std::string, SafeTensor> tensors_;
+};
+
+// Reads element i of a tensor as float (F32/F16/BF16).
+void safetensor_to_f32(const SafeTensor &t, float *out);
+
+}  // namespace bh07
