@@ -1,1 +1,83 @@
-# placeholder, filled below
+# Test suite. Labels: unit (kernels, format, api), c99 (the C API from C), parity (against the
+# PyTorch reference), slow (wide-model checks).
+find_package(GTest REQUIRED)
+include(GoogleTest)
+find_program(BH07_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT BH07_PYTHON)
+  find_program(BH07_PYTHON NAMES python3)
+endif()
+
+set(BH07_TEST_MODELS ${CMAKE_CURRENT_BINARY_DIR}/models)
+file(MAKE_DIRECTORY ${BH07_TEST_MODELS})
+
+# Models the tests share, made by the converter (fixtures run once before their users).
+add_test(NAME make_tiny_model
+  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny.gguf --seed 7 --quiet)
+set_tests_properties(make_tiny_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+add_test(NAME make_tiny_f16_model
+  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_f16.gguf --seed 7 --type f16 --quiet)
+set_tests_properties(make_tiny_f16_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+add_test(NAME make_wide_model
+  COMMAND bh07-convert --random wide ${BH07_TEST_MODELS}/wide.gguf --seed 7 --type bf16 --quiet)
+set_tests_properties(make_wide_model PROPERTIES FIXTURES_SETUP wide_model LABELS "slow;c99")
+
+# The C API from a C99 program, and the header as C++17.
+add_executable(bh07_api_c99_test c/api_c99_test.c)
+target_link_libraries(bh07_api_c99_test PRIVATE bh07 m)
+set_target_properties(bh07_api_c99_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(bh07_api_c99_test PRIVATE -Wall -Wextra -pedantic -Werror)
+add_executable(bh07_header_cxx_check c/header_cxx_check.cpp)
+target_link_libraries(bh07_header_cxx_check PRIVATE bh07)
+target_compile_options(bh07_header_cxx_check PRIVATE -Wall -Wextra -pedantic -Werror)
+add_test(NAME header_cxx17 COMMAND bh07_header_cxx_check)
+set_tests_properties(header_cxx17 PROPERTIES LABELS "unit")
+foreach(m tiny tiny_f16 wide)
+  add_test(NAME api_c99_${m} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
+  if(m STREQUAL "wide")
+    set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED wide_model LABELS "c99;slow")
+  else()
+    set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
+  endif()
+endforeach()
+# The same program against the static library.
+add_executable(bh07_api_c99_static_test c/api_c99_test.c)
+target_link_libraries(bh07_api_c99_static_test PRIVATE bh07_static m)
+set_target_properties(bh07_api_c99_static_test PROPERTIES C_STANDARD 99 LINKER_LANGUAGE CXX)
+add_test(NAME api_c99_tiny_static COMMAND bh07_api_c99_static_test ${BH07_TEST_MODELS}/tiny.gguf)
+set_tests_properties(api_c99_tiny_static PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
+
+# C++ unit tests over the internal layers.
+add_executable(bh07_unit_tests
+  unit/gguf_test.cpp
+  unit/kernels_test.cpp
+  unit/model_file_test.cpp
+  unit/session_test.cpp
+  ../src/tools/json.cpp
+  ../src/tools/presets.cpp)
+target_link_libraries(bh07_unit_tests PRIVATE bh07_objects GTest::gtest_main)
+target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})
+gtest_discover_tests(bh07_unit_tests
+  PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
+  ENVIRONMENT "BH07_TEST_MODELS=${BH07_TEST_MODELS}"
+  DISCOVERY_TIMEOUT 60)
+
+# The exported symbol list of the shared library: bh07_* only.
+add_test(NAME exported_symbols
+  COMMAND ${CMAKE_COMMAND} -DLIB=$<TARGET_FILE:bh07> -P ${CMAKE_CURRENT_SOURCE_DIR}/check_symbols.cmake)
+set_tests_properties(exported_symbols PROPERTIES LABELS "unit")
+
+# Parity against the PyTorch reference (python3-torch): checkpoint -> convert -> golden -> compare.
+if(BH07_PYTHON)
+  foreach(preset tiny wide)
+    add_test(NAME parity_${preset}
+      COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
+              ${CMAKE_CURRENT_SOURCE_DIR}/parity/test_parity.py -k ${preset})
+    set_tests_properties(parity_${preset} PROPERTIES LABELS "parity"
+      ENVIRONMENT "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_PARITY=$<TARGET_FILE:bh07_parity>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/parity_work"
+      TIMEOUT 1800)
+  endforeach()
+endif()
+
+add_executable(bh07_parity parity/parity_main.cpp ../src/tools/json.cpp)
+target_link_libraries(bh07_parity PRIVATE bh07_objects)
+target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})

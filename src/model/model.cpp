@@ -1,6 +1,8 @@
 #include "model/model.h"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 #include "base/half.h"
 
@@ -36,7 +38,14 @@ struct LoadVisitor : TensorVisitor {
         m.weights_bytes_ += n * sizeof(float);
         switch (ti->type) {
             case gguf::GGML_F32:
-                *slot = reinterpret_cast<const float *>(ti->data);
+                if (reinterpret_cast<uintptr_t>(ti->data) % alignof(float) == 0) {
+                    *slot = reinterpret_cast<const float *>(ti->data);
+                } else {  // a file aligned to less than 4 bytes: copy rather than misread
+                    std::unique_ptr<float[]> buf(new float[n]);
+                    std::memcpy(buf.get(), ti->data, n * sizeof(float));
+                    *slot = buf.get();
+                    m.widened_.push_back(std::move(buf));
+                }
                 break;
             case gguf::GGML_F16:
             case gguf::GGML_BF16: {
@@ -68,13 +77,25 @@ struct LoadVisitor : TensorVisitor {
     }
 };
 
+Status Model::bind() {
+    BH07_TRY(hp_.read(*file_));
+    LoadVisitor lv(*this);
+    visit_tensors(hp_, &w_, lv);
+    return lv.status;
+}
+
 Status Model::load(const char *path, bool use_mmap, std::unique_ptr<Model> *out) {
     std::unique_ptr<Model> m(new Model());
     BH07_TRY(gguf::File::open(path, use_mmap, &m->file_));
-    BH07_TRY(m->hp_.read(*m->file_));
-    LoadVisitor lv(*m);
-    visit_tensors(m->hp_, &m->w_, lv);
-    BH07_TRY(lv.status);
+    BH07_TRY(m->bind());
+    *out = std::move(m);
+    return Status::Ok();
+}
+
+Status Model::load_borrowed(const uint8_t *data, size_t size, std::unique_ptr<Model> *out) {
+    std::unique_ptr<Model> m(new Model());
+    BH07_TRY(gguf::File::parse_borrowed(data, size, &m->file_));
+    BH07_TRY(m->bind());
     *out = std::move(m);
     return Status::Ok();
 }

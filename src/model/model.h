@@ -17,6 +17,8 @@ namespace bh07 {
 class Model {
 public:
     static Status load(const char *path, bool use_mmap, std::unique_ptr<Model> *out);
+    // Over bytes the caller keeps alive for the model's lifetime (tests, embedded models).
+    static Status load_borrowed(const uint8_t *data, size_t size, std::unique_ptr<Model> *out);
 
     const HParams &hp() const { return hp_; }
     const ModelWeights &w() const { return w_; }
@@ -26,6 +28,7 @@ public:
 
 private:
     friend struct LoadVisitor;
+    Status bind();
     HParams hp_;
     ModelWeights w_;
     std::unique_ptr<gguf::File> file_;

@@ -50,6 +50,8 @@ public:
     // For tests: the connector tokens of the frame at window position `age` (0 = oldest) of a
     // view, [tokens_per_frame, und_dim]; nullptr if the view has no frame.
     const float *window_frame(uint32_t view, uint32_t age) const;
+    // For tests: the ViT output of the last encoded frame, [patches, vit dim] (CLS dropped).
+    const float *last_vit_hidden() const { return vision_last_hidden(vision_, model_.hp()); }
 
 private:
     explicit Session(const Model &m) : model_(m) {}

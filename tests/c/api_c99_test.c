@@ -1,0 +1,413 @@
+/* The C API seen from a C99 program that knows only include/bh07.h.
+ *
+ *   bh07_api_c99_test MODEL.gguf
+ *
+ * Checks: determinism across repeated calls and across 1, 2 and 3 threads (bitwise), finite
+ * actions, exact prefix rows, zero heap allocations in the control-loop calls (malloc is
+ * interposed below), and a status + message for every kind of bad input, with the session still
+ * usable afterwards. Ends with the line "N passed, M failed".
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bh07.h"
+
+/* ------------------------------------------------------------------ allocation counting */
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__) && defined(__GLIBC__)
+#define COUNT_ALLOCS 1
+extern void *__libc_malloc(size_t);
+extern void *__libc_calloc(size_t, size_t);
+extern void *__libc_realloc(void *, size_t);
+extern void *__libc_memalign(size_t, size_t);
+extern void __libc_free(void *);
+static int g_counting = 0;
+static long g_allocs = 0;
+static void count(void) {
+    if (__atomic_load_n(&g_counting, __ATOMIC_RELAXED)) __atomic_fetch_add(&g_allocs, 1, __ATOMIC_RELAXED);
+}
+void *malloc(size_t n) { count(); return __libc_malloc(n); }
+void *calloc(size_t a, size_t b) { count(); return __libc_calloc(a, b); }
+void *realloc(void *p, size_t n) { count(); return __libc_realloc(p, n); }
+void free(void *p) { __libc_free(p); }
+void *aligned_alloc(size_t al, size_t n) { count(); return __libc_memalign(al, n); }
+int posix_memalign(void **out, size_t al, size_t n) {
+    void *p;
+    count();
+    p = __libc_memalign(al, n);
+    if (!p) return 12; /* ENOMEM */
+    *out = p;
+    return 0;
+}
+static void alloc_count_begin(void) { g_allocs = 0; __atomic_store_n(&g_counting, 1, __ATOMIC_SEQ_CST); }
+static long alloc_count_end(void) { __atomic_store_n(&g_counting, 0, __ATOMIC_SEQ_CST); return g_allocs; }
+#else
+#define COUNT_ALLOCS 0
+static void alloc_count_begin(void) {}
+static long alloc_count_end(void) { return 0; }
+#endif
+
+/* ------------------------------------------------------------------ tiny test harness */
+static int g_pass = 0, g_fail = 0;
+#define CHECK(cond, ...)                                            \
+    do {                                                            \
+        if (cond) {                                                 \
+            ++g_pass;                                               \
+        } else {                                                    \
+            ++g_fail;                                               \
+            printf("FAIL %s:%d: ", __FILE__, __LINE__);             \
+            printf(__VA_ARGS__);                                    \
+            printf("\n");                                           \
+        }                                                           \
+    } while (0)
+
+/* A failing call must return `want` and leave a message on the thread and on the session. */
+#define EXPECT_STATUS(call, want, sess)                                                         \
+    do {                                                                                        \
+        bh07_status st_ = (call);                                                               \
+        CHECK(st_ == (want), "%s returned %s, expected %s", #call, bh07_status_string(st_),     \
+              bh07_status_string(want));                                                        \
+        if ((want) != BH07_OK) {                                                                \
+            CHECK(bh07_last_error()[0] != 0, "%s left no message", #call);                      \
+            if (sess) CHECK(bh07_session_last_error(sess)[0] != 0, "%s: no session message", #call); \
+        }                                                                                       \
+    } while (0)
+
+static bh07_model *g_model;
+static bh07_model_info g_info;
+
+enum { IMG_W = 93, IMG_H = 71 };
+static uint8_t g_pixels[IMG_W * IMG_H * 3];
+
+static void fill_pixels(int seed) {
+    int i;
+    for (i = 0; i < IMG_W * IMG_H * 3; ++i) g_pixels[i] = (uint8_t)((i * 31 + seed * 97 + (i / 7)) & 0xff);
+}
+
+static bh07_session *new_session(int threads) {
+    bh07_session_params sp;
+    bh07_session *s = NULL;
+    bh07_session_params_init(&sp);
+    sp.n_threads = threads;
+    if (bh07_session_create(g_model, &sp, &s) != BH07_OK) {
+        printf("session_create: %s\n", bh07_last_error());
+        exit(1);
+    }
+    return s;
+}
+
+/* Pushes a fixed observation (two frames for view 0, one for the others), a state, forwards. */
+static bh07_status observe(bh07_session *s, int step) {
+    bh07_status st;
+    uint32_t v;
+    float state[4096];
+    uint32_t i;
+    int32_t ids[5] = {1, 7, 3, 42, 5};
+    for (i = 0; i < 5; ++i) ids[i] %= (int32_t)g_info.vocab_size;
+    st = bh07_context_push_tokens(s, ids, 5);
+    if (st) return st;
+    for (v = 0; v < g_info.n_views; ++v) {
+        int k;
+        for (k = 0; k < (v == 0 ? 2 : 1); ++k) {
+            bh07_image img;
+            fill_pixels(step * 10 + (int)v * 3 + k);
+            img.struct_size = sizeof(img);
+            img.view = v;
+            img.width = IMG_W;
+            img.height = IMG_H;
+            img.stride_bytes = 0;
+            img.rgb = g_pixels;
+            st = bh07_context_push_image(s, &img);
+            if (st) return st;
+        }
+    }
+    for (i = 0; i < g_info.state_dim; ++i) state[i] = (float)sin(0.1 * i + step);
+    st = bh07_context_push_state(s, state, g_info.state_dim);
+    if (st) return st;
+    return bh07_forward_latents(s);
+}
+
+static bh07_status sample(bh07_session *s, uint64_t seed, const float *prefix, uint32_t plen, float *out) {
+    bh07_sample_params p;
+    bh07_sample_params_init(&p);
+    p.seed = seed;
+    p.prefix = prefix;
+    p.prefix_len = plen;
+    return bh07_sample_actions(s, &p, out, (size_t)g_info.chunk_len * g_info.action_dim);
+}
+
+static int all_finite(const float *x, size_t n) {
+    size_t i;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+int main(int argc, char **argv) {
+    size_t n_act, n_lat;
+    float *ref_actions, *ref_latents, *act, *lat, *prefix;
+    bh07_session *s;
+    bh07_model_params mp;
+    int threads, i;
+    bh07_status st;
+    if (argc < 2) {
+        fprintf(stderr, "usage: %s MODEL.gguf\n", argv[0]);
+        return 2;
+    }
+
+    /* --- version and strings */
+    CHECK(bh07_abi_version() == BH07_ABI_VERSION, "abi version %u", bh07_abi_version());
+    CHECK(strlen(bh07_version_string()) > 0, "version string");
+    CHECK(strcmp(bh07_status_string(BH07_ERR_STATE), "call out of order") == 0, "status string");
+    CHECK(bh07_status_string((bh07_status)99) != NULL, "unknown status string");
+    CHECK(bh07_last_error() != NULL, "last error never NULL");
+    CHECK(strcmp(bh07_session_last_error(NULL), "") == 0, "NULL session error");
+
+    /* --- loading errors: out-param untouched */
+    {
+        bh07_model *m = (bh07_model *)&g_pass; /* sentinel */
+        FILE *f;
+        EXPECT_STATUS(bh07_model_load(NULL, NULL, &m), BH07_ERR_INVALID_ARGUMENT, NULL);
+        EXPECT_STATUS(bh07_model_load(argv[1], NULL, NULL), BH07_ERR_INVALID_ARGUMENT, NULL);
+        EXPECT_STATUS(bh07_model_load("/nonexistent/model.gguf", NULL, &m), BH07_ERR_IO, NULL);
+        f = fopen("bh07_c99_garbage.gguf", "wb");
+        if (f) {
+            fputs("GGUF this is not a model, just some text long enough to parse", f);
+            fclose(f);
+        }
+        EXPECT_STATUS(bh07_model_load("bh07_c99_garbage.gguf", NULL, &m), BH07_ERR_FORMAT, NULL);
+        remove("bh07_c99_garbage.gguf");
+        CHECK(m == (bh07_model *)&g_pass, "out_model written on failure");
+        bh07_model_params_init(&mp);
+        mp.struct_size = 3;
+        EXPECT_STATUS(bh07_model_load(argv[1], &mp, &m), BH07_ERR_INVALID_ARGUMENT, NULL);
+        bh07_model_free(NULL);
+        bh07_session_free(NULL);
+    }
+
+    bh07_model_params_init(&mp);
+    mp.use_mmap = 0; /* read-into-memory path once, then the mapped path */
+    st = bh07_model_load(argv[1], &mp, &g_model);
+    CHECK(st == BH07_OK, "load (read) %s", bh07_last_error());
+    bh07_model_free(g_model);
+    g_model = NULL;
+    st = bh07_model_load(argv[1], NULL, &g_model);
+    if (st != BH07_OK) {
+        printf("cannot load %s: %s\n", argv[1], bh07_last_error());
+        return 1;
+    }
+    memset(&g_info, 0, sizeof(g_info));
+    g_info.struct_size = 8;
+    EXPECT_STATUS(bh07_model_get_info(g_model, &g_info), BH07_ERR_INVALID_ARGUMENT, NULL);
+    g_info.struct_size = sizeof(g_info);
+    EXPECT_STATUS(bh07_model_get_info(g_model, &g_info), BH07_OK, NULL);
+    CHECK(g_info.action_dim == 200 && g_info.state_dim == 200, "unified dims %u %u", g_info.action_dim, g_info.state_dim);
+    CHECK(g_info.chunk_len > 0 && g_info.n_views > 0 && g_info.n_params > 0, "info");
+    printf("model: T=%u K=%u views=%u frames=%u layers=%u params=%llu\n", g_info.chunk_len,
+           g_info.n_latents, g_info.n_views, g_info.n_frames, g_info.n_layers,
+           (unsigned long long)g_info.n_params);
+
+    n_act = (size_t)g_info.chunk_len * g_info.action_dim;
+    n_lat = (size_t)g_info.n_latents * g_info.latent_dim;
+    ref_actions = (float *)calloc(n_act, sizeof(float));
+    ref_latents = (float *)calloc(n_lat + 1, sizeof(float));
+    act = (float *)calloc(n_act, sizeof(float));
+    lat = (float *)calloc(n_lat + 1, sizeof(float));
+    prefix = (float *)calloc(n_act, sizeof(float));
+    for (i = 0; i < (int)n_act; ++i) prefix[i] = (float)cos(0.37 * i);
+
+    /* --- determinism: 1, 2, 3 threads, repeated calls, bitwise */
+    for (threads = 1; threads <= 3; ++threads) {
+        s = new_session(threads);
+        CHECK(observe(s, 0) == BH07_OK, "observe (%d threads): %s", threads, bh07_last_error());
+        CHECK(bh07_get_latents(s, lat, n_lat) == BH07_OK, "get_latents: %s", bh07_last_error());
+        CHECK(sample(s, 1234, NULL, 0, act) == BH07_OK, "sample: %s", bh07_last_error());
+        CHECK(all_finite(act, n_act), "actions finite (%d threads)", threads);
+        if (threads == 1) {
+            memcpy(ref_actions, act, n_act * sizeof(float));
+            memcpy(ref_latents, lat, n_lat * sizeof(float));
+        } else {
+            CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "actions differ at %d threads", threads);
+            CHECK(memcmp(ref_latents, lat, n_lat * sizeof(float)) == 0, "latents differ at %d threads", threads);
+        }
+        /* same seed again on the same context, and after re-observing the same inputs */
+        CHECK(sample(s, 1234, NULL, 0, act) == BH07_OK, "resample");
+        CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "repeat differs (%d threads)", threads);
+        CHECK(observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK, "re-observe");
+        /* with a 2-frame window, pushing the same two frames again gives the same window */
+        if (g_info.n_frames == 2)
+            CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "re-observe differs");
+        CHECK(sample(s, 99, NULL, 0, act) == BH07_OK && memcmp(ref_actions, act, n_act * sizeof(float)) != 0,
+              "another seed gives other actions");
+        bh07_session_free(s);
+    }
+
+    s = new_session(2);
+    /* --- prefix rows come out exactly */
+    CHECK(observe(s, 1) == BH07_OK, "observe");
+    {
+        uint32_t plen = g_info.chunk_len > 3 ? 3 : g_info.chunk_len;
+        CHECK(sample(s, 5, prefix, plen, act) == BH07_OK, "sample with prefix: %s", bh07_last_error());
+        CHECK(memcmp(act, prefix, (size_t)plen * g_info.action_dim * sizeof(float)) == 0, "prefix rows not exact");
+        CHECK(all_finite(act, n_act), "prefix actions finite");
+        CHECK(sample(s, 5, prefix, g_info.chunk_len, act) == BH07_OK &&
+                  memcmp(act, prefix, n_act * sizeof(float)) == 0, "full-chunk prefix exact");
+    }
+
+    /* --- zero heap allocations in the control loop */
+    {
+        long n;
+        int step;
+        bh07_memory_info mi;
+        bh07_session *probe = NULL;
+        /* the counter must see the library's own allocations, or a zero below proves nothing */
+        alloc_count_begin();
+        probe = new_session(1);
+        n = alloc_count_end();
+        CHECK(!COUNT_ALLOCS || n > 0, "allocation counter saw nothing during session_create");
+        bh07_session_free(probe);
+        observe(s, 2);
+        sample(s, 1, NULL, 0, act); /* warm-up */
+        alloc_count_begin();
+        for (step = 0; step < 3; ++step) {
+            observe(s, step);
+            bh07_get_latents(s, lat, n_lat);
+            sample(s, (uint64_t)step, NULL, 0, act);
+            sample(s, (uint64_t)step, prefix, 2, act);
+        }
+        bh07_context_reset(s);
+        observe(s, 0);
+        bh07_sample_actions(s, NULL, act, n_act);
+        /* error paths allocate nothing either */
+        bh07_context_push_state(s, NULL, 3);
+        n = alloc_count_end();
+        CHECK(!COUNT_ALLOCS || n == 0, "%ld heap allocations in control-loop calls", n);
+        printf("allocation check: %s (%ld allocations)\n", COUNT_ALLOCS ? "on" : "off (sanitizer build)", n);
+        mi.struct_size = sizeof(mi);
+        CHECK(bh07_session_get_memory(s, &mi) == BH07_OK && mi.arena_bytes > 0 && mi.weights_bytes > 0, "memory info");
+        printf("memory: arena %llu bytes, weights %llu bytes\n", (unsigned long long)mi.arena_bytes,
+               (unsigned long long)mi.weights_bytes);
+    }
+
+    /* --- bad input: status + message, session stays usable */
+    {
+        bh07_image img;
+        float state[4096];
+        int32_t ids[70000];
+        bh07_sample_params sp;
+        bh07_session *fresh;
+        memset(state, 0, sizeof(state));
+        img.struct_size = sizeof(img);
+        img.view = 0;
+        img.width = IMG_W;
+        img.height = IMG_H;
+        img.stride_bytes = 0;
+        img.rgb = g_pixels;
+
+        EXPECT_STATUS(bh07_forward_latents(NULL), BH07_ERR_INVALID_ARGUMENT, NULL);
+        EXPECT_STATUS(bh07_session_create(NULL, NULL, &fresh), BH07_ERR_INVALID_ARGUMENT, NULL);
+        {
+            bh07_session_params p;
+            bh07_session_params_init(&p);
+            p.n_threads = -1;
+            EXPECT_STATUS(bh07_session_create(g_model, &p, &fresh), BH07_ERR_INVALID_ARGUMENT, NULL);
+        }
+        /* out of order on a fresh session */
+        fresh = new_session(1);
+        EXPECT_STATUS(bh07_forward_latents(fresh), BH07_ERR_STATE, fresh);
+        EXPECT_STATUS(sample(fresh, 0, NULL, 0, act), BH07_ERR_STATE, fresh);
+        EXPECT_STATUS(bh07_get_latents(fresh, lat, n_lat), g_info.n_latents ? BH07_ERR_STATE : BH07_ERR_INVALID_ARGUMENT, fresh);
+        EXPECT_STATUS(bh07_context_push_image(fresh, &img), BH07_OK, fresh);
+        EXPECT_STATUS(bh07_context_push_state(fresh, state, g_info.state_dim), BH07_OK, fresh);
+        if (g_info.n_views > 1) /* view 1 has no frame yet */
+            EXPECT_STATUS(bh07_forward_latents(fresh), BH07_ERR_STATE, fresh);
+        bh07_context_reset(fresh);
+        for (i = 0; i < (int)g_info.n_views; ++i) {
+            img.view = (uint32_t)i;
+            bh07_context_push_image(fresh, &img);
+        }
+        EXPECT_STATUS(bh07_forward_latents(fresh), BH07_ERR_STATE, fresh); /* no state */
+        bh07_session_free(fresh);
+
+        img.view = g_info.n_views;
+        EXPECT_STATUS(bh07_context_push_image(s, &img), BH07_ERR_INVALID_ARGUMENT, s);
+        img.view = 0;
+        img.width = 0;
+        EXPECT_STATUS(bh07_context_push_image(s, &img), BH07_ERR_INVALID_ARGUMENT, s);
+        img.width = IMG_W;
+        img.height = 0;
+        EXPECT_STATUS(bh07_context_push_image(s, &img), BH07_ERR_INVALID_ARGUMENT, s);
+        img.height = IMG_H;
+        img.stride_bytes = IMG_W * 3 - 1;
+        EXPECT_STATUS(bh07_context_push_image(s, &img), BH07_ERR_INVALID_ARGUMENT, s);
+        img.stride_bytes = 0;
+        img.rgb = NULL;
+        EXPECT_STATUS(bh07_context_push_image(s, &img), BH07_ERR_INVALID_ARGUMENT, s);
+        img.rgb = g_pixels;
+        img.struct_size = 4;
+        EXPECT_STATUS(bh07_context_push_image(s, &img), BH07_ERR_INVALID_ARGUMENT, s);
+        img.struct_size = sizeof(img);
+        EXPECT_STATUS(bh07_context_push_image(s, NULL), BH07_ERR_INVALID_ARGUMENT, s);
+
+        EXPECT_STATUS(bh07_context_push_state(s, NULL, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim - 1), BH07_ERR_INVALID_ARGUMENT, s);
+        state[3] = NAN;
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT, s);
+        state[3] = INFINITY;
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT, s);
+        state[3] = 0;
+
+        EXPECT_STATUS(bh07_context_push_tokens(s, NULL, 3), BH07_ERR_INVALID_ARGUMENT, s);
+        ids[0] = -1;
+        EXPECT_STATUS(bh07_context_push_tokens(s, ids, 1), BH07_ERR_INVALID_ARGUMENT, s);
+        ids[0] = (int32_t)g_info.vocab_size;
+        EXPECT_STATUS(bh07_context_push_tokens(s, ids, 1), BH07_ERR_INVALID_ARGUMENT, s);
+        memset(ids, 0, sizeof(ids));
+        EXPECT_STATUS(bh07_context_push_tokens(s, ids, 70000), BH07_ERR_CAPACITY, s);
+        EXPECT_STATUS(bh07_context_push_text(s, "pick up the cup"), BH07_ERR_UNSUPPORTED, s);
+        EXPECT_STATUS(bh07_context_push_text(s, NULL), BH07_ERR_INVALID_ARGUMENT, s);
+
+        /* sampling parameters, on a context that is ready */
+        CHECK(observe(s, 0) == BH07_OK, "observe before sample checks");
+        EXPECT_STATUS(bh07_sample_actions(s, NULL, act, n_act - 1), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(bh07_sample_actions(s, NULL, NULL, n_act), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(sample(s, 0, prefix, g_info.chunk_len + 1, act), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(sample(s, 0, NULL, 2, act), BH07_ERR_INVALID_ARGUMENT, s);
+        bh07_sample_params_init(&sp);
+        sp.noise = prefix;
+        prefix[5] = NAN;
+        EXPECT_STATUS(bh07_sample_actions(s, &sp, act, n_act), BH07_ERR_INVALID_ARGUMENT, s);
+        sp.noise = NULL;
+        EXPECT_STATUS(sample(s, 0, prefix, 2, act), BH07_ERR_INVALID_ARGUMENT, s);
+        prefix[5] = (float)cos(0.37 * 5);
+        sp.num_steps = 100000;
+        EXPECT_STATUS(bh07_sample_actions(s, &sp, act, n_act), BH07_ERR_INVALID_ARGUMENT, s);
+        sp.num_steps = 0;
+        sp.struct_size = 0;
+        EXPECT_STATUS(bh07_sample_actions(s, &sp, act, n_act), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(bh07_get_latents(s, lat, n_lat + 1), BH07_ERR_INVALID_ARGUMENT, s);
+        /* a context change invalidates the forward */
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim), BH07_OK, s);
+        EXPECT_STATUS(sample(s, 0, NULL, 0, act), BH07_ERR_STATE, s);
+
+        /* after all that, the session still gives the reference answer */
+        bh07_context_reset(s);
+        CHECK(observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK, "usable after errors");
+        CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "after errors, actions differ from the reference");
+        CHECK(bh07_get_latents(s, lat, n_lat) == BH07_OK || g_info.n_latents == 0, "latents after errors");
+        if (g_info.n_latents) CHECK(memcmp(ref_latents, lat, n_lat * sizeof(float)) == 0, "latents after errors differ");
+    }
+
+    bh07_session_free(s);
+    bh07_model_free(g_model);
+    free(ref_actions);
+    free(ref_latents);
+    free(act);
+    free(lat);
+    free(prefix);
+    printf("%d passed, %d failed\n", g_pass, g_fail);
+    return g_fail ? 1 : 0;
+}

@@ -1,0 +1,114 @@
+#!/usr/bin/python3
+"""Computes reference outputs of a checkpoint for a fixed, seeded scenario.
+
+  python3 tests/reference/golden.py --checkpoint DIR --out GOLDEN_DIR [--seed N] [--threads 2]
+
+The scenario (also replayed by the C++ parity test from the manifest):
+  instruction tokens; view v gets frames[v] pushed in order (odd sizes, to exercise crop+resize);
+  one state; noise. Outputs, as raw little-endian float32 files listed in manifest.json:
+  frame_tokens (the window's connector tokens, [n_frames, n_views, tokens, Hu]), vit_hidden (ViT
+  output of the last pushed frame, CLS dropped), latents [K, Hu], velocity [T, A] (one
+  evaluation at x = noise, bucket 0), actions [T, A] (default steps, no prefix), actions_prefix
+  [T, A] (3 steps, prefix of 3 rows).
+"""
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from model import BeingH07  # noqa: E402
+from safetensors_io import load_file  # noqa: E402
+
+
+def load_checkpoint(d):
+    with open(os.path.join(d, "config.json")) as f:
+        cfg = json.load(f)
+    model = BeingH07(cfg)
+    sd = {}
+    for n in sorted(os.listdir(d)):
+        if n.endswith(".safetensors"):
+            sd.update(load_file(os.path.join(d, n)))
+    model.load_state_dict({k: v.float() for k, v in sd.items()})
+    return cfg, model.eval()
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    cfg, model = load_checkpoint(args.checkpoint)
+    rng = np.random.default_rng(args.seed)
+    V, H = cfg["num_views"], cfg["num_frames"]
+    T, A, S = cfg["action_chunk_length"], cfg["max_action_dim"], cfg["max_state_dim"]
+    vocab = cfg["llm_config"]["vocab_size"]
+
+    text = [int(t) for t in rng.integers(0, vocab, size=min(7, cfg.get("max_text_tokens", 64)))]
+    sizes = [(61, 47), (40, 72), (97, 97), (130, 90), (56, 56)]
+    # view 0 gets H+1 frames (the ring wraps), the others one (the oldest fills the window)
+    pushes = [(0, i) for i in range(H + 1)] + [(v, 0) for v in range(1, V)]
+    images = []
+    for k, (v, _) in enumerate(pushes):
+        w, h = sizes[k % len(sizes)]
+        if cfg["vit_config"]["image_size"] > 100:
+            w, h = w * 3, h * 3
+        images.append((v, rng.integers(0, 256, size=(h, w, 3), dtype=np.uint8)))
+    state = torch.from_numpy(rng.uniform(-1, 1, size=S).astype(np.float32))
+    noise = torch.from_numpy(rng.standard_normal(size=(T, A)).astype(np.float32))
+    prefix = torch.from_numpy(rng.uniform(-1, 1, size=(3, A)).astype(np.float32))
+
+    with torch.no_grad():
+        per_view = [[] for _ in range(V)]
+        vit_hidden = None
+        for v, img in images:
+            tokens, vit_hidden = model.encode_frame(model.preprocess(img))
+            per_view[v].append(tokens)
+        window = []  # [H][V] oldest first; short views repeat their oldest frame
+        for h in range(H):
+            row = []
+            for v in range(V):
+                frames = per_view[v][-H:]
+                missing = H - len(frames)
+                row.append(frames[max(0, h - missing)])
+            window.append(row)
+        zeros = torch.zeros(T, dtype=torch.long)
+        latents, velocity = model.run(text, window, state, noise, zeros)
+        steps = cfg.get("num_inference_timesteps", 4)
+        actions = model.sample(text, window, state, noise, steps)
+        actions_prefix = model.sample(text, window, state, noise, 3, prefix)
+
+    os.makedirs(args.out, exist_ok=True)
+    manifest = {"text": text, "images": [], "arrays": {}, "steps": steps}
+    for k, (v, img) in enumerate(images):
+        name = f"image{k}.u8"
+        img.tofile(os.path.join(args.out, name))
+        manifest["images"].append({"view": v, "width": img.shape[1], "height": img.shape[0], "file": name})
+
+    def put(name, t):
+        a = t.detach().float().numpy().astype(np.float32)
+        a.tofile(os.path.join(args.out, name + ".f32"))
+        manifest["arrays"][name] = list(a.shape)
+
+    put("state", state)
+    put("noise", noise)
+    put("prefix", prefix)
+    put("frame_tokens", torch.stack([torch.stack(r) for r in window]))
+    put("vit_hidden", vit_hidden)
+    put("latents", latents)
+    put("velocity", velocity)
+    put("actions", actions)
+    put("actions_prefix", actions_prefix)
+    with open(os.path.join(args.out, "manifest.json"), "w") as f:
+        json.dump(manifest, f, indent=1)
+    print(f"golden written to {args.out}")
+
+
+if __name__ == "__main__":
+    main()

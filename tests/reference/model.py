@@ -1,0 +1,402 @@
+"""PyTorch reference of the Being-H0.7 inference architecture, in plain ops.
+
+Module and parameter names follow the official Being-H checkpoint layout, so `state_dict()` is
+the checkpoint. Everything is computed the slow, obvious way: the whole sequence goes through all
+layers for every velocity evaluation with a dense mask (no K/V cache), which is what the runtime's
+cached computation must reproduce.
+
+Conventions shared with the runtime (see DESIGN.md and include/bh07.h):
+  * image: centre crop to a square, /255, bilinear resize (align_corners=False), ImageNet mean/std
+  * sequence: segments in config["sequence_template"] order; obs = frames oldest first, then view
+  * positions: 0..L-1 over the whole sample; mask: causal (+ bidirectional actions if configured)
+  * flow: t=0 noise, t=1 data; Euler with dt = 1/N; timestep bucket floor(1000 i / N); prefix rows
+    are overwritten before and after every step and see bucket 1000
+  * rotary and timestep sinusoid tables are computed in float64 and rounded once to float32
+"""
+import math
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+# ----------------------------------------------------------------------------------- vision
+
+class VitEmbeddings(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        d, p, s = c["hidden_size"], c["patch_size"], c["image_size"]
+        n = (s // p) ** 2 + 1
+        self.class_embedding = nn.Parameter(torch.zeros(1, 1, d))
+        self.patch_embedding = nn.Conv2d(3, d, kernel_size=p, stride=p)
+        self.position_embedding = nn.Parameter(torch.zeros(1, n, d))
+
+    def forward(self, img):  # img [B, 3, S, S]
+        x = self.patch_embedding(img).flatten(2).transpose(1, 2)  # [B, P, D]
+        cls = self.class_embedding.expand(x.shape[0], -1, -1)
+        return torch.cat([cls, x], dim=1) + self.position_embedding
+
+
+class VitAttention(nn.Module):
+    def __init__(self, d, heads):
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(d, 3 * d)
+        self.proj = nn.Linear(d, d)
+
+    def forward(self, x):
+        b, n, c = x.shape
+        qkv = self.qkv(x).reshape(b, n, 3, self.heads, c // self.heads).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv[0], qkv[1], qkv[2]
+        att = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(c // self.heads), dim=-1)
+        return self.proj((att @ v).transpose(1, 2).reshape(b, n, c))
+
+
+class VitMlp(nn.Module):
+    def __init__(self, d, f):
+        super().__init__()
+        self.fc1 = nn.Linear(d, f)
+        self.fc2 = nn.Linear(f, d)
+
+    def forward(self, x):
+        return self.fc2(F.gelu(self.fc1(x)))
+
+
+class VitLayer(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        d = c["hidden_size"]
+        eps = c.get("layer_norm_eps", 1e-6)
+        self.norm1 = nn.LayerNorm(d, eps=eps)
+        self.attn = VitAttention(d, c["num_attention_heads"])
+        self.ls1 = nn.Parameter(torch.ones(d))
+        self.norm2 = nn.LayerNorm(d, eps=eps)
+        self.mlp = VitMlp(d, c["intermediate_size"])
+        self.ls2 = nn.Parameter(torch.ones(d))
+
+    def forward(self, x):
+        x = x + self.ls1 * self.attn(self.norm1(x))
+        return x + self.ls2 * self.mlp(self.norm2(x))
+
+
+class VitEncoder(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.layers = nn.ModuleList([VitLayer(c) for _ in range(c["num_hidden_layers"])])
+
+
+class VitModel(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.embeddings = VitEmbeddings(c)
+        self.encoder = VitEncoder(c)
+
+    def forward(self, img):
+        x = self.embeddings(img)
+        for layer in self.encoder.layers:
+            x = layer(x)
+        return x  # last layer output, CLS first
+
+
+def pixel_shuffle(x, scale_factor=0.5):
+    """InternVL's pixel shuffle (ps_version v2), verbatim in its view/permute steps."""
+    n, w, h, c = x.size()
+    x = x.view(n, w, int(h * scale_factor), int(c / scale_factor))
+    x = x.permute(0, 2, 1, 3).contiguous()
+    x = x.view(n, int(h * scale_factor), int(w * scale_factor), int(c / (scale_factor * scale_factor)))
+    return x.permute(0, 2, 1, 3).contiguous()
+
+
+# ----------------------------------------------------------------------------------- MoT
+
+class RMSNorm(nn.Module):
+    def __init__(self, d, eps):
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(d))
+        self.eps = eps
+
+    def forward(self, x):
+        var = x.pow(2).mean(-1, keepdim=True)
+        return self.weight * (x * torch.rsqrt(var + self.eps))
+
+
+class SwiGLU(nn.Module):
+    def __init__(self, d, f):
+        super().__init__()
+        self.gate_proj = nn.Linear(d, f, bias=False)
+        self.up_proj = nn.Linear(d, f, bias=False)
+        self.down_proj = nn.Linear(f, d, bias=False)
+
+    def forward(self, x):
+        return self.down_proj(F.silu(self.gate_proj(x)) * self.up_proj(x))
+
+
+class MotAttention(nn.Module):
+    """Both experts' q/k/v/o and QK-norms; suffix _mot_gen is the action expert's."""
+
+    def __init__(self, hu, ha, heads, kv_heads, hd, eps):
+        super().__init__()
+        self.q_proj = nn.Linear(hu, heads * hd, bias=False)
+        self.k_proj = nn.Linear(hu, kv_heads * hd, bias=False)
+        self.v_proj = nn.Linear(hu, kv_heads * hd, bias=False)
+        self.o_proj = nn.Linear(heads * hd, hu, bias=False)
+        self.q_norm = RMSNorm(hd, eps)
+        self.k_norm = RMSNorm(hd, eps)
+        self.q_proj_mot_gen = nn.Linear(ha, heads * hd, bias=False)
+        self.k_proj_mot_gen = nn.Linear(ha, kv_heads * hd, bias=False)
+        self.v_proj_mot_gen = nn.Linear(ha, kv_heads * hd, bias=False)
+        self.o_proj_mot_gen = nn.Linear(heads * hd, ha, bias=False)
+        self.q_norm_mot_gen = RMSNorm(hd, eps)
+        self.k_norm_mot_gen = RMSNorm(hd, eps)
+
+
+class MotLayer(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        e = c["expert_config"]
+        hu, ha, eps = c["hidden_size"], e["hidden_size"], c.get("rms_norm_eps", 1e-6)
+        hd = c.get("head_dim", hu // c["num_attention_heads"])
+        self.self_attn = MotAttention(hu, ha, c["num_attention_heads"],
+                                      c["num_key_value_heads"], hd, eps)
+        self.mlp = SwiGLU(hu, c["intermediate_size"])
+        self.mlp_mot_gen = SwiGLU(ha, e["intermediate_size"])
+        self.input_layernorm = RMSNorm(hu, eps)
+        self.post_attention_layernorm = RMSNorm(hu, eps)
+        self.input_layernorm_mot_gen = RMSNorm(ha, eps)
+        self.post_attention_layernorm_mot_gen = RMSNorm(ha, eps)
+
+
+class Qwen3MotModel(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        hu, ha = c["hidden_size"], c["expert_config"]["hidden_size"]
+        eps = c.get("rms_norm_eps", 1e-6)
+        self.embed_tokens = nn.Embedding(c["vocab_size"], hu)
+        self.layers = nn.ModuleList([MotLayer(c) for _ in range(c["num_hidden_layers"])])
+        self.norm = RMSNorm(hu, eps)
+        self.norm_mot_gen = RMSNorm(ha, eps)
+
+
+class LanguageModel(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.model = Qwen3MotModel(c)
+        self.lm_head = nn.Linear(c["hidden_size"], c["vocab_size"], bias=False)  # unused here
+
+
+def rope_tables(n_pos, hd, theta):
+    i = torch.arange(hd // 2, dtype=torch.float64)
+    inv_freq = theta ** (-2.0 * i / hd)
+    ang = torch.arange(n_pos, dtype=torch.float64)[:, None] * inv_freq[None, :]
+    cos, sin = torch.cos(ang).float(), torch.sin(ang).float()
+    return torch.cat([cos, cos], -1), torch.cat([sin, sin], -1)  # [L, hd]
+
+
+def rotate_half(x):
+    h = x.shape[-1] // 2
+    return torch.cat([-x[..., h:], x[..., :h]], dim=-1)
+
+
+def timestep_sinusoid(buckets, dim):
+    half = dim // 2
+    freqs = torch.exp(-torch.arange(half, dtype=torch.float64) * math.log(10000.0) / half)
+    arg = buckets.to(torch.float64)[:, None] * freqs[None, :]
+    return torch.cat([torch.sin(arg), torch.cos(arg)], dim=-1).float()
+
+
+# ----------------------------------------------------------------------------------- heads
+
+class TwoLayer(nn.Module):
+    def __init__(self, din, dh, dout):
+        super().__init__()
+        self.layer1 = nn.Linear(din, dh)
+        self.layer2 = nn.Linear(dh, dout)
+
+    def forward(self, x):
+        return self.layer2(F.relu(self.layer1(x)))
+
+
+class ActionEncoder(nn.Module):
+    def __init__(self, a, h):
+        super().__init__()
+        self.W1 = nn.Linear(a, h)
+        self.W2 = nn.Linear(2 * h, h)
+        self.W3 = nn.Linear(h, h)
+
+    def forward(self, x, buckets):
+        tau = timestep_sinusoid(buckets, self.W1.out_features)
+        return self.W3(F.silu(self.W2(torch.cat([self.W1(x), tau], dim=-1))))
+
+
+# ----------------------------------------------------------------------------------- model
+
+class BeingH07(nn.Module):
+    def __init__(self, cfg):
+        super().__init__()
+        self.cfg = cfg
+        v, l = cfg["vit_config"], cfg["llm_config"]
+        hu, ha = l["hidden_size"], l["expert_config"]["hidden_size"]
+        shuffled = v["hidden_size"] * 4
+        self.vit_model = VitModel(v)
+        self.connector = nn.Module()
+        self.connector.mlp1 = nn.Sequential(
+            nn.LayerNorm(shuffled, eps=cfg.get("connector_layer_norm_eps", 1e-5)),
+            nn.Linear(shuffled, hu), nn.GELU(), nn.Linear(hu, hu))
+        self.language_model = LanguageModel(l)
+        A, S = cfg["max_action_dim"], cfg["max_state_dim"]
+        self.proprio_encoder_robot = TwoLayer(S, ha, ha)
+        self.action_encoder = ActionEncoder(A, ha)
+        self.action_decoder = TwoLayer(ha, ha, A)
+        self.latent_queries = nn.Parameter(torch.zeros(cfg["num_latent_queries"], hu))
+
+    # -- observation
+
+    def preprocess(self, rgb_u8):
+        """rgb_u8: numpy uint8 [H, W, 3] -> [3, S, S] float."""
+        h, w, _ = rgb_u8.shape
+        side = min(h, w)
+        y0, x0 = (h - side) // 2, (w - side) // 2
+        crop = torch.from_numpy(rgb_u8[y0:y0 + side, x0:x0 + side].copy()).float() / 255.0
+        s = self.cfg["vit_config"]["image_size"]
+        img = F.interpolate(crop.permute(2, 0, 1)[None], size=(s, s), mode="bilinear",
+                            align_corners=False, antialias=False)[0]
+        mean = torch.tensor(self.cfg.get("image_mean", IMAGENET_MEAN))[:, None, None]
+        std = torch.tensor(self.cfg.get("image_std", IMAGENET_STD))[:, None, None]
+        return (img - mean) / std
+
+    def encode_frame(self, img):
+        """img [3, S, S] -> (connector tokens [P/4, Hu], ViT output without CLS [P, D])."""
+        x = self.vit_model(img[None])[:, 1:]
+        g = int(x.shape[1] ** 0.5)
+        shuffled = pixel_shuffle(x.reshape(1, g, g, -1))
+        tokens = self.connector.mlp1(shuffled.reshape(1, -1, shuffled.shape[-1]))
+        return tokens[0], x[0]
+
+    # -- transformer
+
+    def embed_sequence(self, text_ids, window, state, x_t, buckets):
+        """Segment embeddings in template order. window[h][v] = frame tokens (oldest first).
+        Returns (und embeddings, und positions, act embeddings, act positions, latent/action
+        position lists, sequence length)."""
+        und, und_pos, act, act_pos = [], [], [], []
+        pos = 0
+        where = {}
+        lm = self.language_model.model
+        for seg in self.cfg["sequence_template"]:
+            if seg == "text":
+                e = lm.embed_tokens(torch.tensor(text_ids, dtype=torch.long)) if len(text_ids) \
+                    else torch.zeros(0, lm.embed_tokens.embedding_dim)
+                rows = [e]
+            elif seg == "obs":
+                rows = [tok for frame in window for tok in frame]
+            elif seg == "latents":
+                rows = [self.latent_queries]
+            elif seg == "state":
+                rows = [self.proprio_encoder_robot(state[None])]
+            elif seg == "actions":
+                rows = [self.action_encoder(x_t, buckets)]
+            n = sum(r.shape[0] for r in rows)
+            where[seg] = list(range(pos, pos + n))
+            target, tpos = (act, act_pos) if seg in ("state", "actions") else (und, und_pos)
+            target.extend(rows)
+            tpos.extend(where[seg])
+            pos += n
+        return torch.cat(und), und_pos, torch.cat(act), act_pos, where, pos
+
+    def mot(self, xu, iu, xa, ia, n):
+        """Joint MoT over a sequence of n tokens; xu/xa at positions iu/ia. Returns final-normed
+        hidden states of both experts."""
+        c = self.cfg["llm_config"]
+        heads, kv_heads = c["num_attention_heads"], c["num_key_value_heads"]
+        hd = c.get("head_dim", c["hidden_size"] // heads)
+        cos, sin = rope_tables(n, hd, c.get("rope_theta", 1e6))
+        iu, ia = torch.tensor(iu, dtype=torch.long), torch.tensor(ia, dtype=torch.long)
+        is_act = torch.zeros(n, dtype=torch.bool)
+        is_act[ia] = True
+        idx = torch.arange(n)
+        mask = idx[None, :] <= idx[:, None]
+        if self.cfg.get("action_bidirectional", False):
+            acts = torch.zeros(n, dtype=torch.bool)
+            acts[torch.tensor(self.embed_where["actions"])] = True
+            mask = mask | (acts[:, None] & acts[None, :])
+        for layer in self.language_model.model.layers:
+            at = layer.self_attn
+            q = torch.zeros(n, heads, hd)
+            k = torch.zeros(n, kv_heads, hd)
+            v = torch.zeros(n, kv_heads, hd)
+            for x, ids, norm, qp, kp, vp, qn, kn in (
+                    (xu, iu, layer.input_layernorm, at.q_proj, at.k_proj, at.v_proj, at.q_norm, at.k_norm),
+                    (xa, ia, layer.input_layernorm_mot_gen, at.q_proj_mot_gen, at.k_proj_mot_gen,
+                     at.v_proj_mot_gen, at.q_norm_mot_gen, at.k_norm_mot_gen)):
+                h = norm(x)
+                q[ids] = qn(qp(h).view(-1, heads, hd))
+                k[ids] = kn(kp(h).view(-1, kv_heads, hd))
+                v[ids] = vp(h).view(-1, kv_heads, hd)
+            q = q * cos[:, None] + rotate_half(q) * sin[:, None]
+            k = k * cos[:, None] + rotate_half(k) * sin[:, None]
+            group = heads // kv_heads
+            kr = k.repeat_interleave(group, dim=1)
+            vr = v.repeat_interleave(group, dim=1)
+            scores = torch.einsum("qhd,khd->hqk", q, kr) / math.sqrt(hd)
+            scores = scores.masked_fill(~mask[None], float("-inf"))
+            out = torch.einsum("hqk,khd->qhd", torch.softmax(scores, dim=-1), vr).reshape(n, -1)
+            xu = xu + at.o_proj(out[iu])
+            xa = xa + at.o_proj_mot_gen(out[ia])
+            xu = xu + layer.mlp(layer.post_attention_layernorm(xu))
+            xa = xa + layer.mlp_mot_gen(layer.post_attention_layernorm_mot_gen(xa))
+        lm = self.language_model.model
+        return lm.norm(xu), lm.norm_mot_gen(xa)
+
+    def run(self, text_ids, window, state, x_t, buckets):
+        """One full-sequence forward: (latents [K, Hu], velocity [T, A])."""
+        xu, iu, xa, ia, where, n = self.embed_sequence(text_ids, window, state, x_t, buckets)
+        self.embed_where = where
+        hu, ha = self.mot(xu, iu, xa, ia, n)
+        pos_u = {p: r for r, p in enumerate(iu)}
+        pos_a = {p: r for r, p in enumerate(ia)}
+        latents = hu[[pos_u[p] for p in where.get("latents", [])]]
+        velocity = self.action_decoder(ha[[pos_a[p] for p in where["actions"]]])
+        return latents, velocity
+
+    def sample(self, text_ids, window, state, noise, steps, prefix=None):
+        """Euler flow sampling, the whole sequence through all layers at every step."""
+        x = noise.clone()
+        d = 0 if prefix is None else prefix.shape[0]
+        dt = 1.0 / steps
+        for i in range(steps):
+            buckets = torch.full((x.shape[0],), (1000 * i) // steps, dtype=torch.long)
+            buckets[:d] = 1000
+            if d:
+                x[:d] = prefix
+            _, v = self.run(text_ids, window, state, x, buckets)
+            x = x + dt * v
+            if d:
+                x[:d] = prefix
+        return x
+
+
+def init_random(model, seed):
+    """Random weights with the runtime's init scheme (uniform, std 1/sqrt(fan_in) for matrices)."""
+    g = torch.Generator().manual_seed(seed)
+
+    def uniform(shape, mean, std):
+        return mean + (torch.rand(shape, generator=g) * 2 - 1) * std * math.sqrt(3)
+
+    with torch.no_grad():
+        for name, p in model.named_parameters():
+            if name.endswith(("ls1", "ls2")):
+                p.copy_(uniform(p.shape, 0.3, 0.1 / math.sqrt(3)))
+            elif p.dim() == 1 and ("norm" in name or "layernorm" in name or "mlp1.0" in name) \
+                    and name.endswith("weight"):
+                p.copy_(uniform(p.shape, 1.0, 0.1 / math.sqrt(3)))
+            elif name.endswith("bias"):
+                p.copy_(uniform(p.shape, 0.0, 0.02))
+            elif name.endswith(("class_embedding", "position_embedding", "embed_tokens.weight",
+                                "latent_queries")):
+                p.copy_(uniform(p.shape, 0.0, 0.5))
+            else:
+                fan_in = p[0].numel()
+                p.copy_(uniform(p.shape, 0.0, 1.0 / math.sqrt(fan_in)))

@@ -1,0 +1,31 @@
+"""Checkpoint configurations in the official Being-H config.json layout (tiny / wide)."""
+
+
+def config_for(preset):
+    if preset == "tiny":
+        vit = dict(image_size=56, patch_size=14, hidden_size=32, num_hidden_layers=2,
+                   num_attention_heads=2, intermediate_size=64, layer_norm_eps=1e-6)
+        llm = dict(hidden_size=64, intermediate_size=128, num_hidden_layers=2,
+                   num_attention_heads=4, num_key_value_heads=2, head_dim=16,
+                   rms_norm_eps=1e-6, rope_theta=1e6, vocab_size=256,
+                   expert_config=dict(hidden_size=32, intermediate_size=64))
+        extra = dict(action_chunk_length=8, num_latent_queries=4, num_views=2, num_frames=2,
+                     max_text_tokens=16)
+    elif preset == "wide":
+        vit = dict(image_size=224, patch_size=14, hidden_size=1024, num_hidden_layers=2,
+                   num_attention_heads=16, intermediate_size=4096, layer_norm_eps=1e-6)
+        llm = dict(hidden_size=2048, intermediate_size=6144, num_hidden_layers=2,
+                   num_attention_heads=16, num_key_value_heads=8, head_dim=128,
+                   rms_norm_eps=1e-6, rope_theta=1e6, vocab_size=4096,
+                   expert_config=dict(hidden_size=1024, intermediate_size=3072))
+        extra = dict(action_chunk_length=20, num_latent_queries=16, num_views=2, num_frames=4,
+                     max_text_tokens=64)
+    else:
+        raise ValueError(f"unknown preset {preset!r} (tiny, wide)")
+    cfg = dict(model_type="beingh", architectures=["BeingH"], name_or_path=f"reference-{preset}",
+               llm_config=llm, vit_config=vit, downsample_ratio=0.5,
+               num_inference_timesteps=4, max_action_dim=200, max_state_dim=200,
+               sequence_template=["text", "obs", "state", "latents", "actions"],
+               action_bidirectional=False, connector_layer_norm_eps=1e-5)
+    cfg.update(extra)
+    return cfg

@@ -1,0 +1,218 @@
+// Tensor-core kernels against plain double-precision loops, and every GEMM path against the
+// portable one.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "core/attention.h"
+#include "core/block_mask.h"
+#include "core/gemm.h"
+#include "core/ops.h"
+#include "core/rng.h"
+#include "core/thread_pool.h"
+
+using namespace bh07;
+
+namespace {
+std::vector<float> randn(size_t n, unsigned seed) {
+    std::mt19937 g(seed);
+    std::normal_distribution<float> d;
+    std::vector<float> v(n);
+    for (auto &x : v) x = d(g);
+    return v;
+}
+}  // namespace
+
+TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
+    ThreadPool pool(3);
+    for (auto [M, N, K] : std::vector<std::tuple<int, int, int>>{
+             {1, 1, 1}, {1, 17, 9}, {2, 4, 8}, {3, 33, 70}, {5, 16, 64}, {21, 50, 200}, {64, 31, 129}}) {
+        auto x = randn(size_t(M) * K, 1), w = randn(size_t(N) * K, 2), b = randn(size_t(N), 3);
+        std::vector<float> y(size_t(M) * N);
+        matmul(y.data(), x.data(), w.data(), b.data(), M, N, K, pool);
+        for (int m = 0; m < M; ++m)
+            for (int n = 0; n < N; ++n) {
+                double r = b[n];
+                for (int k = 0; k < K; ++k) r += double(x[size_t(m) * K + k]) * w[size_t(n) * K + k];
+                ASSERT_NEAR(y[size_t(m) * N + n], r, 1e-4 * (1 + std::sqrt(double(K))))
+                    << M << "x" << N << "x" << K << " at " << m << "," << n;
+            }
+    }
+}
+
+TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
+    const int M = 37, N = 45, K = 259;
+    auto x = randn(size_t(M) * K, 4), w = randn(size_t(N) * K, 5);
+    std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
+    gemm_detail::tile_generic(a.data(), x.data(), w.data(), nullptr, M, N, K, 0, N);
+    gemm_detail::tile_avx2(b.data(), x.data(), w.data(), nullptr, M, N, K, 0, N);  // generic if absent
+    for (size_t i = 0; i < a.size(); ++i) ASSERT_NEAR(a[i], b[i], 1e-4) << i;
+    std::printf("gemm path in use: %s\n", gemm_path_name());
+}
+
+TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
+    const int M = 29, N = 100, K = 77;
+    auto x = randn(size_t(M) * K, 6), w = randn(size_t(N) * K, 7);
+    std::vector<float> ref(size_t(M) * N);
+    ThreadPool one(1);
+    matmul(ref.data(), x.data(), w.data(), nullptr, M, N, K, one);
+    for (int t = 2; t <= 4; ++t) {
+        ThreadPool pool(t);
+        std::vector<float> y(ref.size());
+        matmul(y.data(), x.data(), w.data(), nullptr, M, N, K, pool);
+        EXPECT_EQ(std::memcmp(y.data(), ref.data(), y.size() * 4), 0) << t << " threads";
+    }
+}
+
+TEST(Ops, Norms) {
+    ThreadPool pool(2);
+    const int R = 5, D = 37;
+    auto x = randn(size_t(R) * D, 8), w = randn(size_t(D), 9), b = randn(size_t(D), 10);
+    std::vector<float> y(x.size());
+    layer_norm(y.data(), x.data(), w.data(), b.data(), R, D, 1e-6f, pool);
+    for (int r = 0; r < R; ++r) {
+        double mean = 0, var = 0;
+        for (int i = 0; i < D; ++i) mean += x[r * D + i];
+        mean /= D;
+        for (int i = 0; i < D; ++i) var += std::pow(x[r * D + i] - mean, 2);
+        var /= D;
+        for (int i = 0; i < D; ++i)
+            EXPECT_NEAR(y[r * D + i], (x[r * D + i] - mean) / std::sqrt(var + 1e-6) * w[i] + b[i], 1e-5);
+    }
+    rms_norm(y.data(), x.data(), w.data(), R, D, 1e-6f, pool);
+    for (int r = 0; r < R; ++r) {
+        double ss = 0;
+        for (int i = 0; i < D; ++i) ss += double(x[r * D + i]) * x[r * D + i];
+        for (int i = 0; i < D; ++i)
+            EXPECT_NEAR(y[r * D + i], x[r * D + i] / std::sqrt(ss / D + 1e-6) * w[i], 1e-5);
+    }
+}
+
+TEST(Ops, RopeRotatesPairsByPositionAngle) {
+    const int hd = 8, pos = 5;
+    std::vector<float> c(size_t(10) * hd / 2), s(c.size());
+    rope_table(c.data(), s.data(), 10, hd, 1e4);
+    auto x = randn(hd, 11);
+    auto y = x;
+    rope_apply(y.data(), 1, hd, c.data() + pos * hd / 2, s.data() + pos * hd / 2);
+    for (int i = 0; i < hd / 2; ++i) {
+        double a = pos * std::pow(1e4, -2.0 * i / hd);
+        EXPECT_NEAR(y[i], x[i] * std::cos(a) - x[i + hd / 2] * std::sin(a), 1e-5);
+        EXPECT_NEAR(y[i + hd / 2], x[i + hd / 2] * std::cos(a) + x[i] * std::sin(a), 1e-5);
+    }
+}
+
+TEST(BlockMask, BlocksMatchTheElementRule) {
+    for (bool bidir : {false, true}) {
+        MaskLayout l;
+        l.n_slots = 150;
+        l.variable_begin = 3;
+        l.variable_end = 40;
+        l.action_begin = 120;
+        l.action_end = 150;
+        l.action_bidirectional = bidir;
+        BlockMask m;
+        ASSERT_TRUE(m.build(l, 16).ok());
+        ASSERT_EQ(m.n_blocks(), 10);
+        for (int qb = 0; qb < m.n_blocks(); ++qb) {
+            std::vector<int> kinds(size_t(m.n_blocks()), 0);
+            int prev = -1;
+            for (int i = m.col_begin(qb); i < m.col_end(qb); ++i) {
+                EXPECT_GT(m.key_block(i), prev);  // sorted
+                prev = m.key_block(i);
+                kinds[size_t(m.key_block(i))] = m.kind(i);
+            }
+            for (int kb = 0; kb < m.n_blocks(); ++kb) {
+                int n_ok = 0, n = 0;
+                for (int q = qb * 16; q < std::min(150, qb * 16 + 16); ++q)
+                    for (int k = kb * 16; k < std::min(150, kb * 16 + 16); ++k, ++n) {
+                        bool ok = k <= q || (bidir && q >= 120 && k >= 120);
+                        n_ok += ok;
+                        EXPECT_EQ(m.allowed(q, k), ok);
+                    }
+                bool variable = kb * 16 < 40 && 3 < kb * 16 + 16;
+                int want = n_ok == 0 ? 0 : (n_ok == n && !variable) ? BlockMask::kFull : BlockMask::kPartial;
+                EXPECT_EQ(kinds[size_t(kb)], want) << "qb " << qb << " kb " << kb;
+            }
+        }
+        // The transpose lists the same pairs.
+        int pairs = 0;
+        for (int kb = 0; kb < m.n_blocks(); ++kb) pairs += m.row_end(kb) - m.row_begin(kb);
+        EXPECT_EQ(pairs, m.n_stored());
+    }
+}
+
+TEST(Attention, MaskedMatchesDenseReference) {
+    const int S = 70, Hq = 4, Hkv = 2, D = 8;
+    MaskLayout l;
+    l.n_slots = S;
+    l.variable_begin = 0;
+    l.variable_end = 10;  // slots 6..9 absent
+    l.action_begin = 60;
+    l.action_end = 70;
+    l.action_bidirectional = true;
+    BlockMask m;
+    ASSERT_TRUE(m.build(l, 16).ok());
+    std::vector<uint8_t> present(S, 1);
+    for (int i = 6; i < 10; ++i) present[i] = 0;
+    auto kc = randn(size_t(S) * Hkv * D, 12), vc = randn(size_t(S) * Hkv * D, 13);
+    std::vector<int32_t> slots = {0, 5, 10, 31, 59, 60, 65, 69};
+    auto q = randn(slots.size() * Hq * D, 14);
+    std::vector<float> out(q.size());
+    ThreadPool pool(2);
+    size_t per = attention_scratch_floats(S);
+    std::vector<float> scratch(per * 2);
+    masked_attention(out.data(), q.data(), int(slots.size()), slots.data(), kc.data(), vc.data(), Hq,
+                     Hkv, D, m, present.data(), scratch.data(), per, pool);
+    for (size_t r = 0; r < slots.size(); ++r)
+        for (int h = 0; h < Hq; ++h) {
+            int kvh = h / (Hq / Hkv);
+            std::vector<double> p(S, 0.0);
+            double mx = -1e300, sum = 0;
+            for (int k = 0; k < S; ++k) {
+                bool ok = present[k] && (k <= slots[r] || (slots[r] >= 60 && k >= 60));
+                if (!ok) continue;
+                double d = 0;
+                for (int i = 0; i < D; ++i) d += double(q[(r * Hq + h) * D + i]) * kc[(k * Hkv + kvh) * D + i];
+                p[k] = d / std::sqrt(double(D));
+                mx = std::max(mx, p[k]);
+            }
+            for (int k = 0; k < S; ++k) {
+                bool ok = present[k] && (k <= slots[r] || (slots[r] >= 60 && k >= 60));
+                p[k] = ok ? std::exp(p[k] - mx) : 0.0;
+                sum += p[k];
+            }
+            for (int i = 0; i < D; ++i) {
+                double o = 0;
+                for (int k = 0; k < S; ++k) o += p[k] / sum * vc[(k * Hkv + kvh) * D + i];
+                EXPECT_NEAR(out[(r * Hq + h) * D + i], o, 1e-5) << "row " << r << " head " << h;
+            }
+        }
+}
+
+TEST(Rng, CounterBasedAndStandardNormal) {
+    std::vector<float> a(10000), b(10);
+    normal_noise(42, a.data(), a.size());
+    normal_noise(42, b.data(), b.size());
+    EXPECT_EQ(std::memcmp(a.data(), b.data(), b.size() * 4), 0);  // prefix of the same stream
+    double mean = 0, var = 0;
+    for (float x : a) mean += x;
+    mean /= double(a.size());
+    for (float x : a) var += (x - mean) * (x - mean);
+    var /= double(a.size());
+    EXPECT_NEAR(mean, 0.0, 0.05);
+    EXPECT_NEAR(var, 1.0, 0.05);
+    normal_noise(43, b.data(), b.size());
+    EXPECT_NE(std::memcmp(a.data(), b.data(), b.size() * 4), 0);
+}
+
+TEST(ThreadPool, RunsEveryTaskOnce) {
+    for (int t = 1; t <= 4; ++t) {
+        ThreadPool pool(t);
+        std::vector<int> hits(1000, 0);
+        for (int rep = 0; rep < 50; ++rep) pool.parallel_for(1000, [&](int i, int) { hits[size_t(i)]++; });
+        for (int h : hits) ASSERT_EQ(h, 50);
+    }
+}

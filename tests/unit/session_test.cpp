@@ -1,0 +1,146 @@
+// Session semantics beyond the C API test: the frame window, the instruction K/V reuse, template
+// orders and the bidirectional action block.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "model/model.h"
+#include "session/session.h"
+#include "test_util.h"
+
+using namespace bh07;
+using namespace bh07::test;
+
+namespace {
+
+std::vector<uint8_t> image(int w, int h, int seed) {
+    std::vector<uint8_t> px(size_t(w) * h * 3);
+    for (size_t i = 0; i < px.size(); ++i) px[i] = uint8_t((i * 13 + size_t(seed) * 71) % 251);
+    return px;
+}
+
+std::unique_ptr<Model> load(const std::string &path) {
+    std::unique_ptr<Model> m;
+    Status st = Model::load(path.c_str(), true, &m);
+    EXPECT_TRUE(st.ok()) << st.message;
+    return m;
+}
+
+void observe(Session &s, const Model &m, int seed) {
+    for (uint32_t v = 0; v < m.hp().n_views; ++v) {
+        auto px = image(50 + int(v), 40, seed + int(v));
+        ASSERT_TRUE(s.push_image(v, 50 + v, 40, 0, px.data()).ok());
+    }
+    std::vector<float> state(m.hp().state_dim);
+    for (size_t i = 0; i < state.size(); ++i) state[i] = float(std::sin(double(i) + seed));
+    ASSERT_TRUE(s.push_state(state.data(), state.size()).ok());
+}
+
+std::vector<float> actions(Session &s, const Model &m, uint64_t seed) {
+    std::vector<float> a(size_t(m.hp().chunk_len) * m.hp().action_dim);
+    Status st = s.sample_actions(0, seed, nullptr, nullptr, 0, a.data(), a.size());
+    EXPECT_TRUE(st.ok()) << st.message;
+    return a;
+}
+
+double max_diff(const std::vector<float> &a, const std::vector<float> &b) {
+    double d = 0;
+    for (size_t i = 0; i < a.size(); ++i) d = std::fmax(d, std::fabs(double(a[i]) - b[i]));
+    return d;
+}
+
+}  // namespace
+
+TEST(Session, WindowRepeatsTheOldestFrameThenSlides) {
+    auto m = load(model_path("tiny.gguf"));
+    std::unique_ptr<Session> s;
+    ASSERT_TRUE(Session::create(*m, 2, 0, &s).ok());
+    const size_t n = size_t(m->hp().vit.tokens_per_frame()) * m->hp().llm.und_dim;
+    EXPECT_EQ(s->window_frame(0, 0), nullptr);
+    auto a = image(60, 60, 1), b = image(60, 60, 2), c = image(60, 60, 3);
+    ASSERT_TRUE(s->push_image(0, 60, 60, 0, a.data()).ok());
+    std::vector<float> fa(s->window_frame(0, 1), s->window_frame(0, 1) + n);
+    EXPECT_EQ(std::memcmp(s->window_frame(0, 0), fa.data(), n * 4), 0);  // H=2: [a, a]
+    ASSERT_TRUE(s->push_image(0, 60, 60, 0, b.data()).ok());
+    std::vector<float> fb(s->window_frame(0, 1), s->window_frame(0, 1) + n);
+    EXPECT_EQ(std::memcmp(s->window_frame(0, 0), fa.data(), n * 4), 0);  // [a, b]
+    EXPECT_NE(std::memcmp(fa.data(), fb.data(), n * 4), 0);
+    ASSERT_TRUE(s->push_image(0, 60, 60, 0, c.data()).ok());
+    EXPECT_EQ(std::memcmp(s->window_frame(0, 0), fb.data(), n * 4), 0);  // [b, c]
+    EXPECT_EQ(s->window_frame(1, 0), nullptr);
+}
+
+TEST(Session, ReusedInstructionCacheMatchesRecomputation) {
+    auto m = load(model_path("tiny.gguf"));
+    std::unique_ptr<Session> a, b;
+    ASSERT_TRUE(Session::create(*m, 2, 0, &a).ok());
+    ASSERT_TRUE(Session::create(*m, 2, 0, &b).ok());
+    const int32_t ids[] = {5, 9, 200, 3};
+    ASSERT_TRUE(a->push_tokens(ids, 4).ok());
+    observe(*a, *m, 1);
+    ASSERT_TRUE(a->forward_latents().ok());  // computes and keeps the instruction K/V
+    observe(*a, *m, 2);
+    ASSERT_TRUE(a->push_tokens(ids, 4).ok());  // same instruction: still cached
+    ASSERT_TRUE(a->forward_latents().ok());
+    ASSERT_TRUE(b->push_tokens(ids, 4).ok());
+    observe(*b, *m, 1);
+    observe(*b, *m, 2);
+    ASSERT_TRUE(b->forward_latents().ok());  // computes everything at once
+    EXPECT_LT(max_diff(actions(*a, *m, 7), actions(*b, *m, 7)), 1e-5);
+
+    const int32_t other[] = {1, 2};
+    ASSERT_TRUE(a->push_tokens(other, 2).ok());  // a new instruction invalidates the forward
+    std::vector<float> out(size_t(m->hp().chunk_len) * m->hp().action_dim);
+    EXPECT_EQ(a->sample_actions(0, 1, nullptr, nullptr, 0, out.data(), out.size()).code, BH07_ERR_STATE);
+    ASSERT_TRUE(a->forward_latents().ok());
+    auto with_other = actions(*a, *m, 7);
+    EXPECT_GT(max_diff(with_other, actions(*b, *m, 7)), 1e-4);  // the instruction matters
+}
+
+TEST(Session, CapacityOfTheInstruction) {
+    auto m = load(model_path("tiny.gguf"));
+    std::unique_ptr<Session> s;
+    ASSERT_TRUE(Session::create(*m, 1, 3, &s).ok());
+    EXPECT_EQ(s->max_text_tokens(), 3u);
+    const int32_t ids[] = {1, 2, 3, 4};
+    EXPECT_EQ(s->push_tokens(ids, 4).code, BH07_ERR_CAPACITY);
+    EXPECT_TRUE(s->push_tokens(ids, 3).ok());
+    EXPECT_TRUE(s->push_tokens(ids, 0).ok());  // clearing works too
+    observe(*s, *m, 0);
+    EXPECT_TRUE(s->forward_latents().ok());
+}
+
+TEST(Session, BeingH05TemplateOrderAndBidirectionalActions) {
+    HParams hp = tiny_hparams();
+    hp.n_latents = 0;
+    hp.sequence = {Segment::kObs, Segment::kState, Segment::kText, Segment::kActions};
+    std::string p = "/tmp/bh07_h05_template.gguf";
+    ASSERT_TRUE(write_random_model(p, hp).ok());
+    hp.action_bidirectional = true;
+    std::string pb = "/tmp/bh07_h05_bidir.gguf";
+    ASSERT_TRUE(write_random_model(pb, hp).ok());
+    auto causal = load(p), bidir = load(pb);
+    std::remove(p.c_str());
+    std::remove(pb.c_str());
+    std::vector<float> res[2];
+    int i = 0;
+    for (const Model *m : {causal.get(), bidir.get()}) {
+        std::unique_ptr<Session> s;
+        ASSERT_TRUE(Session::create(*m, 2, 0, &s).ok());
+        const int32_t ids[] = {4, 8, 15};
+        ASSERT_TRUE(s->push_tokens(ids, 3).ok());
+        observe(*s, *m, 3);
+        ASSERT_TRUE(s->forward_latents().ok());
+        float lat[4];
+        EXPECT_EQ(s->get_latents(lat, 4).code, BH07_ERR_INVALID_ARGUMENT);  // no latent queries
+        res[i] = actions(*s, *m, 11);
+        for (float x : res[i]) ASSERT_TRUE(std::isfinite(x));
+        // Twice in a row: text after obs is recomputed every step, same answer.
+        observe(*s, *m, 3);
+        ASSERT_TRUE(s->forward_latents().ok());
+        i++;
+    }
+    EXPECT_GT(max_diff(res[0], res[1]), 1e-4);  // the action block's mask matters
+}

@@ -1,0 +1,62 @@
+// Helpers shared by the unit tests: test model paths and small model-file builders.
+#pragma once
+
+#include <cstdlib>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "format/gguf.h"
+#include "model/hparams.h"
+#include "model/weights.h"
+#include "tools/presets.h"
+
+namespace bh07::test {
+
+inline std::string model_path(const char *name) {
+    const char *dir = std::getenv("BH07_TEST_MODELS");
+    return std::string(dir ? dir : "tests/models") + "/" + name;
+}
+
+struct PlannedTensor {
+    std::string name;
+    std::vector<uint64_t> shape;
+    InitKind kind;
+};
+
+inline std::vector<PlannedTensor> planned_tensors(const HParams &hp) {
+    struct C : TensorVisitor {
+        std::vector<PlannedTensor> list;
+        void tensor(const std::string &n, const std::vector<uint64_t> &s, InitKind k,
+                    const float **) override {
+            list.push_back({n, s, k});
+        }
+    } c;
+    ModelWeights w;
+    visit_tensors(hp, &w, c);
+    return c.list;
+}
+
+// Writes a random model for hp; `edit` may change the tensor list (drop, reshape, rename).
+inline Status write_random_model(const std::string &path, const HParams &hp,
+                                 const std::function<void(std::vector<PlannedTensor> &)> &edit = {},
+                                 const std::function<void(gguf::Writer &)> &extra_kv = {}) {
+    std::vector<PlannedTensor> list = planned_tensors(hp);
+    if (edit) edit(list);
+    gguf::Writer w;
+    hp.write(w);
+    if (extra_kv) extra_kv(w);
+    for (const auto &t : list) BH07_TRY(w.add_tensor(t.name, gguf::GGML_F32, t.shape));
+    return w.write(path, [&](size_t i, uint8_t *dst, size_t) {
+        random_tensor(list[i].kind, list[i].shape, 11, i, reinterpret_cast<float *>(dst));
+        return Status::Ok();
+    });
+}
+
+inline HParams tiny_hparams() {
+    HParams hp;
+    preset_hparams("tiny", &hp);
+    return hp;
+}
+
+}  // namespace bh07::test
