@@ -81,3 +81,11 @@ endif()
 add_executable(bh07_parity parity/parity_main.cpp ../src/tools/json.cpp)
 target_link_libraries(bh07_parity PRIVATE bh07_objects)
 target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})
+
+# The Python binding (ctypes) against the tiny model.
+if(BH07_PYTHON)
+  add_test(NAME python_binding
+    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/bindings/python/test_bh07.py)
+  set_tests_properties(python_binding PROPERTIES LABELS "python" FIXTURES_REQUIRED tiny_model
+    ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};PYTHONPATH=${PROJECT_SOURCE_DIR}/bindings/python")
+endif()

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include <Eigen/Core>
+
 #include "core/thread_pool.h"
 
 namespace bh07 {
@@ -43,24 +45,32 @@ void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float
     });
 }
 
+// Element-wise kernels are Eigen array expressions over arena memory: one vectorised pass each.
+namespace {
+using Arr = Eigen::Map<Eigen::ArrayXf>;
+using ConstArr = Eigen::Map<const Eigen::ArrayXf>;
+Eigen::Index idx(size_t n) { return Eigen::Index(n); }
+}  // namespace
+
 void gelu_inplace(float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i) x[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
+    Arr a(x, idx(n));
+    a = a.unaryExpr([](float v) { return 0.5f * v * (1.0f + std::erf(v * 0.70710678118654752f)); });
 }
 void silu_inplace(float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i) x[i] = x[i] / (1.0f + std::exp(-x[i]));
+    Arr a(x, idx(n));
+    a = a / (1.0f + (-a).exp());
 }
 void relu_inplace(float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i) x[i] = x[i] > 0.0f ? x[i] : 0.0f;
+    Arr a(x, idx(n));
+    a = a.max(0.0f);
 }
-void add_inplace(float *y, const float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i) y[i] += x[i];
-}
-void mul_inplace(float *y, const float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i) y[i] *= x[i];
-}
+void add_inplace(float *y, const float *x, size_t n) { Arr(y, idx(n)) += ConstArr(x, idx(n)); }
+void mul_inplace(float *y, const float *x, size_t n) { Arr(y, idx(n)) *= ConstArr(x, idx(n)); }
 void scale_add_inplace(float *y, const float *s, const float *x, int rows, int dim) {
-    for (int r = 0; r < rows; ++r)
-        for (int i = 0; i < dim; ++i) y[size_t(r) * dim + i] += s[i] * x[size_t(r) * dim + i];
+    using RowMajor = Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    Eigen::Map<RowMajor> Y(y, rows, dim);
+    Eigen::Map<const RowMajor> X(x, rows, dim);
+    Y += X.rowwise() * ConstArr(s, dim).transpose();
 }
 
 void rope_table(float *cos_out, float *sin_out, int n_pos, int head_dim, double theta) {

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <random>
@@ -49,15 +50,23 @@ TEST(ModelFile, TruncatedAtEveryOffsetIsAFormatError) {
     auto good = read_all(model_path("tiny_f16.gguf"));
     ASSERT_GT(good.size(), 1000u);
     ASSERT_TRUE(load_bytes(good).ok());
-    size_t failures_ok = 0;
+    std::unique_ptr<gguf::File> f;
+    ASSERT_TRUE(gguf::File::parse_borrowed(good.data(), good.size(), &f).ok());
+    const size_t header = size_t(f->tensors().front().data - good.data());
     for (size_t n = 0; n < good.size(); ++n) {
-        std::vector<uint8_t> cut(good.begin(), good.begin() + long(n));
-        Status st = load_bytes(cut);
+        // Every cut as a view of the file's first n bytes...
+        std::unique_ptr<Model> m;
+        Status st = Model::load_borrowed(good.data(), n, &m);
         ASSERT_EQ(st.code, BH07_ERR_FORMAT) << "cut at " << n << ": " << st.message;
         ASSERT_NE(st.message[0], 0);
-        ++failures_ok;
+        // ...and, through the header and at a stride after it, as an exact-size heap copy, so
+        // that a sanitizer build sees any read past the end.
+        if (n <= header + 64 || n % 4099 == 0) {
+            std::unique_ptr<uint8_t[]> cut(new uint8_t[n ? n : 1]);
+            std::memcpy(cut.get(), good.data(), n);
+            ASSERT_EQ(Model::load_borrowed(cut.get(), n, &m).code, BH07_ERR_FORMAT) << n;
+        }
     }
-    EXPECT_EQ(failures_ok, good.size());
 }
 
 TEST(ModelFile, CorruptedHeaderBytesNeverCrash) {

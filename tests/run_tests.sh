@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# The whole test suite on a fresh Debian machine (as root): installs what is missing, builds with
+# -Werror, runs every ctest label (unit, c99, parity, slow), then the unit and C API tests again
+# under AddressSanitizer+UndefinedBehaviorSanitizer and under ThreadSanitizer.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libgtest-dev
+      python3 python3-torch python3-numpy python3-pytest libopenblas0-pthread)
+missing=()
+for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+if [ ${#missing[@]} -gt 0 ]; then
+  apt-get update -q
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q "${missing[@]}"
+fi
+
+jobs=$(nproc)
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBH07_WERROR=ON -DPython3_EXECUTABLE=/usr/bin/python3
+cmake --build build -j"$jobs"
+ctest --test-dir build --output-on-failure -j2 --timeout 1800
+
+# Sanitizers on the tiny model (the wide and parity runs are too slow under them and add nothing
+# the tiny ones do not exercise).
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
+  -DBH07_SANITIZE=address,undefined -DBH07_BUILD_EXAMPLES=OFF
+cmake --build build-asan -j"$jobs"
+ASAN_OPTIONS=detect_leaks=1 ctest --test-dir build-asan -L "unit|c99" -LE "slow|parity|python" \
+  --output-on-failure -j2
+
+cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
+  -DBH07_SANITIZE=thread -DBH07_BUILD_EXAMPLES=OFF
+cmake --build build-tsan -j"$jobs" --target bh07_api_c99_test bh07-convert bh07_unit_tests
+TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|Session|ThreadPool|Gemm" \
+  --output-on-failure
+echo "bh07: all test stages passed"
