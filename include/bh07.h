@@ -61,13 +61,13 @@ extern "C" {
 
 typedef enum bh07_status {
     BH07_OK = 0,
-    BH07_ERR_INVALID_ARGUMENT = 1, /* NULL where not allowed, wrong length, NaN/Inf, bad params     */
-    BH07_ERR_IO = 2,               /* a file cannot be opened, read or mapped                       */
-    BH07_ERR_FORMAT = 3,           /* not a valid bh07 model file, or internally inconsistent       */
-    BH07_ERR_UNSUPPORTED = 4,      /* valid, but not supported by this build (type, feature, CPU)   */
+    BH07_ERR_INVALID_ARGUMENT = 1, /* NULL where not allowed, wrong length, NaN/Inf, bad params */
+    BH07_ERR_IO = 2,          /* a file cannot be opened, read or mapped                       */
+    BH07_ERR_FORMAT = 3,      /* not a valid bh07 model file, or internally inconsistent       */
+    BH07_ERR_UNSUPPORTED = 4, /* valid, but not supported by this build (type, feature, CPU)   */
     BH07_ERR_OUT_OF_MEMORY = 5,
-    BH07_ERR_CAPACITY = 6,         /* exceeds a session maximum (tokens, frames)                    */
-    BH07_ERR_STATE = 7,            /* call out of order, e.g. sampling before a latent forward      */
+    BH07_ERR_CAPACITY = 6, /* exceeds a session maximum (tokens, frames)                    */
+    BH07_ERR_STATE = 7,    /* call out of order, e.g. sampling before a latent forward      */
     BH07_ERR_INTERNAL = 8
 } bh07_status;
 
@@ -120,20 +120,20 @@ BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *
 BH07_API void bh07_model_free(bh07_model *model);
 
 typedef struct bh07_model_info {
-    uint32_t struct_size;   /* caller sets sizeof(bh07_model_info) before the call */
-    uint32_t action_dim;    /* width of one action row (unified space: 200)        */
-    uint32_t state_dim;     /* width of the state vector (unified space: 200)      */
-    uint32_t chunk_len;     /* T: actions per chunk                                 */
-    uint32_t n_latents;     /* K: latent queries (0 for a model without them)       */
-    uint32_t latent_dim;    /* width of one latent hidden state                     */
-    uint32_t n_views;       /* cameras the model expects                            */
-    uint32_t n_frames;      /* H: frames per view in the observation window         */
-    uint32_t image_size;    /* model input side in pixels                           */
-    uint32_t default_steps; /* denoising steps used when a call asks for 0          */
-    uint32_t n_layers;      /* transformer layers                                   */
-    uint32_t has_tokenizer; /* 1 if bh07_context_push_text works for this model     */
-    uint64_t n_params;      /* parameters held by the runtime (dropped tensors not counted) */
-    uint32_t vocab_size;    /* appended in ABI 1: valid token ids are 0 .. vocab_size-1 */
+    uint32_t struct_size;     /* caller sets sizeof(bh07_model_info) before the call */
+    uint32_t action_dim;      /* width of one action row (unified space: 200)        */
+    uint32_t state_dim;       /* width of the state vector (unified space: 200)      */
+    uint32_t chunk_len;       /* T: actions per chunk                                 */
+    uint32_t n_latents;       /* K: latent queries (0 for a model without them)       */
+    uint32_t latent_dim;      /* width of one latent hidden state                     */
+    uint32_t n_views;         /* cameras the model expects                            */
+    uint32_t n_frames;        /* H: frames per view in the observation window         */
+    uint32_t image_size;      /* model input side in pixels                           */
+    uint32_t default_steps;   /* denoising steps used when a call asks for 0          */
+    uint32_t n_layers;        /* transformer layers                                   */
+    uint32_t has_tokenizer;   /* 1 if bh07_context_push_text works for this model     */
+    uint64_t n_params;        /* parameters held by the runtime (dropped tensors not counted) */
+    uint32_t vocab_size;      /* appended in ABI 1: valid token ids are 0 .. vocab_size-1 */
     uint32_t max_text_tokens; /* appended in ABI 1: the model's default instruction capacity */
 } bh07_model_info;
 /* Fills *out_info. Set out_info->struct_size first: only the fields that fit in it are written,
@@ -195,8 +195,8 @@ BH07_API bh07_status bh07_context_push_tokens(bh07_session *session, const int32
 BH07_API bh07_status bh07_context_push_text(bh07_session *session, const char *utf8);
 
 typedef struct bh07_image {
-    uint32_t struct_size;  /* sizeof(bh07_image)                      */
-    uint32_t view;         /* camera index, < n_views                 */
+    uint32_t struct_size; /* sizeof(bh07_image)                      */
+    uint32_t view;        /* camera index, < n_views                 */
     uint32_t width;
     uint32_t height;
     uint32_t stride_bytes; /* 0: width * 3                            */
@@ -226,11 +226,11 @@ BH07_API bh07_status bh07_get_latents(const bh07_session *session, float *out, s
 
 typedef struct bh07_sample_params {
     uint32_t struct_size;
-    uint32_t num_steps;   /* 0: the model's default_steps                                   */
-    uint64_t seed;        /* noise seed when noise == NULL; same seed, same noise           */
-    const float *noise;   /* optional chunk_len * action_dim initial noise                  */
-    const float *prefix;  /* optional prefix_len * action_dim actions kept fixed (inpainted) */
-    uint32_t prefix_len;  /* 0 .. chunk_len                                                 */
+    uint32_t num_steps;  /* 0: the model's default_steps                                   */
+    uint64_t seed;       /* noise seed when noise == NULL; same seed, same noise           */
+    const float *noise;  /* optional chunk_len * action_dim initial noise                  */
+    const float *prefix; /* optional prefix_len * action_dim actions kept fixed (inpainted) */
+    uint32_t prefix_len; /* 0 .. chunk_len                                                 */
 } bh07_sample_params;
 /* Fills defaults: num_steps = 0, seed = 0, no noise, no prefix. */
 BH07_API void bh07_sample_params_init(bh07_sample_params *params);

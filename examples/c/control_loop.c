@@ -30,10 +30,14 @@ int main(int argc, char **argv) {
     const char *path = NULL;
     int steps = 3, threads = 0, denoise = 0, i, v, r;
     for (i = 1; i < argc; ++i) {
-        if (strcmp(argv[i], "--steps") == 0 && i + 1 < argc) steps = atoi(argv[++i]);
-        else if (strcmp(argv[i], "--threads") == 0 && i + 1 < argc) threads = atoi(argv[++i]);
-        else if (strcmp(argv[i], "--denoise") == 0 && i + 1 < argc) denoise = atoi(argv[++i]);
-        else path = argv[i];
+        if (strcmp(argv[i], "--steps") == 0 && i + 1 < argc)
+            steps = atoi(argv[++i]);
+        else if (strcmp(argv[i], "--threads") == 0 && i + 1 < argc)
+            threads = atoi(argv[++i]);
+        else if (strcmp(argv[i], "--denoise") == 0 && i + 1 < argc)
+            denoise = atoi(argv[++i]);
+        else
+            path = argv[i];
     }
     if (!path) {
         fprintf(stderr, "usage: %s MODEL.gguf [--steps N] [--threads N] [--denoise N]\n", argv[0]);
@@ -82,12 +86,15 @@ int main(int argc, char **argv) {
     for (int step = 0; step < steps; ++step) {
         double ta = now_ms();
         for (v = 0; v < (int)info.n_views; ++v) {
-            for (r = 0; r < (int)(W * H * 3); ++r) pixels[r] = (uint8_t)((r * 7 + step * 13 + v * 29) & 0xff);
+            for (r = 0; r < (int)(W * H * 3); ++r)
+                pixels[r] = (uint8_t)((r * 7 + step * 13 + v * 29) & 0xff);
             bh07_image img = {sizeof(bh07_image), (uint32_t)v, W, H, 0, pixels};
             if (check(bh07_context_push_image(sess, &img), "bh07_context_push_image")) return 1;
         }
-        for (r = 0; r < (int)info.state_dim; ++r) state[r] = (r < 20) ? 0.1f * (float)((r + step) % 5) : 0.0f;
-        if (check(bh07_context_push_state(sess, state, info.state_dim), "bh07_context_push_state")) return 1;
+        for (r = 0; r < (int)info.state_dim; ++r)
+            state[r] = (r < 20) ? 0.1f * (float)((r + step) % 5) : 0.0f;
+        if (check(bh07_context_push_state(sess, state, info.state_dim), "bh07_context_push_state"))
+            return 1;
         double tb = now_ms();
         if (check(bh07_forward_latents(sess), "bh07_forward_latents")) return 1;
         double tc = now_ms();
@@ -97,11 +104,12 @@ int main(int argc, char **argv) {
         smp.num_steps = (uint32_t)denoise;
         if (check(bh07_sample_actions(sess, &smp, actions, n_act), "bh07_sample_actions")) return 1;
         double td = now_ms();
-        printf("step %d: images %.1f ms (%.1f ms/frame), forward_latents %.1f ms, sample %.1f ms "
-               "(%u denoising steps), total %.1f ms | a[0][0..3] = %.4f %.4f %.4f %.4f\n",
-               step, tb - ta, (tb - ta) / info.n_views, tc - tb, td - tc,
-               denoise ? (unsigned)denoise : info.default_steps, td - ta, actions[0], actions[1],
-               actions[2], actions[3]);
+        printf(
+            "step %d: images %.1f ms (%.1f ms/frame), forward_latents %.1f ms, sample %.1f ms "
+            "(%u denoising steps), total %.1f ms | a[0][0..3] = %.4f %.4f %.4f %.4f\n",
+            step, tb - ta, (tb - ta) / info.n_views, tc - tb, td - tc,
+            denoise ? (unsigned)denoise : info.default_steps, td - ta, actions[0], actions[1],
+            actions[2], actions[3]);
     }
     free(pixels);
     free(state);

@@ -3,8 +3,8 @@
 #include <cstring>
 #include <new>
 
-#include "bh07.h"
 #include "base/status.h"
+#include "bh07.h"
 #include "model/model.h"
 #include "session/session.h"
 
@@ -64,25 +64,40 @@ void log_to(const bh07_model *m, bh07_log_level level, const char *msg) {
 
 extern "C" {
 
-uint32_t bh07_abi_version(void) { return BH07_ABI_VERSION; }
-const char *bh07_version_string(void) { return BH07_VERSION_STRING; }
+uint32_t bh07_abi_version(void) {
+    return BH07_ABI_VERSION;
+}
+const char *bh07_version_string(void) {
+    return BH07_VERSION_STRING;
+}
 
 const char *bh07_status_string(bh07_status status) {
     switch (status) {
-        case BH07_OK: return "ok";
-        case BH07_ERR_INVALID_ARGUMENT: return "invalid argument";
-        case BH07_ERR_IO: return "i/o error";
-        case BH07_ERR_FORMAT: return "bad model file";
-        case BH07_ERR_UNSUPPORTED: return "unsupported";
-        case BH07_ERR_OUT_OF_MEMORY: return "out of memory";
-        case BH07_ERR_CAPACITY: return "capacity exceeded";
-        case BH07_ERR_STATE: return "call out of order";
-        case BH07_ERR_INTERNAL: return "internal error";
+        case BH07_OK:
+            return "ok";
+        case BH07_ERR_INVALID_ARGUMENT:
+            return "invalid argument";
+        case BH07_ERR_IO:
+            return "i/o error";
+        case BH07_ERR_FORMAT:
+            return "bad model file";
+        case BH07_ERR_UNSUPPORTED:
+            return "unsupported";
+        case BH07_ERR_OUT_OF_MEMORY:
+            return "out of memory";
+        case BH07_ERR_CAPACITY:
+            return "capacity exceeded";
+        case BH07_ERR_STATE:
+            return "call out of order";
+        case BH07_ERR_INTERNAL:
+            return "internal error";
     }
     return "unknown status";
 }
 
-const char *bh07_last_error(void) { return t_last_error; }
+const char *bh07_last_error(void) {
+    return t_last_error;
+}
 
 void bh07_model_params_init(bh07_model_params *params) {
     if (!params) return;
@@ -100,9 +115,10 @@ bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
         bh07_model_params_init(&p);
         if (params) {
             if (params->struct_size < sizeof(uint32_t) * 2 || params->struct_size > sizeof(p))
-                return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                        "bh07_model_params.struct_size %u: use bh07_model_params_init",
-                                        params->struct_size);
+                return bh07::make_error(
+                    BH07_ERR_INVALID_ARGUMENT,
+                    "bh07_model_params.struct_size %u: use bh07_model_params_init",
+                    params->struct_size);
             std::memcpy(&p, params, params->struct_size);
         }
         std::unique_ptr<bh07_model> m(new bh07_model());
@@ -123,7 +139,9 @@ bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
     });
 }
 
-void bh07_model_free(bh07_model *model) { delete model; }
+void bh07_model_free(bh07_model *model) {
+    delete model;
+}
 
 bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info) {
     return guarded(nullptr, [&]() -> bh07::Status {
@@ -137,8 +155,8 @@ bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_in
         const bh07::HParams &hp = model->impl->hp();
         bh07_model_info info;
         std::memset(&info, 0, sizeof(info));
-        info.struct_size = out_info->struct_size < sizeof(info) ? out_info->struct_size
-                                                                : uint32_t(sizeof(info));
+        info.struct_size =
+            out_info->struct_size < sizeof(info) ? out_info->struct_size : uint32_t(sizeof(info));
         info.action_dim = hp.action_dim;
         info.state_dim = hp.state_dim;
         info.chunk_len = hp.chunk_len;
@@ -173,23 +191,26 @@ bh07_status bh07_session_create(const bh07_model *model, const bh07_session_para
         bh07_session_params_init(&p);
         if (params) {
             if (params->struct_size < sizeof(uint32_t) || params->struct_size > sizeof(p))
-                return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                        "bh07_session_params.struct_size %u: use bh07_session_params_init",
-                                        params->struct_size);
+                return bh07::make_error(
+                    BH07_ERR_INVALID_ARGUMENT,
+                    "bh07_session_params.struct_size %u: use bh07_session_params_init",
+                    params->struct_size);
             std::memcpy(&p, params, params->struct_size);
         }
         std::unique_ptr<bh07_session> s(new bh07_session());
         BH07_TRY(bh07::Session::create(*model->impl, p.n_threads, p.max_text_tokens, &s->impl));
         char msg[160];
-        std::snprintf(msg, sizeof(msg), "session: %d threads, arena %zu bytes", s->impl->n_threads(),
-                      s->impl->arena_bytes());
+        std::snprintf(msg, sizeof(msg), "session: %d threads, arena %zu bytes",
+                      s->impl->n_threads(), s->impl->arena_bytes());
         log_to(model, BH07_LOG_INFO, msg);
         *out_session = s.release();
         return bh07::Status::Ok();
     });
 }
 
-void bh07_session_free(bh07_session *session) { delete session; }
+void bh07_session_free(bh07_session *session) {
+    delete session;
+}
 
 const char *bh07_session_last_error(const bh07_session *session) {
     return session ? session->last_error : "";
@@ -210,11 +231,11 @@ bh07_status bh07_session_get_memory(const bh07_session *session, bh07_memory_inf
     });
 }
 
-#define BH07_SESSION_CALL(session, expr)                                      \
-    do {                                                                      \
-        if (!(session)) return fail(null_arg("session"));                     \
-        bh07_session *s_ = (session);                                         \
-        return guarded(s_, [&]() -> bh07::Status { return (expr); });         \
+#define BH07_SESSION_CALL(session, expr)                              \
+    do {                                                              \
+        if (!(session)) return fail(null_arg("session"));             \
+        bh07_session *s_ = (session);                                 \
+        return guarded(s_, [&]() -> bh07::Status { return (expr); }); \
     } while (0)
 
 bh07_status bh07_context_reset(bh07_session *session) {
@@ -270,9 +291,10 @@ bh07_status bh07_sample_actions(bh07_session *session, const bh07_sample_params 
         bh07_sample_params_init(&p);
         if (params) {
             if (params->struct_size < sizeof(bh07_sample_params))
-                return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                        "bh07_sample_params.struct_size %u: use bh07_sample_params_init",
-                                        params->struct_size);
+                return bh07::make_error(
+                    BH07_ERR_INVALID_ARGUMENT,
+                    "bh07_sample_params.struct_size %u: use bh07_sample_params_init",
+                    params->struct_size);
             p = *params;
         }
         return s_->impl->sample_actions(p.num_steps, p.seed, p.noise, p.prefix, p.prefix_len,

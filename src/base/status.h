@@ -22,7 +22,8 @@ struct Status {
 #if defined(__GNUC__)
 __attribute__((format(printf, 2, 3)))
 #endif
-inline Status make_error(bh07_status code, const char *fmt, ...) {
+inline Status
+make_error(bh07_status code, const char *fmt, ...) {
     Status s;
     s.code = code;
     va_list ap;
@@ -46,8 +47,8 @@ inline Status with_context(const Status &inner, const char *context) {
 
 }  // namespace bh07
 
-#define BH07_TRY(expr)                  \
-    do {                                \
-        ::bh07::Status _st = (expr);    \
-        if (!_st.ok()) return _st;      \
+#define BH07_TRY(expr)               \
+    do {                             \
+        ::bh07::Status _st = (expr); \
+        if (!_st.ok()) return _st;   \
     } while (0)

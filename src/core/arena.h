@@ -10,7 +10,7 @@
 namespace bh07 {
 
 class Arena {
-public:
+  public:
     static constexpr size_t kAlign = 64;
 
     Arena() = default;  // counting mode
@@ -42,7 +42,7 @@ public:
     size_t capacity() const { return capacity_; }
     bool counting() const { return base_ == nullptr; }
 
-private:
+  private:
     uint8_t *base_ = nullptr;
     size_t used_ = 0;
     size_t capacity_ = 0;

@@ -21,8 +21,8 @@ float dot(const float *a, const float *b, int n) {
 }
 
 // out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
-void softmax_weighted_sum(float *out_h, float *scores, const int32_t *keys, int n,
-                          const float *v, size_t vs, int head_dim) {
+void softmax_weighted_sum(float *out_h, float *scores, const int32_t *keys, int n, const float *v,
+                          size_t vs, int head_dim) {
     float mx = -INFINITY;
     for (int j = 0; j < n; ++j) mx = scores[j] > mx ? scores[j] : mx;
     float sum = 0.0f;
@@ -41,7 +41,9 @@ void softmax_weighted_sum(float *out_h, float *scores, const int32_t *keys, int 
 
 }  // namespace
 
-size_t attention_scratch_floats(int n_keys) { return size_t(n_keys) * 2 + 16; }
+size_t attention_scratch_floats(int n_keys) {
+    return size_t(n_keys) * 2 + 16;
+}
 
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
@@ -78,8 +80,8 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     });
 }
 
-void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim,
-                     float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
+void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim, float *scratch,
+                     size_t scratch_per_thread, ThreadPool &pool) {
     const size_t d = size_t(n_heads) * head_dim, row = 3 * d;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     pool.parallel_for(n, [&](int r, int thread) {

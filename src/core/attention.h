@@ -25,7 +25,7 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
                       float *scratch, size_t scratch_per_thread, ThreadPool &pool);
 
-void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim,
-                     float *scratch, size_t scratch_per_thread, ThreadPool &pool);
+void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim, float *scratch,
+                     size_t scratch_per_thread, ThreadPool &pool);
 
 }  // namespace bh07

@@ -1,9 +1,9 @@
 #include "core/block_mask.h"
 
+#include <cs.h>  // CXSparse (declares its own extern "C")
+
 #include <algorithm>
 #include <memory>
-
-#include <cs.h>  // CXSparse (declares its own extern "C")
 
 namespace bh07 {
 

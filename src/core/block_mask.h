@@ -27,15 +27,15 @@ struct MaskLayout {
 };
 
 class BlockMask {
-public:
+  public:
     enum Kind : uint8_t { kFull = 1, kPartial = 2 };
 
     Status build(const MaskLayout &layout, int block);
 
     bool allowed(int q, int k) const {
         if (k <= q) return true;
-        return layout_.action_bidirectional && q >= layout_.action_begin && q < layout_.action_end &&
-               k >= layout_.action_begin && k < layout_.action_end;
+        return layout_.action_bidirectional && q >= layout_.action_begin &&
+               q < layout_.action_end && k >= layout_.action_begin && k < layout_.action_end;
     }
 
     int block() const { return block_; }
@@ -54,7 +54,7 @@ public:
     int row_end(int kb) const { return row_ptr_[kb + 1]; }
     int query_block(int i) const { return query_block_[i]; }
 
-private:
+  private:
     MaskLayout layout_;
     int block_ = 0, n_blocks_ = 0;
     std::vector<int> col_ptr_, key_block_, row_ptr_, query_block_;

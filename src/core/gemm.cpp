@@ -43,7 +43,9 @@ const Dispatch &dispatch() {
 
 }  // namespace
 
-const char *gemm_path_name() { return dispatch().name; }
+const char *gemm_path_name() {
+    return dispatch().name;
+}
 
 void matmul(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
             ThreadPool &pool) {

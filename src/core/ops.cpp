@@ -1,8 +1,7 @@
 #include "core/ops.h"
 
-#include <cmath>
-
 #include <Eigen/Core>
+#include <cmath>
 
 #include "core/thread_pool.h"
 
@@ -10,7 +9,9 @@ namespace bh07 {
 
 namespace {
 constexpr int kRowsPerTask = 8;
-int row_tasks(int rows) { return (rows + kRowsPerTask - 1) / kRowsPerTask; }
+int row_tasks(int rows) {
+    return (rows + kRowsPerTask - 1) / kRowsPerTask;
+}
 }  // namespace
 
 void layer_norm(float *y, const float *x, const float *w, const float *b, int rows, int dim,
@@ -49,7 +50,9 @@ void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float
 namespace {
 using Arr = Eigen::Map<Eigen::ArrayXf>;
 using ConstArr = Eigen::Map<const Eigen::ArrayXf>;
-Eigen::Index idx(size_t n) { return Eigen::Index(n); }
+Eigen::Index idx(size_t n) {
+    return Eigen::Index(n);
+}
 }  // namespace
 
 void gelu_inplace(float *x, size_t n) {
@@ -64,8 +67,12 @@ void relu_inplace(float *x, size_t n) {
     Arr a(x, idx(n));
     a = a.max(0.0f);
 }
-void add_inplace(float *y, const float *x, size_t n) { Arr(y, idx(n)) += ConstArr(x, idx(n)); }
-void mul_inplace(float *y, const float *x, size_t n) { Arr(y, idx(n)) *= ConstArr(x, idx(n)); }
+void add_inplace(float *y, const float *x, size_t n) {
+    Arr(y, idx(n)) += ConstArr(x, idx(n));
+}
+void mul_inplace(float *y, const float *x, size_t n) {
+    Arr(y, idx(n)) *= ConstArr(x, idx(n));
+}
 void scale_add_inplace(float *y, const float *s, const float *x, int rows, int dim) {
     using RowMajor = Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     Eigen::Map<RowMajor> Y(y, rows, dim);

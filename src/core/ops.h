@@ -18,9 +18,10 @@ void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float
 void gelu_inplace(float *x, size_t n);  // exact (erf) GELU
 void silu_inplace(float *x, size_t n);  // x * sigmoid(x), a.k.a. swish
 void relu_inplace(float *x, size_t n);
-void add_inplace(float *y, const float *x, size_t n);           // y += x
-void mul_inplace(float *y, const float *x, size_t n);           // y *= x
-void scale_add_inplace(float *y, const float *s, const float *x, int rows, int dim);  // y += s*x per row
+void add_inplace(float *y, const float *x, size_t n);  // y += x
+void mul_inplace(float *y, const float *x, size_t n);  // y *= x
+void scale_add_inplace(float *y, const float *s, const float *x, int rows,
+                       int dim);  // y += s*x per row
 
 // Rotary embedding table: cos/sin [n_pos, head_dim/2], angle = pos * theta^(-2i/head_dim),
 // computed in double and rounded once.

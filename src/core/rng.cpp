@@ -4,14 +4,6 @@
 
 namespace bh07 {
 
-namespace {
-uint64_t mix64(uint64_t z) {
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-}  // namespace
-
 void normal_noise(uint64_t seed, float *out, size_t n) {
     const double two_pi = 6.283185307179586476925286766559;
     for (size_t j = 0; j < n; ++j) {

@@ -11,6 +11,13 @@
 
 namespace bh07 {
 
+// SplitMix64's finaliser: a bijective 64-bit mix (also seeds the random-model generator).
+inline uint64_t mix64(uint64_t z) {
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
 void normal_noise(uint64_t seed, float *out, size_t n);
 
 }  // namespace bh07

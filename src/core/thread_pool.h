@@ -14,7 +14,7 @@
 namespace bh07 {
 
 class ThreadPool {
-public:
+  public:
     explicit ThreadPool(int n_threads);
     ~ThreadPool();
     ThreadPool(const ThreadPool &) = delete;
@@ -29,11 +29,13 @@ public:
     template <class F>
     void parallel_for(int n_tasks, F &&f) {
         if (n_tasks <= 0) return;
-        auto tramp = [](void *ctx, int task, int thread) { (*static_cast<F *>(ctx))(task, thread); };
+        auto tramp = [](void *ctx, int task, int thread) {
+            (*static_cast<F *>(ctx))(task, thread);
+        };
         run(n_tasks, tramp, &f);
     }
 
-private:
+  private:
     void worker(int index);
     void run_share(int thread);
 

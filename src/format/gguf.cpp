@@ -32,16 +32,21 @@ size_t scalar_size(ValueType t) {
     switch (t) {
         case ValueType::UINT8:
         case ValueType::INT8:
-        case ValueType::BOOL: return 1;
+        case ValueType::BOOL:
+            return 1;
         case ValueType::UINT16:
-        case ValueType::INT16: return 2;
+        case ValueType::INT16:
+            return 2;
         case ValueType::UINT32:
         case ValueType::INT32:
-        case ValueType::FLOAT32: return 4;
+        case ValueType::FLOAT32:
+            return 4;
         case ValueType::UINT64:
         case ValueType::INT64:
-        case ValueType::FLOAT64: return 8;
-        default: return 0;
+        case ValueType::FLOAT64:
+            return 8;
+        default:
+            return 0;
     }
 }
 
@@ -78,20 +83,78 @@ Status read_scalar(Cursor &c, ValueType t, Value *v) {
     uint8_t buf[8] = {0};
     if (!c.read(buf, n)) return truncated("a metadata value", c.pos);
     switch (t) {
-        case ValueType::UINT8: v->u = buf[0]; v->i = int64_t(v->u); break;
+        case ValueType::UINT8:
+            v->u = buf[0];
+            v->i = int64_t(v->u);
+            break;
         case ValueType::BOOL:
             if (buf[0] > 1) return make_error(BH07_ERR_FORMAT, "GGUF: bool value %u", buf[0]);
-            v->u = buf[0]; v->i = buf[0]; break;
-        case ValueType::INT8: { int8_t x; std::memcpy(&x, buf, 1); v->i = x; v->u = uint64_t(x); break; }
-        case ValueType::UINT16: { uint16_t x; std::memcpy(&x, buf, 2); v->u = x; v->i = x; break; }
-        case ValueType::INT16: { int16_t x; std::memcpy(&x, buf, 2); v->i = x; v->u = uint64_t(x); break; }
-        case ValueType::UINT32: { uint32_t x; std::memcpy(&x, buf, 4); v->u = x; v->i = x; break; }
-        case ValueType::INT32: { int32_t x; std::memcpy(&x, buf, 4); v->i = x; v->u = uint64_t(x); break; }
-        case ValueType::UINT64: { uint64_t x; std::memcpy(&x, buf, 8); v->u = x; v->i = int64_t(x); break; }
-        case ValueType::INT64: { int64_t x; std::memcpy(&x, buf, 8); v->i = x; v->u = uint64_t(x); break; }
-        case ValueType::FLOAT32: { float x; std::memcpy(&x, buf, 4); v->f = x; break; }
-        case ValueType::FLOAT64: { double x; std::memcpy(&x, buf, 8); v->f = x; break; }
-        default: return make_error(BH07_ERR_FORMAT, "GGUF: unknown value type %u", unsigned(t));
+            v->u = buf[0];
+            v->i = buf[0];
+            break;
+        case ValueType::INT8: {
+            int8_t x;
+            std::memcpy(&x, buf, 1);
+            v->i = x;
+            v->u = uint64_t(x);
+            break;
+        }
+        case ValueType::UINT16: {
+            uint16_t x;
+            std::memcpy(&x, buf, 2);
+            v->u = x;
+            v->i = x;
+            break;
+        }
+        case ValueType::INT16: {
+            int16_t x;
+            std::memcpy(&x, buf, 2);
+            v->i = x;
+            v->u = uint64_t(x);
+            break;
+        }
+        case ValueType::UINT32: {
+            uint32_t x;
+            std::memcpy(&x, buf, 4);
+            v->u = x;
+            v->i = x;
+            break;
+        }
+        case ValueType::INT32: {
+            int32_t x;
+            std::memcpy(&x, buf, 4);
+            v->i = x;
+            v->u = uint64_t(x);
+            break;
+        }
+        case ValueType::UINT64: {
+            uint64_t x;
+            std::memcpy(&x, buf, 8);
+            v->u = x;
+            v->i = int64_t(x);
+            break;
+        }
+        case ValueType::INT64: {
+            int64_t x;
+            std::memcpy(&x, buf, 8);
+            v->i = x;
+            v->u = uint64_t(x);
+            break;
+        }
+        case ValueType::FLOAT32: {
+            float x;
+            std::memcpy(&x, buf, 4);
+            v->f = x;
+            break;
+        }
+        case ValueType::FLOAT64: {
+            double x;
+            std::memcpy(&x, buf, 8);
+            v->f = x;
+            break;
+        }
+        default:
+            return make_error(BH07_ERR_FORMAT, "GGUF: unknown value type %u", unsigned(t));
     }
     return Status::Ok();
 }
@@ -109,12 +172,18 @@ bool is_int(ValueType t) {
 
 const TypeTraits *type_traits(uint32_t t) {
     switch (t) {
-        case GGML_F32: return &kF32;
-        case GGML_F16: return &kF16;
-        case GGML_BF16: return &kBF16;
-        case GGML_Q4_0: return &kQ4_0;
-        case GGML_Q8_0: return &kQ8_0;
-        default: return nullptr;
+        case GGML_F32:
+            return &kF32;
+        case GGML_F16:
+            return &kF16;
+        case GGML_BF16:
+            return &kBF16;
+        case GGML_Q4_0:
+            return &kQ4_0;
+        case GGML_Q8_0:
+            return &kQ8_0;
+        default:
+            return nullptr;
     }
 }
 
@@ -196,7 +265,9 @@ Status File::parse() {
         return make_error(BH07_ERR_FORMAT, "GGUF version %u (only version 3 is read)", version);
     if (!c.u64(&n_tensors) || !c.u64(&n_kv)) return truncated("the header", c.pos);
     // Each kv is at least 8+4+1 bytes and each tensor info at least 8+4+8+4+8 bytes.
-    if (n_kv > c.left() / 13) return make_error(BH07_ERR_FORMAT, "GGUF: kv count %llu exceeds the file", (unsigned long long)n_kv);
+    if (n_kv > c.left() / 13)
+        return make_error(BH07_ERR_FORMAT, "GGUF: kv count %llu exceeds the file",
+                          (unsigned long long)n_kv);
     if (n_tensors > c.left() / 32)
         return make_error(BH07_ERR_FORMAT, "GGUF: tensor count %llu exceeds the file",
                           (unsigned long long)n_tensors);
@@ -261,7 +332,9 @@ Status File::parse() {
         TensorInfo ti;
         std::string_view name;
         if (!c.str(&name)) return truncated("a tensor name", c.pos);
-        if (name.empty()) return make_error(BH07_ERR_FORMAT, "GGUF: tensor %llu has no name", (unsigned long long)t);
+        if (name.empty())
+            return make_error(BH07_ERR_FORMAT, "GGUF: tensor %llu has no name",
+                              (unsigned long long)t);
         ti.name = std::string(name);
         if (!c.u32(&ti.n_dims)) return truncated("a tensor info", c.pos);
         if (ti.n_dims == 0 || ti.n_dims > kMaxDims)
@@ -283,7 +356,8 @@ Status File::parse() {
             return make_error(BH07_ERR_UNSUPPORTED, "GGUF: tensor '%s' has type %u, unknown here",
                               ti.name.c_str(), ti.type);
         if (ti.ne[0] % tt->block_elems != 0)
-            return make_error(BH07_ERR_FORMAT, "GGUF: tensor '%s' row of %llu is not a multiple of the %s block",
+            return make_error(BH07_ERR_FORMAT,
+                              "GGUF: tensor '%s' row of %llu is not a multiple of the %s block",
                               ti.name.c_str(), (unsigned long long)ti.ne[0], tt->name);
         ti.n_bytes = n / tt->block_elems * tt->block_bytes;
         if (ti.offset % alignment_ != 0)
@@ -296,16 +370,18 @@ Status File::parse() {
     }
 
     size_t data_start = (c.pos + alignment_ - 1) / alignment_ * alignment_;
-    if (data_start > size_ && n_tensors > 0) return truncated("the padding before tensor data", size_);
+    if (data_start > size_ && n_tensors > 0)
+        return truncated("the padding before tensor data", size_);
     std::vector<std::pair<uint64_t, uint64_t>> extents;
     extents.reserve(tensors_.size());
     for (TensorInfo &ti : tensors_) {
         uint64_t avail = size_ - data_start;
         if (ti.offset > avail || ti.n_bytes > avail - ti.offset)
-            return make_error(BH07_ERR_FORMAT,
-                              "GGUF: tensor '%s' (%llu bytes at %llu) runs past the end of the file",
-                              ti.name.c_str(), (unsigned long long)ti.n_bytes,
-                              (unsigned long long)(data_start + ti.offset));
+            return make_error(
+                BH07_ERR_FORMAT,
+                "GGUF: tensor '%s' (%llu bytes at %llu) runs past the end of the file",
+                ti.name.c_str(), (unsigned long long)ti.n_bytes,
+                (unsigned long long)(data_start + ti.offset));
         ti.data = bytes_ + data_start + ti.offset;
         extents.emplace_back(ti.offset, ti.n_bytes);
     }
@@ -399,8 +475,12 @@ void put(std::vector<uint8_t> &b, const void *p, size_t n) {
     const uint8_t *q = static_cast<const uint8_t *>(p);
     b.insert(b.end(), q, q + n);
 }
-void put_u32(std::vector<uint8_t> &b, uint32_t v) { put(b, &v, 4); }
-void put_u64(std::vector<uint8_t> &b, uint64_t v) { put(b, &v, 8); }
+void put_u32(std::vector<uint8_t> &b, uint32_t v) {
+    put(b, &v, 4);
+}
+void put_u64(std::vector<uint8_t> &b, uint64_t v) {
+    put(b, &v, 8);
+}
 void put_str(std::vector<uint8_t> &b, const std::string &s) {
     put_u64(b, s.size());
     put(b, s.data(), s.size());
@@ -510,14 +590,16 @@ Status Writer::write(const std::string &path, const EmitFn &emit) const {
 
     std::string tmp = path + ".partial";
     FILE *f = std::fopen(tmp.c_str(), "wb");
-    if (!f) return make_error(BH07_ERR_IO, "cannot create '%s': %s", tmp.c_str(), std::strerror(errno));
+    if (!f)
+        return make_error(BH07_ERR_IO, "cannot create '%s': %s", tmp.c_str(), std::strerror(errno));
     bool ok = std::fwrite(head.data(), 1, head.size(), f) == head.size();
     uint64_t pos = 0;
     std::vector<uint8_t> buf;
     static const uint8_t zeros[kDefaultAlignment] = {0};
     for (size_t i = 0; ok && i < tensors_.size(); ++i) {
         const TensorInfo &ti = tensors_[i];
-        if (ti.offset > pos) ok = std::fwrite(zeros, 1, size_t(ti.offset - pos), f) == ti.offset - pos;
+        if (ti.offset > pos)
+            ok = std::fwrite(zeros, 1, size_t(ti.offset - pos), f) == ti.offset - pos;
         buf.resize(size_t(ti.n_bytes));
         Status st = emit(i, buf.data(), buf.size());
         if (!st.ok()) {

@@ -69,8 +69,8 @@ struct Value {
     // arrays
     ValueType elem_type = ValueType::UINT8;
     uint64_t count = 0;
-    const uint8_t *elems = nullptr;          // raw element bytes (non-string arrays)
-    std::vector<std::string_view> strings;   // string arrays
+    const uint8_t *elems = nullptr;         // raw element bytes (non-string arrays)
+    std::vector<std::string_view> strings;  // string arrays
 };
 
 struct TensorInfo {
@@ -85,7 +85,7 @@ struct TensorInfo {
 };
 
 class File {
-public:
+  public:
     ~File();
     File(const File &) = delete;
     File &operator=(const File &) = delete;
@@ -111,7 +111,7 @@ public:
     Status get_f32_array(std::string_view key, std::vector<float> *out) const;
     Status get_string_array(std::string_view key, std::vector<std::string> *out) const;
 
-private:
+  private:
     File() = default;
     Status parse();
 
@@ -129,7 +129,7 @@ private:
 // Streaming writer: declare metadata and tensors, then write() emits header and asks for each
 // tensor's bytes in declaration order, so a model bigger than memory can be written.
 class Writer {
-public:
+  public:
     void add_u32(const std::string &key, uint32_t v);
     void add_i32(const std::string &key, int32_t v);
     void add_f32(const std::string &key, float v);
@@ -140,7 +140,8 @@ public:
     void add_string_array(const std::string &key, const std::vector<std::string> &v);
 
     // shape is in PyTorch order (outermost first); stored reversed as ne[].
-    Status add_tensor(const std::string &name, uint32_t ggml_type, const std::vector<uint64_t> &shape);
+    Status add_tensor(const std::string &name, uint32_t ggml_type,
+                      const std::vector<uint64_t> &shape);
 
     // emit(i, dst, n_bytes) fills tensor i's bytes (dst has exactly n_bytes).
     using EmitFn = std::function<Status(size_t index, uint8_t *dst, size_t n_bytes)>;
@@ -149,7 +150,7 @@ public:
     size_t n_tensors() const { return tensors_.size(); }
     uint64_t tensor_bytes(size_t i) const { return tensors_[i].n_bytes; }
 
-private:
+  private:
     std::vector<uint8_t> kv_bytes_;
     uint64_t n_kv_ = 0;
     std::vector<TensorInfo> tensors_;

@@ -53,11 +53,16 @@ uint32_t *u32_field(HParams &h, const U32Key &k) {
 
 const char *segment_name(Segment s) {
     switch (s) {
-        case Segment::kText: return "text";
-        case Segment::kObs: return "obs";
-        case Segment::kState: return "state";
-        case Segment::kLatents: return "latents";
-        case Segment::kActions: return "actions";
+        case Segment::kText:
+            return "text";
+        case Segment::kObs:
+            return "obs";
+        case Segment::kState:
+            return "state";
+        case Segment::kLatents:
+            return "latents";
+        case Segment::kActions:
+            return "actions";
     }
     return "?";
 }
@@ -66,14 +71,22 @@ Status parse_sequence_template(const std::vector<std::string> &names, std::vecto
     std::vector<Segment> seq;
     for (const auto &n : names) {
         Segment s;
-        if (n == "text") s = Segment::kText;
-        else if (n == "obs") s = Segment::kObs;
-        else if (n == "state") s = Segment::kState;
-        else if (n == "latents") s = Segment::kLatents;
-        else if (n == "actions") s = Segment::kActions;
-        else return make_error(BH07_ERR_FORMAT, "sequence template: unknown segment '%s'", n.c_str());
+        if (n == "text")
+            s = Segment::kText;
+        else if (n == "obs")
+            s = Segment::kObs;
+        else if (n == "state")
+            s = Segment::kState;
+        else if (n == "latents")
+            s = Segment::kLatents;
+        else if (n == "actions")
+            s = Segment::kActions;
+        else
+            return make_error(BH07_ERR_FORMAT, "sequence template: unknown segment '%s'",
+                              n.c_str());
         for (Segment t : seq)
-            if (t == s) return make_error(BH07_ERR_FORMAT, "sequence template: '%s' twice", n.c_str());
+            if (t == s)
+                return make_error(BH07_ERR_FORMAT, "sequence template: '%s' twice", n.c_str());
         seq.push_back(s);
     }
     *out = seq;
@@ -130,11 +143,12 @@ Status HParams::validate() const {
     };
     const uint32_t kBig = 1u << 20;
     if (vit.position_embedding != "learned")
-        return make_error(BH07_ERR_UNSUPPORTED, "vision position embedding '%s' is not in this build",
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "vision position embedding '%s' is not in this build",
                           vit.position_embedding.c_str());
     if (vit.tubelet != 1)
-        return make_error(BH07_ERR_UNSUPPORTED, "vision tubelets of %u frames are not in this build",
-                          vit.tubelet);
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "vision tubelets of %u frames are not in this build", vit.tubelet);
     if (vit.patch_size == 0 || vit.image_size == 0 || vit.image_size % vit.patch_size != 0 ||
         vit.image_size > 4096)
         return bad("image size must be a multiple of the patch size (<= 4096)");
@@ -142,7 +156,8 @@ Status HParams::validate() const {
         return bad("the patch grid must divide by the pixel-shuffle factor");
     if (vit.dim == 0 || vit.n_heads == 0 || vit.dim % vit.n_heads != 0 || vit.dim > kBig)
         return bad("vision width must divide by its heads");
-    if (vit.n_layers > 1024 || vit.mlp_dim == 0 || vit.mlp_dim > kBig) return bad("vision depth/MLP");
+    if (vit.n_layers > 1024 || vit.mlp_dim == 0 || vit.mlp_dim > kBig)
+        return bad("vision depth/MLP");
     if (vit.mean.size() != 3 || vit.std.size() != 3) return bad("image mean/std need 3 values");
     for (float s : vit.std)
         if (!(s > 0.0f)) return bad("image std must be positive");

@@ -61,9 +61,9 @@ struct HParams {
     VitParams vit;
     LlmParams llm;
     uint32_t action_dim = 200, state_dim = 200;
-    uint32_t chunk_len = 0;       // T
-    uint32_t default_steps = 4;   // Euler steps when a call asks for 0
-    uint32_t n_latents = 0;       // K
+    uint32_t chunk_len = 0;      // T
+    uint32_t default_steps = 4;  // Euler steps when a call asks for 0
+    uint32_t n_latents = 0;      // K
     uint32_t n_views = 1, n_frames = 1;
     bool action_bidirectional = false;
     uint32_t max_text_tokens = 64;  // default instruction capacity of a session

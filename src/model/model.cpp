@@ -61,9 +61,10 @@ struct LoadVisitor : TensorVisitor {
                 break;
             }
             default:
-                status = make_error(BH07_ERR_UNSUPPORTED,
-                                    "tensor '%s' is %s: this build computes f32/f16/bf16 weights only",
-                                    name.c_str(), gguf::type_traits(ti->type)->name);
+                status =
+                    make_error(BH07_ERR_UNSUPPORTED,
+                               "tensor '%s' is %s: this build computes f32/f16/bf16 weights only",
+                               name.c_str(), gguf::type_traits(ti->type)->name);
                 return;
         }
         // Non-finite weights would turn every output into NaN: reject them at load.

@@ -15,7 +15,7 @@
 namespace bh07 {
 
 class Model {
-public:
+  public:
     static Status load(const char *path, bool use_mmap, std::unique_ptr<Model> *out);
     // Over bytes the caller keeps alive for the model's lifetime (tests, embedded models).
     static Status load_borrowed(const uint8_t *data, size_t size, std::unique_ptr<Model> *out);
@@ -26,7 +26,7 @@ public:
     uint64_t weights_bytes() const { return weights_bytes_; }
     const gguf::File &file() const { return *file_; }
 
-private:
+  private:
     friend struct LoadVisitor;
     Status bind();
     HParams hp_;

@@ -91,22 +91,28 @@ void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &c
         const MotLayer &L = m.w().layers[size_t(l)];
         // All rows' K/V must be in the cache before any row attends.
         if (pass.n_und)
-            project_qkv(L.und, s.und, pass.x_und, pass.n_und, Hu, pass.und_slots, p, ctx, kv, l, pool);
+            project_qkv(L.und, s.und, pass.x_und, pass.n_und, Hu, pass.und_slots, p, ctx, kv, l,
+                        pool);
         if (pass.n_act)
-            project_qkv(L.act, s.act, pass.x_act, pass.n_act, Ha, pass.act_slots, p, ctx, kv, l, pool);
+            project_qkv(L.act, s.act, pass.x_act, pass.n_act, Ha, pass.act_slots, p, ctx, kv, l,
+                        pool);
         if (pass.n_und)
             masked_attention(s.und.att, s.und.q, pass.n_und, pass.und_slots, kv.k_layer(l),
-                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present,
-                             s.attn_scratch, s.attn_scratch_per_thread, pool);
+                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
+                             s.attn_scratch_per_thread, pool);
         if (pass.n_act)
             masked_attention(s.act.att, s.act.q, pass.n_act, pass.act_slots, kv.k_layer(l),
-                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present,
-                             s.attn_scratch, s.attn_scratch_per_thread, pool);
-        if (pass.n_und) finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, int(p.und_mlp), p, pool);
-        if (pass.n_act) finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, int(p.act_mlp), p, pool);
+                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
+                             s.attn_scratch_per_thread, pool);
+        if (pass.n_und)
+            finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, int(p.und_mlp), p, pool);
+        if (pass.n_act)
+            finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, int(p.act_mlp), p, pool);
     }
-    if (pass.n_und) rms_norm(pass.x_und, pass.x_und, m.w().norm_und, pass.n_und, Hu, p.rms_eps, pool);
-    if (pass.n_act) rms_norm(pass.x_act, pass.x_act, m.w().norm_act, pass.n_act, Ha, p.rms_eps, pool);
+    if (pass.n_und)
+        rms_norm(pass.x_und, pass.x_und, m.w().norm_und, pass.n_und, Hu, p.rms_eps, pool);
+    if (pass.n_act)
+        rms_norm(pass.x_act, pass.x_act, m.w().norm_act, pass.n_act, Ha, p.rms_eps, pool);
 }
 
 }  // namespace bh07

@@ -47,8 +47,8 @@ struct MotScratch {
 // Where the rows of one pass sit in the sequence.
 struct MotContext {
     const BlockMask *mask = nullptr;
-    const uint8_t *key_present = nullptr;  // [n_slots]
-    const int32_t *positions = nullptr;    // [n_slots] position id of each slot
+    const uint8_t *key_present = nullptr;                  // [n_slots]
+    const int32_t *positions = nullptr;                    // [n_slots] position id of each slot
     const float *rope_cos = nullptr, *rope_sin = nullptr;  // [max_pos, Dh/2]
 };
 

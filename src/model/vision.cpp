@@ -59,14 +59,18 @@ void encode_frame(const Model &m, VisionScratch &s, const float *image, float *o
         dense_attention(s.att, s.qkv, N, int(v.n_heads), D / int(v.n_heads), s.attn_scratch,
                         s.attn_scratch_per_thread, pool);
         matmul(s.h, s.att, l.proj.w, l.proj.b, N, D, D, pool);
-        if (l.ls1) scale_add_inplace(s.x, l.ls1, s.h, N, D);
-        else add_inplace(s.x, s.h, size_t(N) * D);
+        if (l.ls1)
+            scale_add_inplace(s.x, l.ls1, s.h, N, D);
+        else
+            add_inplace(s.x, s.h, size_t(N) * D);
         layer_norm(s.h, s.x, l.norm2_w, l.norm2_b, N, D, v.ln_eps, pool);
         matmul(s.mlp, s.h, l.fc1.w, l.fc1.b, N, F, D, pool);
         gelu_inplace(s.mlp, size_t(N) * F);
         matmul(s.h, s.mlp, l.fc2.w, l.fc2.b, N, D, F, pool);
-        if (l.ls2) scale_add_inplace(s.x, l.ls2, s.h, N, D);
-        else add_inplace(s.x, s.h, size_t(N) * D);
+        if (l.ls2)
+            scale_add_inplace(s.x, l.ls2, s.h, N, D);
+        else
+            add_inplace(s.x, s.h, size_t(N) * D);
     }
 
     // Pixel shuffle (InternVL): token (a, b) of the s-times smaller grid takes channel block

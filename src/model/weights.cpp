@@ -50,7 +50,8 @@ void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
     const LlmParams &lp = hp.llm;
     const int D = int(vp.dim), p = int(vp.patch_size);
     const std::string emb = "vit_model.embeddings.";
-    if (vp.use_cls) wk.t(emb + "class_embedding", {1, 1, uint64_t(D)}, InitKind::kEmbedding, &w->cls);
+    if (vp.use_cls)
+        wk.t(emb + "class_embedding", {1, 1, uint64_t(D)}, InitKind::kEmbedding, &w->cls);
     w->patch.out = D;
     w->patch.in = 3 * p * p;
     wk.t(emb + "patch_embedding.weight", {uint64_t(D), 3, uint64_t(p), uint64_t(p)},
@@ -104,8 +105,7 @@ void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
 }
 
 bool is_unused_tensor(const std::string &name) {
-    return name == "language_model.lm_head.weight" ||
-           name.rfind("language_model.lm_head", 0) == 0;
+    return name == "language_model.lm_head.weight" || name.rfind("language_model.lm_head", 0) == 0;
 }
 
 }  // namespace bh07

@@ -50,9 +50,9 @@ struct ModelWeights {
     std::vector<MotLayer> layers;
     const float *norm_und = nullptr, *norm_act = nullptr;
     // heads
-    Linear state1, state2;          // state encoder
-    Linear act1, act2, act3;        // action encoder W1, W2, W3
-    Linear dec1, dec2;              // action decoder
+    Linear state1, state2;    // state encoder
+    Linear act1, act2, act3;  // action encoder W1, W2, W3
+    Linear dec1, dec2;        // action decoder
 };
 
 // How a random generator should initialise a tensor (the loader ignores it).
@@ -61,8 +61,8 @@ enum class InitKind : uint8_t { kWeight, kBias, kNorm, kLayerScale, kEmbedding }
 struct TensorVisitor {
     virtual ~TensorVisitor() = default;
     // shape in PyTorch order; *slot receives the tensor's f32 data (loader only).
-    virtual void tensor(const std::string &name, const std::vector<uint64_t> &shape,
-                        InitKind kind, const float **slot) = 0;
+    virtual void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind kind,
+                        const float **slot) = 0;
 };
 
 // Walks every tensor the runtime uses, in a fixed order, with its official checkpoint name.

@@ -12,12 +12,14 @@
 namespace bh07 {
 
 namespace {
-constexpr int kMaskBlock = 32;           // attention block: slots per mask block
+constexpr int kMaskBlock = 32;  // attention block: slots per mask block
 constexpr uint32_t kMaxImageSide = 16384;
 constexpr uint32_t kMaxSteps = 1000;
 constexpr int kMaxThreads = 256;
 
-int seg(Segment s) { return int(s); }
+int seg(Segment s) {
+    return int(s);
+}
 
 bool all_finite(const float *x, size_t n) {
     for (size_t i = 0; i < n; ++i)
@@ -63,8 +65,8 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
         if (!dynamic_seen) s->static_end_ = at;
     }
     s->n_slots_ = at;
-    s->max_und_rows_ = lens[seg(Segment::kText)] + lens[seg(Segment::kObs)] +
-                       lens[seg(Segment::kLatents)];
+    s->max_und_rows_ =
+        lens[seg(Segment::kText)] + lens[seg(Segment::kObs)] + lens[seg(Segment::kLatents)];
     s->max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
 
     MaskLayout ml;
@@ -221,7 +223,8 @@ Status Session::forward_latents() {
     const HParams &hp = model_.hp();
     for (uint32_t v = 0; v < hp.n_views; ++v)
         if (frames_pushed_[v] == 0)
-            return make_error(BH07_ERR_STATE, "view %u has no frame: push one before the forward", v);
+            return make_error(BH07_ERR_STATE, "view %u has no frame: push one before the forward",
+                              v);
     if (!has_state_) return make_error(BH07_ERR_STATE, "no state pushed since create/reset");
 
     const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim);
@@ -276,8 +279,7 @@ Status Session::forward_latents() {
     MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
     mot_forward(model_, mot_, kv_, ctx, pass, *pool_);
     if (latent_row >= 0)
-        std::memcpy(latents_, x_und_ + size_t(latent_row) * Hu,
-                    sizeof(float) * hp.n_latents * Hu);
+        std::memcpy(latents_, x_und_ + size_t(latent_row) * Hu, sizeof(float) * hp.n_latents * Hu);
     static_valid_ = true;
     forward_valid_ = true;
     return Status::Ok();
@@ -290,8 +292,8 @@ Status Session::get_latents(float *out, size_t n) const {
     if (out == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "out is NULL");
     const size_t want = size_t(hp.n_latents) * hp.llm.und_dim;
     if (n != want)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "n is %zu, expected n_latents*latent_dim = %zu",
-                          n, want);
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "n is %zu, expected n_latents*latent_dim = %zu", n, want);
     if (!forward_valid_)
         return make_error(BH07_ERR_STATE, "no bh07_forward_latents since the context changed");
     std::memcpy(out, latents_, want * sizeof(float));
@@ -304,8 +306,8 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
     const size_t T = hp.chunk_len, A = hp.action_dim;
     if (out == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "out_actions is NULL");
     if (n != T * A)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "n is %zu, expected chunk_len*action_dim = %zu",
-                          n, T * A);
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "n is %zu, expected chunk_len*action_dim = %zu", n, T * A);
     if (num_steps > kMaxSteps)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "num_steps %u (at most %u)", num_steps,
                           kMaxSteps);
@@ -313,7 +315,8 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
         return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %zu",
                           prefix_len, T);
     if (prefix_len > 0 && prefix == nullptr)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u", prefix_len);
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u",
+                          prefix_len);
     if (noise && !all_finite(noise, T * A))
         return make_error(BH07_ERR_INVALID_ARGUMENT, "noise holds NaN/Inf");
     if (prefix_len && !all_finite(prefix, size_t(prefix_len) * A))
@@ -323,8 +326,10 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
 
     const uint32_t N = num_steps ? num_steps : hp.default_steps;
     const size_t dprefix = size_t(prefix_len) * A;
-    if (noise) std::memcpy(x_t_, noise, T * A * sizeof(float));
-    else normal_noise(seed, x_t_, T * A);
+    if (noise)
+        std::memcpy(x_t_, noise, T * A * sizeof(float));
+    else
+        normal_noise(seed, x_t_, T * A);
     const int a0 = seg_begin_[seg(Segment::kActions)];
     for (size_t r = 0; r < T; ++r) act_slots_[r] = a0 + int(r);
     MotPass pass;

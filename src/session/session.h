@@ -28,7 +28,7 @@
 namespace bh07 {
 
 class Session {
-public:
+  public:
     static Status create(const Model &model, int n_threads, uint32_t max_text_tokens,
                          std::unique_ptr<Session> *out);
 
@@ -53,7 +53,7 @@ public:
     // For tests: the ViT output of the last encoded frame, [patches, vit dim] (CLS dropped).
     const float *last_vit_hidden() const { return vision_last_hidden(vision_, model_.hp()); }
 
-private:
+  private:
     explicit Session(const Model &m) : model_(m) {}
     void plan(Arena &arena);
     void update_positions();

@@ -24,8 +24,10 @@ struct Reader {
                 st = make_error(BH07_ERR_FORMAT, "config.json: %s.%s is missing", where, key);
             return uint32_t(dflt < 0 ? 0 : dflt);
         }
-        if (!v->is_number() || v->num < 0 || v->num > 4294967295.0 || v->num != std::floor(v->num)) {
-            if (st.ok()) st = make_error(BH07_ERR_FORMAT, "config.json: %s.%s is not a count", where, key);
+        if (!v->is_number() || v->num < 0 || v->num > 4294967295.0 ||
+            v->num != std::floor(v->num)) {
+            if (st.ok())
+                st = make_error(BH07_ERR_FORMAT, "config.json: %s.%s is not a count", where, key);
             return 0;
         }
         return uint32_t(v->num);
@@ -68,7 +70,8 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     if (!mt || mt->type != json::Value::kString || mt->str != "beingh")
         return make_error(BH07_ERR_FORMAT, "config.json: model_type is not \"beingh\"");
     const json::Value *llm = cfg.get("llm_config"), *vit = cfg.get("vit_config");
-    if (!llm || !vit) return make_error(BH07_ERR_FORMAT, "config.json: llm_config/vit_config missing");
+    if (!llm || !vit)
+        return make_error(BH07_ERR_FORMAT, "config.json: llm_config/vit_config missing");
     const json::Value *ex = llm->get("expert_config");
     if (!ex) return make_error(BH07_ERR_FORMAT, "config.json: llm_config.expert_config missing");
     LlmParams &l = hp.llm;
@@ -95,7 +98,8 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     v.use_cls = r.boolean(vit, "use_cls", true);
     v.layer_scale = r.boolean(vit, "layer_scale", true);
     float ratio = r.f32(&cfg, "downsample_ratio", 0.5f);
-    if (!(ratio > 0.0f) || ratio > 1.0f || std::fabs(1.0f / ratio - std::round(1.0f / ratio)) > 1e-4f)
+    if (!(ratio > 0.0f) || ratio > 1.0f ||
+        std::fabs(1.0f / ratio - std::round(1.0f / ratio)) > 1e-4f)
         return make_error(BH07_ERR_FORMAT, "config.json: downsample_ratio %g is not 1/n", ratio);
     v.shuffle = uint32_t(std::lround(1.0f / ratio));
     for (const char *key : {"image_mean", "image_std"}) {
@@ -157,7 +161,8 @@ Status Checkpoint::open(const std::string &dir) {
         BH07_TRY(SafetensorsFile::open(dir + "/" + n, &f));
         for (const auto &kv : f->tensors()) {
             if (index_.count(kv.first))
-                return make_error(BH07_ERR_FORMAT, "tensor '%s' appears in two files", kv.first.c_str());
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' appears in two files",
+                                  kv.first.c_str());
             index_[kv.first] = &kv.second;
         }
         files_.push_back(std::move(f));

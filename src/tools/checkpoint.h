@@ -26,12 +26,12 @@ namespace bh07 {
 Status hparams_from_config(const json::Value &cfg, HParams *hp);
 
 class Checkpoint {
-public:
+  public:
     Status open(const std::string &dir);
     const HParams &hp() const { return hp_; }
     const std::map<std::string, const SafeTensor *> &tensors() const { return index_; }
 
-private:
+  private:
     HParams hp_;
     std::vector<std::unique_ptr<SafetensorsFile>> files_;
     std::map<std::string, const SafeTensor *> index_;

@@ -75,14 +75,24 @@ int main(int argc, char **argv) {
             }
             return argv[++i];
         };
-        if (a == "--random") preset = next();
-        else if (a == "--type") type = next();
-        else if (a == "--seed") seed = std::strtoull(next(), nullptr, 10);
-        else if (a == "--layers") layers = std::strtol(next(), nullptr, 10);
-        else if (a == "--quiet") quiet = true;
-        else if (a == "-h" || a == "--help") { usage(); return 0; }
-        else if (!a.empty() && a[0] == '-') { usage(); return 2; }
-        else pos.push_back(a);
+        if (a == "--random")
+            preset = next();
+        else if (a == "--type")
+            type = next();
+        else if (a == "--seed")
+            seed = std::strtoull(next(), nullptr, 10);
+        else if (a == "--layers")
+            layers = std::strtol(next(), nullptr, 10);
+        else if (a == "--quiet")
+            quiet = true;
+        else if (a == "-h" || a == "--help") {
+            usage();
+            return 0;
+        } else if (!a.empty() && a[0] == '-') {
+            usage();
+            return 2;
+        } else
+            pos.push_back(a);
     }
     if ((preset.empty() && pos.size() != 2) || (!preset.empty() && pos.size() != 1)) {
         usage();
@@ -91,9 +101,12 @@ int main(int argc, char **argv) {
     if (preset.empty()) src = pos[0];
     out = pos.back();
     uint32_t gtype;
-    if (type == "f32") gtype = gguf::GGML_F32;
-    else if (type == "f16") gtype = gguf::GGML_F16;
-    else if (type == "bf16") gtype = gguf::GGML_BF16;
+    if (type == "f32")
+        gtype = gguf::GGML_F32;
+    else if (type == "f16")
+        gtype = gguf::GGML_F16;
+    else if (type == "bf16")
+        gtype = gguf::GGML_BF16;
     else {
         std::fprintf(stderr, "bh07-convert: --type %s: this build writes f32, f16 or bf16\n",
                      type.c_str());
@@ -104,7 +117,8 @@ int main(int argc, char **argv) {
     Checkpoint ckpt;
     if (!preset.empty()) {
         if (!preset_hparams(preset, &hp)) {
-            std::fprintf(stderr, "bh07-convert: unknown preset '%s' (tiny, wide, full)\n", preset.c_str());
+            std::fprintf(stderr, "bh07-convert: unknown preset '%s' (tiny, wide, full)\n",
+                         preset.c_str());
             return 2;
         }
         if (layers > 0) hp.vit.n_layers = hp.llm.n_layers = uint32_t(layers);
@@ -166,8 +180,10 @@ int main(int argc, char **argv) {
     Status st = w.write(out, [&](size_t i, uint8_t *dst, size_t n_bytes) -> Status {
         const Planned &p = plan.list[i];
         f32.resize(size_t(p.n_elems));
-        if (preset.empty()) safetensor_to_f32(*ckpt.tensors().at(p.name), f32.data());
-        else random_tensor(p.kind, p.shape, seed, i, f32.data());
+        if (preset.empty())
+            safetensor_to_f32(*ckpt.tensors().at(p.name), f32.data());
+        else
+            random_tensor(p.kind, p.shape, seed, i, f32.data());
         if (n_bytes == f32.size() * 4) {
             std::memcpy(dst, f32.data(), n_bytes);
         } else {

@@ -31,13 +31,20 @@ struct Parser {
         return true;
     }
     static void utf8(std::string &o, unsigned cp) {
-        if (cp < 0x80) o += char(cp);
-        else if (cp < 0x800) { o += char(0xC0 | (cp >> 6)); o += char(0x80 | (cp & 0x3F)); }
-        else if (cp < 0x10000) {
-            o += char(0xE0 | (cp >> 12)); o += char(0x80 | ((cp >> 6) & 0x3F)); o += char(0x80 | (cp & 0x3F));
+        if (cp < 0x80)
+            o += char(cp);
+        else if (cp < 0x800) {
+            o += char(0xC0 | (cp >> 6));
+            o += char(0x80 | (cp & 0x3F));
+        } else if (cp < 0x10000) {
+            o += char(0xE0 | (cp >> 12));
+            o += char(0x80 | ((cp >> 6) & 0x3F));
+            o += char(0x80 | (cp & 0x3F));
         } else {
-            o += char(0xF0 | (cp >> 18)); o += char(0x80 | ((cp >> 12) & 0x3F));
-            o += char(0x80 | ((cp >> 6) & 0x3F)); o += char(0x80 | (cp & 0x3F));
+            o += char(0xF0 | (cp >> 18));
+            o += char(0x80 | ((cp >> 12) & 0x3F));
+            o += char(0x80 | ((cp >> 6) & 0x3F));
+            o += char(0x80 | (cp & 0x3F));
         }
     }
     Status hex4(unsigned *cp) {
@@ -46,10 +53,14 @@ struct Parser {
         for (int i = 0; i < 4; ++i) {
             char c = *p++;
             v <<= 4;
-            if (c >= '0' && c <= '9') v |= unsigned(c - '0');
-            else if (c >= 'a' && c <= 'f') v |= unsigned(c - 'a' + 10);
-            else if (c >= 'A' && c <= 'F') v |= unsigned(c - 'A' + 10);
-            else return err("bad \\u escape");
+            if (c >= '0' && c <= '9')
+                v |= unsigned(c - '0');
+            else if (c >= 'a' && c <= 'f')
+                v |= unsigned(c - 'a' + 10);
+            else if (c >= 'A' && c <= 'F')
+                v |= unsigned(c - 'A' + 10);
+            else
+                return err("bad \\u escape");
         }
         *cp = v;
         return Status::Ok();
@@ -58,22 +69,42 @@ struct Parser {
         ++p;  // opening quote
         while (p < end && *p != '"') {
             char c = *p++;
-            if (c != '\\') { *o += c; continue; }
+            if (c != '\\') {
+                *o += c;
+                continue;
+            }
             if (p >= end) return err("unterminated escape");
             char e = *p++;
             switch (e) {
-                case '"': *o += '"'; break;
-                case '\\': *o += '\\'; break;
-                case '/': *o += '/'; break;
-                case 'b': *o += '\b'; break;
-                case 'f': *o += '\f'; break;
-                case 'n': *o += '\n'; break;
-                case 'r': *o += '\r'; break;
-                case 't': *o += '\t'; break;
+                case '"':
+                    *o += '"';
+                    break;
+                case '\\':
+                    *o += '\\';
+                    break;
+                case '/':
+                    *o += '/';
+                    break;
+                case 'b':
+                    *o += '\b';
+                    break;
+                case 'f':
+                    *o += '\f';
+                    break;
+                case 'n':
+                    *o += '\n';
+                    break;
+                case 'r':
+                    *o += '\r';
+                    break;
+                case 't':
+                    *o += '\t';
+                    break;
                 case 'u': {
                     unsigned cp = 0;
                     BH07_TRY(hex4(&cp));
-                    if (cp >= 0xD800 && cp < 0xDC00 && end - p >= 6 && p[0] == '\\' && p[1] == 'u') {
+                    if (cp >= 0xD800 && cp < 0xDC00 && end - p >= 6 && p[0] == '\\' &&
+                        p[1] == 'u') {
                         p += 2;
                         unsigned lo = 0;
                         BH07_TRY(hex4(&lo));
@@ -82,7 +113,8 @@ struct Parser {
                     utf8(*o, cp);
                     break;
                 }
-                default: return err("bad escape");
+                default:
+                    return err("bad escape");
             }
         }
         if (p >= end) return err("unterminated string");
@@ -98,7 +130,11 @@ struct Parser {
             v->type = Value::kObject;
             ++p;
             ws();
-            if (p < end && *p == '}') { ++p; --depth; return st; }
+            if (p < end && *p == '}') {
+                ++p;
+                --depth;
+                return st;
+            }
             for (;;) {
                 ws();
                 if (p >= end || *p != '"') return err("expected a key");
@@ -111,31 +147,52 @@ struct Parser {
                 BH07_TRY(value(&child));
                 v->obj.emplace_back(std::move(key), std::move(child));
                 ws();
-                if (p < end && *p == ',') { ++p; continue; }
-                if (p < end && *p == '}') { ++p; break; }
+                if (p < end && *p == ',') {
+                    ++p;
+                    continue;
+                }
+                if (p < end && *p == '}') {
+                    ++p;
+                    break;
+                }
                 return err("expected ',' or '}'");
             }
         } else if (*p == '[') {
             v->type = Value::kArray;
             ++p;
             ws();
-            if (p < end && *p == ']') { ++p; --depth; return st; }
+            if (p < end && *p == ']') {
+                ++p;
+                --depth;
+                return st;
+            }
             for (;;) {
                 Value child;
                 BH07_TRY(value(&child));
                 v->arr.push_back(std::move(child));
                 ws();
-                if (p < end && *p == ',') { ++p; continue; }
-                if (p < end && *p == ']') { ++p; break; }
+                if (p < end && *p == ',') {
+                    ++p;
+                    continue;
+                }
+                if (p < end && *p == ']') {
+                    ++p;
+                    break;
+                }
                 return err("expected ',' or ']'");
             }
         } else if (*p == '"') {
             v->type = Value::kString;
             BH07_TRY(string(&v->str));
-        } else if (lit("true")) { v->type = Value::kBool; v->b = true; }
-        else if (lit("false")) { v->type = Value::kBool; v->b = false; }
-        else if (lit("null")) { v->type = Value::kNull; }
-        else {
+        } else if (lit("true")) {
+            v->type = Value::kBool;
+            v->b = true;
+        } else if (lit("false")) {
+            v->type = Value::kBool;
+            v->b = false;
+        } else if (lit("null")) {
+            v->type = Value::kNull;
+        } else {
             std::string num;
             while (p < end && (std::strchr("+-.eE", *p) || (*p >= '0' && *p <= '9'))) num += *p++;
             if (num.empty()) return err("unexpected character");

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "core/rng.h"
+
 namespace bh07 {
 
 bool preset_hparams(const std::string &name, HParams *out) {
@@ -61,16 +63,8 @@ bool preset_hparams(const std::string &name, HParams *out) {
     return true;
 }
 
-namespace {
-uint64_t mix64(uint64_t z) {
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-}  // namespace
-
-void random_tensor(InitKind kind, const std::vector<uint64_t> &shape, uint64_t seed,
-                   uint64_t index, float *out) {
+void random_tensor(InitKind kind, const std::vector<uint64_t> &shape, uint64_t seed, uint64_t index,
+                   float *out) {
     uint64_t n = 1, fan_in = 1;
     for (size_t d = 0; d < shape.size(); ++d) {
         n *= shape[d];
@@ -78,11 +72,23 @@ void random_tensor(InitKind kind, const std::vector<uint64_t> &shape, uint64_t s
     }
     double stdv = 1.0, mean = 0.0;
     switch (kind) {
-        case InitKind::kWeight: stdv = 1.0 / std::sqrt(double(fan_in)); break;
-        case InitKind::kBias: stdv = 0.02; break;
-        case InitKind::kEmbedding: stdv = 0.5; break;
-        case InitKind::kNorm: mean = 1.0; stdv = 0.1 / std::sqrt(3.0); break;
-        case InitKind::kLayerScale: mean = 0.3; stdv = 0.1 / std::sqrt(3.0); break;
+        case InitKind::kWeight:
+            stdv = 1.0 / std::sqrt(double(fan_in));
+            break;
+        case InitKind::kBias:
+            stdv = 0.02;
+            break;
+        case InitKind::kEmbedding:
+            stdv = 0.5;
+            break;
+        case InitKind::kNorm:
+            mean = 1.0;
+            stdv = 0.1 / std::sqrt(3.0);
+            break;
+        case InitKind::kLayerScale:
+            mean = 0.3;
+            stdv = 0.1 / std::sqrt(3.0);
+            break;
     }
     const double half_width = stdv * std::sqrt(3.0);  // uniform with that std
     uint64_t state = mix64(seed ^ mix64(index + 0x632BE59BD9B4E019ull));

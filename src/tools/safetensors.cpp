@@ -19,7 +19,8 @@ SafetensorsFile::~SafetensorsFile() {
 
 Status SafetensorsFile::open(const std::string &path, std::unique_ptr<SafetensorsFile> *out) {
     int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) return make_error(BH07_ERR_IO, "cannot open '%s': %s", path.c_str(), std::strerror(errno));
+    if (fd < 0)
+        return make_error(BH07_ERR_IO, "cannot open '%s': %s", path.c_str(), std::strerror(errno));
     struct stat st;
     if (fstat(fd, &st) != 0 || st.st_size < 8) {
         ::close(fd);
@@ -34,11 +35,12 @@ Status SafetensorsFile::open(const std::string &path, std::unique_ptr<Safetensor
     uint64_t hlen;
     std::memcpy(&hlen, f->map_, 8);
     if (hlen > f->size_ - 8)
-        return make_error(BH07_ERR_FORMAT, "'%s': header length %llu exceeds the file", path.c_str(),
-                          (unsigned long long)hlen);
+        return make_error(BH07_ERR_FORMAT, "'%s': header length %llu exceeds the file",
+                          path.c_str(), (unsigned long long)hlen);
     json::Value head;
-    BH07_TRY(with_context(json::parse(reinterpret_cast<const char *>(f->map_ + 8), size_t(hlen), &head),
-                          path.c_str()));
+    BH07_TRY(
+        with_context(json::parse(reinterpret_cast<const char *>(f->map_ + 8), size_t(hlen), &head),
+                     path.c_str()));
     if (head.type != json::Value::kObject)
         return make_error(BH07_ERR_FORMAT, "'%s': header is not an object", path.c_str());
     const uint8_t *data = f->map_ + 8 + hlen;
@@ -56,13 +58,14 @@ Status SafetensorsFile::open(const std::string &path, std::unique_ptr<Safetensor
         t.file = path;
         uint64_t esize = t.dtype == "F32" ? 4 : (t.dtype == "F16" || t.dtype == "BF16") ? 2 : 0;
         if (!esize)
-            return make_error(BH07_ERR_UNSUPPORTED, "'%s': tensor '%s' has dtype %s (F32/F16/BF16 only)",
-                              path.c_str(), kv.first.c_str(), t.dtype.c_str());
+            return make_error(BH07_ERR_UNSUPPORTED,
+                              "'%s': tensor '%s' has dtype %s (F32/F16/BF16 only)", path.c_str(),
+                              kv.first.c_str(), t.dtype.c_str());
         t.n_elems = 1;
         for (const auto &d : sh->arr) {
             if (!d.is_number() || d.num < 0 || d.num > 1e12)
-                return make_error(BH07_ERR_FORMAT, "'%s': tensor '%s' has a bad shape", path.c_str(),
-                                  kv.first.c_str());
+                return make_error(BH07_ERR_FORMAT, "'%s': tensor '%s' has a bad shape",
+                                  path.c_str(), kv.first.c_str());
             t.shape.push_back(uint64_t(d.num));
             t.n_elems *= uint64_t(d.num);
         }

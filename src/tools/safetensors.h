@@ -14,8 +14,8 @@
 namespace bh07 {
 
 struct SafeTensor {
-    std::string dtype;             // "F32", "F16", "BF16"
-    std::vector<uint64_t> shape;   // PyTorch order
+    std::string dtype;            // "F32", "F16", "BF16"
+    std::vector<uint64_t> shape;  // PyTorch order
     const uint8_t *data = nullptr;
     uint64_t n_bytes = 0;
     uint64_t n_elems = 0;
@@ -23,12 +23,12 @@ struct SafeTensor {
 };
 
 class SafetensorsFile {
-public:
+  public:
     ~SafetensorsFile();
     static Status open(const std::string &path, std::unique_ptr<SafetensorsFile> *out);
     const std::map<std::string, SafeTensor> &tensors() const { return tensors_; }
 
-private:
+  private:
     const uint8_t *map_ = nullptr;
     size_t size_ = 0;
     std::map<std::string, SafeTensor> tensors_;

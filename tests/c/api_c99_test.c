@@ -27,13 +27,28 @@ extern void __libc_free(void *);
 static int g_counting = 0;
 static long g_allocs = 0;
 static void count(void) {
-    if (__atomic_load_n(&g_counting, __ATOMIC_RELAXED)) __atomic_fetch_add(&g_allocs, 1, __ATOMIC_RELAXED);
+    if (__atomic_load_n(&g_counting, __ATOMIC_RELAXED))
+        __atomic_fetch_add(&g_allocs, 1, __ATOMIC_RELAXED);
 }
-void *malloc(size_t n) { count(); return __libc_malloc(n); }
-void *calloc(size_t a, size_t b) { count(); return __libc_calloc(a, b); }
-void *realloc(void *p, size_t n) { count(); return __libc_realloc(p, n); }
-void free(void *p) { __libc_free(p); }
-void *aligned_alloc(size_t al, size_t n) { count(); return __libc_memalign(al, n); }
+void *malloc(size_t n) {
+    count();
+    return __libc_malloc(n);
+}
+void *calloc(size_t a, size_t b) {
+    count();
+    return __libc_calloc(a, b);
+}
+void *realloc(void *p, size_t n) {
+    count();
+    return __libc_realloc(p, n);
+}
+void free(void *p) {
+    __libc_free(p);
+}
+void *aligned_alloc(size_t al, size_t n) {
+    count();
+    return __libc_memalign(al, n);
+}
 int posix_memalign(void **out, size_t al, size_t n) {
     void *p;
     count();
@@ -42,38 +57,47 @@ int posix_memalign(void **out, size_t al, size_t n) {
     *out = p;
     return 0;
 }
-static void alloc_count_begin(void) { g_allocs = 0; __atomic_store_n(&g_counting, 1, __ATOMIC_SEQ_CST); }
-static long alloc_count_end(void) { __atomic_store_n(&g_counting, 0, __ATOMIC_SEQ_CST); return g_allocs; }
+static void alloc_count_begin(void) {
+    g_allocs = 0;
+    __atomic_store_n(&g_counting, 1, __ATOMIC_SEQ_CST);
+}
+static long alloc_count_end(void) {
+    __atomic_store_n(&g_counting, 0, __ATOMIC_SEQ_CST);
+    return g_allocs;
+}
 #else
 #define COUNT_ALLOCS 0
 static void alloc_count_begin(void) {}
-static long alloc_count_end(void) { return 0; }
+static long alloc_count_end(void) {
+    return 0;
+}
 #endif
 
 /* ------------------------------------------------------------------ tiny test harness */
 static int g_pass = 0, g_fail = 0;
-#define CHECK(cond, ...)                                            \
-    do {                                                            \
-        if (cond) {                                                 \
-            ++g_pass;                                               \
-        } else {                                                    \
-            ++g_fail;                                               \
-            printf("FAIL %s:%d: ", __FILE__, __LINE__);             \
-            printf(__VA_ARGS__);                                    \
-            printf("\n");                                           \
-        }                                                           \
+#define CHECK(cond, ...)                                \
+    do {                                                \
+        if (cond) {                                     \
+            ++g_pass;                                   \
+        } else {                                        \
+            ++g_fail;                                   \
+            printf("FAIL %s:%d: ", __FILE__, __LINE__); \
+            printf(__VA_ARGS__);                        \
+            printf("\n");                               \
+        }                                               \
     } while (0)
 
 /* A failing call must return `want` and leave a message on the thread and on the session. */
-#define EXPECT_STATUS(call, want, sess)                                                         \
-    do {                                                                                        \
-        bh07_status st_ = (call);                                                               \
-        CHECK(st_ == (want), "%s returned %s, expected %s", #call, bh07_status_string(st_),     \
-              bh07_status_string(want));                                                        \
-        if ((want) != BH07_OK) {                                                                \
-            CHECK(bh07_last_error()[0] != 0, "%s left no message", #call);                      \
-            if (sess) CHECK(bh07_session_last_error(sess)[0] != 0, "%s: no session message", #call); \
-        }                                                                                       \
+#define EXPECT_STATUS(call, want, sess)                                                        \
+    do {                                                                                       \
+        bh07_status st_ = (call);                                                              \
+        CHECK(st_ == (want), "%s returned %s, expected %s", #call, bh07_status_string(st_),    \
+              bh07_status_string(want));                                                       \
+        if ((want) != BH07_OK) {                                                               \
+            CHECK(bh07_last_error()[0] != 0, "%s left no message", #call);                     \
+            if (sess)                                                                          \
+                CHECK(bh07_session_last_error(sess)[0] != 0, "%s: no session message", #call); \
+        }                                                                                      \
     } while (0)
 
 static bh07_model *g_model;
@@ -84,7 +108,8 @@ static uint8_t g_pixels[IMG_W * IMG_H * 3];
 
 static void fill_pixels(int seed) {
     int i;
-    for (i = 0; i < IMG_W * IMG_H * 3; ++i) g_pixels[i] = (uint8_t)((i * 31 + seed * 97 + (i / 7)) & 0xff);
+    for (i = 0; i < IMG_W * IMG_H * 3; ++i)
+        g_pixels[i] = (uint8_t)((i * 31 + seed * 97 + (i / 7)) & 0xff);
 }
 
 static bh07_session *new_session(int threads) {
@@ -130,7 +155,8 @@ static bh07_status observe(bh07_session *s, int step) {
     return bh07_forward_latents(s);
 }
 
-static bh07_status sample(bh07_session *s, uint64_t seed, const float *prefix, uint32_t plen, float *out) {
+static bh07_status sample(bh07_session *s, uint64_t seed, const float *prefix, uint32_t plen,
+                          float *out) {
     bh07_sample_params p;
     bh07_sample_params_init(&p);
     p.seed = seed;
@@ -204,7 +230,8 @@ int main(int argc, char **argv) {
     EXPECT_STATUS(bh07_model_get_info(g_model, &g_info), BH07_ERR_INVALID_ARGUMENT, NULL);
     g_info.struct_size = sizeof(g_info);
     EXPECT_STATUS(bh07_model_get_info(g_model, &g_info), BH07_OK, NULL);
-    CHECK(g_info.action_dim == 200 && g_info.state_dim == 200, "unified dims %u %u", g_info.action_dim, g_info.state_dim);
+    CHECK(g_info.action_dim == 200 && g_info.state_dim == 200, "unified dims %u %u",
+          g_info.action_dim, g_info.state_dim);
     CHECK(g_info.chunk_len > 0 && g_info.n_views > 0 && g_info.n_params > 0, "info");
     printf("model: T=%u K=%u views=%u frames=%u layers=%u params=%llu\n", g_info.chunk_len,
            g_info.n_latents, g_info.n_views, g_info.n_frames, g_info.n_layers,
@@ -230,17 +257,21 @@ int main(int argc, char **argv) {
             memcpy(ref_actions, act, n_act * sizeof(float));
             memcpy(ref_latents, lat, n_lat * sizeof(float));
         } else {
-            CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "actions differ at %d threads", threads);
-            CHECK(memcmp(ref_latents, lat, n_lat * sizeof(float)) == 0, "latents differ at %d threads", threads);
+            CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0,
+                  "actions differ at %d threads", threads);
+            CHECK(memcmp(ref_latents, lat, n_lat * sizeof(float)) == 0,
+                  "latents differ at %d threads", threads);
         }
         /* same seed again on the same context, and after re-observing the same inputs */
         CHECK(sample(s, 1234, NULL, 0, act) == BH07_OK, "resample");
-        CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "repeat differs (%d threads)", threads);
+        CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "repeat differs (%d threads)",
+              threads);
         CHECK(observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK, "re-observe");
         /* with a 2-frame window, pushing the same two frames again gives the same window */
         if (g_info.n_frames == 2)
             CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "re-observe differs");
-        CHECK(sample(s, 99, NULL, 0, act) == BH07_OK && memcmp(ref_actions, act, n_act * sizeof(float)) != 0,
+        CHECK(sample(s, 99, NULL, 0, act) == BH07_OK &&
+                  memcmp(ref_actions, act, n_act * sizeof(float)) != 0,
               "another seed gives other actions");
         bh07_session_free(s);
     }
@@ -250,11 +281,14 @@ int main(int argc, char **argv) {
     CHECK(observe(s, 1) == BH07_OK, "observe");
     {
         uint32_t plen = g_info.chunk_len > 3 ? 3 : g_info.chunk_len;
-        CHECK(sample(s, 5, prefix, plen, act) == BH07_OK, "sample with prefix: %s", bh07_last_error());
-        CHECK(memcmp(act, prefix, (size_t)plen * g_info.action_dim * sizeof(float)) == 0, "prefix rows not exact");
+        CHECK(sample(s, 5, prefix, plen, act) == BH07_OK, "sample with prefix: %s",
+              bh07_last_error());
+        CHECK(memcmp(act, prefix, (size_t)plen * g_info.action_dim * sizeof(float)) == 0,
+              "prefix rows not exact");
         CHECK(all_finite(act, n_act), "prefix actions finite");
         CHECK(sample(s, 5, prefix, g_info.chunk_len, act) == BH07_OK &&
-                  memcmp(act, prefix, n_act * sizeof(float)) == 0, "full-chunk prefix exact");
+                  memcmp(act, prefix, n_act * sizeof(float)) == 0,
+              "full-chunk prefix exact");
     }
 
     /* --- zero heap allocations in the control loop */
@@ -285,9 +319,12 @@ int main(int argc, char **argv) {
         bh07_context_push_state(s, NULL, 3);
         n = alloc_count_end();
         CHECK(!COUNT_ALLOCS || n == 0, "%ld heap allocations in control-loop calls", n);
-        printf("allocation check: %s (%ld allocations)\n", COUNT_ALLOCS ? "on" : "off (sanitizer build)", n);
+        printf("allocation check: %s (%ld allocations)\n",
+               COUNT_ALLOCS ? "on" : "off (sanitizer build)", n);
         mi.struct_size = sizeof(mi);
-        CHECK(bh07_session_get_memory(s, &mi) == BH07_OK && mi.arena_bytes > 0 && mi.weights_bytes > 0, "memory info");
+        CHECK(bh07_session_get_memory(s, &mi) == BH07_OK && mi.arena_bytes > 0 &&
+                  mi.weights_bytes > 0,
+              "memory info");
         printf("memory: arena %llu bytes, weights %llu bytes\n", (unsigned long long)mi.arena_bytes,
                (unsigned long long)mi.weights_bytes);
     }
@@ -313,13 +350,15 @@ int main(int argc, char **argv) {
             bh07_session_params p;
             bh07_session_params_init(&p);
             p.n_threads = -1;
-            EXPECT_STATUS(bh07_session_create(g_model, &p, &fresh), BH07_ERR_INVALID_ARGUMENT, NULL);
+            EXPECT_STATUS(bh07_session_create(g_model, &p, &fresh), BH07_ERR_INVALID_ARGUMENT,
+                          NULL);
         }
         /* out of order on a fresh session */
         fresh = new_session(1);
         EXPECT_STATUS(bh07_forward_latents(fresh), BH07_ERR_STATE, fresh);
         EXPECT_STATUS(sample(fresh, 0, NULL, 0, act), BH07_ERR_STATE, fresh);
-        EXPECT_STATUS(bh07_get_latents(fresh, lat, n_lat), g_info.n_latents ? BH07_ERR_STATE : BH07_ERR_INVALID_ARGUMENT, fresh);
+        EXPECT_STATUS(bh07_get_latents(fresh, lat, n_lat),
+                      g_info.n_latents ? BH07_ERR_STATE : BH07_ERR_INVALID_ARGUMENT, fresh);
         EXPECT_STATUS(bh07_context_push_image(fresh, &img), BH07_OK, fresh);
         EXPECT_STATUS(bh07_context_push_state(fresh, state, g_info.state_dim), BH07_OK, fresh);
         if (g_info.n_views > 1) /* view 1 has no frame yet */
@@ -352,12 +391,16 @@ int main(int argc, char **argv) {
         img.struct_size = sizeof(img);
         EXPECT_STATUS(bh07_context_push_image(s, NULL), BH07_ERR_INVALID_ARGUMENT, s);
 
-        EXPECT_STATUS(bh07_context_push_state(s, NULL, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT, s);
-        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim - 1), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(bh07_context_push_state(s, NULL, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT,
+                      s);
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim - 1),
+                      BH07_ERR_INVALID_ARGUMENT, s);
         state[3] = NAN;
-        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim),
+                      BH07_ERR_INVALID_ARGUMENT, s);
         state[3] = INFINITY;
-        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(bh07_context_push_state(s, state, g_info.state_dim),
+                      BH07_ERR_INVALID_ARGUMENT, s);
         state[3] = 0;
 
         EXPECT_STATUS(bh07_context_push_tokens(s, NULL, 3), BH07_ERR_INVALID_ARGUMENT, s);
@@ -374,7 +417,8 @@ int main(int argc, char **argv) {
         CHECK(observe(s, 0) == BH07_OK, "observe before sample checks");
         EXPECT_STATUS(bh07_sample_actions(s, NULL, act, n_act - 1), BH07_ERR_INVALID_ARGUMENT, s);
         EXPECT_STATUS(bh07_sample_actions(s, NULL, NULL, n_act), BH07_ERR_INVALID_ARGUMENT, s);
-        EXPECT_STATUS(sample(s, 0, prefix, g_info.chunk_len + 1, act), BH07_ERR_INVALID_ARGUMENT, s);
+        EXPECT_STATUS(sample(s, 0, prefix, g_info.chunk_len + 1, act), BH07_ERR_INVALID_ARGUMENT,
+                      s);
         EXPECT_STATUS(sample(s, 0, NULL, 2, act), BH07_ERR_INVALID_ARGUMENT, s);
         bh07_sample_params_init(&sp);
         sp.noise = prefix;
@@ -395,10 +439,15 @@ int main(int argc, char **argv) {
 
         /* after all that, the session still gives the reference answer */
         bh07_context_reset(s);
-        CHECK(observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK, "usable after errors");
-        CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0, "after errors, actions differ from the reference");
-        CHECK(bh07_get_latents(s, lat, n_lat) == BH07_OK || g_info.n_latents == 0, "latents after errors");
-        if (g_info.n_latents) CHECK(memcmp(ref_latents, lat, n_lat * sizeof(float)) == 0, "latents after errors differ");
+        CHECK(observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK,
+              "usable after errors");
+        CHECK(memcmp(ref_actions, act, n_act * sizeof(float)) == 0,
+              "after errors, actions differ from the reference");
+        CHECK(bh07_get_latents(s, lat, n_lat) == BH07_OK || g_info.n_latents == 0,
+              "latents after errors");
+        if (g_info.n_latents)
+            CHECK(memcmp(ref_latents, lat, n_lat * sizeof(float)) == 0,
+                  "latents after errors differ");
     }
 
     bh07_session_free(s);

@@ -2,4 +2,6 @@
 #include "bh07.h"
 
 static_assert(BH07_ABI_VERSION == 1, "ABI version");
-int main() { return bh07_abi_version() == BH07_ABI_VERSION ? 0 : 1; }
+int main() {
+    return bh07_abi_version() == BH07_ABI_VERSION ? 0 : 1;
+}

@@ -62,7 +62,8 @@ int die(const Status &st) {
 
 int main(int argc, char **argv) {
     if (argc < 5) {
-        std::fprintf(stderr, "usage: bh07_parity MODEL.gguf GOLDEN_DIR (--abs|--rel) TOL [--threads N]\n");
+        std::fprintf(stderr,
+                     "usage: bh07_parity MODEL.gguf GOLDEN_DIR (--abs|--rel) TOL [--threads N]\n");
         return 2;
     }
     std::string model_path = argv[1], dir = argv[2];
@@ -115,18 +116,21 @@ int main(int argc, char **argv) {
 
     const size_t n = size_t(hp.chunk_len) * hp.action_dim;
     got.resize(n);
-    if (!(st = s->sample_actions(1, 0, noise.data(), nullptr, 0, got.data(), n)).ok()) return die(st);
+    if (!(st = s->sample_actions(1, 0, noise.data(), nullptr, 0, got.data(), n)).ok())
+        return die(st);
     for (size_t i = 0; i < n; ++i) got[i] -= noise[i];  // one Euler step of dt = 1: x1 - x0 = v
     ref = load_f32(dir, "velocity");
     ck.compare("velocity", got.data(), ref.data(), n);
 
     uint32_t steps = uint32_t(man.get("steps")->num);
-    if (!(st = s->sample_actions(steps, 0, noise.data(), nullptr, 0, got.data(), n)).ok()) return die(st);
+    if (!(st = s->sample_actions(steps, 0, noise.data(), nullptr, 0, got.data(), n)).ok())
+        return die(st);
     ref = load_f32(dir, "actions");
     ck.compare("actions", got.data(), ref.data(), n);
 
     const uint32_t d = uint32_t(prefix.size() / hp.action_dim);
-    if (!(st = s->sample_actions(3, 0, noise.data(), prefix.data(), d, got.data(), n)).ok()) return die(st);
+    if (!(st = s->sample_actions(3, 0, noise.data(), prefix.data(), d, got.data(), n)).ok())
+        return die(st);
     ref = load_f32(dir, "actions_prefix");
     ck.compare("actions_prefix", got.data(), ref.data(), n);
     if (std::memcmp(got.data(), prefix.data(), prefix.size() * sizeof(float)) != 0) {

@@ -1,4 +1,6 @@
 // GGUF container: round trip through writer and reader, and rejection of malformed headers.
+#include "format/gguf.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,7 +12,6 @@
 #include <vector>
 
 #include "base/half.h"
-#include "format/gguf.h"
 
 using namespace bh07;
 
@@ -21,7 +22,9 @@ std::vector<uint8_t> read_all(const std::string &path) {
     return std::vector<uint8_t>(std::istreambuf_iterator<char>(in), {});
 }
 
-std::string tmp_path(const char *name) { return std::string("/tmp/bh07_gguf_test_") + name; }
+std::string tmp_path(const char *name) {
+    return std::string("/tmp/bh07_gguf_test_") + name;
+}
 
 std::vector<uint8_t> small_file() {
     gguf::Writer w;

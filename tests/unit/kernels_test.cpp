@@ -27,15 +27,21 @@ std::vector<float> randn(size_t n, unsigned seed) {
 
 TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
     ThreadPool pool(3);
-    for (auto [M, N, K] : std::vector<std::tuple<int, int, int>>{
-             {1, 1, 1}, {1, 17, 9}, {2, 4, 8}, {3, 33, 70}, {5, 16, 64}, {21, 50, 200}, {64, 31, 129}}) {
+    for (auto [M, N, K] : std::vector<std::tuple<int, int, int>>{{1, 1, 1},
+                                                                 {1, 17, 9},
+                                                                 {2, 4, 8},
+                                                                 {3, 33, 70},
+                                                                 {5, 16, 64},
+                                                                 {21, 50, 200},
+                                                                 {64, 31, 129}}) {
         auto x = randn(size_t(M) * K, 1), w = randn(size_t(N) * K, 2), b = randn(size_t(N), 3);
         std::vector<float> y(size_t(M) * N);
         matmul(y.data(), x.data(), w.data(), b.data(), M, N, K, pool);
         for (int m = 0; m < M; ++m)
             for (int n = 0; n < N; ++n) {
                 double r = b[n];
-                for (int k = 0; k < K; ++k) r += double(x[size_t(m) * K + k]) * w[size_t(n) * K + k];
+                for (int k = 0; k < K; ++k)
+                    r += double(x[size_t(m) * K + k]) * w[size_t(n) * K + k];
                 ASSERT_NEAR(y[size_t(m) * N + n], r, 1e-4 * (1 + std::sqrt(double(K))))
                     << M << "x" << N << "x" << K << " at " << m << "," << n;
             }
@@ -47,7 +53,8 @@ TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
     auto x = randn(size_t(M) * K, 4), w = randn(size_t(N) * K, 5);
     std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
     gemm_detail::tile_generic(a.data(), x.data(), w.data(), nullptr, M, N, K, 0, N);
-    gemm_detail::tile_avx2(b.data(), x.data(), w.data(), nullptr, M, N, K, 0, N);  // generic if absent
+    gemm_detail::tile_avx2(b.data(), x.data(), w.data(), nullptr, M, N, K, 0,
+                           N);  // generic if absent
     for (size_t i = 0; i < a.size(); ++i) ASSERT_NEAR(a[i], b[i], 1e-4) << i;
     std::printf("gemm path in use: %s\n", gemm_path_name());
 }
@@ -79,7 +86,8 @@ TEST(Ops, Norms) {
         for (int i = 0; i < D; ++i) var += std::pow(x[r * D + i] - mean, 2);
         var /= D;
         for (int i = 0; i < D; ++i)
-            EXPECT_NEAR(y[r * D + i], (x[r * D + i] - mean) / std::sqrt(var + 1e-6) * w[i] + b[i], 1e-5);
+            EXPECT_NEAR(y[r * D + i], (x[r * D + i] - mean) / std::sqrt(var + 1e-6) * w[i] + b[i],
+                        1e-5);
     }
     rms_norm(y.data(), x.data(), w.data(), R, D, 1e-6f, pool);
     for (int r = 0; r < R; ++r) {
@@ -133,7 +141,9 @@ TEST(BlockMask, BlocksMatchTheElementRule) {
                         EXPECT_EQ(m.allowed(q, k), ok);
                     }
                 bool variable = kb * 16 < 40 && 3 < kb * 16 + 16;
-                int want = n_ok == 0 ? 0 : (n_ok == n && !variable) ? BlockMask::kFull : BlockMask::kPartial;
+                int want = n_ok == 0                  ? 0
+                           : (n_ok == n && !variable) ? BlockMask::kFull
+                                                      : BlockMask::kPartial;
                 EXPECT_EQ(kinds[size_t(kb)], want) << "qb " << qb << " kb " << kb;
             }
         }
@@ -164,8 +174,8 @@ TEST(Attention, MaskedMatchesDenseReference) {
     ThreadPool pool(2);
     size_t per = attention_scratch_floats(S);
     std::vector<float> scratch(per * 2);
-    masked_attention(out.data(), q.data(), int(slots.size()), slots.data(), kc.data(), vc.data(), Hq,
-                     Hkv, D, m, present.data(), scratch.data(), per, pool);
+    masked_attention(out.data(), q.data(), int(slots.size()), slots.data(), kc.data(), vc.data(),
+                     Hq, Hkv, D, m, present.data(), scratch.data(), per, pool);
     for (size_t r = 0; r < slots.size(); ++r)
         for (int h = 0; h < Hq; ++h) {
             int kvh = h / (Hq / Hkv);
@@ -175,7 +185,8 @@ TEST(Attention, MaskedMatchesDenseReference) {
                 bool ok = present[k] && (k <= slots[r] || (slots[r] >= 60 && k >= 60));
                 if (!ok) continue;
                 double d = 0;
-                for (int i = 0; i < D; ++i) d += double(q[(r * Hq + h) * D + i]) * kc[(k * Hkv + kvh) * D + i];
+                for (int i = 0; i < D; ++i)
+                    d += double(q[(r * Hq + h) * D + i]) * kc[(k * Hkv + kvh) * D + i];
                 p[k] = d / std::sqrt(double(D));
                 mx = std::max(mx, p[k]);
             }
@@ -212,7 +223,8 @@ TEST(ThreadPool, RunsEveryTaskOnce) {
     for (int t = 1; t <= 4; ++t) {
         ThreadPool pool(t);
         std::vector<int> hits(1000, 0);
-        for (int rep = 0; rep < 50; ++rep) pool.parallel_for(1000, [&](int i, int) { hits[size_t(i)]++; });
+        for (int rep = 0; rep < 50; ++rep)
+            pool.parallel_for(1000, [&](int i, int) { hits[size_t(i)]++; });
         for (int h : hits) ASSERT_EQ(h, 50);
     }
 }

@@ -24,7 +24,8 @@ Status load_bytes(const std::vector<uint8_t> &b) {
     return Model::load_borrowed(b.data(), b.size(), &m);
 }
 
-Status load_written(const HParams &hp, const std::function<void(std::vector<PlannedTensor> &)> &edit,
+Status load_written(const HParams &hp,
+                    const std::function<void(std::vector<PlannedTensor> &)> &edit,
                     const std::function<void(gguf::Writer &)> &kv = {}) {
     std::string p = "/tmp/bh07_model_file_test.gguf";
     Status st = write_random_model(p, hp, edit, kv);
@@ -118,7 +119,8 @@ TEST(ModelFile, WrongArchitectureMissingAndMisshapenTensors) {
 
     // A wrong architecture: the writer's key is replaced by a second, conflicting one -> the
     // reader rejects the duplicate before it even looks at the value.
-    st = load_written(hp, {}, [](gguf::Writer &w) { w.add_string("general.architecture", "llama"); });
+    st = load_written(hp, {},
+                      [](gguf::Writer &w) { w.add_string("general.architecture", "llama"); });
     EXPECT_EQ(st.code, BH07_ERR_FORMAT);
 
     HParams other = hp;
@@ -127,7 +129,8 @@ TEST(ModelFile, WrongArchitectureMissingAndMisshapenTensors) {
     EXPECT_EQ(st.code, BH07_ERR_UNSUPPORTED);
 
     HParams bad_seq = hp;
-    bad_seq.sequence = {Segment::kText, Segment::kActions, Segment::kObs, Segment::kState, Segment::kLatents};
+    bad_seq.sequence = {Segment::kText, Segment::kActions, Segment::kObs, Segment::kState,
+                        Segment::kLatents};
     st = load_written(bad_seq, {});
     EXPECT_EQ(st.code, BH07_ERR_FORMAT);
 }

@@ -1,5 +1,7 @@
 // Session semantics beyond the C API test: the frame window, the instruction K/V reuse, template
 // orders and the bidirectional action block.
+#include "session/session.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -7,7 +9,6 @@
 #include <vector>
 
 #include "model/model.h"
-#include "session/session.h"
 #include "test_util.h"
 
 using namespace bh07;
@@ -93,7 +94,8 @@ TEST(Session, ReusedInstructionCacheMatchesRecomputation) {
     const int32_t other[] = {1, 2};
     ASSERT_TRUE(a->push_tokens(other, 2).ok());  // a new instruction invalidates the forward
     std::vector<float> out(size_t(m->hp().chunk_len) * m->hp().action_dim);
-    EXPECT_EQ(a->sample_actions(0, 1, nullptr, nullptr, 0, out.data(), out.size()).code, BH07_ERR_STATE);
+    EXPECT_EQ(a->sample_actions(0, 1, nullptr, nullptr, 0, out.data(), out.size()).code,
+              BH07_ERR_STATE);
     ASSERT_TRUE(a->forward_latents().ok());
     auto with_other = actions(*a, *m, 7);
     EXPECT_GT(max_diff(with_other, actions(*b, *m, 7)), 1e-4);  // the instruction matters
