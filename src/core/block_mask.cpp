@@ -27,9 +27,21 @@ Status BlockMask::build(const MaskLayout &layout, int block) {
         int q0 = qb * block, q1 = std::min(layout.n_slots, q0 + block);
         for (int kb = 0; kb < nb; ++kb) {
             int k0 = kb * block, k1 = std::min(layout.n_slots, k0 + block);
+            // Per query row, the allowed keys of [k0, k1) are the causal run [k0, q] joined with
+            // the action block when both sides are actions: count them without visiting pairs.
             long n_allowed = 0;
-            for (int q = q0; q < q1; ++q)
-                for (int k = k0; k < k1; ++k) n_allowed += allowed(q, k) ? 1 : 0;
+            for (int q = q0; q < q1; ++q) {
+                int c_end = std::min(k1, q + 1);  // causal keys: [k0, c_end)
+                long n = std::max(0, c_end - k0);
+                bool q_act = layout.action_bidirectional && q >= layout.action_begin &&
+                             q < layout.action_end;
+                if (q_act) {  // add action keys beyond the causal run
+                    int a0 = std::max({k0, layout.action_begin, c_end});
+                    int a1 = std::min(k1, layout.action_end);
+                    n += std::max(0, a1 - a0);
+                }
+                n_allowed += n;
+            }
             if (n_allowed == 0) continue;
             bool touches_variable = k0 < layout.variable_end && layout.variable_begin < k1;
             bool full = n_allowed == long(q1 - q0) * (k1 - k0) && !touches_variable;

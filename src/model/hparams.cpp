@@ -181,6 +181,10 @@ Status HParams::validate() const {
     if (n_latents > 4096 || n_views == 0 || n_views > 64 || n_frames == 0 || n_frames > 256)
         return bad("latents / views / frames");
     if (max_text_tokens > 65536) return bad("max text tokens");
+    // Bounds on the sequence a session plans (all slot arithmetic stays far inside int).
+    if (vit.n_tokens() > 65536) return bad("more than 65536 vision tokens per frame");
+    if (uint64_t(n_frames) * n_views * vit.tokens_per_frame() > (1u << 20))
+        return bad("observation window over 2^20 tokens");
     bool has[5] = {false, false, false, false, false};
     for (Segment s : sequence) has[int(s)] = true;
     if (!has[int(Segment::kObs)] || !has[int(Segment::kState)] || !has[int(Segment::kActions)])
