@@ -43,6 +43,9 @@ set(BH07_SOURCES
   src/core/gemm.cpp
   src/core/gemm_generic.cpp
   src/core/gemm_avx2.cpp
+  src/core/cpu.cpp
+  src/core/quant.cpp
+  src/core/quant_avx2.cpp
   src/core/ops.cpp
   src/core/attention.cpp
   src/core/block_mask.cpp
@@ -69,8 +72,8 @@ target_compile_definitions(bh07_objects PRIVATE BH07_BUILD BH07_VERSION_STRING="
 set_target_properties(bh07_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
   CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
 if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
-  set_source_files_properties(src/core/gemm_avx2.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-ffp-contract=fast")
+  set_source_files_properties(src/core/gemm_avx2.cpp src/core/quant_avx2.cpp PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
   target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU)
 endif()
 
@@ -102,7 +105,10 @@ if(BH07_BUILD_TOOLS)
     src/tools/presets.cpp)
   target_link_libraries(bh07-convert PRIVATE bh07_objects)
   target_compile_options(bh07-convert PRIVATE ${BH07_WARNINGS})
-  install(TARGETS bh07-convert RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  add_executable(bh07-eval-quant src/tools/eval_quant_main.cpp)
+  target_link_libraries(bh07-eval-quant PRIVATE bh07_objects)
+  target_compile_options(bh07-eval-quant PRIVATE ${BH07_WARNINGS})
+  install(TARGETS bh07-convert bh07-eval-quant RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
 
 if(BH07_BUILD_EXAMPLES)

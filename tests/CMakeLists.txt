@@ -17,6 +17,11 @@ set_tests_properties(make_tiny_model PROPERTIES FIXTURES_SETUP tiny_model LABELS
 add_test(NAME make_tiny_f16_model
   COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_f16.gguf --seed 7 --type f16 --quiet)
 set_tests_properties(make_tiny_f16_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+foreach(q q8_0 q4_0)
+  add_test(NAME make_tiny_${q}_model
+    COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_${q}.gguf --seed 7 --type ${q} --quiet)
+  set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+endforeach()
 add_test(NAME make_wide_model
   COMMAND bh07-convert --random wide ${BH07_TEST_MODELS}/wide.gguf --seed 7 --type bf16 --quiet)
 set_tests_properties(make_wide_model PROPERTIES FIXTURES_SETUP wide_model LABELS "slow;c99")
@@ -31,7 +36,7 @@ target_link_libraries(bh07_header_cxx_check PRIVATE bh07)
 target_compile_options(bh07_header_cxx_check PRIVATE -Wall -Wextra -pedantic -Werror)
 add_test(NAME header_cxx17 COMMAND bh07_header_cxx_check)
 set_tests_properties(header_cxx17 PROPERTIES LABELS "unit")
-foreach(m tiny tiny_f16 wide)
+foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 wide)
   add_test(NAME api_c99_${m} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
   if(m STREQUAL "wide")
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED wide_model LABELS "c99;slow")
@@ -60,6 +65,12 @@ gtest_discover_tests(bh07_unit_tests
   PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
   ENVIRONMENT "BH07_TEST_MODELS=${BH07_TEST_MODELS}"
   DISCOVERY_TIMEOUT 60)
+
+# Quantisation accuracy against f32 with identical noise: the bars of the quantisation issue.
+add_test(NAME quant_accuracy_tiny
+  COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
+          ${BH07_TEST_MODELS}/tiny_q4_0.gguf --min-cos-actions 0.999 --min-cos-actions 0.99)
+set_tests_properties(quant_accuracy_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
 
 # The exported symbol list of the shared library: bh07_* only.
 add_test(NAME exported_symbols

@@ -1,18 +1,40 @@
 // Matrix products against weight matrices stored as PyTorch Linear weights.
 //
 // Shapes: x [M, K] row-major (one token per row), w [N, K] row-major (out_features x
-// in_features), bias [N] or NULL, y [M, N]:   y = x w^T + bias.
-// Work is split into fixed tiles of output columns, so the sum order of every output element is
-// the same for any thread count. The kernel path (portable or AVX2+FMA) is picked once at run
-// time from the CPU; BH07_KERNEL=generic forces the portable path.
+// in_features) in f32, q8_0 or q4_0, bias [N] or NULL, y [M, N]:   y = x w^T + bias.
+// Quantised weights: x is first quantised to q8_0 per row (into Exec::act_q), then each output
+// is a sum of exact int8 block dot products. Work is split into fixed tiles of output columns,
+// so the sum order of every output element is the same for any thread count. The kernel path
+// (portable or AVX2+FMA) is picked once at run time (core/cpu.h).
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 
 namespace bh07 {
 
 class ThreadPool;
 
+struct WeightMatrix {
+    const void *data = nullptr;
+    uint32_t type = 0;  // ggml type id: 0 f32, 2 q4_0, 8 q8_0
+    int rows = 0;       // N (out features)
+    int cols = 0;       // K (in features)
+    const float *f32() const { return static_cast<const float *>(data); }
+};
+
+// What a matrix product needs besides its operands: the pool, and scratch for activations
+// quantised on the fly (activation_scratch_bytes(max M, max K) bytes, or none for f32 models).
+struct Exec {
+    ThreadPool &pool;
+    uint8_t *act_q = nullptr;
+    size_t act_q_bytes = 0;
+};
+
+size_t activation_scratch_bytes(int max_rows, int max_cols);
+
+void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex);
+// The f32-only form (weights known to be f32).
 void matmul(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
             ThreadPool &pool);
 

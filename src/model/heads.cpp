@@ -23,37 +23,36 @@ void timestep_sinusoid(int32_t bucket, int dim, float *out) {
     }
 }
 
-void encode_state(const Model &m, HeadsScratch &s, const float *state, float *out,
-                  ThreadPool &pool) {
+void encode_state(const Model &m, HeadsScratch &s, const float *state, float *out, Exec &ex) {
     const ModelWeights &w = m.w();
     const int Ha = int(m.hp().llm.act_dim);
-    matmul(s.a, state, w.state1.w, w.state1.b, 1, Ha, w.state1.in, pool);
+    matmul(s.a, state, w.state1.w, w.state1.b, 1, ex);
     relu_inplace(s.a, size_t(Ha));
-    matmul(out, s.a, w.state2.w, w.state2.b, 1, Ha, Ha, pool);
+    matmul(out, s.a, w.state2.w, w.state2.b, 1, ex);
 }
 
 void encode_actions(const Model &m, HeadsScratch &s, const float *x, const int32_t *bucket,
-                    int rows, float *out, ThreadPool &pool) {
+                    int rows, float *out, Exec &ex) {
     const ModelWeights &w = m.w();
     const int Ha = int(m.hp().llm.act_dim);
-    matmul(s.a, x, w.act1.w, w.act1.b, rows, Ha, w.act1.in, pool);
+    matmul(s.a, x, w.act1.w, w.act1.b, rows, ex);
     for (int r = 0; r < rows; ++r) {
         float *c = s.cat + size_t(r) * 2 * Ha;
         std::memcpy(c, s.a + size_t(r) * Ha, sizeof(float) * Ha);
         timestep_sinusoid(bucket[r], Ha, c + Ha);
     }
-    matmul(s.a, s.cat, w.act2.w, w.act2.b, rows, Ha, 2 * Ha, pool);
+    matmul(s.a, s.cat, w.act2.w, w.act2.b, rows, ex);
     silu_inplace(s.a, size_t(rows) * Ha);
-    matmul(out, s.a, w.act3.w, w.act3.b, rows, Ha, Ha, pool);
+    matmul(out, s.a, w.act3.w, w.act3.b, rows, ex);
 }
 
 void decode_actions(const Model &m, HeadsScratch &s, const float *h, int rows, float *velocity,
-                    ThreadPool &pool) {
+                    Exec &ex) {
     const ModelWeights &w = m.w();
     const int Ha = int(m.hp().llm.act_dim);
-    matmul(s.a, h, w.dec1.w, w.dec1.b, rows, Ha, Ha, pool);
+    matmul(s.a, h, w.dec1.w, w.dec1.b, rows, ex);
     relu_inplace(s.a, size_t(rows) * Ha);
-    matmul(velocity, s.a, w.dec2.w, w.dec2.b, rows, w.dec2.out, Ha, pool);
+    matmul(velocity, s.a, w.dec2.w, w.dec2.b, rows, ex);
 }
 
 }  // namespace bh07

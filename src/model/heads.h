@@ -21,12 +21,11 @@ struct HeadsScratch {
     void plan(Arena &arena, const HParams &hp, int max_rows);
 };
 
-void encode_state(const Model &m, HeadsScratch &s, const float *state, float *out,
-                  ThreadPool &pool);
+void encode_state(const Model &m, HeadsScratch &s, const float *state, float *out, Exec &ex);
 void encode_actions(const Model &m, HeadsScratch &s, const float *x, const int32_t *bucket,
-                    int rows, float *out, ThreadPool &pool);
+                    int rows, float *out, Exec &ex);
 void decode_actions(const Model &m, HeadsScratch &s, const float *h, int rows, float *velocity,
-                    ThreadPool &pool);
+                    Exec &ex);
 void timestep_sinusoid(int32_t bucket, int dim, float *out);
 
 }  // namespace bh07

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "base/half.h"
+#include "core/quant.h"
 
 namespace bh07 {
 
@@ -13,8 +14,47 @@ struct LoadVisitor : TensorVisitor {
     Status status;
     explicit LoadVisitor(Model &model) : m(model) {}
 
+    // f32 view of a tensor: in place when f32 and aligned, else a widened copy.
+    const float *as_f32(const gguf::TensorInfo &ti) {
+        const size_t n = size_t(ti.n_elems);
+        if (ti.type == gguf::GGML_F32 && reinterpret_cast<uintptr_t>(ti.data) % alignof(float) == 0)
+            return reinterpret_cast<const float *>(ti.data);
+        std::unique_ptr<float[]> buf(new float[n]);
+        if (ti.type == gguf::GGML_F32) {
+            std::memcpy(buf.get(), ti.data, n * sizeof(float));
+        } else {
+            for (size_t i = 0; i < n; ++i) {
+                uint16_t h;
+                std::memcpy(&h, ti.data + 2 * i, 2);
+                buf[i] = ti.type == gguf::GGML_F16 ? f16_to_f32(h) : bf16_to_f32(h);
+            }
+        }
+        const float *p = buf.get();
+        m.widened_.push_back(std::move(buf));
+        return p;
+    }
+
+    Status check_finite(const std::string &name, const float *p, size_t n) {
+        for (size_t i = 0; i < n; ++i)
+            if (!std::isfinite(p[i]))
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' holds a non-finite value at %zu",
+                                  name.c_str(), i);
+        return Status::Ok();
+    }
+
+    // Quantised blocks: every scale must be finite (the int8 payload cannot be).
+    template <class Block>
+    Status check_scales(const std::string &name, const void *data, size_t n_blocks) {
+        const Block *b = static_cast<const Block *>(data);
+        for (size_t i = 0; i < n_blocks; ++i)
+            if (!std::isfinite(f16_to_f32(b[i].d)))
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' block %zu has a non-finite scale",
+                                  name.c_str(), i);
+        return Status::Ok();
+    }
+
     void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind,
-                const float **slot) override {
+                const float **slot, WeightMatrix *matrix) override {
         if (!status.ok()) return;
         const gguf::TensorInfo *ti = m.file_->tensor(name);
         if (!ti) {
@@ -35,46 +75,38 @@ struct LoadVisitor : TensorVisitor {
         }
         const size_t n = size_t(ti->n_elems);
         m.n_params_ += n;
-        m.weights_bytes_ += n * sizeof(float);
-        switch (ti->type) {
-            case gguf::GGML_F32:
-                if (reinterpret_cast<uintptr_t>(ti->data) % alignof(float) == 0) {
-                    *slot = reinterpret_cast<const float *>(ti->data);
-                } else {  // a file aligned to less than 4 bytes: copy rather than misread
-                    std::unique_ptr<float[]> buf(new float[n]);
-                    std::memcpy(buf.get(), ti->data, n * sizeof(float));
-                    *slot = buf.get();
-                    m.widened_.push_back(std::move(buf));
-                }
-                break;
-            case gguf::GGML_F16:
-            case gguf::GGML_BF16: {
-                std::unique_ptr<float[]> buf(new float[n]);
-                const uint8_t *src = ti->data;
-                for (size_t i = 0; i < n; ++i) {
-                    uint16_t h;
-                    std::memcpy(&h, src + 2 * i, 2);
-                    buf[i] = ti->type == gguf::GGML_F16 ? f16_to_f32(h) : bf16_to_f32(h);
-                }
-                *slot = buf.get();
-                m.widened_.push_back(std::move(buf));
-                break;
-            }
-            default:
-                status =
-                    make_error(BH07_ERR_UNSUPPORTED,
-                               "tensor '%s' is %s: this build computes f32/f16/bf16 weights only",
-                               name.c_str(), gguf::type_traits(ti->type)->name);
+        const bool quantised = ti->type == gguf::GGML_Q8_0 || ti->type == gguf::GGML_Q4_0;
+        if (quantised) {
+            if (!matrix) {
+                status = make_error(BH07_ERR_UNSUPPORTED,
+                                    "tensor '%s' is %s: only Linear weights may be quantised",
+                                    name.c_str(), gguf::type_traits(ti->type)->name);
                 return;
+            }
+            matrix->data = ti->data;
+            matrix->type = ti->type;
+            m.weights_bytes_ += ti->n_bytes;
+            m.quantised_ = true;
+            status = ti->type == gguf::GGML_Q8_0
+                         ? check_scales<BlockQ8_0>(name, ti->data, n / kQBlock)
+                         : check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
+            return;
+        }
+        if (ti->type != gguf::GGML_F32 && ti->type != gguf::GGML_F16 &&
+            ti->type != gguf::GGML_BF16) {
+            status = make_error(BH07_ERR_UNSUPPORTED, "tensor '%s' has type %s, not in this build",
+                                name.c_str(), gguf::type_traits(ti->type)->name);
+            return;
+        }
+        const float *p = as_f32(*ti);
+        m.weights_bytes_ += n * sizeof(float);
+        if (slot) *slot = p;
+        if (matrix) {
+            matrix->data = p;
+            matrix->type = gguf::GGML_F32;
         }
         // Non-finite weights would turn every output into NaN: reject them at load.
-        const float *p = *slot;
-        for (size_t i = 0; i < n; ++i)
-            if (!std::isfinite(p[i])) {
-                status = make_error(BH07_ERR_FORMAT, "tensor '%s' holds a non-finite value at %zu",
-                                    name.c_str(), i);
-                return;
-            }
+        status = check_finite(name, p, n);
     }
 };
 

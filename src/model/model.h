@@ -24,6 +24,7 @@ class Model {
     const ModelWeights &w() const { return w_; }
     uint64_t n_params() const { return n_params_; }
     uint64_t weights_bytes() const { return weights_bytes_; }
+    bool has_quantised_weights() const { return quantised_; }
     const gguf::File &file() const { return *file_; }
 
   private:
@@ -34,6 +35,7 @@ class Model {
     std::unique_ptr<gguf::File> file_;
     std::vector<std::unique_ptr<float[]>> widened_;  // f16/bf16 tensors converted to f32
     uint64_t n_params_ = 0, weights_bytes_ = 0;
+    bool quantised_ = false;
 };
 
 }  // namespace bh07

@@ -34,15 +34,15 @@ void plan_expert(Arena &arena, ExpertScratch &e, int rows, int dim, int mlp, siz
 // Attention-input half of a layer for one expert's rows: norms, q/k/v, QK-norm, RoPE, cache write.
 void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int rows, int dim,
                  const int32_t *slots, const LlmParams &p, const MotContext &ctx, KvCache &kv,
-                 int layer, ThreadPool &pool) {
+                 int layer, Exec &ex) {
     const int Dh = int(p.head_dim), Hq = int(p.n_heads), Hkv = int(p.n_kv_heads);
     const int qd = Hq * Dh, kvd = Hkv * Dh;
-    rms_norm(e.h, x, l.in_norm, rows, dim, p.rms_eps, pool);
-    matmul(e.q, e.h, l.q.w, nullptr, rows, qd, dim, pool);
-    matmul(e.k, e.h, l.k.w, nullptr, rows, kvd, dim, pool);
-    matmul(e.v, e.h, l.v.w, nullptr, rows, kvd, dim, pool);
-    rms_norm(e.q, e.q, l.q_norm, rows * Hq, Dh, p.rms_eps, pool);
-    rms_norm(e.k, e.k, l.k_norm, rows * Hkv, Dh, p.rms_eps, pool);
+    rms_norm(e.h, x, l.in_norm, rows, dim, p.rms_eps, ex.pool);
+    matmul(e.q, e.h, l.q.w, nullptr, rows, ex);
+    matmul(e.k, e.h, l.k.w, nullptr, rows, ex);
+    matmul(e.v, e.h, l.v.w, nullptr, rows, ex);
+    rms_norm(e.q, e.q, l.q_norm, rows * Hq, Dh, p.rms_eps, ex.pool);
+    rms_norm(e.k, e.k, l.k_norm, rows * Hkv, Dh, p.rms_eps, ex.pool);
     float *kc = kv.k_layer(layer), *vc = kv.v_layer(layer);
     const int half = Dh / 2;
     for (int r = 0; r < rows; ++r) {
@@ -57,16 +57,15 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
 
 // Everything after attention for one expert's rows: output projection, MLP, residuals.
 void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, int dim, int mlp,
-                  const LlmParams &p, ThreadPool &pool) {
-    const int qd = int(p.n_heads * p.head_dim);
-    matmul(e.h, e.att, l.o.w, nullptr, rows, dim, qd, pool);
+                  const LlmParams &p, Exec &ex) {
+    matmul(e.h, e.att, l.o.w, nullptr, rows, ex);
     add_inplace(x, e.h, size_t(rows) * dim);
-    rms_norm(e.h, x, l.post_norm, rows, dim, p.rms_eps, pool);
-    matmul(e.gate, e.h, l.gate.w, nullptr, rows, mlp, dim, pool);
-    matmul(e.up, e.h, l.up.w, nullptr, rows, mlp, dim, pool);
+    rms_norm(e.h, x, l.post_norm, rows, dim, p.rms_eps, ex.pool);
+    matmul(e.gate, e.h, l.gate.w, nullptr, rows, ex);
+    matmul(e.up, e.h, l.up.w, nullptr, rows, ex);
     silu_inplace(e.gate, size_t(rows) * mlp);
     mul_inplace(e.gate, e.up, size_t(rows) * mlp);
-    matmul(e.h, e.gate, l.down.w, nullptr, rows, dim, mlp, pool);
+    matmul(e.h, e.gate, l.down.w, nullptr, rows, ex);
     add_inplace(x, e.h, size_t(rows) * dim);
 }
 }  // namespace
@@ -82,7 +81,7 @@ void MotScratch::plan(Arena &arena, const HParams &hp, int max_und_rows, int max
 }
 
 void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &ctx,
-                 const MotPass &pass, ThreadPool &pool) {
+                 const MotPass &pass, Exec &ex) {
     const HParams &hp = m.hp();
     const LlmParams &p = hp.llm;
     const int Hu = int(p.und_dim), Ha = int(p.act_dim);
@@ -92,27 +91,27 @@ void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &c
         // All rows' K/V must be in the cache before any row attends.
         if (pass.n_und)
             project_qkv(L.und, s.und, pass.x_und, pass.n_und, Hu, pass.und_slots, p, ctx, kv, l,
-                        pool);
+                        ex);
         if (pass.n_act)
             project_qkv(L.act, s.act, pass.x_act, pass.n_act, Ha, pass.act_slots, p, ctx, kv, l,
-                        pool);
+                        ex);
         if (pass.n_und)
             masked_attention(s.und.att, s.und.q, pass.n_und, pass.und_slots, kv.k_layer(l),
                              kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
-                             s.attn_scratch_per_thread, pool);
+                             s.attn_scratch_per_thread, ex.pool);
         if (pass.n_act)
             masked_attention(s.act.att, s.act.q, pass.n_act, pass.act_slots, kv.k_layer(l),
                              kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
-                             s.attn_scratch_per_thread, pool);
+                             s.attn_scratch_per_thread, ex.pool);
         if (pass.n_und)
-            finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, int(p.und_mlp), p, pool);
+            finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, int(p.und_mlp), p, ex);
         if (pass.n_act)
-            finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, int(p.act_mlp), p, pool);
+            finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, int(p.act_mlp), p, ex);
     }
     if (pass.n_und)
-        rms_norm(pass.x_und, pass.x_und, m.w().norm_und, pass.n_und, Hu, p.rms_eps, pool);
+        rms_norm(pass.x_und, pass.x_und, m.w().norm_und, pass.n_und, Hu, p.rms_eps, ex.pool);
     if (pass.n_act)
-        rms_norm(pass.x_act, pass.x_act, m.w().norm_act, pass.n_act, Ha, p.rms_eps, pool);
+        rms_norm(pass.x_act, pass.x_act, m.w().norm_act, pass.n_act, Ha, p.rms_eps, ex.pool);
 }
 
 }  // namespace bh07

@@ -62,6 +62,6 @@ struct MotPass {
 };
 
 void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &ctx,
-                 const MotPass &pass, ThreadPool &pool);
+                 const MotPass &pass, Exec &ex);
 
 }  // namespace bh07

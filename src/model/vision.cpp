@@ -29,8 +29,7 @@ const float *vision_last_hidden(const VisionScratch &s, const HParams &hp) {
     return s.x + (hp.vit.use_cls ? hp.vit.dim : 0);
 }
 
-void encode_frame(const Model &m, VisionScratch &s, const float *image, float *out,
-                  ThreadPool &pool) {
+void encode_frame(const Model &m, VisionScratch &s, const float *image, float *out, Exec &ex) {
     const HParams &hp = m.hp();
     const VitParams &v = hp.vit;
     const ModelWeights &w = m.w();
@@ -48,25 +47,25 @@ void encode_frame(const Model &m, VisionScratch &s, const float *image, float *o
                                 image + size_t(c) * S * S + size_t(py * p + ky) * S + px * p,
                                 sizeof(float) * p);
         }
-    matmul(s.x + size_t(cls) * D, s.patches, w.patch.w, w.patch.b, P, D, w.patch.in, pool);
+    matmul(s.x + size_t(cls) * D, s.patches, w.patch.w, w.patch.b, P, ex);
     if (cls) std::memcpy(s.x, w.cls, sizeof(float) * D);
     add_inplace(s.x, w.pos, size_t(N) * D);
 
     const int F = int(v.mlp_dim);
     for (const VitLayer &l : w.vit) {
-        layer_norm(s.h, s.x, l.norm1_w, l.norm1_b, N, D, v.ln_eps, pool);
-        matmul(s.qkv, s.h, l.qkv.w, l.qkv.b, N, 3 * D, D, pool);
+        layer_norm(s.h, s.x, l.norm1_w, l.norm1_b, N, D, v.ln_eps, ex.pool);
+        matmul(s.qkv, s.h, l.qkv.w, l.qkv.b, N, ex);
         dense_attention(s.att, s.qkv, N, int(v.n_heads), D / int(v.n_heads), s.attn_scratch,
-                        s.attn_scratch_per_thread, pool);
-        matmul(s.h, s.att, l.proj.w, l.proj.b, N, D, D, pool);
+                        s.attn_scratch_per_thread, ex.pool);
+        matmul(s.h, s.att, l.proj.w, l.proj.b, N, ex);
         if (l.ls1)
             scale_add_inplace(s.x, l.ls1, s.h, N, D);
         else
             add_inplace(s.x, s.h, size_t(N) * D);
-        layer_norm(s.h, s.x, l.norm2_w, l.norm2_b, N, D, v.ln_eps, pool);
-        matmul(s.mlp, s.h, l.fc1.w, l.fc1.b, N, F, D, pool);
+        layer_norm(s.h, s.x, l.norm2_w, l.norm2_b, N, D, v.ln_eps, ex.pool);
+        matmul(s.mlp, s.h, l.fc1.w, l.fc1.b, N, ex);
         gelu_inplace(s.mlp, size_t(N) * F);
-        matmul(s.h, s.mlp, l.fc2.w, l.fc2.b, N, D, F, pool);
+        matmul(s.h, s.mlp, l.fc2.w, l.fc2.b, N, ex);
         if (l.ls2)
             scale_add_inplace(s.x, l.ls2, s.h, N, D);
         else
@@ -87,10 +86,10 @@ void encode_frame(const Model &m, VisionScratch &s, const float *image, float *o
 
     const int T = g2 * g2, Hu = int(hp.llm.und_dim);
     layer_norm(s.shuffled, s.shuffled, w.conn_ln_w, w.conn_ln_b, T, SD, hp.llm.connector_ln_eps,
-               pool);
-    matmul(s.conn, s.shuffled, w.conn1.w, w.conn1.b, T, Hu, SD, pool);
+               ex.pool);
+    matmul(s.conn, s.shuffled, w.conn1.w, w.conn1.b, T, ex);
     gelu_inplace(s.conn, size_t(T) * Hu);
-    matmul(out, s.conn, w.conn2.w, w.conn2.b, T, Hu, Hu, pool);
+    matmul(out, s.conn, w.conn2.w, w.conn2.b, T, ex);
 }
 
 }  // namespace bh07

@@ -26,8 +26,7 @@ struct VisionScratch {
 };
 
 // image: [3, S, S] preprocessed. out: [tokens_per_frame, und_dim].
-void encode_frame(const Model &m, VisionScratch &s, const float *image, float *out,
-                  ThreadPool &pool);
+void encode_frame(const Model &m, VisionScratch &s, const float *image, float *out, Exec &ex);
 
 // The ViT output before pixel shuffle and connector, for tests: [P, D] (CLS dropped).
 const float *vision_last_hidden(const VisionScratch &s, const HParams &hp);

@@ -12,12 +12,16 @@ using Shape = std::vector<uint64_t>;
 struct Walker {
     TensorVisitor &v;
     void t(const std::string &name, Shape shape, InitKind kind, const float **slot) {
-        v.tensor(name, shape, kind, slot);
+        v.tensor(name, shape, kind, slot, nullptr);
+    }
+    void matrix(const std::string &name, Shape shape, WeightMatrix &m) {
+        m.rows = int(shape[0]);
+        m.cols = 1;
+        for (size_t d = 1; d < shape.size(); ++d) m.cols *= int(shape[d]);
+        v.tensor(name, shape, InitKind::kWeight, nullptr, &m);
     }
     void linear(const std::string &prefix, Linear &l, int out, int in, bool bias) {
-        l.out = out;
-        l.in = in;
-        t(prefix + ".weight", {uint64_t(out), uint64_t(in)}, InitKind::kWeight, &l.w);
+        matrix(prefix + ".weight", {uint64_t(out), uint64_t(in)}, l.w);
         if (bias) t(prefix + ".bias", {uint64_t(out)}, InitKind::kBias, &l.b);
     }
     void norm(const std::string &name, int dim, const float **slot) {
@@ -52,10 +56,8 @@ void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
     const std::string emb = "vit_model.embeddings.";
     if (vp.use_cls)
         wk.t(emb + "class_embedding", {1, 1, uint64_t(D)}, InitKind::kEmbedding, &w->cls);
-    w->patch.out = D;
-    w->patch.in = 3 * p * p;
-    wk.t(emb + "patch_embedding.weight", {uint64_t(D), 3, uint64_t(p), uint64_t(p)},
-         InitKind::kWeight, &w->patch.w);
+    wk.matrix(emb + "patch_embedding.weight", {uint64_t(D), 3, uint64_t(p), uint64_t(p)},
+              w->patch.w);
     wk.t(emb + "patch_embedding.bias", {uint64_t(D)}, InitKind::kBias, &w->patch.b);
     wk.t(emb + "position_embedding", {1, uint64_t(vp.n_tokens()), uint64_t(D)},
          InitKind::kEmbedding, &w->pos);

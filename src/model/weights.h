@@ -7,15 +7,18 @@
 #include <string>
 #include <vector>
 
+#include "core/gemm.h"
 #include "model/hparams.h"
 
 namespace bh07 {
 
-// A Linear layer as stored by PyTorch: w [out, in] row-major, b [out] or nullptr.
+// A Linear layer as stored by PyTorch: w [out, in] row-major (f32 or block-quantised),
+// b [out] or nullptr.
 struct Linear {
-    const float *w = nullptr;
+    WeightMatrix w;
     const float *b = nullptr;
-    int out = 0, in = 0;
+    int out() const { return w.rows; }
+    int in() const { return w.cols; }
 };
 
 struct VitLayer {
@@ -38,7 +41,7 @@ struct MotLayer {
 struct ModelWeights {
     // vision
     const float *cls = nullptr;  // [D]
-    Linear patch;                // conv weight [D, 3, p, p] seen as [D, 3*p*p]
+    Linear patch;                // conv weight [D, 3, p, p] seen as [D, 3*p*p] (always f32)
     const float *pos = nullptr;  // [n_tokens, D]
     std::vector<VitLayer> vit;
     // connector: LayerNorm(4D) -> Linear -> GELU -> Linear
@@ -60,9 +63,10 @@ enum class InitKind : uint8_t { kWeight, kBias, kNorm, kLayerScale, kEmbedding }
 
 struct TensorVisitor {
     virtual ~TensorVisitor() = default;
-    // shape in PyTorch order; *slot receives the tensor's f32 data (loader only).
+    // shape in PyTorch order. The loader fills exactly one of: *slot (a tensor read as f32) or
+    // *matrix (a Linear weight, which may stay block-quantised); the other is nullptr.
     virtual void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind kind,
-                        const float **slot) = 0;
+                        const float **slot, WeightMatrix *matrix) = 0;
 };
 
 // Walks every tensor the runtime uses, in a fixed order, with its official checkpoint name.

@@ -1,5 +1,6 @@
 #include "session/session.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <thread>
@@ -118,6 +119,17 @@ void Session::plan(Arena &a) {
     bucket_ = a.take<int32_t>(T);
     frames_pushed_ = a.take<uint32_t>(hp.n_views);
     frame_head_ = a.take<uint32_t>(hp.n_views);
+    if (model_.has_quantised_weights()) {  // the largest product any pass makes
+        const VitParams &v = hp.vit;
+        const LlmParams &l = hp.llm;
+        int rows = std::max({int(v.n_tokens()), max_und_rows_, max_act_rows_});
+        int cols =
+            int(std::max({v.dim, v.mlp_dim, v.shuffled_dim(), 3 * v.patch_size * v.patch_size,
+                          l.und_dim, l.und_mlp, l.act_dim, l.act_mlp, 2 * l.act_dim,
+                          l.n_heads * l.head_dim, hp.state_dim, hp.action_dim}));
+        act_q_bytes_ = activation_scratch_bytes(rows, cols);
+        act_q_ = a.take<uint8_t>(act_q_bytes_);
+    }
 }
 
 void Session::update_positions() {
@@ -178,7 +190,8 @@ Status Session::push_image(uint32_t view, uint32_t width, uint32_t height, uint3
     const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
     preprocess_image(rgb, int(width), int(height), int(stride), hp.vit, vision_.image);
     float *dst = frames_ + (size_t(view) * hp.n_frames + frame_head_[view]) * frame;
-    encode_frame(model_, vision_, vision_.image, dst, *pool_);
+    Exec ex = exec();
+    encode_frame(model_, vision_, vision_.image, dst, ex);
     frame_head_[view] = (frame_head_[view] + 1) % hp.n_frames;
     if (frames_pushed_[view] < hp.n_frames) ++frames_pushed_[view];
     forward_valid_ = false;
@@ -230,6 +243,7 @@ Status Session::forward_latents() {
     const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim);
     const int tpf = int(hp.vit.tokens_per_frame());
     const size_t frame = size_t(tpf) * Hu;
+    Exec ex = exec();
     MotPass pass;
     pass.x_und = x_und_;
     pass.und_slots = und_slots_;
@@ -267,7 +281,7 @@ Status Session::forward_latents() {
                 break;
             case Segment::kState:
                 act_slots_[na] = b;
-                encode_state(model_, heads_, state_, x_act_ + size_t(na) * Ha, *pool_);
+                encode_state(model_, heads_, state_, x_act_ + size_t(na) * Ha, ex);
                 ++na;
                 break;
             case Segment::kActions:
@@ -277,7 +291,7 @@ Status Session::forward_latents() {
     pass.n_und = nu;
     pass.n_act = na;
     MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
-    mot_forward(model_, mot_, kv_, ctx, pass, *pool_);
+    mot_forward(model_, mot_, kv_, ctx, pass, ex);
     if (latent_row >= 0)
         std::memcpy(latents_, x_und_ + size_t(latent_row) * Hu, sizeof(float) * hp.n_latents * Hu);
     static_valid_ = true;
@@ -338,13 +352,14 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
     pass.x_act = x_act_;
     MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
     const float dt = 1.0f / float(N);
+    Exec ex = exec();
     for (uint32_t i = 0; i < N; ++i) {
         const int32_t b = int32_t((1000ull * i) / N);
         for (size_t r = 0; r < T; ++r) bucket_[r] = r < prefix_len ? 1000 : b;
         if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
-        encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, *pool_);
-        mot_forward(model_, mot_, kv_, ctx, pass, *pool_);
-        decode_actions(model_, heads_, x_act_, int(T), velocity_, *pool_);
+        encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, ex);
+        mot_forward(model_, mot_, kv_, ctx, pass, ex);
+        decode_actions(model_, heads_, x_act_, int(T), velocity_, ex);
         for (size_t j = 0; j < T * A; ++j) x_t_[j] += dt * velocity_[j];
         if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
     }

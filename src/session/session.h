@@ -58,6 +58,7 @@ class Session {
     void plan(Arena &arena);
     void update_positions();
     int window_ring_index(uint32_t view, uint32_t age) const;
+    Exec exec() { return Exec{*pool_, act_q_, act_q_bytes_}; }
 
     const Model &model_;
     std::unique_ptr<ThreadPool> pool_;
@@ -90,6 +91,8 @@ class Session {
     int32_t *bucket_ = nullptr;
     uint32_t *frames_pushed_ = nullptr;  // per view, saturates at n_frames
     uint32_t *frame_head_ = nullptr;     // per view, next ring index to write
+    uint8_t *act_q_ = nullptr;           // activations quantised for q8_0/q4_0 products
+    size_t act_q_bytes_ = 0;
 
     // context state
     uint32_t n_text_ = 0;

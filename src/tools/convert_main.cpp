@@ -3,8 +3,11 @@
 //   bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]
 //   bh07-convert --random tiny|wide|full OUT.gguf [--seed N] [--type ...] [--layers N] [--quiet]
 //
-// Type policy: tensors of one dimension (norm weights, biases, layer scales) always stay f32;
-// everything else takes --type (default f32).
+// Type policy: tensors of one dimension (norm weights, biases, layer scales) always stay f32.
+// f16/bf16 apply to every other tensor. q8_0/q4_0 apply only to Linear weight matrices whose rows
+// are a multiple of 32: embeddings (tokens, positions, CLS), the latent queries, the patch
+// convolution and the small heads (proprio_encoder_robot, action_encoder, action_decoder) stay
+// f32, as does every tensor whose name contains a --keep-f32 PATTERN (repeatable).
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -13,6 +16,7 @@
 #include <vector>
 
 #include "base/half.h"
+#include "core/quant.h"
 #include "format/gguf.h"
 #include "model/hparams.h"
 #include "model/weights.h"
@@ -33,7 +37,7 @@ struct Planned {
 struct Collect : TensorVisitor {
     std::vector<Planned> list;
     void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind kind,
-                const float **) override {
+                const float **, WeightMatrix *) override {
         uint64_t n = 1;
         for (auto d : shape) n *= d;
         list.push_back({name, shape, kind, n});
@@ -41,10 +45,12 @@ struct Collect : TensorVisitor {
 };
 
 void usage() {
-    std::fprintf(stderr,
-                 "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]\n"
-                 "       bh07-convert --random tiny|wide|full OUT.gguf [--seed N] [--type T]\n"
-                 "                    [--layers N] [--quiet]\n");
+    std::fprintf(
+        stderr,
+        "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
+        "       bh07-convert --random tiny|wide|full OUT.gguf [--seed N] [--type T]\n"
+        "                    [--layers N] [--keep-f32 PATTERN]... [--quiet]\n"
+        "  T: f32 (default), f16, bf16, q8_0, q4_0\n");
 }
 
 int fail(const Status &st) {
@@ -66,6 +72,8 @@ int main(int argc, char **argv) {
     long layers = -1;
     bool quiet = false;
     std::vector<std::string> pos;
+    std::vector<std::string> keep_f32 = {"proprio_encoder_robot.", "action_encoder.",
+                                         "action_decoder."};
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> const char * {
@@ -85,6 +93,8 @@ int main(int argc, char **argv) {
             layers = std::strtol(next(), nullptr, 10);
         else if (a == "--quiet")
             quiet = true;
+        else if (a == "--keep-f32")
+            keep_f32.push_back(next());
         else if (a == "-h" || a == "--help") {
             usage();
             return 0;
@@ -107,8 +117,12 @@ int main(int argc, char **argv) {
         gtype = gguf::GGML_F16;
     else if (type == "bf16")
         gtype = gguf::GGML_BF16;
+    else if (type == "q8_0")
+        gtype = gguf::GGML_Q8_0;
+    else if (type == "q4_0")
+        gtype = gguf::GGML_Q4_0;
     else {
-        std::fprintf(stderr, "bh07-convert: --type %s: this build writes f32, f16 or bf16\n",
+        std::fprintf(stderr, "bh07-convert: --type %s: f32, f16, bf16, q8_0 or q4_0\n",
                      type.c_str());
         return 2;
     }
@@ -166,8 +180,18 @@ int main(int argc, char **argv) {
     hp.write(w);
     w.add_string("general.source", preset.empty() ? src : "random:" + preset);
     uint64_t total = 0;
+    const bool quantising = gtype == gguf::GGML_Q8_0 || gtype == gguf::GGML_Q4_0;
+    auto type_of = [&](const Planned &p) -> uint32_t {
+        if (p.shape.size() == 1) return gguf::GGML_F32;
+        if (!quantising) return gtype;
+        bool matrix = p.kind == InitKind::kWeight && p.shape.size() == 2 && p.shape[1] % 32 == 0;
+        for (const auto &pat : keep_f32) matrix &= p.name.find(pat) == std::string::npos;
+        return matrix ? gtype : uint32_t(gguf::GGML_F32);
+    };
+    std::vector<uint32_t> types;
     for (const Planned &p : plan.list) {
-        uint32_t t = p.shape.size() == 1 ? uint32_t(gguf::GGML_F32) : gtype;
+        uint32_t t = type_of(p);
+        types.push_back(t);
         Status st = w.add_tensor(p.name, t, p.shape);
         if (!st.ok()) return fail(st);
         total += w.tensor_bytes(w.n_tensors() - 1);
@@ -184,8 +208,19 @@ int main(int argc, char **argv) {
             safetensor_to_f32(*ckpt.tensors().at(p.name), f32.data());
         else
             random_tensor(p.kind, p.shape, seed, i, f32.data());
-        if (n_bytes == f32.size() * 4) {
+        if (types[i] == gguf::GGML_F32) {
             std::memcpy(dst, f32.data(), n_bytes);
+        } else if (types[i] == gguf::GGML_Q8_0 || types[i] == gguf::GGML_Q4_0) {
+            const int K = int(p.shape[1]);
+            const size_t row_bytes = size_t(K / 32) * (types[i] == gguf::GGML_Q8_0 ? 34 : 18);
+            for (uint64_t r = 0; r < p.shape[0]; ++r) {
+                const float *src = f32.data() + r * uint64_t(K);
+                uint8_t *d = dst + r * row_bytes;
+                if (types[i] == gguf::GGML_Q8_0)
+                    quantize_row_q8_0(src, reinterpret_cast<BlockQ8_0 *>(d), K);
+                else
+                    quantize_row_q4_0(src, reinterpret_cast<BlockQ4_0 *>(d), K);
+            }
         } else {
             uint16_t *h = reinterpret_cast<uint16_t *>(dst);
             for (size_t j = 0; j < f32.size(); ++j)

@@ -228,3 +228,101 @@ TEST(ThreadPool, RunsEveryTaskOnce) {
         for (int h : hits) ASSERT_EQ(h, 50);
     }
 }
+
+// ------------------------------------------------------------------------- quantised weights
+
+#include "base/half.h"
+#include "core/quant.h"
+
+namespace {
+template <class Block>
+std::vector<Block> quantize_matrix(const std::vector<float> &w, int N, int K) {
+    std::vector<Block> q(size_t(N) * K / kQBlock);
+    for (int n = 0; n < N; ++n) {
+        if constexpr (sizeof(Block) == sizeof(BlockQ8_0))
+            quantize_row_q8_0(w.data() + size_t(n) * K, q.data() + size_t(n) * K / kQBlock, K);
+        else
+            quantize_row_q4_0(w.data() + size_t(n) * K, q.data() + size_t(n) * K / kQBlock, K);
+    }
+    return q;
+}
+}  // namespace
+
+TEST(Quant, RoundTripErrorIsWithinHalfAStep) {
+    auto x = randn(32 * 64, 21);
+    std::vector<BlockQ8_0> q8(64);
+    std::vector<BlockQ4_0> q4(64);
+    quantize_row_q8_0(x.data(), q8.data(), int(x.size()));
+    quantize_row_q4_0(x.data(), q4.data(), int(x.size()));
+    std::vector<float> y8(x.size()), y4(x.size());
+    dequantize_row_q8_0(q8.data(), y8.data(), int(x.size()));
+    dequantize_row_q4_0(q4.data(), y4.data(), int(x.size()));
+    for (size_t b = 0; b < 64; ++b) {
+        float d8 = std::fabs(f16_to_f32(q8[b].d)), d4 = std::fabs(f16_to_f32(q4[b].d));
+        for (size_t i = b * 32; i < b * 32 + 32; ++i) {
+            // Half a step (plus float rounding); q4_0 puts the extreme at -8 so the other end,
+            // clamped at +7, can be a whole step off.
+            EXPECT_LE(std::fabs(x[i] - y8[i]), 0.5f * d8 * 1.0001f + 1e-6f);
+            EXPECT_LE(std::fabs(x[i] - y4[i]), 1.0f * d4 * 1.0001f + 1e-6f);
+        }
+    }
+    std::vector<float> zero(32, 0.0f), back(32, 1.0f);
+    quantize_row_q8_0(zero.data(), q8.data(), 32);
+    dequantize_row_q8_0(q8.data(), back.data(), 32);
+    for (float v : back) EXPECT_EQ(v, 0.0f);
+}
+
+TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
+    const int M = 7, N = 37, K = 96;
+    auto x = randn(size_t(M) * K, 22), wf = randn(size_t(N) * K, 23), bias = randn(size_t(N), 24);
+    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+    ActRows a;
+    a.base = act.data();
+    a.K = K;
+    for (int m = 0; m < M; ++m)
+        quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
+                                const_cast<int8_t *>(a.q(m)));
+    auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
+    auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
+    for (int type : {8, 2}) {
+        const void *w = type == 8 ? static_cast<const void *>(q8.data()) : q4.data();
+        std::vector<float> wd(wf.size());
+        for (int n = 0; n < N; ++n) {
+            if (type == 8)
+                dequantize_row_q8_0(q8.data() + size_t(n) * K / 32, wd.data() + size_t(n) * K, K);
+            else
+                dequantize_row_q4_0(q4.data() + size_t(n) * K / 32, wd.data() + size_t(n) * K, K);
+        }
+        std::vector<float> g(size_t(M) * N), v(size_t(M) * N);
+        quant_detail::qgemm_tile_generic(g.data(), a, w, uint32_t(type), bias.data(), M, N, 0, N);
+        quant_detail::qgemm_tile_avx2(v.data(), a, w, uint32_t(type), bias.data(), M, N, 0, N);
+        for (int m = 0; m < M; ++m)
+            for (int n = 0; n < N; ++n) {
+                double r = bias[n];
+                for (int k = 0; k < K; ++k) {
+                    double xq = double(a.d(m)[k / 32]) * a.q(m)[k];
+                    r += xq * wd[size_t(n) * K + k];
+                }
+                ASSERT_NEAR(g[size_t(m) * N + n], r, 1e-4 * (1 + std::fabs(r)))
+                    << type << " " << m << "," << n;
+                ASSERT_NEAR(v[size_t(m) * N + n], g[size_t(m) * N + n], 1e-5 * (1 + std::fabs(r)));
+            }
+    }
+}
+
+TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
+    const int M = 19, N = 70, K = 128;
+    auto x = randn(size_t(M) * K, 25), wf = randn(size_t(N) * K, 26);
+    auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
+    WeightMatrix w{q4.data(), 2, N, K};
+    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+    std::vector<float> ref(size_t(M) * N), y(ref.size());
+    for (int t = 1; t <= 3; ++t) {
+        ThreadPool pool(t);
+        Exec ex{pool, act.data(), act.size()};
+        matmul(t == 1 ? ref.data() : y.data(), x.data(), w, nullptr, M, ex);
+        if (t > 1) {
+            EXPECT_EQ(std::memcmp(ref.data(), y.data(), y.size() * 4), 0) << t;
+        }
+    }
+}

@@ -28,7 +28,7 @@ inline std::vector<PlannedTensor> planned_tensors(const HParams &hp) {
     struct C : TensorVisitor {
         std::vector<PlannedTensor> list;
         void tensor(const std::string &n, const std::vector<uint64_t> &s, InitKind k,
-                    const float **) override {
+                    const float **, WeightMatrix *) override {
             list.push_back({n, s, k});
         }
     } c;

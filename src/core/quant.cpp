@@ -1,0 +1,121 @@
+#include "core/quant.h"
+
+#include <cmath>
+
+#include "base/half.h"
+
+namespace bh07 {
+
+void quantize_row_q8_0(const float *x, BlockQ8_0 *out, int n) {
+    for (int b = 0; b < n / kQBlock; ++b) {
+        const float *xb = x + b * kQBlock;
+        float amax = 0.0f;
+        for (int i = 0; i < kQBlock; ++i) amax = std::fmax(amax, std::fabs(xb[i]));
+        // Quantise against the scale as stored (f16), so x - d*q stays within half a step.
+        out[b].d = f32_to_f16(amax / 127.0f);
+        const float d = f16_to_f32(out[b].d);
+        const float id = d != 0.0f ? 1.0f / d : 0.0f;
+        for (int i = 0; i < kQBlock; ++i) {
+            long q = std::lrintf(xb[i] * id);
+            out[b].q[i] = int8_t(q > 127 ? 127 : q < -127 ? -127 : q);
+        }
+    }
+}
+
+void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n) {
+    for (int b = 0; b < n / kQBlock; ++b) {
+        const float *xb = x + b * kQBlock;
+        float amax = 0.0f, max = 0.0f;  // the value of largest magnitude, with its sign
+        for (int i = 0; i < kQBlock; ++i)
+            if (std::fabs(xb[i]) > amax) {
+                amax = std::fabs(xb[i]);
+                max = xb[i];
+            }
+        out[b].d = f32_to_f16(max / -8.0f);
+        const float d = f16_to_f32(out[b].d);
+        const float id = d != 0.0f ? 1.0f / d : 0.0f;
+        for (int i = 0; i < kQBlock / 2; ++i) {
+            int lo = int(std::floor(xb[i] * id + 8.5f));
+            int hi = int(std::floor(xb[i + kQBlock / 2] * id + 8.5f));
+            lo = lo > 15 ? 15 : lo < 0 ? 0 : lo;
+            hi = hi > 15 ? 15 : hi < 0 ? 0 : hi;
+            out[b].qs[i] = uint8_t(lo | (hi << 4));
+        }
+    }
+}
+
+void dequantize_row_q8_0(const BlockQ8_0 *in, float *x, int n) {
+    for (int b = 0; b < n / kQBlock; ++b) {
+        const float d = f16_to_f32(in[b].d);
+        for (int i = 0; i < kQBlock; ++i) x[b * kQBlock + i] = d * float(in[b].q[i]);
+    }
+}
+
+void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n) {
+    for (int b = 0; b < n / kQBlock; ++b) {
+        const float d = f16_to_f32(in[b].d);
+        for (int i = 0; i < kQBlock / 2; ++i) {
+            x[b * kQBlock + i] = d * float((in[b].qs[i] & 0x0f) - 8);
+            x[b * kQBlock + i + kQBlock / 2] = d * float((in[b].qs[i] >> 4) - 8);
+        }
+    }
+}
+
+void quantize_activation_row(const float *x, int K, float *d, int8_t *q) {
+    for (int b = 0; b < K / kQBlock; ++b) {
+        const float *xb = x + b * kQBlock;
+        float amax = 0.0f;
+        for (int i = 0; i < kQBlock; ++i) amax = std::fmax(amax, std::fabs(xb[i]));
+        d[b] = amax / 127.0f;
+        const float id = amax != 0.0f ? 127.0f / amax : 0.0f;
+        for (int i = 0; i < kQBlock; ++i) q[b * kQBlock + i] = int8_t(std::lrintf(xb[i] * id));
+    }
+}
+
+namespace quant_detail {
+
+namespace {
+// Exact int32 dot of one weight block with 32 activation values.
+int32_t block_dot(const BlockQ8_0 &w, const int8_t *x) {
+    int32_t s = 0;
+    for (int i = 0; i < kQBlock; ++i) s += int32_t(w.q[i]) * int32_t(x[i]);
+    return s;
+}
+int32_t block_dot(const BlockQ4_0 &w, const int8_t *x) {
+    int32_t s = 0;
+    for (int i = 0; i < kQBlock / 2; ++i) {
+        s += ((w.qs[i] & 0x0f) - 8) * int32_t(x[i]);
+        s += ((w.qs[i] >> 4) - 8) * int32_t(x[i + kQBlock / 2]);
+    }
+    return s;
+}
+
+template <class Block>
+void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N, int n0,
+          int n1) {
+    const int nb = x.K / kQBlock;
+    for (int m = 0; m < M; ++m) {
+        const float *xd = x.d(m);
+        const int8_t *xq = x.q(m);
+        for (int n = n0; n < n1; ++n) {
+            const Block *wr = w + size_t(n) * nb;
+            float acc = 0.0f;
+            for (int b = 0; b < nb; ++b)
+                acc += float(block_dot(wr[b], xq + b * kQBlock)) * (f16_to_f32(wr[b].d) * xd[b]);
+            y[size_t(m) * N + n] = acc + (bias ? bias[n] : 0.0f);
+        }
+    }
+}
+}  // namespace
+
+void qgemm_tile_generic(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
+                        int M, int N, int n0, int n1) {
+    if (type == 8)
+        tile(y, x, static_cast<const BlockQ8_0 *>(w), bias, M, N, n0, n1);
+    else
+        tile(y, x, static_cast<const BlockQ4_0 *>(w), bias, M, N, n0, n1);
+}
+
+}  // namespace quant_detail
+
+}  // namespace bh07

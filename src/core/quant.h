@@ -1,0 +1,63 @@
+// Block-quantised weights in ggml's layouts, and their dot products with activations quantised on
+// the fly.
+//
+//   q8_0 block (34 bytes): f16 d; int8 q[32]            x_i = d * q_i,        d = max|x| / 127
+//   q4_0 block (18 bytes): f16 d; uint8 qs[16]          x_i = d * (n_i - 8),  d = x_amax / -8
+//        n_i = low nibble of qs[i] for i < 16, high nibble of qs[i - 16] for i >= 16
+//
+// Activations are quantised to q8_0 per row (the same block of 32), so a block's dot product is
+// an exact int32 sum scaled once by d_w * d_x. Blocks are summed in order in float: the result
+// never depends on threads; it may differ between the portable and the AVX2 path by rounding.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace bh07 {
+
+constexpr int kQBlock = 32;
+
+struct BlockQ8_0 {
+    uint16_t d;  // IEEE half
+    int8_t q[kQBlock];
+};
+struct BlockQ4_0 {
+    uint16_t d;
+    uint8_t qs[kQBlock / 2];
+};
+static_assert(sizeof(BlockQ8_0) == 34, "ggml q8_0 layout");
+static_assert(sizeof(BlockQ4_0) == 18, "ggml q4_0 layout");
+
+// n must be a multiple of 32.
+void quantize_row_q8_0(const float *x, BlockQ8_0 *out, int n);
+void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n);
+void dequantize_row_q8_0(const BlockQ8_0 *in, float *x, int n);
+void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n);
+
+// Activations quantised on the fly, one row of K values: K/32 float scales, then K int8 values
+// (x_i ~= d[i/32] * q[i], d = max|x| / 127 over the block). Unlike weights, the scale is kept
+// in float: it costs nothing to store and removes one rounding.
+struct ActRows {
+    uint8_t *base = nullptr;
+    int K = 0;
+    size_t row_bytes() const { return size_t(K / kQBlock) * sizeof(float) + size_t(K); }
+    const float *d(int m) const {
+        return reinterpret_cast<const float *>(base + size_t(m) * row_bytes());
+    }
+    const int8_t *q(int m) const {
+        return reinterpret_cast<const int8_t *>(base + size_t(m) * row_bytes() +
+                                                size_t(K / kQBlock) * 4);
+    }
+};
+void quantize_activation_row(const float *x, int K, float *d, int8_t *q);
+
+// Columns [n0, n1) of y [M, N] = act x (dequantised weights w [N, K])^T + bias, for q8_0 or
+// q4_0 weights (type as ggml ids 8, 2).
+namespace quant_detail {
+void qgemm_tile_generic(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
+                        int M, int N, int n0, int n1);
+void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
+                     int M, int N, int n0, int n1);
+}  // namespace quant_detail
+
+}  // namespace bh07
