@@ -100,3 +100,4 @@ if(BH07_PYTHON)
   set_tests_properties(python_binding PROPERTIES LABELS "python" FIXTURES_REQUIRED tiny_model
     ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};PYTHONPATH=${PROJECT_SOURCE_DIR}/bindings/python")
 endif()
+add_subdirectory(bench)

@@ -11,8 +11,9 @@ namespace {
 constexpr int kTileCols = 16;  // output columns per task: fixed, so sums never depend on threads
 constexpr uint32_t kF32 = 0, kQ4_0 = 2, kQ8_0 = 8;
 
-gemm_detail::TileFn f32_tile() {
-    return kernel_path() == KernelPath::kAvx2 ? gemm_detail::tile_avx2 : gemm_detail::tile_generic;
+gemm_detail::PanelFn f32_panel() {
+    return kernel_path() == KernelPath::kAvx2 ? gemm_detail::panel_avx2
+                                              : gemm_detail::panel_generic;
 }
 
 int n_tiles(int N) {
@@ -31,21 +32,45 @@ size_t activation_scratch_bytes(int max_rows, int max_cols) {
     return size_t(max_rows) * a.row_bytes();
 }
 
-void matmul(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
-            ThreadPool &pool) {
-    if (M <= 0 || N <= 0) return;
-    gemm_detail::TileFn fn = f32_tile();
+size_t packed_f32_floats(int N, int K) {
+    return size_t(n_tiles(N)) * kTileCols * size_t(K);
+}
+
+void pack_f32_panels(const float *w, int N, int K, float *out) {
+    for (int p = 0; p < n_tiles(N); ++p)
+        for (int k = 0; k < K; ++k)
+            for (int j = 0; j < kTileCols; ++j) {
+                const int n = p * kTileCols + j;
+                out[(size_t(p) * K + k) * kTileCols + j] = n < N ? w[size_t(n) * K + k] : 0.0f;
+            }
+}
+
+namespace {
+void f32_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                 ThreadPool &pool) {
+    const int N = w.rows, K = w.cols;
+    if (w.packed) {
+        gemm_detail::PanelFn fn = f32_panel();
+        pool.parallel_for(n_tiles(N), [&](int p, int) { fn(y, x, w.packed, bias, M, N, K, p); });
+        return;
+    }
+    const float *wf = w.f32();  // unpacked: plain loops, one column tile per task
     pool.parallel_for(n_tiles(N), [&](int t, int) {
-        int n0 = t * kTileCols;
-        int n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
-        fn(y, x, w, bias, M, N, K, n0, n1);
+        const int n0 = t * kTileCols, n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
+        for (int m = 0; m < M; ++m)
+            for (int n = n0; n < n1; ++n) {
+                float acc = 0.0f;
+                for (int k = 0; k < K; ++k) acc += x[size_t(m) * K + k] * wf[size_t(n) * K + k];
+                y[size_t(m) * N + n] = acc + (bias ? bias[n] : 0.0f);
+            }
     });
 }
+}  // namespace
 
 void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex) {
     const int N = w.rows, K = w.cols;
-    if (w.type == kF32) return matmul(y, x, w.f32(), bias, M, N, K, ex.pool);
     if (M <= 0 || N <= 0) return;
+    if (w.type == kF32) return f32_product(y, x, w, bias, M, ex.pool);
     if (w.type != kQ8_0 && w.type != kQ4_0) __builtin_trap();  // the loader admits no other
     // The session sizes act_q for its largest product; the check guards that promise.
     if (activation_scratch_bytes(M, K) > ex.act_q_bytes) __builtin_trap();

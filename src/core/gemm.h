@@ -2,6 +2,8 @@
 //
 // Shapes: x [M, K] row-major (one token per row), w [N, K] row-major (out_features x
 // in_features) in f32, q8_0 or q4_0, bias [N] or NULL, y [M, N]:   y = x w^T + bias.
+// f32 weights are used pre-packed in panels of 16 columns (pack_f32_panels, done once at load);
+// an unpacked f32 matrix takes a plain, slow loop.
 // Quantised weights: x is first quantised to q8_0 per row (into Exec::act_q), then each output
 // is a sum of exact int8 block dot products. Work is split into fixed tiles of output columns,
 // so the sum order of every output element is the same for any thread count. The kernel path
@@ -17,11 +19,16 @@ class ThreadPool;
 
 struct WeightMatrix {
     const void *data = nullptr;
-    uint32_t type = 0;  // ggml type id: 0 f32, 2 q4_0, 8 q8_0
-    int rows = 0;       // N (out features)
-    int cols = 0;       // K (in features)
+    uint32_t type = 0;              // ggml type id: 0 f32, 2 q4_0, 8 q8_0
+    int rows = 0;                   // N (out features)
+    int cols = 0;                   // K (in features)
+    const float *packed = nullptr;  // f32 only: the same weights in 16-column panels
     const float *f32() const { return static_cast<const float *>(data); }
 };
+
+// Floats needed by the packed copy of an N x K f32 matrix, and the packing itself.
+size_t packed_f32_floats(int N, int K);
+void pack_f32_panels(const float *w, int N, int K, float *out);
 
 // What a matrix product needs besides its operands: the pool, and scratch for activations
 // quantised on the fly (activation_scratch_bytes(max M, max K) bytes, or none for f32 models).
@@ -34,21 +41,18 @@ struct Exec {
 size_t activation_scratch_bytes(int max_rows, int max_cols);
 
 void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex);
-// The f32-only form (weights known to be f32).
-void matmul(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
-            ThreadPool &pool);
 
 // Name of the path in use ("generic" or "avx2").
 const char *gemm_path_name();
 
 namespace gemm_detail {
-// Computes columns [n0, n1) of y for all M rows.
-using TileFn = void (*)(float *y, const float *x, const float *w, const float *bias, int M, int N,
-                        int K, int n0, int n1);
-void tile_generic(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
-                  int n0, int n1);
-void tile_avx2(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
-               int n0, int n1);
+// Computes the 16 columns of packed panel p of y for all M rows.
+using PanelFn = void (*)(float *y, const float *x, const float *packed, const float *bias, int M,
+                         int N, int K, int p);
+void panel_generic(float *y, const float *x, const float *packed, const float *bias, int M, int N,
+                   int K, int p);
+void panel_avx2(float *y, const float *x, const float *packed, const float *bias, int M, int N,
+                int K, int p);
 }  // namespace gemm_detail
 
 }  // namespace bh07

@@ -1,5 +1,5 @@
-// Portable GEMM tile: whatever vector width the baseline target gives (SSE2 on x86-64, NEON on
-// AArch64).
+// Portable GEMM panel kernel: whatever vector width the baseline target gives (SSE2 on x86-64, NEON
+// on AArch64).
 #include <cstddef>
 
 #include "core/gemm.h"
@@ -8,8 +8,8 @@ namespace bh07::gemm_detail {
 namespace {
 #include "core/gemm_tile.inc"
 }
-void tile_generic(float *y, const float *x, const float *w, const float *bias, int M, int N, int K,
-                  int n0, int n1) {
-    gemm_tile_impl(y, x, w, bias, M, N, K, n0, n1);
+void panel_generic(float *y, const float *x, const float *packed, const float *bias, int M, int N,
+                   int K, int p) {
+    gemm_panel_impl(y, x, packed, bias, M, N, K, p);
 }
 }  // namespace bh07::gemm_detail

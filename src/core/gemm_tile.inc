@@ -1,80 +1,41 @@
-// The GEMM tile kernel, compiled once per instruction set (see gemm_generic.cpp, gemm_avx2.cpp).
-// Each output is a dot product over K accumulated in 8 independent lanes, summed in a fixed
-// order; the compiler turns the lane loops into vector instructions for the target.
-// Register block: 2 rows of x by 4 rows of w.
+// The portable f32 GEMM microkernel (gemm_generic.cpp; gemm_avx2.cpp spells the same algorithm
+// with intrinsics).
+//
+// Weights are pre-packed at load into panels of 16 output columns, k-major:
+//   panel[p][k][j] = w[16 p + j][k]   (zero for columns past N)
+// so one k step of a 6-row block is 6 broadcasts of x and 16 contiguous weights: 6 x 16 multiply-
+// adds held in registers (12 AVX2 vectors), the BLIS/Haswell shape. Each output is one chain of
+// multiply-adds in k order, so its value does not depend on how rows or tiles are grouped.
 
-static inline float lanes_sum(const float *a) {
-    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-}
+static const int kPanel = 16;
+static const int kMr = 6;
 
-static void dot_2x4(const float *x0, const float *x1, const float *w0, const float *w1,
-                    const float *w2, const float *w3, int K, float out[2][4]) {
-    float a[2][4][8] = {};
-    int k = 0;
-    for (; k + 8 <= K; k += 8) {
-        for (int l = 0; l < 8; ++l) {
-            float xa = x0[k + l], xb = x1[k + l];
-            float wa = w0[k + l], wb = w1[k + l], wc = w2[k + l], wd = w3[k + l];
-            a[0][0][l] += xa * wa;
-            a[0][1][l] += xa * wb;
-            a[0][2][l] += xa * wc;
-            a[0][3][l] += xa * wd;
-            a[1][0][l] += xb * wa;
-            a[1][1][l] += xb * wb;
-            a[1][2][l] += xb * wc;
-            a[1][3][l] += xb * wd;
+template <int MR>
+static void panel_block(float *y, const float *x, const float *panel, const float *bias, int N,
+                        int K, int n0, int ncols) {
+    float acc[MR][kPanel];
+    for (int r = 0; r < MR; ++r)
+        for (int j = 0; j < kPanel; ++j) acc[r][j] = 0.0f;
+    const size_t ks = size_t(K);
+    for (int k = 0; k < K; ++k) {
+        const float *b = panel + size_t(k) * kPanel;
+        for (int r = 0; r < MR; ++r) {
+            const float xv = x[size_t(r) * ks + k];
+            for (int j = 0; j < kPanel; ++j) acc[r][j] += xv * b[j];
         }
     }
-    for (int r = 0; r < 2; ++r)
-        for (int c = 0; c < 4; ++c) out[r][c] = lanes_sum(a[r][c]);
-    for (; k < K; ++k) {
-        out[0][0] += x0[k] * w0[k];
-        out[0][1] += x0[k] * w1[k];
-        out[0][2] += x0[k] * w2[k];
-        out[0][3] += x0[k] * w3[k];
-        out[1][0] += x1[k] * w0[k];
-        out[1][1] += x1[k] * w1[k];
-        out[1][2] += x1[k] * w2[k];
-        out[1][3] += x1[k] * w3[k];
-    }
+    for (int r = 0; r < MR; ++r)
+        for (int j = 0; j < ncols; ++j)
+            y[size_t(r) * N + n0 + j] = acc[r][j] + (bias ? bias[n0 + j] : 0.0f);
 }
 
-static float dot_1x1(const float *x, const float *w, int K) {
-    float a[8] = {};
-    int k = 0;
-    for (; k + 8 <= K; k += 8)
-        for (int l = 0; l < 8; ++l) a[l] += x[k + l] * w[k + l];
-    float s = lanes_sum(a);
-    for (; k < K; ++k) s += x[k] * w[k];
-    return s;
-}
-
-static void gemm_tile_impl(float *y, const float *x, const float *w, const float *bias, int M,
-                           int N, int K, int n0, int n1) {
-    const size_t k = size_t(K);
+// Columns [16 p, 16 p + 16) of y [M, N] from packed panel p.
+static void gemm_panel_impl(float *y, const float *x, const float *packed, const float *bias, int M,
+                            int N, int K, int p) {
+    const int n0 = p * kPanel, ncols = N - n0 < kPanel ? N - n0 : kPanel;
+    const float *panel = packed + size_t(p) * K * kPanel;
     int m = 0;
-    for (; m + 2 <= M; m += 2) {
-        const float *x0 = x + size_t(m) * k, *x1 = x0 + k;
-        int n = n0;
-        for (; n + 4 <= n1; n += 4) {
-            float o[2][4];
-            const float *wn = w + size_t(n) * k;
-            dot_2x4(x0, x1, wn, wn + k, wn + 2 * k, wn + 3 * k, K, o);
-            for (int c = 0; c < 4; ++c) {
-                float b = bias ? bias[n + c] : 0.0f;
-                y[size_t(m) * N + n + c] = o[0][c] + b;
-                y[size_t(m + 1) * N + n + c] = o[1][c] + b;
-            }
-        }
-        for (; n < n1; ++n) {
-            float b = bias ? bias[n] : 0.0f;
-            y[size_t(m) * N + n] = dot_1x1(x0, w + size_t(n) * k, K) + b;
-            y[size_t(m + 1) * N + n] = dot_1x1(x1, w + size_t(n) * k, K) + b;
-        }
-    }
-    for (; m < M; ++m) {
-        const float *x0 = x + size_t(m) * k;
-        for (int n = n0; n < n1; ++n)
-            y[size_t(m) * N + n] = dot_1x1(x0, w + size_t(n) * k, K) + (bias ? bias[n] : 0.0f);
-    }
+    for (; m + kMr <= M; m += kMr)
+        panel_block<kMr>(y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
+    for (; m < M; ++m) panel_block<1>(y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
 }

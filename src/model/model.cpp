@@ -1,5 +1,8 @@
 #include "model/model.h"
 
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -98,15 +101,39 @@ struct LoadVisitor : TensorVisitor {
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
+        const size_t widened_before = m.widened_.size();
         const float *p = as_f32(*ti);
-        m.weights_bytes_ += n * sizeof(float);
-        if (slot) *slot = p;
-        if (matrix) {
-            matrix->data = p;
-            matrix->type = gguf::GGML_F32;
-        }
         // Non-finite weights would turn every output into NaN: reject them at load.
         status = check_finite(name, p, n);
+        if (!status.ok()) return;
+        if (slot) {
+            *slot = p;
+            m.weights_bytes_ += n * sizeof(float);
+            return;
+        }
+        // A Linear weight in f32: the kernels read a panel-packed copy, made once here. The
+        // source is then dropped (a widened copy) or its mapped pages released.
+        const size_t packed_n = packed_f32_floats(matrix->rows, matrix->cols);
+        std::unique_ptr<float[]> packed(new float[packed_n]);
+        pack_f32_panels(p, matrix->rows, matrix->cols, packed.get());
+        matrix->type = gguf::GGML_F32;
+        matrix->packed = packed.get();
+        matrix->data = nullptr;
+        m.widened_.push_back(std::move(packed));
+        m.weights_bytes_ += packed_n * sizeof(float);
+        if (m.widened_.size() > widened_before + 1) {
+            m.widened_.erase(m.widened_.begin() + long(widened_before));
+        } else if (m.file_->is_mapped()) {
+            release_pages(ti->data, ti->n_bytes);
+        }
+    }
+
+    // Tells the kernel it may drop the mapped pages of a range we will not read again.
+    static void release_pages(const uint8_t *data, size_t n) {
+        const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
+        uintptr_t b = (reinterpret_cast<uintptr_t>(data) + page - 1) / page * page;
+        uintptr_t e = (reinterpret_cast<uintptr_t>(data) + n) / page * page;
+        if (e > b) madvise(reinterpret_cast<void *>(b), e - b, MADV_DONTNEED);
     }
 };
 

@@ -16,6 +16,15 @@
 using namespace bh07;
 
 namespace {
+// A packed f32 WeightMatrix over w (storage keeps the panels alive).
+WeightMatrix packed(const std::vector<float> &w, int N, int K, std::vector<float> &storage) {
+    storage.resize(packed_f32_floats(N, K));
+    pack_f32_panels(w.data(), N, K, storage.data());
+    WeightMatrix m{w.data(), 0, N, K};
+    m.packed = storage.data();
+    return m;
+}
+
 std::vector<float> randn(size_t n, unsigned seed) {
     std::mt19937 g(seed);
     std::normal_distribution<float> d;
@@ -35,8 +44,10 @@ TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
                                                                  {21, 50, 200},
                                                                  {64, 31, 129}}) {
         auto x = randn(size_t(M) * K, 1), w = randn(size_t(N) * K, 2), b = randn(size_t(N), 3);
-        std::vector<float> y(size_t(M) * N);
-        matmul(y.data(), x.data(), w.data(), b.data(), M, N, K, pool);
+        std::vector<float> y(size_t(M) * N), y_plain(size_t(M) * N), panels;
+        Exec ex{pool};
+        matmul(y.data(), x.data(), packed(w, N, K, panels), b.data(), M, ex);
+        matmul(y_plain.data(), x.data(), WeightMatrix{w.data(), 0, N, K}, b.data(), M, ex);
         for (int m = 0; m < M; ++m)
             for (int n = 0; n < N; ++n) {
                 double r = b[n];
@@ -44,6 +55,7 @@ TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
                     r += double(x[size_t(m) * K + k]) * w[size_t(n) * K + k];
                 ASSERT_NEAR(y[size_t(m) * N + n], r, 1e-4 * (1 + std::sqrt(double(K))))
                     << M << "x" << N << "x" << K << " at " << m << "," << n;
+                ASSERT_NEAR(y_plain[size_t(m) * N + n], r, 1e-4 * (1 + std::sqrt(double(K))));
             }
     }
 }
@@ -52,9 +64,12 @@ TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
     const int M = 37, N = 45, K = 259;
     auto x = randn(size_t(M) * K, 4), w = randn(size_t(N) * K, 5);
     std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
-    gemm_detail::tile_generic(a.data(), x.data(), w.data(), nullptr, M, N, K, 0, N);
-    gemm_detail::tile_avx2(b.data(), x.data(), w.data(), nullptr, M, N, K, 0,
-                           N);  // generic if absent
+    std::vector<float> panels;
+    WeightMatrix pm = packed(w, N, K, panels);
+    for (int p = 0; p < (N + 15) / 16; ++p) {
+        gemm_detail::panel_generic(a.data(), x.data(), pm.packed, nullptr, M, N, K, p);
+        gemm_detail::panel_avx2(b.data(), x.data(), pm.packed, nullptr, M, N, K, p);
+    }
     for (size_t i = 0; i < a.size(); ++i) ASSERT_NEAR(a[i], b[i], 1e-4) << i;
     std::printf("gemm path in use: %s\n", gemm_path_name());
 }
@@ -62,13 +77,16 @@ TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
 TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
     const int M = 29, N = 100, K = 77;
     auto x = randn(size_t(M) * K, 6), w = randn(size_t(N) * K, 7);
-    std::vector<float> ref(size_t(M) * N);
+    std::vector<float> ref(size_t(M) * N), panels;
+    WeightMatrix pm = packed(w, N, K, panels);
     ThreadPool one(1);
-    matmul(ref.data(), x.data(), w.data(), nullptr, M, N, K, one);
+    Exec ex1{one};
+    matmul(ref.data(), x.data(), pm, nullptr, M, ex1);
     for (int t = 2; t <= 4; ++t) {
         ThreadPool pool(t);
+        Exec ex{pool};
         std::vector<float> y(ref.size());
-        matmul(y.data(), x.data(), w.data(), nullptr, M, N, K, pool);
+        matmul(y.data(), x.data(), pm, nullptr, M, ex);
         EXPECT_EQ(std::memcmp(y.data(), ref.data(), y.size() * 4), 0) << t << " threads";
     }
 }

@@ -1,0 +1,12 @@
+# Benchmarks (not run by ctest: speed is reported, never asserted).
+find_package(benchmark QUIET)
+find_path(BH07_CBLAS_INCLUDE cblas.h PATH_SUFFIXES openblas x86_64-linux-gnu/openblas-pthread)
+find_library(BH07_OPENBLAS NAMES openblas)
+if(benchmark_FOUND AND BH07_OPENBLAS AND BH07_CBLAS_INCLUDE AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
+  add_executable(bh07_gemm_bench gemm_bench.cpp probe_avx2.cpp)
+  target_include_directories(bh07_gemm_bench PRIVATE ${BH07_CBLAS_INCLUDE})
+  target_link_libraries(bh07_gemm_bench PRIVATE bh07_objects benchmark::benchmark ${BH07_OPENBLAS})
+  set_source_files_properties(probe_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+else()
+  message(STATUS "bh07: GEMM benchmark off (needs libbenchmark-dev and libopenblas-dev)")
+endif()

@@ -1,0 +1,209 @@
+// GEMM throughput per weight type on the `wide` model's real projection shapes, against OpenBLAS
+// sgemm on the same shapes in the same run, plus the machine's own FMA and int8 ceilings.
+//
+//   bh07_gemm_bench [--threads N] [google-benchmark flags]
+//
+// Prints Google Benchmark's table (GFLOP/s as the "flops" counter; a q8_0/q4_0 multiply-add
+// counts as 2 flops like an f32 one), then a summary: per shape and M, each kernel's GFLOP/s and
+// its ratio to OpenBLAS, and a last line of geometric-mean ratios.
+#include <benchmark/benchmark.h>
+#include <cblas.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/cpu.h"
+#include "core/gemm.h"
+#include "core/quant.h"
+#include "core/thread_pool.h"
+
+extern "C" void openblas_set_num_threads(int);
+extern "C" char *openblas_get_config(void);
+
+namespace bh07_bench {
+float fma_loop(int64_t iters);
+int32_t int8_loop(int64_t iters);
+}  // namespace bh07_bench
+
+using namespace bh07;
+
+namespace {
+
+int g_threads = 2;
+
+struct Shape {
+    const char *name;
+    int N, K;
+};
+const Shape kShapes[] = {
+    {"und.gate 2048->6144", 6144, 2048}, {"und.down 6144->2048", 2048, 6144},
+    {"und.q 2048->2048", 2048, 2048},    {"act.gate 1024->3072", 3072, 1024},
+    {"vit.qkv 1024->3072", 3072, 1024},
+};
+const int kRows[] = {1, 21, 64, 600};
+
+struct Operands {
+    std::vector<float> x, w, y, panels;
+    std::vector<BlockQ8_0> q8;
+    std::vector<BlockQ4_0> q4;
+    std::vector<uint8_t> act;
+};
+
+Operands make(int M, int N, int K) {
+    Operands o;
+    std::mt19937 g(1);
+    std::normal_distribution<float> d;
+    o.x.resize(size_t(M) * K);
+    o.w.resize(size_t(N) * K);
+    o.y.resize(size_t(M) * N);
+    for (auto &v : o.x) v = d(g);
+    for (auto &v : o.w) v = d(g) * 0.02f;
+    o.q8.resize(size_t(N) * K / 32);
+    o.q4.resize(size_t(N) * K / 32);
+    for (int n = 0; n < N; ++n) {
+        quantize_row_q8_0(o.w.data() + size_t(n) * K, o.q8.data() + size_t(n) * K / 32, K);
+        quantize_row_q4_0(o.w.data() + size_t(n) * K, o.q4.data() + size_t(n) * K / 32, K);
+    }
+    o.act.resize(activation_scratch_bytes(M, K));
+    o.panels.resize(packed_f32_floats(N, K));
+    pack_f32_panels(o.w.data(), N, K, o.panels.data());
+    return o;
+}
+
+void set_flops(benchmark::State &st, int M, int N, int K) {
+    st.counters["flops"] =
+        benchmark::Counter(2.0 * M * N * K, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
+    const Shape &s = kShapes[shape];
+    const int M = int(st.range(0));
+    Operands o = make(M, s.N, s.K);
+    ThreadPool pool(g_threads);
+    Exec ex{pool, o.act.data(), o.act.size()};
+    const void *data = type == 0   ? static_cast<const void *>(o.w.data())
+                       : type == 8 ? static_cast<const void *>(o.q8.data())
+                                   : static_cast<const void *>(o.q4.data());
+    WeightMatrix w{data, type, s.N, s.K};
+    if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
+    for (auto _ : st) {
+        matmul(o.y.data(), o.x.data(), w, nullptr, M, ex);
+        benchmark::DoNotOptimize(o.y.data());
+    }
+    set_flops(st, M, s.N, s.K);
+}
+
+void BM_openblas(benchmark::State &st, int shape) {
+    const Shape &s = kShapes[shape];
+    const int M = int(st.range(0));
+    Operands o = make(M, s.N, s.K);
+    openblas_set_num_threads(g_threads);
+    for (auto _ : st) {
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, M, s.N, s.K, 1.0f, o.x.data(), s.K,
+                    o.w.data(), s.K, 0.0f, o.y.data(), s.N);
+        benchmark::DoNotOptimize(o.y.data());
+    }
+    set_flops(st, M, s.N, s.K);
+}
+
+// Collects every run's rate for the summary.
+struct Collector : benchmark::ConsoleReporter {
+    std::map<std::string, double> gflops;
+    void ReportRuns(const std::vector<Run> &runs) override {
+        for (const Run &r : runs) {
+            auto it = r.counters.find("flops");
+            if (it != r.counters.end()) gflops[r.benchmark_name()] = it->second.value / 1e9;
+        }
+        ConsoleReporter::ReportRuns(runs);
+    }
+};
+
+double probe(bool fma) {
+    if (!cpu_has_avx2_fma()) return 0;
+    const int64_t iters = 20000000;
+    auto t0 = std::chrono::steady_clock::now();
+    volatile double sink = fma ? bh07_bench::fma_loop(iters) : double(bh07_bench::int8_loop(iters));
+    (void)sink;
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return double(iters) * 10 * (fma ? 16 : 64) / s / 1e9;  // flops (int8: 2 ops per MAC)
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+    for (int i = 1; i < argc; ++i)
+        if (std::strcmp(argv[i], "--threads") == 0 && i + 1 < argc)
+            g_threads = std::atoi(argv[i + 1]);
+    std::vector<char *> args;
+    for (int i = 0; i < argc; ++i) {
+        if (std::strcmp(argv[i], "--threads") == 0) {
+            ++i;
+            continue;
+        }
+        args.push_back(argv[i]);
+    }
+    int bargc = int(args.size());
+    const char *types[] = {"f32", "q8_0", "q4_0"};
+    const uint32_t ids[] = {0, 8, 2};
+    for (int s = 0; s < int(sizeof(kShapes) / sizeof(kShapes[0])); ++s) {
+        for (int t = 0; t < 3; ++t) {
+            auto *b = benchmark::RegisterBenchmark(
+                (std::string("bh07_") + types[t] + "/" + kShapes[s].name).c_str(),
+                [s, id = ids[t]](benchmark::State &st) { BM_bh07(st, s, id); });
+            for (int m : kRows) b->Arg(m);
+            b->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(0.2);
+        }
+        auto *b =
+            benchmark::RegisterBenchmark((std::string("openblas_f32/") + kShapes[s].name).c_str(),
+                                         [s](benchmark::State &st) { BM_openblas(st, s); });
+        for (int m : kRows) b->Arg(m);
+        b->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(0.2);
+    }
+    benchmark::Initialize(&bargc, args.data());
+    double fma1 = probe(true), int81 = probe(false);
+    std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", gemm_path_name(), g_threads,
+                openblas_get_config());
+    std::printf(
+        "ceiling probe (one core): f32 FMA %.1f GFLOP/s, int8 dot %.1f GOP/s; x%d threads: "
+        "%.1f / %.1f\n",
+        fma1, int81, g_threads, fma1 * g_threads, int81 * g_threads);
+    Collector rep;
+    benchmark::RunSpecifiedBenchmarks(&rep);
+
+    std::printf("\n%-24s %5s %10s %10s %10s %10s %9s %9s %9s %7s\n", "shape", "M", "openblas",
+                "f32", "q8_0", "q4_0", "f32/blas", "q8/f32", "q4/f32", "f32/ceil");
+    double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0;
+    int n = 0, n64 = 0;
+    for (const Shape &s : kShapes)
+        for (int m : kRows) {
+            auto get = [&](const std::string &p) {
+                return rep.gflops[p + "/" + s.name + "/" + std::to_string(m) +
+                                  "/min_time:0.200/real_time"];
+            };
+            double ob = get("openblas_f32"), f = get("bh07_f32"), q8 = get("bh07_q8_0"),
+                   q4 = get("bh07_q4_0");
+            std::printf("%-24s %5d %10.1f %10.1f %10.1f %10.1f %9.2f %9.2f %9.2f %7.2f\n", s.name,
+                        m, ob, f, q8, q4, f / ob, q8 / f, q4 / f,
+                        fma1 > 0 ? f / (fma1 * g_threads) : 0.0);
+            lf += std::log(f / ob);
+            lq8 += std::log(q8 / f);
+            ++n;
+            if (m >= 64) {
+                lf64 += std::log(f / ob);
+                lq8_64 += std::log(q8 / f);
+                ++n64;
+            }
+        }
+    std::printf(
+        "ratios (geomean): f32/openblas all M %.2fx, M>=64 %.2fx; q8_0/f32 all M %.2fx, M>=64 "
+        "%.2fx\n",
+        std::exp(lf / n), std::exp(lf64 / n64), std::exp(lq8 / n), std::exp(lq8_64 / n64));
+    return 0;
+}
