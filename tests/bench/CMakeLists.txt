@@ -10,3 +10,6 @@ if(benchmark_FOUND AND BH07_OPENBLAS AND BH07_CBLAS_INCLUDE AND CMAKE_SYSTEM_PRO
 else()
   message(STATUS "bh07: GEMM benchmark off (needs libbenchmark-dev and libopenblas-dev)")
 endif()
+
+add_executable(bh07_e2e_bench e2e_bench.cpp)
+target_link_libraries(bh07_e2e_bench PRIVATE bh07)

@@ -83,6 +83,12 @@ def main():
         steps = cfg.get("num_inference_timesteps", 4)
         actions = model.sample(text, window, state, noise, steps)
         actions_prefix = model.sample(text, window, state, noise, 3, prefix)
+        # The reference's own prefix-cached sampler must agree with the full-sequence one.
+        cached_latents, cache = model.prefix_cache(text, window, state)
+        cached = model.sample_cached(cache, noise, 3, prefix)
+        drift = max(float((cached - actions_prefix).abs().max()),
+                    float((cached_latents - latents).abs().max()))
+        assert drift < 1e-4, f"prefix-cached reference drifts by {drift}"
 
     os.makedirs(args.out, exist_ok=True)
     manifest = {"text": text, "images": [], "arrays": {}, "steps": steps}

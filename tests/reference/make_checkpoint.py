@@ -25,9 +25,12 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--dtype", default="bf16", choices=["bf16", "f32"])
     ap.add_argument("--shards", type=int, default=1, choices=[1, 2])
+    ap.add_argument("--layers", type=int, default=0, help="override both stacks' layer count")
     args = ap.parse_args()
 
     cfg = config_for(args.preset)
+    if args.layers:
+        cfg["vit_config"]["num_hidden_layers"] = cfg["llm_config"]["num_hidden_layers"] = args.layers
     model = BeingH07(cfg)
     init_random(model, args.seed)
     dtype = torch.bfloat16 if args.dtype == "bf16" else torch.float32

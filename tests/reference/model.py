@@ -306,23 +306,28 @@ class BeingH07(nn.Module):
             pos += n
         return torch.cat(und), und_pos, torch.cat(act), act_pos, where, pos
 
-    def mot(self, xu, iu, xa, ia, n):
-        """Joint MoT over a sequence of n tokens; xu/xa at positions iu/ia. Returns final-normed
-        hidden states of both experts."""
+    def mot(self, xu, iu, xa, ia, n, past=None, keep=False):
+        """Joint MoT over n new tokens at absolute positions P .. P+n-1, where P is the length of
+        `past` (per-layer K/V of earlier positions, after RoPE; None: P = 0). xu/xa are the
+        experts' rows at absolute positions iu/ia. Returns the final-normed hidden states of both
+        experts and, with keep=True, every layer's K/V over all P+n positions."""
         c = self.cfg["llm_config"]
         heads, kv_heads = c["num_attention_heads"], c["num_key_value_heads"]
         hd = c.get("head_dim", c["hidden_size"] // heads)
-        cos, sin = rope_tables(n, hd, c.get("rope_theta", 1e6))
-        iu, ia = torch.tensor(iu, dtype=torch.long), torch.tensor(ia, dtype=torch.long)
-        is_act = torch.zeros(n, dtype=torch.bool)
-        is_act[ia] = True
-        idx = torch.arange(n)
-        mask = idx[None, :] <= idx[:, None]
+        P = 0 if past is None else past[0][0].shape[0]
+        total = P + n
+        cos, sin = rope_tables(total, hd, c.get("rope_theta", 1e6))
+        cos, sin = cos[P:], sin[P:]
+        iu = torch.tensor(iu, dtype=torch.long) - P
+        ia = torch.tensor(ia, dtype=torch.long) - P
+        qpos, kpos = torch.arange(P, total), torch.arange(total)
+        mask = kpos[None, :] <= qpos[:, None]
         if self.cfg.get("action_bidirectional", False):
-            acts = torch.zeros(n, dtype=torch.bool)
+            acts = torch.zeros(total, dtype=torch.bool)
             acts[torch.tensor(self.embed_where["actions"])] = True
-            mask = mask | (acts[:, None] & acts[None, :])
-        for layer in self.language_model.model.layers:
+            mask = mask | (acts[P:, None] & acts[None, :])
+        kept = []
+        for li, layer in enumerate(self.language_model.model.layers):
             at = layer.self_attn
             q = torch.zeros(n, heads, hd)
             k = torch.zeros(n, kv_heads, hd)
@@ -337,6 +342,9 @@ class BeingH07(nn.Module):
                 v[ids] = vp(h).view(-1, kv_heads, hd)
             q = q * cos[:, None] + rotate_half(q) * sin[:, None]
             k = k * cos[:, None] + rotate_half(k) * sin[:, None]
+            if past is not None:
+                k, v = torch.cat([past[li][0], k]), torch.cat([past[li][1], v])
+            kept.append((k, v))
             group = heads // kv_heads
             kr = k.repeat_interleave(group, dim=1)
             vr = v.repeat_interleave(group, dim=1)
@@ -348,7 +356,8 @@ class BeingH07(nn.Module):
             xu = xu + layer.mlp(layer.post_attention_layernorm(xu))
             xa = xa + layer.mlp_mot_gen(layer.post_attention_layernorm_mot_gen(xa))
         lm = self.language_model.model
-        return lm.norm(xu), lm.norm_mot_gen(xa)
+        hu, ha = lm.norm(xu), lm.norm_mot_gen(xa)
+        return (hu, ha, kept) if keep else (hu, ha)
 
     def run(self, text_ids, window, state, x_t, buckets):
         """One full-sequence forward: (latents [K, Hu], velocity [T, A])."""
@@ -361,8 +370,40 @@ class BeingH07(nn.Module):
         velocity = self.action_decoder(ha[[pos_a[p] for p in where["actions"]]])
         return latents, velocity
 
+    # -- the same algorithm as the runtime: prefix once, then only the action rows per step
+
+    def prefix_cache(self, text_ids, window, state):
+        """Runs everything before the actions once. Returns (latents, cache) where the cache
+        holds each layer's K/V of the prefix and the action positions."""
+        T, A = self.cfg["action_chunk_length"], self.cfg["max_action_dim"]
+        xu, iu, xa, ia, where, n = self.embed_sequence(
+            text_ids, window, state, torch.zeros(T, A), torch.zeros(T, dtype=torch.long))
+        self.embed_where = where
+        acts = where["actions"]
+        keep_a = [r for r, p in enumerate(ia) if p not in acts]
+        P = acts[0]
+        hu, _, kv = self.mot(xu, iu, xa[keep_a], [ia[r] for r in keep_a], P, keep=True)
+        pos_u = {p: r for r, p in enumerate(iu)}
+        latents = hu[[pos_u[p] for p in where.get("latents", [])]]
+        return latents, {"kv": kv, "actions": acts}
+
+    def velocity_cached(self, cache, x_t, buckets):
+        xa = self.action_encoder(x_t, buckets)
+        hu_dim = self.language_model.model.embed_tokens.embedding_dim
+        _, ha = self.mot(torch.zeros(0, hu_dim), [], xa, cache["actions"], len(cache["actions"]),
+                         past=cache["kv"])
+        return self.action_decoder(ha)
+
+    def sample_cached(self, cache, noise, steps, prefix=None):
+        return self._euler(lambda x, b: self.velocity_cached(cache, x, b), noise, steps, prefix)
+
     def sample(self, text_ids, window, state, noise, steps, prefix=None):
         """Euler flow sampling, the whole sequence through all layers at every step."""
+        return self._euler(lambda x, b: self.run(text_ids, window, state, x, b)[1], noise, steps,
+                           prefix)
+
+    @staticmethod
+    def _euler(velocity, noise, steps, prefix):
         x = noise.clone()
         d = 0 if prefix is None else prefix.shape[0]
         dt = 1.0 / steps
@@ -371,8 +412,7 @@ class BeingH07(nn.Module):
             buckets[:d] = 1000
             if d:
                 x[:d] = prefix
-            _, v = self.run(text_ids, window, state, x, buckets)
-            x = x + dt * v
+            x = x + dt * velocity(x, buckets)
             if d:
                 x[:d] = prefix
         return x

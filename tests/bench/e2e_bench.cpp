@@ -1,0 +1,112 @@
+// Per-phase latency of one model through the public C API, medians over repeated control steps.
+//
+//   bh07_e2e_bench MODEL.gguf [--threads N] [--reps R]
+//
+// Phases: vit_frame (one bh07_context_push_image), prefix (bh07_forward_latents: context +
+// latent queries), step (bh07_sample_actions with 1 denoising step), chunk (forward_latents +
+// sample_actions with the model's default steps). Prints one JSON object on stdout, with the
+// session's arena and weights bytes and the process's peak RSS.
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <vector>
+
+#include "bh07.h"
+
+namespace {
+double now_ms() {
+    return std::chrono::duration<double, std::milli>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+}
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0 : v[v.size() / 2];
+}
+void check(bh07_status st, const char *what) {
+    if (st != BH07_OK) {
+        std::fprintf(stderr, "%s: %s\n", what, bh07_last_error());
+        std::exit(1);
+    }
+}
+}  // namespace
+
+int main(int argc, char **argv) {
+    const char *path = nullptr;
+    int threads = 2, reps = 5;
+    for (int i = 1; i < argc; ++i) {
+        if (!std::strcmp(argv[i], "--threads") && i + 1 < argc)
+            threads = std::atoi(argv[++i]);
+        else if (!std::strcmp(argv[i], "--reps") && i + 1 < argc)
+            reps = std::atoi(argv[++i]);
+        else
+            path = argv[i];
+    }
+    if (!path) {
+        std::fprintf(stderr, "usage: bh07_e2e_bench MODEL.gguf [--threads N] [--reps R]\n");
+        return 2;
+    }
+    bh07_model *m = nullptr;
+    check(bh07_model_load(path, nullptr, &m), "load");
+    bh07_model_info info{};
+    info.struct_size = sizeof(info);
+    check(bh07_model_get_info(m, &info), "info");
+    bh07_session_params sp;
+    bh07_session_params_init(&sp);
+    sp.n_threads = threads;
+    bh07_session *s = nullptr;
+    check(bh07_session_create(m, &sp, &s), "session");
+    std::vector<int32_t> ids = {1, 5, 9, 13, 17, 21, 25, 29};
+    check(bh07_context_push_tokens(s, ids.data(), ids.size()), "tokens");
+    const uint32_t W = 320, H = 240;
+    std::vector<uint8_t> px(size_t(W) * H * 3);
+    std::vector<float> state(info.state_dim, 0.1f), act(size_t(info.chunk_len) * info.action_dim);
+    std::vector<double> vit, prefix, step, chunk;
+    for (int r = 0; r < reps + 1; ++r) {  // the first round warms caches and is not counted
+        for (uint32_t v = 0; v < info.n_views; ++v) {
+            for (size_t i = 0; i < px.size(); ++i)
+                px[i] = uint8_t((i * 7 + size_t(r) * 13 + v) & 0xff);
+            bh07_image img = {sizeof(bh07_image), v, W, H, 0, px.data()};
+            double t = now_ms();
+            check(bh07_context_push_image(s, &img), "image");
+            if (r) vit.push_back(now_ms() - t);
+        }
+        check(bh07_context_push_state(s, state.data(), state.size()), "state");
+        double t0 = now_ms();
+        check(bh07_forward_latents(s), "forward");
+        double t1 = now_ms();
+        bh07_sample_params p;
+        bh07_sample_params_init(&p);
+        p.seed = uint64_t(r);
+        check(bh07_sample_actions(s, &p, act.data(), act.size()), "sample");
+        double t2 = now_ms();
+        p.num_steps = 1;
+        check(bh07_sample_actions(s, &p, act.data(), act.size()), "sample1");
+        double t3 = now_ms();
+        if (r) {
+            prefix.push_back(t1 - t0);
+            chunk.push_back(t2 - t0);
+            step.push_back(t3 - t2);
+        }
+    }
+    bh07_memory_info mi{};
+    mi.struct_size = sizeof(mi);
+    bh07_session_get_memory(s, &mi);
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    std::printf(
+        "{\"vit_frame_ms\": %.2f, \"prefix_ms\": %.2f, \"step_ms\": %.2f, \"chunk_ms\": %.2f, "
+        "\"steps\": %u, \"arena_bytes\": %llu, \"weights_bytes\": %llu, \"peak_rss_bytes\": %llu, "
+        "\"threads\": %d, \"reps\": %d}\n",
+        median(vit), median(prefix), median(step), median(chunk), info.default_steps,
+        (unsigned long long)mi.arena_bytes, (unsigned long long)mi.weights_bytes,
+        (unsigned long long)ru.ru_maxrss * 1024ull, threads, reps);
+    bh07_session_free(s);
+    bh07_model_free(m);
+    return 0;
+}

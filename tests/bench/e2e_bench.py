@@ -1,0 +1,145 @@
+#!/usr/bin/python3
+"""End-to-end latency of bh07 (f32, q8_0, q4_0) against the PyTorch reference in eager mode, on the
+same weights, same inputs and the same thread count, in one run.
+
+  python3 tests/bench/e2e_bench.py --build build [--layers 4] [--reps 5] [--threads 2]
+
+The reference writes a `wide` checkpoint with --layers per stack (bf16, so the f32 conversion is
+exact); bh07-convert makes f32, q8_0 and q4_0 models of it. Phases (median of --reps, after one
+warm-up): ViT per frame (preprocess + encoder + connector), prefix (context + latent queries), one
+denoising step, whole chunk (prefix + default steps). PyTorch baselines:
+  (a) as the official Being-H0.5 code runs: the whole sequence through all layers at every step;
+  (b) the same algorithm as bh07: prefix K/V computed once, then only the action rows per step.
+Ends with one line of ratios.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+import torch
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "reference"))
+from golden import load_checkpoint  # noqa: E402
+
+
+def timed(fn, reps):
+    fn()  # warm-up
+    out = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t) * 1e3)
+    return statistics.median(out)
+
+
+def torch_blas():
+    cfg = torch.__config__.show()
+    for line in cfg.splitlines():
+        if "BLAS_INFO" in line:
+            blas = line.split("BLAS_INFO=")[1].split(",")[0]
+            break
+    else:
+        blas = "?"
+    try:
+        libs = subprocess.run(["ldd", torch._C.__file__], capture_output=True, text=True).stdout
+        so = sorted({l.split("=>")[1].split()[0] for l in libs.splitlines()
+                     if "blas" in l.lower() and "=>" in l})
+    except Exception:  # noqa: BLE001
+        so = []
+    real = []
+    for s in so:
+        try:
+            real.append(os.path.realpath(s))
+        except OSError:
+            real.append(s)
+    return blas, real
+
+
+def run(cmd, **kw):
+    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if res.returncode:
+        sys.exit(f"{' '.join(cmd)} failed:\n{res.stdout}\n{res.stderr}")
+    return res.stdout
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--build", default="build")
+    ap.add_argument("--layers", type=int, default=4)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    work = os.path.join(args.build, "bench_work")
+    os.makedirs(work, exist_ok=True)
+    ckpt = os.path.join(work, f"wide{args.layers}")
+    py = sys.executable
+    if not os.path.exists(os.path.join(ckpt, "config.json")):
+        run([py, os.path.join(HERE, "..", "reference", "make_checkpoint.py"), "--preset", "wide",
+             "--layers", str(args.layers), "--seed", "5", "--out", ckpt])
+    convert = os.path.join(args.build, "bh07-convert")
+    bench = os.path.join(args.build, "tests", "bench", "bh07_e2e_bench")
+    bh = {}
+    sizes = {}
+    for t in ("f32", "q8_0", "q4_0"):
+        path = os.path.join(work, f"wide{args.layers}_{t}.gguf")
+        if not os.path.exists(path):
+            run([convert, ckpt, path, "--type", t, "--quiet"])
+        sizes[t] = os.path.getsize(path)
+        bh[t] = json.loads(run([bench, path, "--threads", str(args.threads), "--reps", str(args.reps)]))
+
+    torch.set_num_threads(args.threads)
+    blas, libs = torch_blas()
+    cfg, model = load_checkpoint(ckpt)
+    rng = np.random.default_rng(0)
+    V, H, T, A = cfg["num_views"], cfg["num_frames"], cfg["action_chunk_length"], cfg["max_action_dim"]
+    text = [int(t) for t in rng.integers(0, cfg["llm_config"]["vocab_size"], size=8)]
+    img = rng.integers(0, 256, size=(240, 320, 3), dtype=np.uint8)
+    state = torch.zeros(cfg["max_state_dim"]) + 0.1
+    noise = torch.from_numpy(rng.standard_normal((T, A)).astype(np.float32))
+    steps = cfg.get("num_inference_timesteps", 4)
+    pt = {}
+    with torch.no_grad():
+        pt["vit_frame_ms"] = timed(lambda: model.encode_frame(model.preprocess(img)), args.reps)
+        frame, _ = model.encode_frame(model.preprocess(img))
+        window = [[frame] * V for _ in range(H)]
+        zeros = torch.zeros(T, dtype=torch.long)
+        pt["a_step_ms"] = timed(lambda: model.run(text, window, state, noise, zeros), args.reps)
+        pt["a_chunk_ms"] = timed(lambda: model.sample(text, window, state, noise, steps), args.reps)
+        pt["b_prefix_ms"] = timed(lambda: model.prefix_cache(text, window, state), args.reps)
+        _, cache = model.prefix_cache(text, window, state)
+        pt["b_step_ms"] = timed(lambda: model.velocity_cached(cache, noise, zeros), args.reps)
+        pt["b_chunk_ms"] = timed(
+            lambda: model.sample_cached(model.prefix_cache(text, window, state)[1], noise, steps),
+            args.reps)
+        drift = float((model.sample_cached(cache, noise, steps) -
+                       model.sample(text, window, state, noise, steps)).abs().max())
+
+    print(f"wide, {args.layers} layers per stack, {V} views x {H} frames, T={T}, {steps} steps; "
+          f"{args.threads} threads; median of {args.reps}")
+    print(f"PyTorch {torch.__version__}: BLAS_INFO={blas}, BLAS libraries {libs}, "
+          f"torch threads {torch.get_num_threads()}; baseline (b) vs (a) max |diff| {drift:.2e}")
+    hdr = f"{'':22s}{'ViT/frame':>11s}{'prefix':>11s}{'1 step':>11s}{'chunk':>11s}  ms"
+    print(hdr)
+    print(f"{'PyTorch (a) full seq':22s}{pt['vit_frame_ms']:11.1f}{'-':>11s}{pt['a_step_ms']:11.1f}{pt['a_chunk_ms']:11.1f}")
+    print(f"{'PyTorch (b) cached':22s}{pt['vit_frame_ms']:11.1f}{pt['b_prefix_ms']:11.1f}{pt['b_step_ms']:11.1f}{pt['b_chunk_ms']:11.1f}")
+    for t in ("f32", "q8_0", "q4_0"):
+        r = bh[t]
+        print(f"{'bh07 ' + t:22s}{r['vit_frame_ms']:11.1f}{r['prefix_ms']:11.1f}{r['step_ms']:11.1f}{r['chunk_ms']:11.1f}"
+              f"   file {sizes[t] / 2**20:7.1f} MiB, weights {r['weights_bytes'] / 2**20:7.1f} MiB, "
+              f"arena {r['arena_bytes'] / 2**20:5.1f} MiB, peak RSS {r['peak_rss_bytes'] / 2**20:7.1f} MiB")
+    f, q8 = bh["f32"], bh["q8_0"]
+    print("ratios: chunk f32 vs (a) %.2fx, f32 vs (b) %.2fx, q8_0 vs (b) %.2fx; q8_0/f32 prefix %.2fx, "
+          "step %.2fx; ViT f32 vs PyTorch %.2fx; q4_0 file / f32 file %.3f"
+          % (pt["a_chunk_ms"] / f["chunk_ms"], pt["b_chunk_ms"] / f["chunk_ms"], pt["b_chunk_ms"] / q8["chunk_ms"],
+             f["prefix_ms"] / q8["prefix_ms"], f["step_ms"] / q8["step_ms"], pt["vit_frame_ms"] / f["vit_frame_ms"],
+             sizes["q4_0"] / sizes["f32"]))
+
+
+if __name__ == "__main__":
+    main()
