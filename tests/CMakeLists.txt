@@ -55,6 +55,7 @@ set_tests_properties(api_c99_tiny_static PROPERTIES FIXTURES_REQUIRED tiny_model
 add_executable(bh07_unit_tests
   unit/gguf_test.cpp
   unit/kernels_test.cpp
+  unit/attention_test.cpp
   unit/model_file_test.cpp
   unit/session_test.cpp
   ../src/tools/json.cpp

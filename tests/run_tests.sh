@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # The whole test suite on a fresh Debian machine (as root): installs what is missing, builds with
-# -Werror, runs every ctest label (unit, c99, parity, slow), then the unit and C API tests again
-# under AddressSanitizer+UndefinedBehaviorSanitizer and under ThreadSanitizer.
+# -Werror, runs every ctest label (unit, c99, parity, slow, python), then the unit and C API tests
+# again under AddressSanitizer+UndefinedBehaviorSanitizer and under ThreadSanitizer, and the
+# kernel tests cross-built for aarch64 under qemu-user.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libgtest-dev
-      python3 python3-torch python3-numpy python3-pytest libopenblas0-pthread)
+pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libgtest-dev googletest
+      python3 python3-torch python3-numpy python3-pytest libopenblas0-pthread
+      libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -32,4 +34,9 @@ cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
 cmake --build build-tsan -j"$jobs" --target bh07_api_c99_test bh07-convert bh07_unit_tests
 TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|Session|ThreadPool|Gemm" \
   --output-on-failure
+# The portable kernel path on another architecture: aarch64, run under qemu-user.
+cmake -S tests/cross -B build-aarch64 -DCMAKE_TOOLCHAIN_FILE="$PWD/cmake/aarch64-linux-gnu.cmake"
+cmake --build build-aarch64 -j"$jobs"
+qemu-aarch64 build-aarch64/bh07_kernel_tests
+
 echo "bh07: all test stages passed"

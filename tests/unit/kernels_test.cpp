@@ -1,14 +1,16 @@
 // Tensor-core kernels against plain double-precision loops, and every GEMM path against the
-// portable one.
+// portable one. Needs nothing but the core sources, so it also builds for other architectures
+// (tests/cross: aarch64 under qemu-user).
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <vector>
 
-#include "core/attention.h"
-#include "core/block_mask.h"
+#include "base/half.h"
 #include "core/gemm.h"
+#include "core/quant.h"
 #include "core/ops.h"
 #include "core/rng.h"
 #include "core/thread_pool.h"
@@ -130,97 +132,6 @@ TEST(Ops, RopeRotatesPairsByPositionAngle) {
     }
 }
 
-TEST(BlockMask, BlocksMatchTheElementRule) {
-    for (bool bidir : {false, true}) {
-        MaskLayout l;
-        l.n_slots = 150;
-        l.variable_begin = 3;
-        l.variable_end = 40;
-        l.action_begin = 120;
-        l.action_end = 150;
-        l.action_bidirectional = bidir;
-        BlockMask m;
-        ASSERT_TRUE(m.build(l, 16).ok());
-        ASSERT_EQ(m.n_blocks(), 10);
-        for (int qb = 0; qb < m.n_blocks(); ++qb) {
-            std::vector<int> kinds(size_t(m.n_blocks()), 0);
-            int prev = -1;
-            for (int i = m.col_begin(qb); i < m.col_end(qb); ++i) {
-                EXPECT_GT(m.key_block(i), prev);  // sorted
-                prev = m.key_block(i);
-                kinds[size_t(m.key_block(i))] = m.kind(i);
-            }
-            for (int kb = 0; kb < m.n_blocks(); ++kb) {
-                int n_ok = 0, n = 0;
-                for (int q = qb * 16; q < std::min(150, qb * 16 + 16); ++q)
-                    for (int k = kb * 16; k < std::min(150, kb * 16 + 16); ++k, ++n) {
-                        bool ok = k <= q || (bidir && q >= 120 && k >= 120);
-                        n_ok += ok;
-                        EXPECT_EQ(m.allowed(q, k), ok);
-                    }
-                bool variable = kb * 16 < 40 && 3 < kb * 16 + 16;
-                int want = n_ok == 0                  ? 0
-                           : (n_ok == n && !variable) ? BlockMask::kFull
-                                                      : BlockMask::kPartial;
-                EXPECT_EQ(kinds[size_t(kb)], want) << "qb " << qb << " kb " << kb;
-            }
-        }
-        // The transpose lists the same pairs.
-        int pairs = 0;
-        for (int kb = 0; kb < m.n_blocks(); ++kb) pairs += m.row_end(kb) - m.row_begin(kb);
-        EXPECT_EQ(pairs, m.n_stored());
-    }
-}
-
-TEST(Attention, MaskedMatchesDenseReference) {
-    const int S = 70, Hq = 4, Hkv = 2, D = 8;
-    MaskLayout l;
-    l.n_slots = S;
-    l.variable_begin = 0;
-    l.variable_end = 10;  // slots 6..9 absent
-    l.action_begin = 60;
-    l.action_end = 70;
-    l.action_bidirectional = true;
-    BlockMask m;
-    ASSERT_TRUE(m.build(l, 16).ok());
-    std::vector<uint8_t> present(S, 1);
-    for (int i = 6; i < 10; ++i) present[i] = 0;
-    auto kc = randn(size_t(S) * Hkv * D, 12), vc = randn(size_t(S) * Hkv * D, 13);
-    std::vector<int32_t> slots = {0, 5, 10, 31, 59, 60, 65, 69};
-    auto q = randn(slots.size() * Hq * D, 14);
-    std::vector<float> out(q.size());
-    ThreadPool pool(2);
-    size_t per = attention_scratch_floats(S);
-    std::vector<float> scratch(per * 2);
-    masked_attention(out.data(), q.data(), int(slots.size()), slots.data(), kc.data(), vc.data(),
-                     Hq, Hkv, D, m, present.data(), scratch.data(), per, pool);
-    for (size_t r = 0; r < slots.size(); ++r)
-        for (int h = 0; h < Hq; ++h) {
-            int kvh = h / (Hq / Hkv);
-            std::vector<double> p(S, 0.0);
-            double mx = -1e300, sum = 0;
-            for (int k = 0; k < S; ++k) {
-                bool ok = present[k] && (k <= slots[r] || (slots[r] >= 60 && k >= 60));
-                if (!ok) continue;
-                double d = 0;
-                for (int i = 0; i < D; ++i)
-                    d += double(q[(r * Hq + h) * D + i]) * kc[(k * Hkv + kvh) * D + i];
-                p[k] = d / std::sqrt(double(D));
-                mx = std::max(mx, p[k]);
-            }
-            for (int k = 0; k < S; ++k) {
-                bool ok = present[k] && (k <= slots[r] || (slots[r] >= 60 && k >= 60));
-                p[k] = ok ? std::exp(p[k] - mx) : 0.0;
-                sum += p[k];
-            }
-            for (int i = 0; i < D; ++i) {
-                double o = 0;
-                for (int k = 0; k < S; ++k) o += p[k] / sum * vc[(k * Hkv + kvh) * D + i];
-                EXPECT_NEAR(out[(r * Hq + h) * D + i], o, 1e-5) << "row " << r << " head " << h;
-            }
-        }
-}
-
 TEST(Rng, CounterBasedAndStandardNormal) {
     std::vector<float> a(10000), b(10);
     normal_noise(42, a.data(), a.size());
@@ -248,9 +159,6 @@ TEST(ThreadPool, RunsEveryTaskOnce) {
 }
 
 // ------------------------------------------------------------------------- quantised weights
-
-#include "base/half.h"
-#include "core/quant.h"
 
 namespace {
 template <class Block>
