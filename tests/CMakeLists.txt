@@ -44,6 +44,12 @@ foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 wide)
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
   endif()
 endforeach()
+# The same checks with the portable kernel path forced (determinism holds on every path).
+foreach(m tiny tiny_q8_0 tiny_q4_0)
+  add_test(NAME api_c99_${m}_generic COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
+  set_tests_properties(api_c99_${m}_generic PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
+    ENVIRONMENT "BH07_KERNEL=generic")
+endforeach()
 # The same program against the static library.
 add_executable(bh07_api_c99_static_test c/api_c99_test.c)
 target_link_libraries(bh07_api_c99_static_test PRIVATE bh07_static m)

@@ -37,12 +37,24 @@ size_t packed_f32_floats(int N, int K) {
 }
 
 void pack_f32_panels(const float *w, int N, int K, float *out) {
-    for (int p = 0; p < n_tiles(N); ++p)
-        for (int k = 0; k < K; ++k)
+    // A blocked transpose: 64 k at a time, so the 16 source row pieces and the 4 KiB of panel they
+    // fill all stay in L1.
+    constexpr int kChunk = 64;
+    for (int p = 0; p < n_tiles(N); ++p) {
+        float *panel = out + size_t(p) * K * kTileCols;
+        for (int k0 = 0; k0 < K; k0 += kChunk) {
+            const int k1 = k0 + kChunk < K ? k0 + kChunk : K;
             for (int j = 0; j < kTileCols; ++j) {
                 const int n = p * kTileCols + j;
-                out[(size_t(p) * K + k) * kTileCols + j] = n < N ? w[size_t(n) * K + k] : 0.0f;
+                if (n >= N) {
+                    for (int k = k0; k < k1; ++k) panel[size_t(k) * kTileCols + j] = 0.0f;
+                    continue;
+                }
+                const float *row = w + size_t(n) * K;
+                for (int k = k0; k < k1; ++k) panel[size_t(k) * kTileCols + j] = row[k];
             }
+        }
+    }
 }
 
 namespace {

@@ -12,6 +12,20 @@
 
 namespace bh07 {
 
+void Model::FreeDeleter::operator()(float *p) const {
+    std::free(p);
+}
+
+Model::Buffer Model::allocate(size_t n_floats) {
+    const size_t bytes = n_floats * sizeof(float), huge = size_t(2) << 20;
+    void *p = nullptr;
+    if (posix_memalign(&p, bytes >= huge ? huge : 64, bytes ? bytes : 64) != 0)
+        throw std::bad_alloc();
+    // Fewer, larger pages: packing 10 GB of weights is otherwise dominated by page faults.
+    if (bytes >= huge) madvise(p, (bytes + huge - 1) / huge * huge, MADV_HUGEPAGE);
+    return Buffer(static_cast<float *>(p));
+}
+
 struct LoadVisitor : TensorVisitor {
     Model &m;
     Status status;
@@ -22,14 +36,14 @@ struct LoadVisitor : TensorVisitor {
         const size_t n = size_t(ti.n_elems);
         if (ti.type == gguf::GGML_F32 && reinterpret_cast<uintptr_t>(ti.data) % alignof(float) == 0)
             return reinterpret_cast<const float *>(ti.data);
-        std::unique_ptr<float[]> buf(new float[n]);
+        Model::Buffer buf = Model::allocate(n);
         if (ti.type == gguf::GGML_F32) {
             std::memcpy(buf.get(), ti.data, n * sizeof(float));
         } else {
             for (size_t i = 0; i < n; ++i) {
                 uint16_t h;
                 std::memcpy(&h, ti.data + 2 * i, 2);
-                buf[i] = ti.type == gguf::GGML_F16 ? f16_to_f32(h) : bf16_to_f32(h);
+                buf.get()[i] = ti.type == gguf::GGML_F16 ? f16_to_f32(h) : bf16_to_f32(h);
             }
         }
         const float *p = buf.get();
@@ -114,7 +128,7 @@ struct LoadVisitor : TensorVisitor {
         // A Linear weight in f32: the kernels read a panel-packed copy, made once here. The
         // source is then dropped (a widened copy) or its mapped pages released.
         const size_t packed_n = packed_f32_floats(matrix->rows, matrix->cols);
-        std::unique_ptr<float[]> packed(new float[packed_n]);
+        Model::Buffer packed = Model::allocate(packed_n);
         pack_f32_panels(p, matrix->rows, matrix->cols, packed.get());
         matrix->type = gguf::GGML_F32;
         matrix->packed = packed.get();

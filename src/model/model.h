@@ -33,7 +33,12 @@ class Model {
     HParams hp_;
     ModelWeights w_;
     std::unique_ptr<gguf::File> file_;
-    std::vector<std::unique_ptr<float[]>> widened_;  // f16/bf16 tensors converted to f32
+    struct FreeDeleter {
+        void operator()(float *p) const;
+    };
+    using Buffer = std::unique_ptr<float, FreeDeleter>;
+    static Buffer allocate(size_t n_floats);  // large buffers ask for transparent huge pages
+    std::vector<Buffer> widened_;  // weights the model owns: packed f32 panels, widened copies
     uint64_t n_params_ = 0, weights_bytes_ = 0;
     bool quantised_ = false;
 };

@@ -1,11 +1,12 @@
 // The block-sparse mask (CXSparse) and attention over it, against dense references.
+#include "core/attention.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
 #include <vector>
 
-#include "core/attention.h"
 #include "core/block_mask.h"
 #include "core/thread_pool.h"
 
@@ -111,4 +112,3 @@ TEST(Attention, MaskedMatchesDenseReference) {
             }
         }
 }
-

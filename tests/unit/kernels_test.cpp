@@ -10,8 +10,8 @@
 
 #include "base/half.h"
 #include "core/gemm.h"
-#include "core/quant.h"
 #include "core/ops.h"
+#include "core/quant.h"
 #include "core/rng.h"
 #include "core/thread_pool.h"
 
