@@ -17,8 +17,6 @@ namespace bh07 {
 struct Linear {
     WeightMatrix w;
     const float *b = nullptr;
-    int out() const { return w.rows; }
-    int in() const { return w.cols; }
 };
 
 struct VitLayer {

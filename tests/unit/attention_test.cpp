@@ -9,18 +9,10 @@
 
 #include "core/block_mask.h"
 #include "core/thread_pool.h"
+#include "random.h"
 
 using namespace bh07;
-
-namespace {
-std::vector<float> randn(size_t n, unsigned seed) {
-    std::mt19937 g(seed);
-    std::normal_distribution<float> d;
-    std::vector<float> v(n);
-    for (auto &x : v) x = d(g);
-    return v;
-}
-}  // namespace
+using bh07::test::randn;
 
 TEST(BlockMask, BlocksMatchTheElementRule) {
     for (bool bidir : {false, true}) {

@@ -14,8 +14,10 @@
 #include "core/quant.h"
 #include "core/rng.h"
 #include "core/thread_pool.h"
+#include "random.h"
 
 using namespace bh07;
+using bh07::test::randn;
 
 namespace {
 // A packed f32 WeightMatrix over w (storage keeps the panels alive).
@@ -27,13 +29,6 @@ WeightMatrix packed(const std::vector<float> &w, int N, int K, std::vector<float
     return m;
 }
 
-std::vector<float> randn(size_t n, unsigned seed) {
-    std::mt19937 g(seed);
-    std::normal_distribution<float> d;
-    std::vector<float> v(n);
-    for (auto &x : v) x = d(g);
-    return v;
-}
 }  // namespace
 
 TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
