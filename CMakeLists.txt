@@ -46,6 +46,7 @@ set(BH07_SOURCES
   src/core/cpu.cpp
   src/core/quant.cpp
   src/core/quant_avx2.cpp
+  src/core/quant_vnni.cpp
   src/core/ops.cpp
   src/core/attention.cpp
   src/core/block_mask.cpp
@@ -74,7 +75,9 @@ set_target_properties(bh07_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
 if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
   set_source_files_properties(src/core/gemm_avx2.cpp src/core/quant_avx2.cpp PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
-  target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU)
+  set_source_files_properties(src/core/quant_vnni.cpp PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni;-ffp-contract=fast")
+  target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU)
 endif()
 
 add_library(bh07 SHARED $<TARGET_OBJECTS:bh07_objects>)

@@ -23,8 +23,23 @@ KernelPath kernel_path() {
     return path;
 }
 
+bool use_avx_vnni() {
+    static const bool on = [] {
+#if defined(BH07_HAVE_VNNI_TU) && (defined(__x86_64__) || defined(__i386__))
+        const char *force = std::getenv("BH07_KERNEL");
+        if (force && std::strcmp(force, "avx2") == 0) return false;
+        __builtin_cpu_init();
+        return kernel_path() == KernelPath::kAvx2 && __builtin_cpu_supports("avxvnni");
+#else
+        return false;
+#endif
+    }();
+    return on;
+}
+
 const char *kernel_path_name(KernelPath p) {
-    return p == KernelPath::kAvx2 ? "avx2" : "generic";
+    if (p == KernelPath::kAvx2) return use_avx_vnni() ? "avx2+vnni" : "avx2";
+    return "generic";
 }
 
 }  // namespace bh07

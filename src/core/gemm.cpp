@@ -93,6 +93,13 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
         quantize_activation_row(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
                                 const_cast<int8_t *>(xq.q(m)));
     });
+    if (w.type == kQ8_0 && w.packed_q8 && use_avx_vnni()) {
+        const PanelBlockQ8 *panels = static_cast<const PanelBlockQ8 *>(w.packed_q8);
+        ex.pool.parallel_for(n_tiles(N), [&](int p, int) {
+            quant_detail::qgemm_panel_vnni(y, xq, panels, bias, M, N, p);
+        });
+        return;
+    }
     const auto tile = kernel_path() == KernelPath::kAvx2 ? quant_detail::qgemm_tile_avx2
                                                          : quant_detail::qgemm_tile_generic;
     ex.pool.parallel_for(n_tiles(N), [&](int t, int) {

@@ -51,6 +51,19 @@ struct ActRows {
 };
 void quantize_activation_row(const float *x, int K, float *d, int8_t *q);
 
+// q8_0 weights repacked at load for the VNNI kernel: per panel of 16 output columns and per
+// block of 32 k, the 16 scales (f32), 16 corrections (128 * sum of the block's int8 weights: the
+// kernel feeds activations as unsigned x + 128) and the int8 weights in groups of 4 k per column,
+// the operand layout of vpdpbusd.  Panel p, block b is at index p * (K / 32) + b.
+struct PanelBlockQ8 {
+    float d[16];
+    int32_t corr[16];
+    int8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
+};
+static_assert(sizeof(PanelBlockQ8) == 640, "panel block layout");
+size_t panel_q8_blocks(int N, int K);
+void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
+
 // Columns [n0, n1) of y [M, N] = act x (dequantised weights w [N, K])^T + bias, for q8_0 or
 // q4_0 weights (type as ggml ids 8, 2).
 namespace quant_detail {
@@ -58,6 +71,9 @@ void qgemm_tile_generic(float *y, const ActRows &x, const void *w, uint32_t type
                         int M, int N, int n0, int n1);
 void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
                      int M, int N, int n0, int n1);
+// Panel p (16 columns) of y from repacked q8_0 weights, with AVX-VNNI (call only if present).
+void qgemm_panel_vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias, int M,
+                      int N, int p);
 }  // namespace quant_detail
 
 }  // namespace bh07

@@ -8,6 +8,7 @@
 #include <cstring>
 
 #include "base/half.h"
+#include "core/cpu.h"
 #include "core/quant.h"
 
 namespace bh07 {
@@ -102,8 +103,22 @@ struct LoadVisitor : TensorVisitor {
             }
             matrix->data = ti->data;
             matrix->type = ti->type;
-            m.weights_bytes_ += ti->n_bytes;
             m.quantised_ = true;
+            if (ti->type == gguf::GGML_Q8_0 && use_avx_vnni()) {
+                // The VNNI kernel reads q8_0 in its own panel layout: repack once, release the
+                // mapped blocks (the repacked copy is what counts as weights).
+                const size_t blocks = panel_q8_blocks(matrix->rows, matrix->cols);
+                Model::Buffer buf = Model::allocate(blocks * sizeof(PanelBlockQ8) / sizeof(float));
+                repack_q8_0_panels(reinterpret_cast<const BlockQ8_0 *>(ti->data), matrix->rows,
+                                   matrix->cols, reinterpret_cast<PanelBlockQ8 *>(buf.get()));
+                status = check_scales<BlockQ8_0>(name, ti->data, n / kQBlock);
+                matrix->packed_q8 = buf.get();
+                m.widened_.push_back(std::move(buf));
+                m.weights_bytes_ += blocks * sizeof(PanelBlockQ8);
+                if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
+                return;
+            }
+            m.weights_bytes_ += ti->n_bytes;
             status = ti->type == gguf::GGML_Q8_0
                          ? check_scales<BlockQ8_0>(name, ti->data, n / kQBlock)
                          : check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);

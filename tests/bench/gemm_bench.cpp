@@ -52,6 +52,7 @@ const int kRows[] = {1, 21, 64, 600};
 struct Operands {
     std::vector<float> x, w, y, panels;
     std::vector<BlockQ8_0> q8;
+    std::vector<PanelBlockQ8> q8_panels;
     std::vector<BlockQ4_0> q4;
     std::vector<uint8_t> act;
 };
@@ -72,6 +73,10 @@ Operands make(int M, int N, int K) {
         quantize_row_q4_0(o.w.data() + size_t(n) * K, o.q4.data() + size_t(n) * K / 32, K);
     }
     o.act.resize(activation_scratch_bytes(M, K));
+    if (use_avx_vnni()) {  // as the loader leaves q8_0 weights on such a CPU
+        o.q8_panels.resize(panel_q8_blocks(N, K));
+        repack_q8_0_panels(o.q8.data(), N, K, o.q8_panels.data());
+    }
     o.panels.resize(packed_f32_floats(N, K));
     pack_f32_panels(o.w.data(), N, K, o.panels.data());
     return o;
@@ -93,6 +98,7 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
                                    : static_cast<const void *>(o.q4.data());
     WeightMatrix w{data, type, s.N, s.K};
     if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
+    if (type == 8 && !o.q8_panels.empty()) w.packed_q8 = o.q8_panels.data();
     for (auto _ : st) {
         matmul(o.y.data(), o.x.data(), w, nullptr, M, ex);
         benchmark::DoNotOptimize(o.y.data());

@@ -29,6 +29,7 @@ add_executable(bh07_kernel_tests
   ${ROOT}/src/core/gemm_avx2.cpp
   ${ROOT}/src/core/quant.cpp
   ${ROOT}/src/core/quant_avx2.cpp
+  ${ROOT}/src/core/quant_vnni.cpp
   ${ROOT}/src/core/ops.cpp
   ${ROOT}/src/core/rng.cpp)
 target_include_directories(bh07_kernel_tests PRIVATE ${ROOT}/include ${ROOT}/src)

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "base/half.h"
+#include "core/cpu.h"
 #include "core/gemm.h"
 #include "core/ops.h"
 #include "core/quant.h"
@@ -245,5 +246,31 @@ TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
         if (t > 1) {
             EXPECT_EQ(std::memcmp(ref.data(), y.data(), y.size() * 4), 0) << t;
         }
+    }
+}
+
+TEST(Quant, VnniPanelsMatchThePortablePath) {
+    if (!use_avx_vnni()) GTEST_SKIP() << "no AVX-VNNI on this CPU (or BH07_KERNEL set)";
+    for (auto [M, N, K] : std::vector<std::tuple<int, int, int>>{
+             {1, 16, 32}, {2, 37, 96}, {7, 45, 256}, {64, 33, 64}}) {
+        auto x = randn(size_t(M) * K, 31), wf = randn(size_t(N) * K, 32),
+             bias = randn(size_t(N), 33);
+        std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+        ActRows a;
+        a.base = act.data();
+        a.K = K;
+        for (int m = 0; m < M; ++m)
+            quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
+                                    const_cast<int8_t *>(a.q(m)));
+        auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
+        std::vector<PanelBlockQ8> panels(panel_q8_blocks(N, K));
+        repack_q8_0_panels(q8.data(), N, K, panels.data());
+        std::vector<float> g(size_t(M) * N), v(size_t(M) * N);
+        quant_detail::qgemm_tile_generic(g.data(), a, q8.data(), 8, bias.data(), M, N, 0, N);
+        for (int p = 0; p < (N + 15) / 16; ++p)
+            quant_detail::qgemm_panel_vnni(v.data(), a, panels.data(), bias.data(), M, N, p);
+        for (size_t i = 0; i < g.size(); ++i)
+            ASSERT_NEAR(v[i], g[i], 1e-5 * (1 + std::fabs(g[i])))
+                << M << "x" << N << "x" << K << " at " << i;
     }
 }
