@@ -157,6 +157,19 @@ TEST(ThreadPool, RunsEveryTaskOnce) {
 // ------------------------------------------------------------------------- quantised weights
 
 namespace {
+// Rows of x quantised as the GEMM does it, into `storage`.
+ActRows quantize_activations(const std::vector<float> &x, int M, int K,
+                             std::vector<uint8_t> &storage) {
+    storage.resize(activation_scratch_bytes(M, K));
+    ActRows a;
+    a.base = storage.data();
+    a.K = K;
+    for (int m = 0; m < M; ++m)
+        quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
+                                const_cast<int8_t *>(a.q(m)));
+    return a;
+}
+
 template <class Block>
 std::vector<Block> quantize_matrix(const std::vector<float> &w, int N, int K) {
     std::vector<Block> q(size_t(N) * K / kQBlock);
@@ -197,13 +210,8 @@ TEST(Quant, RoundTripErrorIsWithinHalfAStep) {
 TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
     const int M = 7, N = 37, K = 96;
     auto x = randn(size_t(M) * K, 22), wf = randn(size_t(N) * K, 23), bias = randn(size_t(N), 24);
-    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
-    ActRows a;
-    a.base = act.data();
-    a.K = K;
-    for (int m = 0; m < M; ++m)
-        quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
-                                const_cast<int8_t *>(a.q(m)));
+    std::vector<uint8_t> act;
+    ActRows a = quantize_activations(x, M, K, act);
     auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
     auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
     for (int type : {8, 2}) {
@@ -255,13 +263,8 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
              {1, 16, 32}, {2, 37, 96}, {7, 45, 256}, {64, 33, 64}}) {
         auto x = randn(size_t(M) * K, 31), wf = randn(size_t(N) * K, 32),
              bias = randn(size_t(N), 33);
-        std::vector<uint8_t> act(activation_scratch_bytes(M, K));
-        ActRows a;
-        a.base = act.data();
-        a.K = K;
-        for (int m = 0; m < M; ++m)
-            quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
-                                    const_cast<int8_t *>(a.q(m)));
+        std::vector<uint8_t> act;
+        ActRows a = quantize_activations(x, M, K, act);
         auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
         std::vector<PanelBlockQ8> panels(panel_q8_blocks(N, K));
         repack_q8_0_panels(q8.data(), N, K, panels.data());
