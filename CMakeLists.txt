@@ -49,6 +49,7 @@ set(BH07_SOURCES
   src/core/quant_vnni.cpp
   src/core/ops.cpp
   src/core/attention.cpp
+  src/core/attention_avx2.cpp
   src/core/block_mask.cpp
   src/core/rng.cpp
   src/model/hparams.cpp
@@ -73,7 +74,7 @@ target_compile_definitions(bh07_objects PRIVATE BH07_BUILD BH07_VERSION_STRING="
 set_target_properties(bh07_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
   CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
 if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
-  set_source_files_properties(src/core/gemm_avx2.cpp src/core/quant_avx2.cpp PROPERTIES
+  set_source_files_properties(src/core/gemm_avx2.cpp src/core/quant_avx2.cpp src/core/attention_avx2.cpp PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
   set_source_files_properties(src/core/quant_vnni.cpp PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni;-ffp-contract=fast")

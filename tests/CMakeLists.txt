@@ -79,6 +79,12 @@ add_test(NAME quant_accuracy_tiny
           ${BH07_TEST_MODELS}/tiny_q4_0.gguf --min-cos-actions 0.999 --min-cos-actions 0.99)
 set_tests_properties(quant_accuracy_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
 
+# The kernel and attention tests once more with the portable path forced (the path is chosen once
+# per process, so this needs its own run).
+add_test(NAME kernels_portable_path
+  COMMAND bh07_unit_tests --gtest_filter=Gemm.*:Attention.*:Quant.*:Ops.*)
+set_tests_properties(kernels_portable_path PROPERTIES LABELS "unit" ENVIRONMENT "BH07_KERNEL=generic")
+
 # The exported symbol list of the shared library: bh07_* only.
 add_test(NAME exported_symbols
   COMMAND ${CMAKE_COMMAND} -DLIB=$<TARGET_FILE:bh07> -P ${CMAKE_CURRENT_SOURCE_DIR}/check_symbols.cmake)

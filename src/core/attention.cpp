@@ -4,25 +4,52 @@
 #include <cstring>
 
 #include "core/block_mask.h"
+#include "core/cpu.h"
 #include "core/thread_pool.h"
 
 namespace bh07 {
 
 namespace {
 
-float dot(const float *a, const float *b, int n) {
-    float s[8] = {};
-    int i = 0;
-    for (; i + 8 <= n; i += 8)
-        for (int l = 0; l < 8; ++l) s[l] += a[i + l] * b[i + l];
-    float r = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
-    for (; i < n; ++i) r += a[i] * b[i];
-    return r;
+// scores[j] = scale * <q, k row keys[j]>, rows of stride ks.
+void scores_generic(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
+                    int n, int head_dim, float scale) {
+    for (int j = 0; j < n; ++j) {
+        const float *kr = k + size_t(keys[j]) * ks;
+        float s[8] = {};
+        int i = 0;
+        for (; i + 8 <= head_dim; i += 8)
+            for (int l = 0; l < 8; ++l) s[l] += q[i + l] * kr[i + l];
+        float r = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+        for (; i < head_dim; ++i) r += q[i] * kr[i];
+        scores[j] = r * scale;
+    }
+}
+
+// out = sum_j p[j] * v row keys[j], rows of stride vs.
+void weighted_sum_generic(float *out, const float *p, const float *v, size_t vs,
+                          const int32_t *keys, int n, int head_dim) {
+    for (int d = 0; d < head_dim; ++d) out[d] = 0.0f;
+    for (int j = 0; j < n; ++j) {
+        const float *vr = v + size_t(keys[j]) * vs;
+        for (int d = 0; d < head_dim; ++d) out[d] += p[j] * vr[d];
+    }
+}
+
+struct RowKernels {
+    decltype(&scores_generic) scores;
+    decltype(&weighted_sum_generic) weighted_sum;
+};
+
+RowKernels row_kernels(int head_dim) {
+    if (kernel_path() == KernelPath::kAvx2 && head_dim % 8 == 0)
+        return {attention_detail::scores_avx2, attention_detail::weighted_sum_avx2};
+    return {scores_generic, weighted_sum_generic};
 }
 
 // out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
-void softmax_weighted_sum(float *out_h, float *scores, const int32_t *keys, int n, const float *v,
-                          size_t vs, int head_dim) {
+void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, const int32_t *keys,
+                          int n, const float *v, size_t vs, int head_dim) {
     float mx = -INFINITY;
     for (int j = 0; j < n; ++j) mx = scores[j] > mx ? scores[j] : mx;
     float sum = 0.0f;
@@ -30,13 +57,9 @@ void softmax_weighted_sum(float *out_h, float *scores, const int32_t *keys, int 
         scores[j] = std::exp(scores[j] - mx);
         sum += scores[j];
     }
-    float inv = n > 0 ? 1.0f / sum : 0.0f;
-    for (int d = 0; d < head_dim; ++d) out_h[d] = 0.0f;
-    for (int j = 0; j < n; ++j) {
-        const float *vr = v + size_t(keys[j]) * vs;
-        float p = scores[j] * inv;
-        for (int d = 0; d < head_dim; ++d) out_h[d] += p * vr[d];
-    }
+    const float inv = n > 0 ? 1.0f / sum : 0.0f;
+    for (int j = 0; j < n; ++j) scores[j] *= inv;
+    rk.weighted_sum(out_h, scores, v, vs, keys, n, head_dim);
 }
 
 }  // namespace
@@ -53,6 +76,7 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     const size_t qd = size_t(n_heads) * head_dim, kvd = size_t(n_kv_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     const int n_slots = mask.layout().n_slots, B = mask.block();
+    const RowKernels rk = row_kernels(head_dim);
     pool.parallel_for(n_q, [&](int r, int thread) {
         float *scores = scratch + size_t(thread) * scratch_per_thread;
         int32_t *keys = reinterpret_cast<int32_t *>(scores + n_slots);
@@ -72,9 +96,8 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
         for (int h = 0; h < n_heads; ++h) {
             const float *qh = q + size_t(r) * qd + size_t(h) * head_dim;
             const size_t koff = size_t(h / group) * head_dim;
-            for (int j = 0; j < n; ++j)
-                scores[j] = dot(qh, k_cache + size_t(keys[j]) * kvd + koff, head_dim) * scale;
-            softmax_weighted_sum(out + size_t(r) * qd + size_t(h) * head_dim, scores, keys, n,
+            rk.scores(scores, qh, k_cache + koff, kvd, keys, n, head_dim, scale);
+            softmax_weighted_sum(rk, out + size_t(r) * qd + size_t(h) * head_dim, scores, keys, n,
                                  v_cache + koff, kvd, head_dim);
         }
     });
@@ -83,6 +106,7 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
 void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim, float *scratch,
                      size_t scratch_per_thread, ThreadPool &pool) {
     const size_t d = size_t(n_heads) * head_dim, row = 3 * d;
+    const RowKernels rk = row_kernels(head_dim);
     const float scale = 1.0f / std::sqrt(float(head_dim));
     pool.parallel_for(n, [&](int r, int thread) {
         float *scores = scratch + size_t(thread) * scratch_per_thread;
@@ -91,8 +115,8 @@ void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_
         for (int h = 0; h < n_heads; ++h) {
             const float *qh = qkv + size_t(r) * row + size_t(h) * head_dim;
             const float *kh = qkv + d + size_t(h) * head_dim;
-            for (int j = 0; j < n; ++j) scores[j] = dot(qh, kh + size_t(j) * row, head_dim) * scale;
-            softmax_weighted_sum(out + size_t(r) * d + size_t(h) * head_dim, scores, keys, n,
+            rk.scores(scores, qh, kh, row, keys, n, head_dim, scale);
+            softmax_weighted_sum(rk, out + size_t(r) * d + size_t(h) * head_dim, scores, keys, n,
                                  qkv + 2 * d + size_t(h) * head_dim, row, head_dim);
         }
     });

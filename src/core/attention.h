@@ -28,4 +28,13 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
 void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim, float *scratch,
                      size_t scratch_per_thread, ThreadPool &pool);
 
+namespace attention_detail {
+// AVX2 forms of the two inner loops (head_dim a multiple of 8): scores[j] = scale * <q, k_j>, and
+// out = sum_j p[j] v_j, over rows keys[j] of stride ks / vs.
+void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
+                 int n, int head_dim, float scale);
+void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
+                       int n, int head_dim);
+}  // namespace attention_detail
+
 }  // namespace bh07
