@@ -91,12 +91,16 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
     xq.K = K;
     ex.pool.parallel_for(M, [&](int m, int) {
         quantize_activation_row(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
-                                const_cast<int8_t *>(xq.q(m)));
+                                const_cast<int32_t *>(xq.sums(m)), const_cast<int8_t *>(xq.q(m)));
     });
-    if (w.type == kQ8_0 && w.packed_q8 && use_avx_vnni()) {
-        const PanelBlockQ8 *panels = static_cast<const PanelBlockQ8 *>(w.packed_q8);
+    if (w.packed_q && use_avx_vnni()) {  // panels repacked at load for the VNNI kernels
         ex.pool.parallel_for(n_tiles(N), [&](int p, int) {
-            quant_detail::qgemm_panel_vnni(y, xq, panels, bias, M, N, p);
+            if (w.type == kQ8_0)
+                quant_detail::qgemm_panel_vnni(y, xq, static_cast<const PanelBlockQ8 *>(w.packed_q),
+                                               bias, M, N, p);
+            else
+                quant_detail::qgemm_panel_q4_vnni(
+                    y, xq, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, M, N, p);
         });
         return;
     }

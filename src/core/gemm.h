@@ -19,11 +19,11 @@ class ThreadPool;
 
 struct WeightMatrix {
     const void *data = nullptr;
-    uint32_t type = 0;                // ggml type id: 0 f32, 2 q4_0, 8 q8_0
-    int rows = 0;                     // N (out features)
-    int cols = 0;                     // K (in features)
-    const float *packed = nullptr;    // f32 only: the same weights in 16-column panels
-    const void *packed_q8 = nullptr;  // q8_0 only: PanelBlockQ8 panels for the VNNI kernel
+    uint32_t type = 0;               // ggml type id: 0 f32, 2 q4_0, 8 q8_0
+    int rows = 0;                    // N (out features)
+    int cols = 0;                    // K (in features)
+    const float *packed = nullptr;   // f32 only: the same weights in 16-column panels
+    const void *packed_q = nullptr;  // q8_0/q4_0: PanelBlockQ8/Q4 panels for the VNNI kernels
     const float *f32() const { return static_cast<const float *>(data); }
 };
 

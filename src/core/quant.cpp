@@ -61,14 +61,19 @@ void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n) {
     }
 }
 
-void quantize_activation_row(const float *x, int K, float *d, int8_t *q) {
+void quantize_activation_row(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
     for (int b = 0; b < K / kQBlock; ++b) {
         const float *xb = x + b * kQBlock;
         float amax = 0.0f;
         for (int i = 0; i < kQBlock; ++i) amax = std::fmax(amax, std::fabs(xb[i]));
         d[b] = amax / 127.0f;
         const float id = amax != 0.0f ? 127.0f / amax : 0.0f;
-        for (int i = 0; i < kQBlock; ++i) q[b * kQBlock + i] = int8_t(std::lrintf(xb[i] * id));
+        int32_t sum = 0;
+        for (int i = 0; i < kQBlock; ++i) {
+            q[b * kQBlock + i] = int8_t(std::lrintf(xb[i] * id));
+            sum += q[b * kQBlock + i];
+        }
+        sums[b] = sum;
     }
 }
 
@@ -91,6 +96,27 @@ void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out) {
                 }
                 o.d[j] = n < N ? f16_to_f32(w[size_t(n) * nb + b].d) : 0.0f;
                 o.corr[j] = 128 * sum;
+            }
+        }
+}
+
+void repack_q4_0_panels(const BlockQ4_0 *w, int N, int K, PanelBlockQ4 *out) {
+    const int nb = K / kQBlock;
+    for (int p = 0; p < (N + 15) / 16; ++p)
+        for (int b = 0; b < nb; ++b) {
+            PanelBlockQ4 &o = out[size_t(p) * nb + b];
+            for (int j = 0; j < 16; ++j) {
+                const int n = p * 16 + j;
+                uint8_t nib[kQBlock];  // element k's nibble; padding columns hold 8 (value 0)
+                for (int i = 0; i < kQBlock / 2; ++i) {
+                    const uint8_t byte = n < N ? w[size_t(n) * nb + b].qs[i] : uint8_t(0x88);
+                    nib[i] = byte & 0x0f;
+                    nib[i + kQBlock / 2] = byte >> 4;
+                }
+                for (int h = 0; h < 4; ++h)
+                    for (int t = 0; t < 4; ++t)
+                        o.qs[h][j][t] = uint8_t(nib[4 * h + t] | (nib[4 * (h + 4) + t] << 4));
+                o.d[j] = n < N ? f16_to_f32(w[size_t(n) * nb + b].d) : 0.0f;
             }
         }
 }

@@ -34,22 +34,26 @@ void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n);
 void dequantize_row_q8_0(const BlockQ8_0 *in, float *x, int n);
 void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n);
 
-// Activations quantised on the fly, one row of K values: K/32 float scales, then K int8 values
-// (x_i ~= d[i/32] * q[i], d = max|x| / 127 over the block). Unlike weights, the scale is kept
-// in float: it costs nothing to store and removes one rounding.
+// Activations quantised on the fly, one row of K values: K/32 float scales, K/32 int32 block
+// sums of the quantised values, then K int8 values (x_i ~= d[i/32] * q[i], d = max|x| / 127 over
+// the block). Unlike weights, the scale is kept in float: it costs nothing to store and removes
+// one rounding. The sums let unsigned-weight kernels (q4_0 nibbles) take out their offset.
 struct ActRows {
     uint8_t *base = nullptr;
     int K = 0;
-    size_t row_bytes() const { return size_t(K / kQBlock) * sizeof(float) + size_t(K); }
+    size_t blocks() const { return size_t(K / kQBlock); }
+    size_t row_bytes() const { return blocks() * 8 + size_t(K); }
     const float *d(int m) const {
         return reinterpret_cast<const float *>(base + size_t(m) * row_bytes());
     }
+    const int32_t *sums(int m) const {
+        return reinterpret_cast<const int32_t *>(base + size_t(m) * row_bytes() + blocks() * 4);
+    }
     const int8_t *q(int m) const {
-        return reinterpret_cast<const int8_t *>(base + size_t(m) * row_bytes() +
-                                                size_t(K / kQBlock) * 4);
+        return reinterpret_cast<const int8_t *>(base + size_t(m) * row_bytes() + blocks() * 8);
     }
 };
-void quantize_activation_row(const float *x, int K, float *d, int8_t *q);
+void quantize_activation_row(const float *x, int K, float *d, int32_t *sums, int8_t *q);
 
 // q8_0 weights repacked at load for the VNNI kernel: per panel of 16 output columns and per
 // block of 32 k, the 16 scales (f32), 16 corrections (128 * sum of the block's int8 weights: the
@@ -64,6 +68,18 @@ static_assert(sizeof(PanelBlockQ8) == 640, "panel block layout");
 size_t panel_q8_blocks(int N, int K);
 void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
 
+// q4_0 weights repacked likewise: 16 scales, then the nibbles (0..15, value = d * (n - 8)) of
+// 4-k groups per column, group h in the low nibble and group h + 4 in the high nibble.
+struct PanelBlockQ4 {
+    float d[16];
+    uint8_t qs[4][16][4];  // [h][column][k % 4]: low = k 4h + t, high = k 4(h + 4) + t
+};
+static_assert(sizeof(PanelBlockQ4) == 320, "panel block layout");
+inline size_t panel_q4_blocks(int N, int K) {
+    return panel_q8_blocks(N, K);
+}
+void repack_q4_0_panels(const BlockQ4_0 *w, int N, int K, PanelBlockQ4 *out);
+
 // Columns [n0, n1) of y [M, N] = act x (dequantised weights w [N, K])^T + bias, for q8_0 or
 // q4_0 weights (type as ggml ids 8, 2).
 namespace quant_detail {
@@ -74,6 +90,8 @@ void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, c
 // Panel p (16 columns) of y from repacked q8_0 weights, with AVX-VNNI (call only if present).
 void qgemm_panel_vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias, int M,
                       int N, int p);
+void qgemm_panel_q4_vnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+                         int M, int N, int p);
 }  // namespace quant_detail
 
 }  // namespace bh07

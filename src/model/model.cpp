@@ -104,24 +104,31 @@ struct LoadVisitor : TensorVisitor {
             matrix->data = ti->data;
             matrix->type = ti->type;
             m.quantised_ = true;
-            if (ti->type == gguf::GGML_Q8_0 && use_avx_vnni()) {
-                // The VNNI kernel reads q8_0 in its own panel layout: repack once, release the
+            status = ti->type == gguf::GGML_Q8_0
+                         ? check_scales<BlockQ8_0>(name, ti->data, n / kQBlock)
+                         : check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
+            if (!status.ok()) return;
+            if (use_avx_vnni()) {
+                // The VNNI kernels read their own panel layout: repack once and release the
                 // mapped blocks (the repacked copy is what counts as weights).
-                const size_t blocks = panel_q8_blocks(matrix->rows, matrix->cols);
-                Model::Buffer buf = Model::allocate(blocks * sizeof(PanelBlockQ8) / sizeof(float));
-                repack_q8_0_panels(reinterpret_cast<const BlockQ8_0 *>(ti->data), matrix->rows,
-                                   matrix->cols, reinterpret_cast<PanelBlockQ8 *>(buf.get()));
-                status = check_scales<BlockQ8_0>(name, ti->data, n / kQBlock);
-                matrix->packed_q8 = buf.get();
+                const int R = matrix->rows, C = matrix->cols;
+                const size_t bytes = ti->type == gguf::GGML_Q8_0
+                                         ? panel_q8_blocks(R, C) * sizeof(PanelBlockQ8)
+                                         : panel_q4_blocks(R, C) * sizeof(PanelBlockQ4);
+                Model::Buffer buf = Model::allocate(bytes / sizeof(float));
+                if (ti->type == gguf::GGML_Q8_0)
+                    repack_q8_0_panels(reinterpret_cast<const BlockQ8_0 *>(ti->data), R, C,
+                                       reinterpret_cast<PanelBlockQ8 *>(buf.get()));
+                else
+                    repack_q4_0_panels(reinterpret_cast<const BlockQ4_0 *>(ti->data), R, C,
+                                       reinterpret_cast<PanelBlockQ4 *>(buf.get()));
+                matrix->packed_q = buf.get();
                 m.widened_.push_back(std::move(buf));
-                m.weights_bytes_ += blocks * sizeof(PanelBlockQ8);
+                m.weights_bytes_ += bytes;
                 if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
                 return;
             }
             m.weights_bytes_ += ti->n_bytes;
-            status = ti->type == gguf::GGML_Q8_0
-                         ? check_scales<BlockQ8_0>(name, ti->data, n / kQBlock)
-                         : check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
             return;
         }
         if (ti->type != gguf::GGML_F32 && ti->type != gguf::GGML_F16 &&

@@ -53,6 +53,7 @@ struct Operands {
     std::vector<float> x, w, y, panels;
     std::vector<BlockQ8_0> q8;
     std::vector<PanelBlockQ8> q8_panels;
+    std::vector<PanelBlockQ4> q4_panels;
     std::vector<BlockQ4_0> q4;
     std::vector<uint8_t> act;
 };
@@ -76,6 +77,8 @@ Operands make(int M, int N, int K) {
     if (use_avx_vnni()) {  // as the loader leaves q8_0 weights on such a CPU
         o.q8_panels.resize(panel_q8_blocks(N, K));
         repack_q8_0_panels(o.q8.data(), N, K, o.q8_panels.data());
+        o.q4_panels.resize(panel_q4_blocks(N, K));
+        repack_q4_0_panels(o.q4.data(), N, K, o.q4_panels.data());
     }
     o.panels.resize(packed_f32_floats(N, K));
     pack_f32_panels(o.w.data(), N, K, o.panels.data());
@@ -98,7 +101,8 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
                                    : static_cast<const void *>(o.q4.data());
     WeightMatrix w{data, type, s.N, s.K};
     if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
-    if (type == 8 && !o.q8_panels.empty()) w.packed_q8 = o.q8_panels.data();
+    if (type == 8 && !o.q8_panels.empty()) w.packed_q = o.q8_panels.data();
+    if (type == 2 && !o.q4_panels.empty()) w.packed_q = o.q4_panels.data();
     for (auto _ : st) {
         matmul(o.y.data(), o.x.data(), w, nullptr, M, ex);
         benchmark::DoNotOptimize(o.y.data());

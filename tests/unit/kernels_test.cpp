@@ -166,7 +166,7 @@ ActRows quantize_activations(const std::vector<float> &x, int M, int K,
     a.K = K;
     for (int m = 0; m < M; ++m)
         quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
-                                const_cast<int8_t *>(a.q(m)));
+                                const_cast<int32_t *>(a.sums(m)), const_cast<int8_t *>(a.q(m)));
     return a;
 }
 
@@ -266,12 +266,21 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
         std::vector<uint8_t> act;
         ActRows a = quantize_activations(x, M, K, act);
         auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
+        auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
         std::vector<PanelBlockQ8> panels(panel_q8_blocks(N, K));
+        std::vector<PanelBlockQ4> panels4(panel_q4_blocks(N, K));
         repack_q8_0_panels(q8.data(), N, K, panels.data());
-        std::vector<float> g(size_t(M) * N), v(size_t(M) * N);
+        repack_q4_0_panels(q4.data(), N, K, panels4.data());
+        std::vector<float> g(size_t(M) * N), v(size_t(M) * N), g4(size_t(M) * N), v4(size_t(M) * N);
         quant_detail::qgemm_tile_generic(g.data(), a, q8.data(), 8, bias.data(), M, N, 0, N);
-        for (int p = 0; p < (N + 15) / 16; ++p)
+        quant_detail::qgemm_tile_generic(g4.data(), a, q4.data(), 2, bias.data(), M, N, 0, N);
+        for (int p = 0; p < (N + 15) / 16; ++p) {
             quant_detail::qgemm_panel_vnni(v.data(), a, panels.data(), bias.data(), M, N, p);
+            quant_detail::qgemm_panel_q4_vnni(v4.data(), a, panels4.data(), bias.data(), M, N, p);
+        }
+        for (size_t i = 0; i < g4.size(); ++i)
+            ASSERT_NEAR(v4[i], g4[i], 1e-5 * (1 + std::fabs(g4[i])))
+                << "q4 " << M << "x" << N << " at " << i;
         for (size_t i = 0; i < g.size(); ++i)
             ASSERT_NEAR(v[i], g[i], 1e-5 * (1 + std::fabs(g[i])))
                 << M << "x" << N << "x" << K << " at " << i;
