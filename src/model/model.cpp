@@ -18,12 +18,14 @@ void Model::FreeDeleter::operator()(float *p) const {
 }
 
 Model::Buffer Model::allocate(size_t n_floats) {
+    // Big buffers get 2 MiB alignment and transparent huge pages: packing 10 GB of weights is
+    // otherwise dominated by page faults. Small ones do not: a huge page around a 0.5 MiB tensor
+    // would be mostly slack in the resident set.
     const size_t bytes = n_floats * sizeof(float), huge = size_t(2) << 20;
+    const bool big = bytes >= 2 * huge;
     void *p = nullptr;
-    if (posix_memalign(&p, bytes >= huge ? huge : 64, bytes ? bytes : 64) != 0)
-        throw std::bad_alloc();
-    // Fewer, larger pages: packing 10 GB of weights is otherwise dominated by page faults.
-    if (bytes >= huge) madvise(p, (bytes + huge - 1) / huge * huge, MADV_HUGEPAGE);
+    if (posix_memalign(&p, big ? huge : 64, bytes ? bytes : 64) != 0) throw std::bad_alloc();
+    if (big) madvise(p, bytes / huge * huge, MADV_HUGEPAGE);  // whole huge pages only
     return Buffer(static_cast<float *>(p));
 }
 
