@@ -168,9 +168,14 @@ void qgemm_panel_vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const f
 #else
 #include <cstdlib>
 namespace bh07::quant_detail {
+// Never called: use_avx_vnni() is false in a build without these kernels.
 void qgemm_panel_vnni(float *, const ActRows &, const PanelBlockQ8 *, const float *, int, int,
                       int) {
-    std::abort();  // never called: use_avx_vnni() is false in a build without this kernel
+    std::abort();
+}
+void qgemm_panel_q4_vnni(float *, const ActRows &, const PanelBlockQ4 *, const float *, int, int,
+                         int) {
+    std::abort();
 }
 }  // namespace bh07::quant_detail
 #endif
