@@ -112,8 +112,10 @@ BH07_API void bh07_model_params_init(bh07_model_params *params);
  * params may be NULL (defaults). On failure *out_model is left untouched.
  * Statuses: INVALID_ARGUMENT (NULL path/out), IO (cannot open/map/read), FORMAT (not a bh07 model,
  * truncated, inconsistent), UNSUPPORTED (a feature or tensor type this build lacks),
- * OUT_OF_MEMORY. Tensors stored as f16/bf16 are widened to f32 at load (this build computes in
- * f32); f32 tensors are used in place from the mapping. */
+ * OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0. f32 weight matrices are packed once
+ * into the GEMM's panel layout (their mapped pages are then released); f16/bf16 are widened to
+ * f32; q8_0/q4_0 are used as mapped, or repacked once for the VNNI kernels on CPUs that have them.
+ * Load therefore takes time proportional to the weights, once. */
 BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
                                      bh07_model **out_model);
 /* Frees the model. All sessions made from it must have been freed first. NULL is a no-op. */

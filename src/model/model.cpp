@@ -34,8 +34,9 @@ struct LoadVisitor : TensorVisitor {
     Status status;
     explicit LoadVisitor(Model &model) : m(model) {}
 
-    // f32 view of a tensor: in place when f32 and aligned, else a widened copy.
-    const float *as_f32(const gguf::TensorInfo &ti) {
+    // f32 view of a tensor: in place when f32 and aligned, else a widened copy handed to the
+    // caller in *copy (who keeps it only if it is the tensor's storage).
+    static const float *as_f32(const gguf::TensorInfo &ti, Model::Buffer *copy) {
         const size_t n = size_t(ti.n_elems);
         if (ti.type == gguf::GGML_F32 && reinterpret_cast<uintptr_t>(ti.data) % alignof(float) == 0)
             return reinterpret_cast<const float *>(ti.data);
@@ -49,9 +50,8 @@ struct LoadVisitor : TensorVisitor {
                 buf.get()[i] = ti.type == gguf::GGML_F16 ? f16_to_f32(h) : bf16_to_f32(h);
             }
         }
-        const float *p = buf.get();
-        m.widened_.push_back(std::move(buf));
-        return p;
+        *copy = std::move(buf);
+        return copy->get();
     }
 
     Status check_finite(const std::string &name, const float *p, size_t n) {
@@ -139,18 +139,19 @@ struct LoadVisitor : TensorVisitor {
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
-        const size_t widened_before = m.widened_.size();
-        const float *p = as_f32(*ti);
+        Model::Buffer copy;
+        const float *p = as_f32(*ti, &copy);
         // Non-finite weights would turn every output into NaN: reject them at load.
         status = check_finite(name, p, n);
         if (!status.ok()) return;
         if (slot) {
             *slot = p;
+            if (copy) m.widened_.push_back(std::move(copy));
             m.weights_bytes_ += n * sizeof(float);
             return;
         }
         // A Linear weight in f32: the kernels read a panel-packed copy, made once here. The
-        // source is then dropped (a widened copy) or its mapped pages released.
+        // source is not read again: a widened copy is dropped at scope end, mapped pages released.
         const size_t packed_n = packed_f32_floats(matrix->rows, matrix->cols);
         Model::Buffer packed = Model::allocate(packed_n);
         pack_f32_panels(p, matrix->rows, matrix->cols, packed.get());
@@ -159,11 +160,7 @@ struct LoadVisitor : TensorVisitor {
         matrix->data = nullptr;
         m.widened_.push_back(std::move(packed));
         m.weights_bytes_ += packed_n * sizeof(float);
-        if (m.widened_.size() > widened_before + 1) {
-            m.widened_.erase(m.widened_.begin() + long(widened_before));
-        } else if (m.file_->is_mapped()) {
-            release_pages(ti->data, ti->n_bytes);
-        }
+        if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
     }
 
     // Tells the kernel it may drop the mapped pages of a range we will not read again.

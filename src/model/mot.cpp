@@ -20,7 +20,6 @@ void KvCache::plan(Arena &arena, const HParams &hp, int slots) {
 namespace {
 void plan_expert(Arena &arena, ExpertScratch &e, int rows, int dim, int mlp, size_t qd,
                  size_t kvd) {
-    e.max_rows = rows;
     const size_t r = size_t(rows);
     e.h = arena.take<float>(r * dim);
     e.q = arena.take<float>(r * qd);

@@ -33,7 +33,6 @@ struct KvCache {
 struct ExpertScratch {
     float *h = nullptr, *q = nullptr, *k = nullptr, *v = nullptr, *att = nullptr;
     float *gate = nullptr, *up = nullptr;
-    int max_rows = 0;
 };
 
 struct MotScratch {
