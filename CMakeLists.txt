@@ -43,10 +43,13 @@ set(BH07_SOURCES
   src/core/gemm.cpp
   src/core/gemm_generic.cpp
   src/core/gemm_avx2.cpp
+  src/core/gemm_bf16.cpp
   src/core/cpu.cpp
   src/core/quant.cpp
   src/core/quant_avx2.cpp
   src/core/quant_vnni.cpp
+  src/core/quant_avx512.cpp
+  src/core/kernels_absent.cpp
   src/core/ops.cpp
   src/core/attention.cpp
   src/core/attention_avx2.cpp
@@ -78,7 +81,9 @@ if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
   set_source_files_properties(src/core/quant_vnni.cpp PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni;-ffp-contract=fast")
-  target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU)
+  set_source_files_properties(src/core/quant_avx512.cpp src/core/gemm_bf16.cpp PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavx512f;-mavx512bw;-mavx512vl;-mavx512vnni;-mavx512bf16;-ffp-contract=fast")
+  target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU BH07_HAVE_AVX512_TU)
 endif()
 
 add_library(bh07 SHARED $<TARGET_OBJECTS:bh07_objects>)

@@ -5,41 +5,96 @@
 
 namespace bh07 {
 
+namespace {
+
+// The widest level BH07_KERNEL allows: 0 generic, 1 avx2, 2 avxvnni, 3 avx512 (default).
+int allowed_level() {
+    static const int level = [] {
+        const char *force = std::getenv("BH07_KERNEL");
+        if (!force || !*force) return 3;
+        if (std::strcmp(force, "generic") == 0) return 0;
+        if (std::strcmp(force, "avx2") == 0) return 1;
+        if (std::strcmp(force, "avxvnni") == 0) return 2;
+        return 3;
+    }();
+    return level;
+}
+
+}  // namespace
+
 bool cpu_has_avx2_fma() {
 #if defined(BH07_HAVE_AVX2_TU) && (defined(__x86_64__) || defined(__i386__))
     __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+           __builtin_cpu_supports("f16c");
+#else
+    return false;
+#endif
+}
+
+bool cpu_has_avx_vnni() {
+#if defined(BH07_HAVE_VNNI_TU) && (defined(__x86_64__) || defined(__i386__))
+    return cpu_has_avx2_fma() && __builtin_cpu_supports("avxvnni");
+#else
+    return false;
+#endif
+}
+
+bool cpu_has_avx512_vnni() {
+#if defined(BH07_HAVE_AVX512_TU) && (defined(__x86_64__) || defined(__i386__))
+    // libgcc also checks that the OS saves the zmm state (XCR0) before it reports avx512*.
+    return cpu_has_avx2_fma() && __builtin_cpu_supports("avx512f") &&
+           __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
+           __builtin_cpu_supports("avx512vnni");
+#else
+    return false;
+#endif
+}
+
+bool cpu_has_avx512_bf16() {
+#if defined(BH07_HAVE_AVX512_TU) && (defined(__x86_64__) || defined(__i386__))
+    return cpu_has_avx2_fma() && __builtin_cpu_supports("avx512f") &&
+           __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
+           __builtin_cpu_supports("avx512bf16");
 #else
     return false;
 #endif
 }
 
 KernelPath kernel_path() {
-    static const KernelPath path = [] {
-        const char *force = std::getenv("BH07_KERNEL");
-        if (force && std::strcmp(force, "generic") == 0) return KernelPath::kGeneric;
-        return cpu_has_avx2_fma() ? KernelPath::kAvx2 : KernelPath::kGeneric;
+    static const KernelPath path =
+        allowed_level() >= 1 && cpu_has_avx2_fma() ? KernelPath::kAvx2 : KernelPath::kGeneric;
+    return path;
+}
+
+Int8Path int8_path() {
+    static const Int8Path path = [] {
+        if (kernel_path() != KernelPath::kAvx2) return Int8Path::kTile;
+        if (allowed_level() >= 3 && cpu_has_avx512_vnni()) return Int8Path::kAvx512Vnni;
+        if (allowed_level() >= 2 && cpu_has_avx_vnni()) return Int8Path::kAvxVnni;
+        return Int8Path::kTile;
     }();
     return path;
 }
 
-bool use_avx_vnni() {
-    static const bool on = [] {
-#if defined(BH07_HAVE_VNNI_TU) && (defined(__x86_64__) || defined(__i386__))
-        const char *force = std::getenv("BH07_KERNEL");
-        if (force && std::strcmp(force, "avx2") == 0) return false;
-        __builtin_cpu_init();
-        return kernel_path() == KernelPath::kAvx2 && __builtin_cpu_supports("avxvnni");
-#else
-        return false;
-#endif
-    }();
+bool use_avx512_bf16() {
+    static const bool on =
+        kernel_path() == KernelPath::kAvx2 && allowed_level() >= 3 && cpu_has_avx512_bf16();
     return on;
 }
 
-const char *kernel_path_name(KernelPath p) {
-    if (p == KernelPath::kAvx2) return use_avx_vnni() ? "avx2+vnni" : "avx2";
-    return "generic";
+const char *kernel_path_name() {
+    if (kernel_path() == KernelPath::kGeneric) return "generic";
+    const bool bf16 = use_avx512_bf16();
+    switch (int8_path()) {
+        case Int8Path::kAvx512Vnni:
+            return bf16 ? "avx2+avx512vnni+avx512bf16" : "avx2+avx512vnni";
+        case Int8Path::kAvxVnni:
+            return bf16 ? "avx2+avxvnni+avx512bf16" : "avx2+avxvnni";
+        case Int8Path::kTile:
+            break;
+    }
+    return bf16 ? "avx2+avx512bf16" : "avx2";
 }
 
 }  // namespace bh07

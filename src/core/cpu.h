@@ -1,16 +1,34 @@
-// Which kernel path this process uses, decided once from the CPU (and BH07_KERNEL=generic|avx2,
-// for tests and bug reports: asking for a path the CPU lacks falls back to generic; avx2 also
-// turns the AVX-VNNI int8 kernels off).
+// Which kernel paths this process uses, decided once from the CPU features (the binary itself is
+// portable). BH07_KERNEL narrows the choice, for tests and bug reports:
+//   generic   the portable C++ loops everywhere
+//   avx2      AVX2+FMA, int8 products by the maddubs tile (no VNNI, no AVX-512)
+//   avxvnni   as avx2, with the 256-bit AVX-VNNI int8 kernels
+//   avx512    the best the CPU has (the default): AVX-512 VNNI int8, AVX-512 BF16 products
+// Asking for a path the CPU lacks gives the best one below it.
 #pragma once
 
 namespace bh07 {
 
 enum class KernelPath { kGeneric, kAvx2 };
 
+// How q8_0/q4_0 products are computed (all read the same repacked panels, except kTile).
+enum class Int8Path {
+    kTile,        // block dot products on the ggml layout (portable, or AVX2 maddubs)
+    kAvxVnni,     // 256-bit vpdpbusd, 3 rows x 16 columns
+    kAvx512Vnni,  // 512-bit vpdpbusd, up to 12 rows x 16 columns
+};
+
 KernelPath kernel_path();
-const char *kernel_path_name(KernelPath p);
+Int8Path int8_path();
+// bf16 weights kept as bf16 and multiplied with vdpbf16ps (activations rounded to bf16).
+bool use_avx512_bf16();
+// "generic", "avx2", "avx2+avxvnni", "avx2+avx512vnni+avx512bf16", ...
+const char *kernel_path_name();
+
+// What the CPU (and this build) can do, whatever BH07_KERNEL says: for tests that run every path.
 bool cpu_has_avx2_fma();
-// AVX-VNNI int8 kernels on top of the AVX2 path (off with BH07_KERNEL=generic or =avx2).
-bool use_avx_vnni();
+bool cpu_has_avx_vnni();
+bool cpu_has_avx512_vnni();
+bool cpu_has_avx512_bf16();
 
 }  // namespace bh07

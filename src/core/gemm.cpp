@@ -1,5 +1,7 @@
 #include "core/gemm.h"
 
+#include <algorithm>
+
 #include "core/cpu.h"
 #include "core/quant.h"
 #include "core/thread_pool.h"
@@ -9,7 +11,7 @@ namespace bh07 {
 namespace {
 
 constexpr int kTileCols = 16;  // output columns per task: fixed, so sums never depend on threads
-constexpr uint32_t kF32 = 0, kQ4_0 = 2, kQ8_0 = 8;
+constexpr uint32_t kF32 = 0, kQ4_0 = 2, kQ8_0 = 8, kBF16 = 30;
 
 gemm_detail::PanelFn f32_panel() {
     return kernel_path() == KernelPath::kAvx2 ? gemm_detail::panel_avx2
@@ -23,13 +25,31 @@ int n_tiles(int N) {
 }  // namespace
 
 const char *gemm_path_name() {
-    return kernel_path_name(kernel_path());
+    return kernel_path_name();
 }
 
 size_t activation_scratch_bytes(int max_rows, int max_cols) {
     ActRows a;
     a.K = max_cols / kQBlock * kQBlock;
-    return size_t(max_rows) * a.row_bytes();
+    const size_t bf16_row = size_t(max_cols + 1) / 2 * 4;
+    return size_t(max_rows) * std::max(a.row_bytes(), bf16_row);
+}
+
+size_t packed_bf16_halves(int N, int K) {
+    return size_t(n_tiles(N)) * kTileCols * size_t((K + 1) / 2 * 2);
+}
+
+void pack_bf16_panels(const uint16_t *w, int N, int K, uint16_t *out) {
+    const int K2 = (K + 1) / 2;
+    for (int p = 0; p < n_tiles(N); ++p) {
+        uint16_t *panel = out + size_t(p) * K2 * 2 * kTileCols;
+        for (int j = 0; j < kTileCols; ++j) {
+            const int n = p * kTileCols + j;
+            for (int k = 0; k < 2 * K2; ++k)
+                panel[(size_t(k / 2) * kTileCols + j) * 2 + k % 2] =
+                    n < N && k < K ? w[size_t(n) * K + k] : uint16_t(0);
+        }
+    }
 }
 
 size_t packed_f32_floats(int N, int K) {
@@ -77,33 +97,82 @@ void f32_product(float *y, const float *x, const WeightMatrix &w, const float *b
             }
     });
 }
+// Runs fn(panel, m0, rows) over every panel of 16 columns and every chunk of rows. A chunk's
+// converted activations (row_bytes each) stay in L2 while every panel passes over them, rather
+// than all M rows streaming from L3 once per panel. A row's result does not depend on the rows it
+// is grouped with, so neither the chunking nor the threads change any output.
+template <class F>
+void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, F &&fn) {
+    constexpr size_t kChunkBytes = 192 << 10;
+    const int panels = n_tiles(N);
+    const int chunk = std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
+    const int chunks = (M + chunk - 1) / chunk;
+    pool.parallel_for(chunks * panels, [&](int t, int) {
+        const int m0 = t / panels * chunk;
+        fn(t % panels, m0, std::min(chunk, M - m0));
+    });
+}
+
+// q8_0/q4_0 panels repacked at load, by the VNNI kernels.
+void vnni_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
+                  Exec &ex) {
+    const int N = w.rows;
+    const bool wide = int8_path() == Int8Path::kAvx512Vnni;
+    over_row_chunks(ex.pool, M, N, xq.row_bytes(), [&](int p, int m0, int rows) {
+        ActRows part = xq;
+        part.base += size_t(m0) * xq.row_bytes();
+        float *yc = y + size_t(m0) * N;
+        if (w.type == kQ8_0) {
+            const auto *q8 = static_cast<const PanelBlockQ8 *>(w.packed_q);
+            wide ? quant_detail::qgemm_panel_avx512vnni(yc, part, q8, bias, rows, N, p)
+                 : quant_detail::qgemm_panel_avxvnni(yc, part, q8, bias, rows, N, p);
+        } else {
+            const auto *q4 = static_cast<const PanelBlockQ4 *>(w.packed_q);
+            wide ? quant_detail::qgemm_panel_avx512vnni(yc, part, q4, bias, rows, N, p)
+                 : quant_detail::qgemm_panel_avxvnni(yc, part, q4, bias, rows, N, p);
+        }
+    });
+}
+
+// bf16 panels, by the AVX-512 BF16 kernel: activations converted to bf16 pairs first.
+void bf16_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                  Exec &ex) {
+    const int N = w.rows, K = w.cols, K2 = (K + 1) / 2;
+    auto *xb = reinterpret_cast<uint16_t *>(ex.act_q);
+    ex.pool.parallel_for(M, [&](int m, int) {
+        gemm_detail::convert_row_bf16(x + size_t(m) * K, K, xb + size_t(m) * K2 * 2);
+    });
+    const auto *panels = static_cast<const uint16_t *>(w.packed_q);
+    over_row_chunks(ex.pool, M, N, size_t(K2) * 4, [&](int p, int m0, int rows) {
+        gemm_detail::panel_avx512bf16(y + size_t(m0) * N, xb + size_t(m0) * K2 * 2, panels, bias,
+                                      rows, N, K, p);
+    });
+}
+
 }  // namespace
 
 void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex) {
     const int N = w.rows, K = w.cols;
     if (M <= 0 || N <= 0) return;
     if (w.type == kF32) return f32_product(y, x, w, bias, M, ex.pool);
-    if (w.type != kQ8_0 && w.type != kQ4_0) __builtin_trap();  // the loader admits no other
-    // The session sizes act_q for its largest product; the check guards that promise.
+    // The loader admits no other types; the session sizes act_q for its largest product.
+    if (w.type != kQ8_0 && w.type != kQ4_0 && w.type != kBF16) __builtin_trap();
     if (activation_scratch_bytes(M, K) > ex.act_q_bytes) __builtin_trap();
+    if (w.type == kBF16) {
+        if (!w.packed_q || !use_avx512_bf16()) __builtin_trap();  // else widened at load
+        return bf16_product(y, x, w, bias, M, ex);
+    }
     ActRows xq;
     xq.base = ex.act_q;
     xq.K = K;
+    const auto quantize = kernel_path() == KernelPath::kAvx2
+                              ? quant_detail::quantize_activation_row_avx2
+                              : quantize_activation_row;
     ex.pool.parallel_for(M, [&](int m, int) {
-        quantize_activation_row(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
-                                const_cast<int32_t *>(xq.sums(m)), const_cast<int8_t *>(xq.q(m)));
+        quantize(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
+                 const_cast<int32_t *>(xq.sums(m)), const_cast<int8_t *>(xq.q(m)));
     });
-    if (w.packed_q && use_avx_vnni()) {  // panels repacked at load for the VNNI kernels
-        ex.pool.parallel_for(n_tiles(N), [&](int p, int) {
-            if (w.type == kQ8_0)
-                quant_detail::qgemm_panel_vnni(y, xq, static_cast<const PanelBlockQ8 *>(w.packed_q),
-                                               bias, M, N, p);
-            else
-                quant_detail::qgemm_panel_q4_vnni(
-                    y, xq, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, M, N, p);
-        });
-        return;
-    }
+    if (w.packed_q && int8_path() != Int8Path::kTile) return vnni_product(y, xq, w, bias, M, ex);
     const auto tile = kernel_path() == KernelPath::kAvx2 ? quant_detail::qgemm_tile_avx2
                                                          : quant_detail::qgemm_tile_generic;
     ex.pool.parallel_for(n_tiles(N), [&](int t, int) {

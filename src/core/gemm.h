@@ -19,11 +19,12 @@ class ThreadPool;
 
 struct WeightMatrix {
     const void *data = nullptr;
-    uint32_t type = 0;               // ggml type id: 0 f32, 2 q4_0, 8 q8_0
+    uint32_t type = 0;               // ggml type id: 0 f32, 2 q4_0, 8 q8_0, 30 bf16
     int rows = 0;                    // N (out features)
     int cols = 0;                    // K (in features)
     const float *packed = nullptr;   // f32 only: the same weights in 16-column panels
-    const void *packed_q = nullptr;  // q8_0/q4_0: PanelBlockQ8/Q4 panels for the VNNI kernels
+    const void *packed_q = nullptr;  // q8_0/q4_0: PanelBlockQ8/Q4 panels for the VNNI kernels;
+                                     // bf16: pack_bf16_panels (AVX-512 BF16 only, else widened)
     const float *f32() const { return static_cast<const float *>(data); }
 };
 
@@ -31,8 +32,14 @@ struct WeightMatrix {
 size_t packed_f32_floats(int N, int K);
 void pack_f32_panels(const float *w, int N, int K, float *out);
 
+// The same for bf16 weights kept as bf16 (for the AVX-512 BF16 kernel): 16-column panels of k
+// pairs, panel[p][k / 2][j][k % 2] = w[16 p + j][k], zero-padded.
+size_t packed_bf16_halves(int N, int K);
+void pack_bf16_panels(const uint16_t *w, int N, int K, uint16_t *out);
+
 // What a matrix product needs besides its operands: the pool, and scratch for activations
-// quantised on the fly (activation_scratch_bytes(max M, max K) bytes, or none for f32 models).
+// converted on the fly (activation_scratch_bytes(max M, max K) bytes: q8_0 blocks or bf16 pairs,
+// whichever the weights take; none for f32 weights).
 struct Exec {
     ThreadPool &pool;
     uint8_t *act_q = nullptr;
@@ -54,6 +61,10 @@ void panel_generic(float *y, const float *x, const float *packed, const float *b
                    int K, int p);
 void panel_avx2(float *y, const float *x, const float *packed, const float *bias, int M, int N,
                 int K, int p);
+// bf16 (gemm_bf16.cpp; call only if use_avx512_bf16()): x as ceil(K/2) bf16 pairs per row.
+void convert_row_bf16(const float *x, int K, uint16_t *out);
+void panel_avx512bf16(float *y, const uint16_t *x, const uint16_t *packed, const float *bias, int M,
+                      int N, int K, int p);
 }  // namespace gemm_detail
 
 }  // namespace bh07

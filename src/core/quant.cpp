@@ -88,14 +88,11 @@ void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out) {
             PanelBlockQ8 &o = out[size_t(p) * nb + b];
             for (int j = 0; j < 16; ++j) {
                 const int n = p * 16 + j;
-                int32_t sum = 0;
                 for (int i = 0; i < kQBlock; ++i) {
                     const int8_t q = n < N ? w[size_t(n) * nb + b].q[i] : int8_t(0);
-                    o.q[i / 4][j][i % 4] = q;
-                    sum += q;
+                    o.q[i / 4][j][i % 4] = uint8_t(int(q) + PanelBlockQ8::kOffset);
                 }
                 o.d[j] = n < N ? f16_to_f32(w[size_t(n) * nb + b].d) : 0.0f;
-                o.corr[j] = 128 * sum;
             }
         }
 }

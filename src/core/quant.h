@@ -54,23 +54,33 @@ struct ActRows {
     }
 };
 void quantize_activation_row(const float *x, int K, float *d, int32_t *sums, int8_t *q);
+namespace quant_detail {
+// The same, bytes identical, with AVX2 (call only if the CPU has it).
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q);
+}  // namespace quant_detail
 
-// q8_0 weights repacked at load for the VNNI kernel: per panel of 16 output columns and per
-// block of 32 k, the 16 scales (f32), 16 corrections (128 * sum of the block's int8 weights: the
-// kernel feeds activations as unsigned x + 128) and the int8 weights in groups of 4 k per column,
-// the operand layout of vpdpbusd.  Panel p, block b is at index p * (K / 32) + b.
+// Weights repacked at load for the VNNI kernels (256- and 512-bit read the same panels). vpdpbusd
+// multiplies unsigned by signed bytes: the weights are made the unsigned operand and the
+// activations stay signed, so a 4-byte group of activations can be broadcast straight from memory.
+// Per panel of 16 output columns and per block of 32 k: the 16 scales (f32), then the weights in
+// groups of 4 k per column, the operand layout of vpdpbusd (one 64-byte row per group).
+// Panel p, block b is at index p * (K / 32) + b.
+//
+// q8_0: the int8 weights plus 128 (w ^ 0x80). The kernel removes the offset by starting each
+// block's accumulators at -128 * (sum of the row's quantised activations in the block).
 struct PanelBlockQ8 {
+    static constexpr int kOffset = 128;
     float d[16];
-    int32_t corr[16];
-    int8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
+    uint8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
 };
-static_assert(sizeof(PanelBlockQ8) == 640, "panel block layout");
+static_assert(sizeof(PanelBlockQ8) == 576, "panel block layout");
 size_t panel_q8_blocks(int N, int K);
 void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
 
-// q4_0 weights repacked likewise: 16 scales, then the nibbles (0..15, value = d * (n - 8)) of
-// 4-k groups per column, group h in the low nibble and group h + 4 in the high nibble.
+// q4_0: the nibbles (0..15, value = d * (n - 8)) as they are, 4-k group h in the low nibble and
+// group h + 4 in the high nibble; the -8 offset is removed the same way.
 struct PanelBlockQ4 {
+    static constexpr int kOffset = 8;
     float d[16];
     uint8_t qs[4][16][4];  // [h][column][k % 4]: low = k 4h + t, high = k 4(h + 4) + t
 };
@@ -87,11 +97,16 @@ void qgemm_tile_generic(float *y, const ActRows &x, const void *w, uint32_t type
                         int M, int N, int n0, int n1);
 void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
                      int M, int N, int n0, int n1);
-// Panel p (16 columns) of y from repacked q8_0 weights, with AVX-VNNI (call only if present).
-void qgemm_panel_vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias, int M,
-                      int N, int p);
-void qgemm_panel_q4_vnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+// Panel p (16 columns) of y, all M rows, from repacked weights. Call only if the CPU has the
+// instructions (cpu_has_avx_vnni / cpu_has_avx512_vnni).
+void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias,
                          int M, int N, int p);
+void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+                         int M, int N, int p);
+void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias,
+                            int M, int N, int p);
+void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+                            int M, int N, int p);
 }  // namespace quant_detail
 
 }  // namespace bh07

@@ -1,4 +1,5 @@
-// AVX2 int8 GEMM tile for q8_0 / q4_0 weights against activations quantised per row. Compiled with
+// AVX2 int8 GEMM tile for q8_0 / q4_0 weights against activations quantised per row, and the
+// activations' quantisation itself. Compiled with
 // -mavx2 -mfma -mf16c (this file only) and called only when the CPU has AVX2 and FMA (every such
 // x86-64 also has F16C).
 //
@@ -117,6 +118,39 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
 
 }  // namespace
 
+// The same arithmetic as quantize_activation_row (amax / 127, x * (127 / amax) rounded to nearest
+// even), 32 values at a time, so both give identical bytes.
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    for (int b = 0; b < K / kQBlock; ++b) {
+        const float *xb = x + b * kQBlock;
+        __m256 v[4], m = _mm256_setzero_ps();
+        for (int i = 0; i < 4; ++i) {
+            v[i] = _mm256_loadu_ps(xb + 8 * i);
+            m = _mm256_max_ps(m, _mm256_andnot_ps(sign, v[i]));
+        }
+        __m128 h = _mm_max_ps(_mm256_castps256_ps128(m), _mm256_extractf128_ps(m, 1));
+        h = _mm_max_ps(h, _mm_movehl_ps(h, h));
+        h = _mm_max_ss(h, _mm_movehdup_ps(h));
+        const float amax = _mm_cvtss_f32(h);
+        d[b] = amax / 127.0f;
+        const __m256 id = _mm256_set1_ps(amax != 0.0f ? 127.0f / amax : 0.0f);
+        __m256i n[4];
+        for (int i = 0; i < 4; ++i) n[i] = _mm256_cvtps_epi32(_mm256_mul_ps(v[i], id));
+        // Pack to bytes; packs works per 128-bit lane, the permute puts the 32 values in order.
+        const __m256i w01 = _mm256_packs_epi32(n[0], n[1]), w23 = _mm256_packs_epi32(n[2], n[3]);
+        const __m256i bytes = _mm256_permutevar8x32_epi32(
+            _mm256_packs_epi16(w01, w23), _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
+        _mm256_storeu_si256(reinterpret_cast<__m256i *>(q + b * kQBlock), bytes);
+        const __m256i s =
+            _mm256_add_epi32(_mm256_add_epi32(n[0], n[1]), _mm256_add_epi32(n[2], n[3]));
+        __m128i t = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256(s, 1));
+        t = _mm_add_epi32(t, _mm_shuffle_epi32(t, 0x4e));
+        t = _mm_add_epi32(t, _mm_shuffle_epi32(t, 0xb1));
+        sums[b] = _mm_cvtsi128_si32(t);
+    }
+}
+
 void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
                      int M, int N, int n0, int n1) {
     if (type == 8)
@@ -128,6 +162,9 @@ void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, c
 }  // namespace bh07::quant_detail
 #else
 namespace bh07::quant_detail {
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
+    quantize_activation_row(x, K, d, sums, q);
+}
 void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
                      int M, int N, int n0, int n1) {
     qgemm_tile_generic(y, x, w, type, bias, M, N, n0, n1);

@@ -62,6 +62,17 @@ struct LoadVisitor : TensorVisitor {
         return Status::Ok();
     }
 
+    Status check_finite_bf16(const std::string &name, const uint8_t *data, size_t n) {
+        for (size_t i = 0; i < n; ++i) {
+            uint16_t h;
+            std::memcpy(&h, data + 2 * i, 2);
+            if ((h & 0x7f80u) == 0x7f80u)  // exponent all ones: inf or NaN
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' holds a non-finite value at %zu",
+                                  name.c_str(), i);
+        }
+        return Status::Ok();
+    }
+
     // Quantised blocks: every scale must be finite (the int8 payload cannot be).
     template <class Block>
     Status check_scales(const std::string &name, const void *data, size_t n_blocks) {
@@ -105,12 +116,12 @@ struct LoadVisitor : TensorVisitor {
             }
             matrix->data = ti->data;
             matrix->type = ti->type;
-            m.quantised_ = true;
+            m.converts_activations_ = true;
             status = ti->type == gguf::GGML_Q8_0
                          ? check_scales<BlockQ8_0>(name, ti->data, n / kQBlock)
                          : check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
             if (!status.ok()) return;
-            if (use_avx_vnni()) {
+            if (int8_path() != Int8Path::kTile) {
                 // The VNNI kernels read their own panel layout: repack once and release the
                 // mapped blocks (the repacked copy is what counts as weights).
                 const int R = matrix->rows, C = matrix->cols;
@@ -137,6 +148,30 @@ struct LoadVisitor : TensorVisitor {
             ti->type != gguf::GGML_BF16) {
             status = make_error(BH07_ERR_UNSUPPORTED, "tensor '%s' has type %s, not in this build",
                                 name.c_str(), gguf::type_traits(ti->type)->name);
+            return;
+        }
+        if (matrix && ti->type == gguf::GGML_BF16 && use_avx512_bf16()) {
+            // Kept as bf16 for the AVX-512 BF16 kernel: half the bytes of a widened copy.
+            status = check_finite_bf16(name, ti->data, n);
+            if (!status.ok()) return;
+            const size_t halves = packed_bf16_halves(matrix->rows, matrix->cols);
+            Model::Buffer packed = Model::allocate((halves + 1) / 2);
+            std::vector<uint16_t> source;  // an unaligned mapped tensor is read through a copy
+            const uint16_t *w = reinterpret_cast<const uint16_t *>(ti->data);
+            if (reinterpret_cast<uintptr_t>(ti->data) % alignof(uint16_t) != 0) {
+                source.resize(n);
+                std::memcpy(source.data(), ti->data, n * 2);
+                w = source.data();
+            }
+            pack_bf16_panels(w, matrix->rows, matrix->cols,
+                             reinterpret_cast<uint16_t *>(packed.get()));
+            matrix->type = gguf::GGML_BF16;
+            matrix->packed_q = packed.get();
+            matrix->data = nullptr;
+            m.widened_.push_back(std::move(packed));
+            m.weights_bytes_ += halves * 2;
+            m.converts_activations_ = true;
+            if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
             return;
         }
         Model::Buffer copy;

@@ -24,7 +24,9 @@ class Model {
     const ModelWeights &w() const { return w_; }
     uint64_t n_params() const { return n_params_; }
     uint64_t weights_bytes() const { return weights_bytes_; }
-    bool has_quantised_weights() const { return quantised_; }
+    // Some product converts its activations on the fly (q8_0/q4_0 weights, or bf16 weights kept
+    // for the AVX-512 BF16 kernel): sessions then plan scratch for them.
+    bool converts_activations() const { return converts_activations_; }
     const gguf::File &file() const { return *file_; }
 
   private:
@@ -40,7 +42,7 @@ class Model {
     static Buffer allocate(size_t n_floats);  // large buffers ask for transparent huge pages
     std::vector<Buffer> widened_;  // weights the model owns: packed f32 panels, widened copies
     uint64_t n_params_ = 0, weights_bytes_ = 0;
-    bool quantised_ = false;
+    bool converts_activations_ = false;
 };
 
 }  // namespace bh07

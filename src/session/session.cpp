@@ -119,7 +119,7 @@ void Session::plan(Arena &a) {
     bucket_ = a.take<int32_t>(T);
     frames_pushed_ = a.take<uint32_t>(hp.n_views);
     frame_head_ = a.take<uint32_t>(hp.n_views);
-    if (model_.has_quantised_weights()) {  // the largest product any pass makes
+    if (model_.converts_activations()) {  // the largest product any pass makes
         const VitParams &v = hp.vit;
         const LlmParams &l = hp.llm;
         int rows = std::max({int(v.n_tokens()), max_und_rows_, max_act_rows_});

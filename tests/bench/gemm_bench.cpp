@@ -9,6 +9,7 @@
 #include <benchmark/benchmark.h>
 #include <cblas.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,10 +28,7 @@
 extern "C" void openblas_set_num_threads(int);
 extern "C" char *openblas_get_config(void);
 
-namespace bh07_bench {
-float fma_loop(int64_t iters);
-int32_t int8_loop(int64_t iters);
-}  // namespace bh07_bench
+#include "ceiling_probe.h"
 
 using namespace bh07;
 
@@ -74,7 +72,7 @@ Operands make(int M, int N, int K) {
         quantize_row_q4_0(o.w.data() + size_t(n) * K, o.q4.data() + size_t(n) * K / 32, K);
     }
     o.act.resize(activation_scratch_bytes(M, K));
-    if (use_avx_vnni()) {  // as the loader leaves q8_0 weights on such a CPU
+    if (int8_path() != Int8Path::kTile) {  // as the loader leaves q8_0 weights on such a CPU
         o.q8_panels.resize(panel_q8_blocks(N, K));
         repack_q8_0_panels(o.q8.data(), N, K, o.q8_panels.data());
         o.q4_panels.resize(panel_q4_blocks(N, K));
@@ -135,14 +133,38 @@ struct Collector : benchmark::ConsoleReporter {
     }
 };
 
-double probe(bool fma) {
-    if (!cpu_has_avx2_fma()) return 0;
+// Giga-operations per second of one probe on one core.
+double probe(double (*loop)(int64_t), double ops_per_round) {
     const int64_t iters = 20000000;
     auto t0 = std::chrono::steady_clock::now();
-    volatile double sink = fma ? bh07_bench::fma_loop(iters) : double(bh07_bench::int8_loop(iters));
+    volatile double sink = loop(iters);
     (void)sink;
     double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return double(iters) * 10 * (fma ? 16 : 64) / s / 1e9;  // flops (int8: 2 ops per MAC)
+    return double(iters) * ops_per_round / s / 1e9;
+}
+
+// The machine's ceilings per core: the best f32 FMA, int8 dot and bf16 dot rates it sustains.
+struct Ceilings {
+    double f32 = 0, int8 = 0, bf16 = 0;
+};
+
+Ceilings probe_ceilings() {
+    Ceilings c;
+    if (!cpu_has_avx2_fma()) return c;
+    const double fma256 = probe(bh07_bench::fma256_loop, 12 * 16);
+    const double maddubs = probe(bh07_bench::maddubs_loop, 12 * 64);
+    const double vnni256 = cpu_has_avx_vnni() ? probe(bh07_bench::vnni256_loop, 12 * 64) : 0;
+    const double fma512 = cpu_has_avx512_vnni() ? probe(bh07_bench::fma512_loop, 12 * 32) : 0;
+    const double vnni512 = cpu_has_avx512_vnni() ? probe(bh07_bench::vnni512_loop, 12 * 128) : 0;
+    const double bf16 = cpu_has_avx512_bf16() ? probe(bh07_bench::bf16_512_loop, 12 * 64) : 0;
+    std::printf(
+        "ceiling probe, one core (G op/s): FMA ymm %.1f, FMA zmm %.1f; int8 maddubs %.1f, "
+        "vpdpbusd ymm %.1f, vpdpbusd zmm %.1f; bf16 vdpbf16ps zmm %.1f (0: not on this CPU)\n",
+        fma256, fma512, maddubs, vnni256, vnni512, bf16);
+    c.f32 = std::max(fma256, fma512);
+    c.int8 = std::max(maddubs, std::max(vnni256, vnni512));
+    c.bf16 = bf16;
+    return c;
 }
 
 }  // namespace
@@ -177,18 +199,17 @@ int main(int argc, char **argv) {
         b->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(0.2);
     }
     benchmark::Initialize(&bargc, args.data());
-    double fma1 = probe(true), int81 = probe(false);
     std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", gemm_path_name(), g_threads,
                 openblas_get_config());
-    std::printf(
-        "ceiling probe (one core): f32 FMA %.1f GFLOP/s, int8 dot %.1f GOP/s; x%d threads: "
-        "%.1f / %.1f\n",
-        fma1, int81, g_threads, fma1 * g_threads, int81 * g_threads);
+    const Ceilings ceil = probe_ceilings();
+    const double fma1 = ceil.f32, int81 = ceil.int8;
+    std::printf("ceilings x%d threads: f32 %.1f GFLOP/s, int8 %.1f GOP/s, bf16 %.1f GFLOP/s\n",
+                g_threads, fma1 * g_threads, int81 * g_threads, ceil.bf16 * g_threads);
     Collector rep;
     benchmark::RunSpecifiedBenchmarks(&rep);
 
-    std::printf("\n%-24s %5s %10s %10s %10s %10s %9s %9s %9s %7s\n", "shape", "M", "openblas",
-                "f32", "q8_0", "q4_0", "f32/blas", "q8/f32", "q4/f32", "f32/ceil");
+    std::printf("\n%-24s %5s %10s %10s %10s %10s %9s %9s %9s %8s %8s\n", "shape", "M", "openblas",
+                "f32", "q8_0", "q4_0", "f32/blas", "q8/f32", "q4/f32", "f32/ceil", "q8/ceil");
     double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0;
     int n = 0, n64 = 0;
     for (const Shape &s : kShapes)
@@ -199,9 +220,10 @@ int main(int argc, char **argv) {
             };
             double ob = get("openblas_f32"), f = get("bh07_f32"), q8 = get("bh07_q8_0"),
                    q4 = get("bh07_q4_0");
-            std::printf("%-24s %5d %10.1f %10.1f %10.1f %10.1f %9.2f %9.2f %9.2f %7.2f\n", s.name,
-                        m, ob, f, q8, q4, f / ob, q8 / f, q4 / f,
-                        fma1 > 0 ? f / (fma1 * g_threads) : 0.0);
+            std::printf("%-24s %5d %10.1f %10.1f %10.1f %10.1f %9.2f %9.2f %9.2f %8.2f %8.2f\n",
+                        s.name, m, ob, f, q8, q4, f / ob, q8 / f, q4 / f,
+                        fma1 > 0 ? f / (fma1 * g_threads) : 0.0,
+                        int81 > 0 ? q8 / (int81 * g_threads) : 0.0);
             lf += std::log(f / ob);
             lq8 += std::log(q8 / f);
             ++n;

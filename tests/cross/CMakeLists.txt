@@ -27,9 +27,12 @@ add_executable(bh07_kernel_tests
   ${ROOT}/src/core/gemm.cpp
   ${ROOT}/src/core/gemm_generic.cpp
   ${ROOT}/src/core/gemm_avx2.cpp
+  ${ROOT}/src/core/gemm_bf16.cpp
   ${ROOT}/src/core/quant.cpp
   ${ROOT}/src/core/quant_avx2.cpp
   ${ROOT}/src/core/quant_vnni.cpp
+  ${ROOT}/src/core/quant_avx512.cpp
+  ${ROOT}/src/core/kernels_absent.cpp
   ${ROOT}/src/core/ops.cpp
   ${ROOT}/src/core/rng.cpp)
 target_include_directories(bh07_kernel_tests PRIVATE ${ROOT}/include ${ROOT}/src)

@@ -183,6 +183,67 @@ std::vector<Block> quantize_matrix(const std::vector<float> &w, int N, int K) {
 }
 }  // namespace
 
+TEST(Gemm, Bf16KernelMatchesADoubleProductOfBf16Values) {
+    if (!cpu_has_avx512_bf16()) GTEST_SKIP() << "no AVX-512 BF16 on this CPU";
+    std::vector<std::tuple<int, int, int>> shapes{
+        {1, 1, 1}, {1, 17, 9}, {5, 16, 64}, {13, 33, 31}, {600, 20, 40}};
+    for (int M = 2; M <= 25; ++M) shapes.emplace_back(M, 18, 7);
+    for (auto [M, N, K] : shapes) {
+        auto x = randn(size_t(M) * K, 51 + M), wf = randn(size_t(N) * K, 52),
+             bias = randn(size_t(N), 53);
+        std::vector<uint16_t> w(wf.size()), panels(packed_bf16_halves(N, K));
+        for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
+        pack_bf16_panels(w.data(), N, K, panels.data());
+        const int K2 = (K + 1) / 2;
+        std::vector<uint16_t> xb(size_t(M) * K2 * 2, 0xffff);
+        for (int m = 0; m < M; ++m) {
+            gemm_detail::convert_row_bf16(x.data() + size_t(m) * K, K,
+                                          xb.data() + size_t(m) * K2 * 2);
+            for (int k = 0; k < 2 * K2; ++k)  // round to nearest even, and a zero pad
+                ASSERT_EQ(xb[size_t(m) * K2 * 2 + k],
+                          k < K ? f32_to_bf16(x[size_t(m) * K + k]) : uint16_t(0))
+                    << m << " " << k;
+        }
+        std::vector<float> y(size_t(M) * N, NAN);
+        for (int p = 0; p < (N + 15) / 16; ++p)
+            gemm_detail::panel_avx512bf16(y.data(), xb.data(), panels.data(), bias.data(), M, N, K,
+                                          p);
+        for (int m = 0; m < M; ++m)
+            for (int n = 0; n < N; ++n) {
+                double ref = bias[n], mag = std::fabs(bias[n]);
+                for (int k = 0; k < K; ++k) {
+                    const double t = double(bf16_to_f32(xb[size_t(m) * K2 * 2 + k])) *
+                                     bf16_to_f32(w[size_t(n) * K + k]);
+                    ref += t;
+                    mag += std::fabs(t);
+                }
+                ASSERT_NEAR(y[size_t(m) * N + n], ref, 1e-6 * (1 + mag))
+                    << M << "x" << N << "x" << K << " at " << m << "," << n;
+            }
+    }
+}
+
+TEST(Gemm, Bf16MatmulIsBitwiseIdenticalForAnyThreadCount) {
+    if (!use_avx512_bf16()) GTEST_SKIP() << "AVX-512 BF16 path not in use";
+    const int M = 70, N = 50, K = 96;
+    auto x = randn(size_t(M) * K, 61), wf = randn(size_t(N) * K, 62);
+    std::vector<uint16_t> w(wf.size()), panels(packed_bf16_halves(N, K));
+    for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
+    pack_bf16_panels(w.data(), N, K, panels.data());
+    WeightMatrix wm{nullptr, 30, N, K};
+    wm.packed_q = panels.data();
+    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+    std::vector<float> ref(size_t(M) * N), y(ref.size());
+    for (int t = 1; t <= 3; ++t) {
+        ThreadPool pool(t);
+        Exec ex{pool, act.data(), act.size()};
+        matmul(t == 1 ? ref.data() : y.data(), x.data(), wm, nullptr, M, ex);
+        if (t > 1) {
+            EXPECT_EQ(std::memcmp(ref.data(), y.data(), y.size() * 4), 0) << t;
+        }
+    }
+}
+
 TEST(Quant, RoundTripErrorIsWithinHalfAStep) {
     auto x = randn(32 * 64, 21);
     std::vector<BlockQ8_0> q8(64);
@@ -240,6 +301,23 @@ TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
     }
 }
 
+TEST(Quant, Avx2ActivationQuantisationGivesTheSameBytes) {
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2 on this CPU";
+    const int K = 256;
+    auto x = randn(size_t(K), 41);
+    for (int i = 0; i < 32; ++i) x[i] = 0.0f;             // an all-zero block
+    x[40] = 1e-30f;                                       // a tiny amax
+    for (int i = 64; i < 96; ++i) x[i] = 0.5f * (i % 5);  // ties at .5 steps after scaling
+    std::vector<float> d0(K / 32), d1(K / 32);
+    std::vector<int32_t> s0(K / 32), s1(K / 32);
+    std::vector<int8_t> q0(K), q1(K);
+    quantize_activation_row(x.data(), K, d0.data(), s0.data(), q0.data());
+    quant_detail::quantize_activation_row_avx2(x.data(), K, d1.data(), s1.data(), q1.data());
+    EXPECT_EQ(std::memcmp(d0.data(), d1.data(), d0.size() * 4), 0);
+    EXPECT_EQ(s0, s1);
+    EXPECT_EQ(q0, q1);
+}
+
 TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
     const int M = 19, N = 70, K = 128;
     auto x = randn(size_t(M) * K, 25), wf = randn(size_t(N) * K, 26);
@@ -258,10 +336,15 @@ TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
 }
 
 TEST(Quant, VnniPanelsMatchThePortablePath) {
-    if (!use_avx_vnni()) GTEST_SKIP() << "no AVX-VNNI on this CPU (or BH07_KERNEL set)";
-    for (auto [M, N, K] : std::vector<std::tuple<int, int, int>>{
-             {1, 16, 32}, {2, 37, 96}, {7, 45, 256}, {64, 33, 64}}) {
-        auto x = randn(size_t(M) * K, 31), wf = randn(size_t(N) * K, 32),
+    // Every VNNI kernel this CPU has, whatever BH07_KERNEL chose. Shapes cover each row-block
+    // remainder of the 12-row AVX-512 block and of the 3-row AVX-VNNI block, and a ragged panel.
+    const bool avx = cpu_has_avx_vnni(), avx512 = cpu_has_avx512_vnni();
+    if (!avx && !avx512) GTEST_SKIP() << "no AVX-VNNI or AVX-512 VNNI on this CPU";
+    std::vector<std::tuple<int, int, int>> shapes{
+        {1, 16, 32}, {2, 37, 96}, {7, 45, 256}, {64, 33, 64}, {600, 16, 64}};
+    for (int M = 3; M <= 25; ++M) shapes.emplace_back(M, 20, 64);
+    for (auto [M, N, K] : shapes) {
+        auto x = randn(size_t(M) * K, 31 + M), wf = randn(size_t(N) * K, 32),
              bias = randn(size_t(N), 33);
         std::vector<uint8_t> act;
         ActRows a = quantize_activations(x, M, K, act);
@@ -271,18 +354,32 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
         std::vector<PanelBlockQ4> panels4(panel_q4_blocks(N, K));
         repack_q8_0_panels(q8.data(), N, K, panels.data());
         repack_q4_0_panels(q4.data(), N, K, panels4.data());
-        std::vector<float> g(size_t(M) * N), v(size_t(M) * N), g4(size_t(M) * N), v4(size_t(M) * N);
+        std::vector<float> g(size_t(M) * N), g4(size_t(M) * N);
         quant_detail::qgemm_tile_generic(g.data(), a, q8.data(), 8, bias.data(), M, N, 0, N);
         quant_detail::qgemm_tile_generic(g4.data(), a, q4.data(), 2, bias.data(), M, N, 0, N);
-        for (int p = 0; p < (N + 15) / 16; ++p) {
-            quant_detail::qgemm_panel_vnni(v.data(), a, panels.data(), bias.data(), M, N, p);
-            quant_detail::qgemm_panel_q4_vnni(v4.data(), a, panels4.data(), bias.data(), M, N, p);
+        for (int wide = 0; wide < 2; ++wide) {
+            if (!(wide ? avx512 : avx)) continue;
+            const char *name = wide ? "avx512vnni" : "avxvnni";
+            std::vector<float> v(size_t(M) * N, NAN), v4(size_t(M) * N, NAN);
+            for (int p = 0; p < (N + 15) / 16; ++p) {
+                if (wide) {
+                    quant_detail::qgemm_panel_avx512vnni(v.data(), a, panels.data(), bias.data(), M,
+                                                         N, p);
+                    quant_detail::qgemm_panel_avx512vnni(v4.data(), a, panels4.data(), bias.data(),
+                                                         M, N, p);
+                } else {
+                    quant_detail::qgemm_panel_avxvnni(v.data(), a, panels.data(), bias.data(), M, N,
+                                                      p);
+                    quant_detail::qgemm_panel_avxvnni(v4.data(), a, panels4.data(), bias.data(), M,
+                                                      N, p);
+                }
+            }
+            for (size_t i = 0; i < g4.size(); ++i)
+                ASSERT_NEAR(v4[i], g4[i], 1e-5 * (1 + std::fabs(g4[i])))
+                    << name << " q4 " << M << "x" << N << "x" << K << " at " << i;
+            for (size_t i = 0; i < g.size(); ++i)
+                ASSERT_NEAR(v[i], g[i], 1e-5 * (1 + std::fabs(g[i])))
+                    << name << " q8 " << M << "x" << N << "x" << K << " at " << i;
         }
-        for (size_t i = 0; i < g4.size(); ++i)
-            ASSERT_NEAR(v4[i], g4[i], 1e-5 * (1 + std::fabs(g4[i])))
-                << "q4 " << M << "x" << N << " at " << i;
-        for (size_t i = 0; i < g.size(); ++i)
-            ASSERT_NEAR(v[i], g[i], 1e-5 * (1 + std::fabs(g[i])))
-                << M << "x" << N << "x" << K << " at " << i;
     }
 }

@@ -1,0 +1,40 @@
+// Stand-ins for the x86 kernels in a build without them (another architecture, or
+// BH07_AVX2_KERNELS=OFF). They are never called: cpu_has_avx_vnni(), cpu_has_avx512_vnni() and
+// cpu_has_avx512_bf16() are false in such a build, and every caller asks first.
+#include <cstdlib>
+
+#include "core/gemm.h"
+#include "core/quant.h"
+
+namespace bh07 {
+
+#if !defined(BH07_HAVE_VNNI_TU)
+void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBlockQ8 *,
+                                       const float *, int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBlockQ4 *,
+                                       const float *, int, int, int) {
+    std::abort();
+}
+#endif
+
+#if !defined(BH07_HAVE_AVX512_TU)
+void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ8 *,
+                                          const float *, int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ4 *,
+                                          const float *, int, int, int) {
+    std::abort();
+}
+void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {
+    std::abort();
+}
+void gemm_detail::panel_avx512bf16(float *, const uint16_t *, const uint16_t *, const float *, int,
+                                   int, int, int) {
+    std::abort();
+}
+#endif
+
+}  // namespace bh07
