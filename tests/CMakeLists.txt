@@ -17,7 +17,7 @@ set_tests_properties(make_tiny_model PROPERTIES FIXTURES_SETUP tiny_model LABELS
 add_test(NAME make_tiny_f16_model
   COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_f16.gguf --seed 7 --type f16 --quiet)
 set_tests_properties(make_tiny_f16_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
-foreach(q q8_0 q4_0)
+foreach(q q8_0 q4_0 bf16)
   add_test(NAME make_tiny_${q}_model
     COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_${q}.gguf --seed 7 --type ${q} --quiet)
   set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
@@ -36,7 +36,7 @@ target_link_libraries(bh07_header_cxx_check PRIVATE bh07)
 target_compile_options(bh07_header_cxx_check PRIVATE -Wall -Wextra -pedantic -Werror)
 add_test(NAME header_cxx17 COMMAND bh07_header_cxx_check)
 set_tests_properties(header_cxx17 PROPERTIES LABELS "unit")
-foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 wide)
+foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 wide)
   add_test(NAME api_c99_${m} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
   if(m STREQUAL "wide")
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED wide_model LABELS "c99;slow")
@@ -49,6 +49,14 @@ foreach(m tiny tiny_q8_0 tiny_q4_0)
   add_test(NAME api_c99_${m}_generic COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
   set_tests_properties(api_c99_${m}_generic PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
     ENVIRONMENT "BH07_KERNEL=generic")
+endforeach()
+# And with each narrower x86 path (on a CPU without them these fall back, and still pass).
+foreach(path avx2 avxvnni)
+  foreach(m tiny_q8_0 tiny_q4_0 tiny_bf16)
+    add_test(NAME api_c99_${m}_${path} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
+    set_tests_properties(api_c99_${m}_${path} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
+      ENVIRONMENT "BH07_KERNEL=${path}")
+  endforeach()
 endforeach()
 # The same program against the static library.
 add_executable(bh07_api_c99_static_test c/api_c99_test.c)
@@ -74,9 +82,12 @@ gtest_discover_tests(bh07_unit_tests
   DISCOVERY_TIMEOUT 60)
 
 # Quantisation accuracy against f32 with identical noise: the bars of the quantisation issue.
+# bf16 (on AVX-512 BF16 CPUs with activations rounded to bf16 too) measured 0.999994 on tiny; the
+# 0.9999 bar is not from the issue but guards that path.
 add_test(NAME quant_accuracy_tiny
   COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
-          ${BH07_TEST_MODELS}/tiny_q4_0.gguf --min-cos-actions 0.999 --min-cos-actions 0.99)
+          ${BH07_TEST_MODELS}/tiny_q4_0.gguf ${BH07_TEST_MODELS}/tiny_bf16.gguf
+          --min-cos-actions 0.999 --min-cos-actions 0.99 --min-cos-actions 0.9999)
 set_tests_properties(quant_accuracy_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
 
 # The kernel and attention tests once more with the portable path forced (the path is chosen once

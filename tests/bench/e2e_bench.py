@@ -1,11 +1,12 @@
 #!/usr/bin/python3
-"""End-to-end latency of bh07 (f32, q8_0, q4_0) against the PyTorch reference in eager mode, on the
+"""End-to-end latency of bh07 (f32, bf16, q8_0, q4_0) against the PyTorch reference in eager mode, on the
 same weights, same inputs and the same thread count, in one run.
 
   python3 tests/bench/e2e_bench.py --build build [--layers 4] [--reps 5] [--threads 2]
 
 The reference writes a `wide` checkpoint with --layers per stack (bf16, so the f32 conversion is
-exact); bh07-convert makes f32, q8_0 and q4_0 models of it. Phases (median of --reps, after one
+exact); bh07-convert makes f32, bf16, q8_0 and q4_0 models of it (bf16 has its own kernel only on
+AVX-512 BF16 CPUs; elsewhere it is widened to f32 at load). Phases (median of --reps, after one
 warm-up): ViT per frame (preprocess + encoder + connector), prefix (context + latent queries), one
 denoising step, whole chunk (prefix + default steps). PyTorch baselines:
   (a) as the official Being-H0.5 code runs: the whole sequence through all layers at every step;
@@ -26,6 +27,8 @@ import torch
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "reference"))
 from golden import load_checkpoint  # noqa: E402
+
+TYPES = ("f32", "bf16", "q8_0", "q4_0")
 
 
 def timed(fn, reps):
@@ -86,7 +89,7 @@ def main():
     bench = os.path.join(args.build, "tests", "bench", "bh07_e2e_bench")
     bh = {}
     sizes = {}
-    for t in ("f32", "q8_0", "q4_0"):
+    for t in TYPES:
         path = os.path.join(work, f"wide{args.layers}_{t}.gguf")
         if not os.path.exists(path):
             run([convert, ckpt, path, "--type", t, "--quiet"])
@@ -128,11 +131,12 @@ def main():
     print(hdr)
     print(f"{'PyTorch (a) full seq':22s}{pt['vit_frame_ms']:11.1f}{'-':>11s}{pt['a_step_ms']:11.1f}{pt['a_chunk_ms']:11.1f}")
     print(f"{'PyTorch (b) cached':22s}{pt['vit_frame_ms']:11.1f}{pt['b_prefix_ms']:11.1f}{pt['b_step_ms']:11.1f}{pt['b_chunk_ms']:11.1f}")
-    for t in ("f32", "q8_0", "q4_0"):
+    for t in TYPES:
         r = bh[t]
         print(f"{'bh07 ' + t:22s}{r['vit_frame_ms']:11.1f}{r['prefix_ms']:11.1f}{r['step_ms']:11.1f}{r['chunk_ms']:11.1f}"
               f"   file {sizes[t] / 2**20:7.1f} MiB, weights {r['weights_bytes'] / 2**20:7.1f} MiB, "
-              f"arena {r['arena_bytes'] / 2**20:5.1f} MiB, peak RSS {r['peak_rss_bytes'] / 2**20:7.1f} MiB")
+              f"arena {r['arena_bytes'] / 2**20:5.1f} MiB, peak RSS {r['peak_rss_bytes'] / 2**20:7.1f} MiB "
+              f"({r['peak_rss_bytes'] / (r['weights_bytes'] + r['arena_bytes']):.3f} x (weights + arena))")
     f, q8 = bh["f32"], bh["q8_0"]
     print("ratios: chunk f32 vs (a) %.2fx, f32 vs (b) %.2fx, q8_0 vs (b) %.2fx; q8_0/f32 prefix %.2fx, "
           "step %.2fx; ViT f32 vs PyTorch %.2fx; q4_0 file / f32 file %.3f"

@@ -1,5 +1,5 @@
 // GEMM throughput per weight type on the `wide` model's real projection shapes, against OpenBLAS
-// sgemm on the same shapes in the same run, plus the machine's own FMA and int8 ceilings.
+// sgemm on the same shapes in the same run, plus the machine's own FMA, int8 and bf16 ceilings.
 //
 //   bh07_gemm_bench [--threads N] [google-benchmark flags]
 //
@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "base/half.h"
 #include "core/cpu.h"
 #include "core/gemm.h"
 #include "core/quant.h"
@@ -53,6 +54,7 @@ struct Operands {
     std::vector<PanelBlockQ8> q8_panels;
     std::vector<PanelBlockQ4> q4_panels;
     std::vector<BlockQ4_0> q4;
+    std::vector<uint16_t> bf16_panels;
     std::vector<uint8_t> act;
 };
 
@@ -78,6 +80,12 @@ Operands make(int M, int N, int K) {
         o.q4_panels.resize(panel_q4_blocks(N, K));
         repack_q4_0_panels(o.q4.data(), N, K, o.q4_panels.data());
     }
+    if (use_avx512_bf16()) {  // as the loader leaves bf16 weights on such a CPU
+        std::vector<uint16_t> wb(o.w.size());
+        for (size_t i = 0; i < wb.size(); ++i) wb[i] = f32_to_bf16(o.w[i]);
+        o.bf16_panels.resize(packed_bf16_halves(N, K));
+        pack_bf16_panels(wb.data(), N, K, o.bf16_panels.data());
+    }
     o.panels.resize(packed_f32_floats(N, K));
     pack_f32_panels(o.w.data(), N, K, o.panels.data());
     return o;
@@ -101,6 +109,7 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
     if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
     if (type == 8 && !o.q8_panels.empty()) w.packed_q = o.q8_panels.data();
     if (type == 2 && !o.q4_panels.empty()) w.packed_q = o.q4_panels.data();
+    if (type == 30) w.packed_q = o.bf16_panels.data();
     for (auto _ : st) {
         matmul(o.y.data(), o.x.data(), w, nullptr, M, ex);
         benchmark::DoNotOptimize(o.y.data());
@@ -182,10 +191,11 @@ int main(int argc, char **argv) {
         args.push_back(argv[i]);
     }
     int bargc = int(args.size());
-    const char *types[] = {"f32", "q8_0", "q4_0"};
-    const uint32_t ids[] = {0, 8, 2};
+    // bf16 runs only where it has its own kernel (elsewhere it is widened to f32 at load).
+    const char *types[] = {"f32", "q8_0", "q4_0", "bf16"};
+    const uint32_t ids[] = {0, 8, 2, 30};
     for (int s = 0; s < int(sizeof(kShapes) / sizeof(kShapes[0])); ++s) {
-        for (int t = 0; t < 3; ++t) {
+        for (int t = 0; t < (use_avx512_bf16() ? 4 : 3); ++t) {
             auto *b = benchmark::RegisterBenchmark(
                 (std::string("bh07_") + types[t] + "/" + kShapes[s].name).c_str(),
                 [s, id = ids[t]](benchmark::State &st) { BM_bh07(st, s, id); });
@@ -208,8 +218,9 @@ int main(int argc, char **argv) {
     Collector rep;
     benchmark::RunSpecifiedBenchmarks(&rep);
 
-    std::printf("\n%-24s %5s %10s %10s %10s %10s %9s %9s %9s %8s %8s\n", "shape", "M", "openblas",
-                "f32", "q8_0", "q4_0", "f32/blas", "q8/f32", "q4/f32", "f32/ceil", "q8/ceil");
+    std::printf("\n%-24s %5s %9s %9s %9s %9s %9s %8s %8s %8s %8s %8s %8s\n", "shape", "M",
+                "openblas", "f32", "q8_0", "q4_0", "bf16", "f32/blas", "q8/f32", "q4/f32",
+                "bf16/f32", "f32/ceil", "q8/ceil");
     double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0;
     int n = 0, n64 = 0;
     for (const Shape &s : kShapes)
@@ -219,11 +230,12 @@ int main(int argc, char **argv) {
                                   "/min_time:0.200/real_time"];
             };
             double ob = get("openblas_f32"), f = get("bh07_f32"), q8 = get("bh07_q8_0"),
-                   q4 = get("bh07_q4_0");
-            std::printf("%-24s %5d %10.1f %10.1f %10.1f %10.1f %9.2f %9.2f %9.2f %8.2f %8.2f\n",
-                        s.name, m, ob, f, q8, q4, f / ob, q8 / f, q4 / f,
-                        fma1 > 0 ? f / (fma1 * g_threads) : 0.0,
-                        int81 > 0 ? q8 / (int81 * g_threads) : 0.0);
+                   q4 = get("bh07_q4_0"), bf = get("bh07_bf16");
+            std::printf(
+                "%-24s %5d %9.1f %9.1f %9.1f %9.1f %9.1f %8.2f %8.2f %8.2f %8.2f %8.2f %8.2f\n",
+                s.name, m, ob, f, q8, q4, bf, f / ob, q8 / f, q4 / f, bf / f,
+                fma1 > 0 ? f / (fma1 * g_threads) : 0.0,
+                int81 > 0 ? q8 / (int81 * g_threads) : 0.0);
             lf += std::log(f / ob);
             lq8 += std::log(q8 / f);
             ++n;
