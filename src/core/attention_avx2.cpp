@@ -7,9 +7,41 @@
 
 namespace bh07::attention_detail {
 
+namespace {
+inline float hsum(__m256 a) {
+    __m128 lo = _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+    lo = _mm_add_ps(lo, _mm_movehl_ps(lo, lo));
+    lo = _mm_add_ss(lo, _mm_movehdup_ps(lo));
+    return _mm_cvtss_f32(lo);
+}
+}  // namespace
+
+// Four keys at a time, two chains each: eight independent FMA chains keep the FMA units busy
+// (one key's two chains alone wait on FMA latency).
 void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                  int n, int head_dim, float scale) {
-    for (int j = 0; j < n; ++j) {
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {
+        const float *kr[4];
+        for (int t = 0; t < 4; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
+        __m256 a[4], b[4];
+        for (int t = 0; t < 4; ++t) a[t] = b[t] = _mm256_setzero_ps();
+        int i = 0;
+        for (; i + 16 <= head_dim; i += 16) {
+            const __m256 q0 = _mm256_loadu_ps(q + i), q1 = _mm256_loadu_ps(q + i + 8);
+            for (int t = 0; t < 4; ++t) {
+                a[t] = _mm256_fmadd_ps(q0, _mm256_loadu_ps(kr[t] + i), a[t]);
+                b[t] = _mm256_fmadd_ps(q1, _mm256_loadu_ps(kr[t] + i + 8), b[t]);
+            }
+        }
+        if (i < head_dim) {
+            const __m256 q0 = _mm256_loadu_ps(q + i);
+            for (int t = 0; t < 4; ++t)
+                a[t] = _mm256_fmadd_ps(q0, _mm256_loadu_ps(kr[t] + i), a[t]);
+        }
+        for (int t = 0; t < 4; ++t) scores[j + t] = hsum(_mm256_add_ps(a[t], b[t])) * scale;
+    }
+    for (; j < n; ++j) {
         const float *kr = k + size_t(keys[j]) * ks;
         __m256 a = _mm256_setzero_ps(), b = _mm256_setzero_ps();
         int i = 0;
@@ -18,32 +50,25 @@ void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const
             b = _mm256_fmadd_ps(_mm256_loadu_ps(q + i + 8), _mm256_loadu_ps(kr + i + 8), b);
         }
         if (i < head_dim) a = _mm256_fmadd_ps(_mm256_loadu_ps(q + i), _mm256_loadu_ps(kr + i), a);
-        a = _mm256_add_ps(a, b);
-        __m128 lo = _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
-        lo = _mm_add_ps(lo, _mm_movehl_ps(lo, lo));
-        lo = _mm_add_ss(lo, _mm_movehdup_ps(lo));
-        scores[j] = _mm_cvtss_f32(lo) * scale;
+        scores[j] = hsum(_mm256_add_ps(a, b)) * scale;
     }
 }
 
 void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
                        int n, int head_dim) {
-    // 32 output dims at a time stay in 4 registers while every key is added.
+    // 64 output dims at a time stay in 8 registers while every key is added: eight independent
+    // chains, enough to cover FMA latency.
     int d = 0;
-    for (; d + 32 <= head_dim; d += 32) {
-        __m256 a0 = _mm256_setzero_ps(), a1 = a0, a2 = a0, a3 = a0;
+    for (; d + 64 <= head_dim; d += 64) {
+        __m256 a[8];
+        for (int t = 0; t < 8; ++t) a[t] = _mm256_setzero_ps();
         for (int j = 0; j < n; ++j) {
             const float *vr = v + size_t(keys[j]) * vs + d;
             const __m256 pj = _mm256_set1_ps(p[j]);
-            a0 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vr), a0);
-            a1 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vr + 8), a1);
-            a2 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vr + 16), a2);
-            a3 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vr + 24), a3);
+            for (int t = 0; t < 8; ++t)
+                a[t] = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vr + 8 * t), a[t]);
         }
-        _mm256_storeu_ps(out + d, a0);
-        _mm256_storeu_ps(out + d + 8, a1);
-        _mm256_storeu_ps(out + d + 16, a2);
-        _mm256_storeu_ps(out + d + 24, a3);
+        for (int t = 0; t < 8; ++t) _mm256_storeu_ps(out + d + 8 * t, a[t]);
     }
     for (; d < head_dim; d += 8) {
         __m256 a = _mm256_setzero_ps();
