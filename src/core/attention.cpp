@@ -42,6 +42,8 @@ struct RowKernels {
 };
 
 RowKernels row_kernels(int head_dim) {
+    if (use_avx512() && head_dim % 16 == 0)
+        return {attention_detail::scores_avx512, attention_detail::weighted_sum_avx512};
     if (kernel_path() == KernelPath::kAvx2 && head_dim % 8 == 0)
         return {attention_detail::scores_avx2, attention_detail::weighted_sum_avx2};
     return {scores_generic, weighted_sum_generic};

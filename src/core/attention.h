@@ -35,6 +35,11 @@ void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const
                  int n, int head_dim, float scale);
 void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
                        int n, int head_dim);
+// The same with AVX-512 (head_dim a multiple of 16; call only if use_avx512()).
+void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
+                   int n, int head_dim, float scale);
+void weighted_sum_avx512(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
+                         int n, int head_dim);
 }  // namespace attention_detail
 
 }  // namespace bh07

@@ -40,12 +40,20 @@ bool cpu_has_avx_vnni() {
 #endif
 }
 
-bool cpu_has_avx512_vnni() {
+bool cpu_has_avx512() {
 #if defined(BH07_HAVE_AVX512_TU) && (defined(__x86_64__) || defined(__i386__))
     // libgcc also checks that the OS saves the zmm state (XCR0) before it reports avx512*.
     return cpu_has_avx2_fma() && __builtin_cpu_supports("avx512f") &&
            __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
-           __builtin_cpu_supports("avx512vnni");
+           __builtin_cpu_supports("avx512dq");
+#else
+    return false;
+#endif
+}
+
+bool cpu_has_avx512_vnni() {
+#if defined(BH07_HAVE_AVX512_TU) && (defined(__x86_64__) || defined(__i386__))
+    return cpu_has_avx512() && __builtin_cpu_supports("avx512vnni");
 #else
     return false;
 #endif
@@ -53,9 +61,7 @@ bool cpu_has_avx512_vnni() {
 
 bool cpu_has_avx512_bf16() {
 #if defined(BH07_HAVE_AVX512_TU) && (defined(__x86_64__) || defined(__i386__))
-    return cpu_has_avx2_fma() && __builtin_cpu_supports("avx512f") &&
-           __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
-           __builtin_cpu_supports("avx512bf16");
+    return cpu_has_avx512() && __builtin_cpu_supports("avx512bf16");
 #else
     return false;
 #endif
@@ -77,9 +83,14 @@ Int8Path int8_path() {
     return path;
 }
 
-bool use_avx512_bf16() {
+bool use_avx512() {
     static const bool on =
-        kernel_path() == KernelPath::kAvx2 && allowed_level() >= 3 && cpu_has_avx512_bf16();
+        kernel_path() == KernelPath::kAvx2 && allowed_level() >= 3 && cpu_has_avx512();
+    return on;
+}
+
+bool use_avx512_bf16() {
+    static const bool on = use_avx512() && cpu_has_avx512_bf16();
     return on;
 }
 

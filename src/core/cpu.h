@@ -3,7 +3,8 @@
 //   generic   the portable C++ loops everywhere
 //   avx2      AVX2+FMA, int8 products by the maddubs tile (no VNNI, no AVX-512)
 //   avxvnni   as avx2, with the 256-bit AVX-VNNI int8 kernels
-//   avx512    the best the CPU has (the default): AVX-512 VNNI int8, AVX-512 BF16 products
+//   avx512    the best the CPU has (the default): AVX-512 attention, AVX-512 VNNI int8 and
+//             AVX-512 BF16 products
 // Asking for a path the CPU lacks gives the best one below it.
 #pragma once
 
@@ -20,6 +21,8 @@ enum class Int8Path {
 
 KernelPath kernel_path();
 Int8Path int8_path();
+// AVX-512 float kernels (attention), on CPUs with AVX-512 F/BW/VL/DQ.
+bool use_avx512();
 // bf16 weights kept as bf16 and multiplied with vdpbf16ps (activations rounded to bf16).
 bool use_avx512_bf16();
 // "generic", "avx2", "avx2+avxvnni", "avx2+avx512vnni+avx512bf16", ...
@@ -28,6 +31,7 @@ const char *kernel_path_name();
 // What the CPU (and this build) can do, whatever BH07_KERNEL says: for tests that run every path.
 bool cpu_has_avx2_fma();
 bool cpu_has_avx_vnni();
+bool cpu_has_avx512();
 bool cpu_has_avx512_vnni();
 bool cpu_has_avx512_bf16();
 

@@ -16,7 +16,7 @@
 #include "core/gemm.h"
 
 #if defined(BH07_HAVE_AVX512_TU)
-#include <immintrin.h>
+#include "core/avx512_intrin.h"
 
 namespace bh07::gemm_detail {
 

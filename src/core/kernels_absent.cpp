@@ -1,8 +1,9 @@
 // Stand-ins for the x86 kernels in a build without them (another architecture, or
 // BH07_AVX2_KERNELS=OFF). They are never called: cpu_has_avx_vnni(), cpu_has_avx512_vnni() and
-// cpu_has_avx512_bf16() are false in such a build, and every caller asks first.
+// cpu_has_avx512*() are false in such a build, and every caller asks first.
 #include <cstdlib>
 
+#include "core/attention.h"
 #include "core/gemm.h"
 #include "core/quant.h"
 
@@ -26,6 +27,14 @@ void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelB
 }
 void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ4 *,
                                           const float *, int, int, int) {
+    std::abort();
+}
+void attention_detail::scores_avx512(float *, const float *, const float *, size_t, const int32_t *,
+                                     int, int, float) {
+    std::abort();
+}
+void attention_detail::weighted_sum_avx512(float *, const float *, const float *, size_t,
+                                           const int32_t *, int, int) {
     std::abort();
 }
 void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {

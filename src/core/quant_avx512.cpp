@@ -14,11 +14,7 @@
 #include "core/quant.h"
 
 #if defined(BH07_HAVE_AVX512_TU)
-// GCC 12's _mm512_undefined_ps (inside _mm512_cvtepi32_ps) trips -Wmaybe-uninitialized, a false
-// positive of the header itself (GCC bug 105593).
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#include <immintrin.h>
+#include "core/avx512_intrin.h"
 
 namespace bh07::quant_detail {
 
@@ -96,5 +92,4 @@ void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ4 *w, c
 }
 
 }  // namespace bh07::quant_detail
-#pragma GCC diagnostic pop
 #endif  // BH07_HAVE_AVX512_TU (kernels_absent.cpp stands in without it)

@@ -1,0 +1,90 @@
+// AVX-512 forms of the attention inner loops (compiled with -mavx512f and friends, this file only;
+// called only when the CPU has AVX-512 and head_dim is a multiple of 16). On CPUs with full-width
+// zmm units this doubles the FMA rate of the AVX2 form; both keep eight or more independent FMA
+// chains so latency never binds. Sums run in a fixed order: results never depend on threads.
+#include "core/attention.h"
+
+#if defined(BH07_HAVE_AVX512_TU)
+#include "core/avx512_intrin.h"
+
+namespace bh07::attention_detail {
+
+namespace {
+
+// out[0 .. 16V) = sum_j p[j] v_j: even and odd keys in separate accumulators (2V chains), added
+// at the end.
+template <int V>
+void weighted_block(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
+                    int n) {
+    __m512 a[V], b[V];
+    for (int t = 0; t < V; ++t) a[t] = b[t] = _mm512_setzero_ps();
+    int j = 0;
+    for (; j + 2 <= n; j += 2) {
+        const float *v0 = v + size_t(keys[j]) * vs, *v1 = v + size_t(keys[j + 1]) * vs;
+        const __m512 p0 = _mm512_set1_ps(p[j]), p1 = _mm512_set1_ps(p[j + 1]);
+        for (int t = 0; t < V; ++t) {
+            a[t] = _mm512_fmadd_ps(p0, _mm512_loadu_ps(v0 + 16 * t), a[t]);
+            b[t] = _mm512_fmadd_ps(p1, _mm512_loadu_ps(v1 + 16 * t), b[t]);
+        }
+    }
+    if (j < n) {
+        const float *v0 = v + size_t(keys[j]) * vs;
+        const __m512 p0 = _mm512_set1_ps(p[j]);
+        for (int t = 0; t < V; ++t) a[t] = _mm512_fmadd_ps(p0, _mm512_loadu_ps(v0 + 16 * t), a[t]);
+    }
+    for (int t = 0; t < V; ++t) _mm512_storeu_ps(out + 16 * t, _mm512_add_ps(a[t], b[t]));
+}
+
+}  // namespace
+
+// Four keys at a time, two chains each (32 dims per step), then a final 16 if head_dim needs it.
+void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
+                   int n, int head_dim, float scale) {
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {
+        const float *kr[4];
+        for (int t = 0; t < 4; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
+        __m512 a[4], b[4];
+        for (int t = 0; t < 4; ++t) a[t] = b[t] = _mm512_setzero_ps();
+        int i = 0;
+        for (; i + 32 <= head_dim; i += 32) {
+            const __m512 q0 = _mm512_loadu_ps(q + i), q1 = _mm512_loadu_ps(q + i + 16);
+            for (int t = 0; t < 4; ++t) {
+                a[t] = _mm512_fmadd_ps(q0, _mm512_loadu_ps(kr[t] + i), a[t]);
+                b[t] = _mm512_fmadd_ps(q1, _mm512_loadu_ps(kr[t] + i + 16), b[t]);
+            }
+        }
+        if (i < head_dim) {
+            const __m512 q0 = _mm512_loadu_ps(q + i);
+            for (int t = 0; t < 4; ++t)
+                a[t] = _mm512_fmadd_ps(q0, _mm512_loadu_ps(kr[t] + i), a[t]);
+        }
+        for (int t = 0; t < 4; ++t)
+            scores[j + t] = _mm512_reduce_add_ps(_mm512_add_ps(a[t], b[t])) * scale;
+    }
+    for (; j < n; ++j) {
+        const float *kr = k + size_t(keys[j]) * ks;
+        __m512 a = _mm512_setzero_ps();
+        for (int i = 0; i < head_dim; i += 16)
+            a = _mm512_fmadd_ps(_mm512_loadu_ps(q + i), _mm512_loadu_ps(kr + i), a);
+        scores[j] = _mm512_reduce_add_ps(a) * scale;
+    }
+}
+
+void weighted_sum_avx512(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
+                         int n, int head_dim) {
+    int d = 0;
+    for (; d + 128 <= head_dim; d += 128) weighted_block<8>(out + d, p, v + d, vs, keys, n);
+    if (d + 64 <= head_dim) {
+        weighted_block<4>(out + d, p, v + d, vs, keys, n);
+        d += 64;
+    }
+    if (d + 32 <= head_dim) {
+        weighted_block<2>(out + d, p, v + d, vs, keys, n);
+        d += 32;
+    }
+    if (d < head_dim) weighted_block<1>(out + d, p, v + d, vs, keys, n);
+}
+
+}  // namespace bh07::attention_detail
+#endif  // BH07_HAVE_AVX512_TU (kernels_absent.cpp stands in without it)

@@ -1,0 +1,10 @@
+// <immintrin.h> for the AVX-512 kernel files. GCC 12's AVX-512 intrinsics build "undefined"
+// vectors by self-initialisation, which -Wmaybe-uninitialized reports wherever they are inlined
+// (GCC bug 105593, a false positive in the header itself); the warning is silenced for the
+// header's lines only.
+#pragma once
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <immintrin.h>
+#pragma GCC diagnostic pop
