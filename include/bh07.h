@@ -113,8 +113,8 @@ BH07_API void bh07_model_params_init(bh07_model_params *params);
  * Statuses: INVALID_ARGUMENT (NULL path/out), IO (cannot open/map/read), FORMAT (not a bh07 model,
  * truncated, inconsistent), UNSUPPORTED (a feature or tensor type this build lacks),
  * OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0. f32 weight matrices are packed once
- * into the GEMM's panel layout (their mapped pages are then released); bf16 weight matrices are
- * packed as bf16 on CPUs with AVX-512 BF16, other f16/bf16 tensors widened to f32; q8_0/q4_0 are
+ * into the GEMM's panel layout (their mapped pages are then released); f16/bf16 weight matrices
+ * stay 16-bit in panels of their own on x86 (widened to f32 on the portable path); q8_0/q4_0 are
  * used as mapped, or repacked once for the VNNI kernels on CPUs that have them. The kernel path is
  * chosen once per process from the CPU; the environment variable BH07_KERNEL=generic|avx2|
  * avxvnni|avx512 narrows it (see README).

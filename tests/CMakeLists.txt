@@ -52,7 +52,7 @@ foreach(m tiny tiny_q8_0 tiny_q4_0)
 endforeach()
 # And with each narrower x86 path (on a CPU without them these fall back, and still pass).
 foreach(path avx2 avxvnni)
-  foreach(m tiny_q8_0 tiny_q4_0 tiny_bf16)
+  foreach(m tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16)
     add_test(NAME api_c99_${m}_${path} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
     set_tests_properties(api_c99_${m}_${path} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
       ENVIRONMENT "BH07_KERNEL=${path}")

@@ -11,7 +11,7 @@ namespace bh07 {
 namespace {
 
 constexpr int kTileCols = 16;  // output columns per task: fixed, so sums never depend on threads
-constexpr uint32_t kF32 = 0, kQ4_0 = 2, kQ8_0 = 8, kBF16 = 30;
+constexpr uint32_t kF32 = 0, kF16 = 1, kQ4_0 = 2, kQ8_0 = 8, kBF16 = 30;
 
 gemm_detail::PanelFn f32_panel() {
     return kernel_path() == KernelPath::kAvx2 ? gemm_detail::panel_avx2
@@ -33,6 +33,21 @@ size_t activation_scratch_bytes(int max_rows, int max_cols) {
     a.K = max_cols / kQBlock * kQBlock;
     const size_t bf16_row = size_t(max_cols + 1) / 2 * 4;
     return size_t(max_rows) * std::max(a.row_bytes(), bf16_row);
+}
+
+size_t packed_half_count(int N, int K) {
+    return packed_f32_floats(N, K);
+}
+
+void pack_half_panels(const uint16_t *w, int N, int K, uint16_t *out) {
+    for (int p = 0; p < n_tiles(N); ++p) {
+        uint16_t *panel = out + size_t(p) * K * kTileCols;
+        for (int j = 0; j < kTileCols; ++j) {
+            const int n = p * kTileCols + j;
+            for (int k = 0; k < K; ++k)
+                panel[size_t(k) * kTileCols + j] = n < N ? w[size_t(n) * K + k] : uint16_t(0);
+        }
+    }
 }
 
 size_t packed_bf16_halves(int N, int K) {
@@ -155,11 +170,21 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
     const int N = w.rows, K = w.cols;
     if (M <= 0 || N <= 0) return;
     if (w.type == kF32) return f32_product(y, x, w, bias, M, ex.pool);
+    if (w.type == kF16 || (w.type == kBF16 && !use_avx512_bf16())) {
+        // 16-bit panels, widened as loaded (the loader widens them itself on the portable path).
+        if (!w.packed_q || kernel_path() != KernelPath::kAvx2) __builtin_trap();
+        const auto *panels = static_cast<const uint16_t *>(w.packed_q);
+        const bool bf16 = w.type == kBF16;
+        ex.pool.parallel_for(n_tiles(N), [&](int p, int) {
+            gemm_detail::panel_half_avx2(y, x, panels, bf16, bias, M, N, K, p);
+        });
+        return;
+    }
     // The loader admits no other types; the session sizes act_q for its largest product.
     if (w.type != kQ8_0 && w.type != kQ4_0 && w.type != kBF16) __builtin_trap();
     if (activation_scratch_bytes(M, K) > ex.act_q_bytes) __builtin_trap();
     if (w.type == kBF16) {
-        if (!w.packed_q || !use_avx512_bf16()) __builtin_trap();  // else widened at load
+        if (!w.packed_q) __builtin_trap();
         return bf16_product(y, x, w, bias, M, ex);
     }
     ActRows xq;

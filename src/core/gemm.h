@@ -19,12 +19,13 @@ class ThreadPool;
 
 struct WeightMatrix {
     const void *data = nullptr;
-    uint32_t type = 0;               // ggml type id: 0 f32, 2 q4_0, 8 q8_0, 30 bf16
+    uint32_t type = 0;               // ggml type id: 0 f32, 1 f16, 2 q4_0, 8 q8_0, 30 bf16
     int rows = 0;                    // N (out features)
     int cols = 0;                    // K (in features)
     const float *packed = nullptr;   // f32 only: the same weights in 16-column panels
     const void *packed_q = nullptr;  // q8_0/q4_0: PanelBlockQ8/Q4 panels for the VNNI kernels;
-                                     // bf16: pack_bf16_panels (AVX-512 BF16 only, else widened)
+                                     // bf16: pack_bf16_panels on AVX-512 BF16 CPUs; f16 and
+                                     // other bf16: pack_half_panels (AVX2; portable: widened)
     const float *f32() const { return static_cast<const float *>(data); }
 };
 
@@ -32,7 +33,11 @@ struct WeightMatrix {
 size_t packed_f32_floats(int N, int K);
 void pack_f32_panels(const float *w, int N, int K, float *out);
 
-// The same for bf16 weights kept as bf16 (for the AVX-512 BF16 kernel): 16-column panels of k
+// f16 or bf16 weights kept in 16 bits for the AVX2 kernel: the f32 panel layout, 2 bytes each.
+size_t packed_half_count(int N, int K);
+void pack_half_panels(const uint16_t *w, int N, int K, uint16_t *out);
+
+// bf16 weights kept as bf16 for the AVX-512 BF16 kernel: 16-column panels of k
 // pairs, panel[p][k / 2][j][k % 2] = w[16 p + j][k], zero-padded.
 size_t packed_bf16_halves(int N, int K);
 void pack_bf16_panels(const uint16_t *w, int N, int K, uint16_t *out);
@@ -61,6 +66,10 @@ void panel_generic(float *y, const float *x, const float *packed, const float *b
                    int K, int p);
 void panel_avx2(float *y, const float *x, const float *packed, const float *bias, int M, int N,
                 int K, int p);
+// f16/bf16 panels (pack_half_panels) widened as they are loaded: the same products as panel_avx2
+// on the widened values, bit for bit (call only if the CPU has AVX2, FMA and F16C).
+void panel_half_avx2(float *y, const float *x, const uint16_t *packed, bool bf16, const float *bias,
+                     int M, int N, int K, int p);
 // bf16 (gemm_bf16.cpp; call only if use_avx512_bf16()): x as ceil(K/2) bf16 pairs per row.
 void convert_row_bf16(const float *x, int K, uint16_t *out);
 void panel_avx512bf16(float *y, const uint16_t *x, const uint16_t *packed, const float *bias, int M,

@@ -1,5 +1,5 @@
 // Stand-ins for the x86 kernels in a build without them (another architecture, or
-// BH07_AVX2_KERNELS=OFF). They are never called: cpu_has_avx_vnni(), cpu_has_avx512_vnni() and
+// BH07_AVX2_KERNELS=OFF). They are never called: cpu_has_avx2_fma(), cpu_has_avx_vnni() and
 // cpu_has_avx512*() are false in such a build, and every caller asks first.
 #include <cstdlib>
 
@@ -8,6 +8,18 @@
 #include "core/quant.h"
 
 namespace bh07 {
+
+#if !defined(BH07_HAVE_AVX2_TU)
+// The portable kernel computes the same thing (the kernel tests compare the two everywhere).
+void gemm_detail::panel_avx2(float *y, const float *x, const float *packed, const float *bias,
+                             int M, int N, int K, int p) {
+    panel_generic(y, x, packed, bias, M, N, K, p);
+}
+void gemm_detail::panel_half_avx2(float *, const float *, const uint16_t *, bool, const float *,
+                                  int, int, int, int) {
+    std::abort();
+}
+#endif
 
 #if !defined(BH07_HAVE_VNNI_TU)
 void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBlockQ8 *,

@@ -62,11 +62,13 @@ struct LoadVisitor : TensorVisitor {
         return Status::Ok();
     }
 
-    Status check_finite_bf16(const std::string &name, const uint8_t *data, size_t n) {
+    // f16 / bf16 bits: an all-ones exponent is inf or NaN.
+    Status check_finite_half(const std::string &name, const uint8_t *data, size_t n, bool bf16) {
+        const uint16_t exponent = bf16 ? 0x7f80u : 0x7c00u;
         for (size_t i = 0; i < n; ++i) {
             uint16_t h;
             std::memcpy(&h, data + 2 * i, 2);
-            if ((h & 0x7f80u) == 0x7f80u)  // exponent all ones: inf or NaN
+            if ((h & exponent) == exponent)
                 return make_error(BH07_ERR_FORMAT, "tensor '%s' holds a non-finite value at %zu",
                                   name.c_str(), i);
         }
@@ -150,11 +152,15 @@ struct LoadVisitor : TensorVisitor {
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
-        if (matrix && ti->type == gguf::GGML_BF16 && use_avx512_bf16()) {
-            // Kept as bf16 for the AVX-512 BF16 kernel: half the bytes of a widened copy.
-            status = check_finite_bf16(name, ti->data, n);
+        const bool half = ti->type == gguf::GGML_F16 || ti->type == gguf::GGML_BF16;
+        if (matrix && half && kernel_path() == KernelPath::kAvx2) {
+            // Kept in 16 bits: half the bytes of a widened copy. bf16 on AVX-512 BF16 CPUs goes to
+            // vdpbf16ps (k-pair panels); otherwise the AVX2 kernel widens as it loads.
+            status = check_finite_half(name, ti->data, n, ti->type == gguf::GGML_BF16);
             if (!status.ok()) return;
-            const size_t halves = packed_bf16_halves(matrix->rows, matrix->cols);
+            const bool dot = ti->type == gguf::GGML_BF16 && use_avx512_bf16();
+            const int R = matrix->rows, C = matrix->cols;
+            const size_t halves = dot ? packed_bf16_halves(R, C) : packed_half_count(R, C);
             Model::Buffer packed = Model::allocate((halves + 1) / 2);
             std::vector<uint16_t> source;  // an unaligned mapped tensor is read through a copy
             const uint16_t *w = reinterpret_cast<const uint16_t *>(ti->data);
@@ -163,14 +169,14 @@ struct LoadVisitor : TensorVisitor {
                 std::memcpy(source.data(), ti->data, n * 2);
                 w = source.data();
             }
-            pack_bf16_panels(w, matrix->rows, matrix->cols,
-                             reinterpret_cast<uint16_t *>(packed.get()));
-            matrix->type = gguf::GGML_BF16;
+            auto *out = reinterpret_cast<uint16_t *>(packed.get());
+            dot ? pack_bf16_panels(w, R, C, out) : pack_half_panels(w, R, C, out);
+            matrix->type = ti->type;
             matrix->packed_q = packed.get();
             matrix->data = nullptr;
             m.widened_.push_back(std::move(packed));
             m.weights_bytes_ += halves * 2;
-            m.converts_activations_ = true;
+            if (dot) m.converts_activations_ = true;
             if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
             return;
         }

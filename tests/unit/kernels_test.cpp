@@ -72,6 +72,31 @@ TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
     std::printf("gemm path in use: %s\n", gemm_path_name());
 }
 
+TEST(Gemm, HalfPanelsGiveTheF32ProductOfTheWidenedWeights) {
+    // f16 and bf16 weights kept in 16 bits: exactly the f32 kernel on the widened values.
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2/F16C on this CPU";
+    const int M = 13, N = 37, K = 70;
+    auto x = randn(size_t(M) * K, 81), w = randn(size_t(N) * K, 82), bias = randn(size_t(N), 83);
+    for (bool bf16 : {false, true}) {
+        std::vector<uint16_t> h(w.size()), panels(packed_half_count(N, K));
+        std::vector<float> wide(w.size());
+        for (size_t i = 0; i < w.size(); ++i) {
+            h[i] = bf16 ? f32_to_bf16(w[i]) : f32_to_f16(w[i]);
+            wide[i] = bf16 ? bf16_to_f32(h[i]) : f16_to_f32(h[i]);
+        }
+        pack_half_panels(h.data(), N, K, panels.data());
+        std::vector<float> f32_panels;
+        WeightMatrix pm = packed(wide, N, K, f32_panels);
+        std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
+        for (int p = 0; p < (N + 15) / 16; ++p) {
+            gemm_detail::panel_avx2(a.data(), x.data(), pm.packed, bias.data(), M, N, K, p);
+            gemm_detail::panel_half_avx2(b.data(), x.data(), panels.data(), bf16, bias.data(), M, N,
+                                         K, p);
+        }
+        EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * 4), 0) << (bf16 ? "bf16" : "f16");
+    }
+}
+
 TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
     const int M = 29, N = 100, K = 77;
     auto x = randn(size_t(M) * K, 6), w = randn(size_t(N) * K, 7);
