@@ -1,6 +1,7 @@
 #include "core/ops.h"
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 
 #include "core/thread_pool.h"
@@ -55,13 +56,37 @@ Eigen::Index idx(size_t n) {
 }
 }  // namespace
 
-void gelu_inplace(float *x, size_t n) {
-    Arr a(x, idx(n));
-    a = a.unaryExpr([](float v) { return 0.5f * v * (1.0f + std::erf(v * 0.70710678118654752f)); });
+namespace {
+// Calls fn(begin, count) over [0, n) in chunks of kChunk.
+template <class F>
+void over_chunks(size_t n, ThreadPool &pool, F &&fn) {
+    constexpr size_t kChunk = 16384;
+    const int chunks = int((n + kChunk - 1) / kChunk);
+    pool.parallel_for(chunks, [&](int c, int) {
+        const size_t b = size_t(c) * kChunk;
+        fn(b, std::min(kChunk, n - b));
+    });
 }
-void silu_inplace(float *x, size_t n) {
-    Arr a(x, idx(n));
-    a = a / (1.0f + (-a).exp());
+}  // namespace
+
+void gelu_inplace(float *x, size_t n, ThreadPool &pool) {
+    over_chunks(n, pool, [&](size_t b, size_t c) {
+        Arr a(x + b, idx(c));
+        a = a.unaryExpr(
+            [](float v) { return 0.5f * v * (1.0f + std::erf(v * 0.70710678118654752f)); });
+    });
+}
+void silu_inplace(float *x, size_t n, ThreadPool &pool) {
+    over_chunks(n, pool, [&](size_t b, size_t c) {
+        Arr a(x + b, idx(c));
+        a = a / (1.0f + (-a).exp());
+    });
+}
+void silu_mul_inplace(float *gate, const float *up, size_t n, ThreadPool &pool) {
+    over_chunks(n, pool, [&](size_t b, size_t c) {
+        Arr g(gate + b, idx(c));
+        g = g / (1.0f + (-g).exp()) * ConstArr(up + b, idx(c));
+    });
 }
 void relu_inplace(float *x, size_t n) {
     Arr a(x, idx(n));
@@ -69,9 +94,6 @@ void relu_inplace(float *x, size_t n) {
 }
 void add_inplace(float *y, const float *x, size_t n) {
     Arr(y, idx(n)) += ConstArr(x, idx(n));
-}
-void mul_inplace(float *y, const float *x, size_t n) {
-    Arr(y, idx(n)) *= ConstArr(x, idx(n));
 }
 void scale_add_inplace(float *y, const float *s, const float *x, int rows, int dim) {
     using RowMajor = Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;

@@ -15,11 +15,14 @@ void layer_norm(float *y, const float *x, const float *w, const float *b, int ro
 void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float eps,
               ThreadPool &pool);
 
-void gelu_inplace(float *x, size_t n);  // exact (erf) GELU
-void silu_inplace(float *x, size_t n);  // x * sigmoid(x), a.k.a. swish
+// Element-wise activations, split over the pool in fixed chunks (a value never depends on the
+// chunking, so results are the same for any thread count).
+void gelu_inplace(float *x, size_t n, ThreadPool &pool);  // exact (erf) GELU
+void silu_inplace(float *x, size_t n, ThreadPool &pool);  // x * sigmoid(x), a.k.a. swish
+// gate = silu(gate) * up: SwiGLU in one pass over memory instead of two.
+void silu_mul_inplace(float *gate, const float *up, size_t n, ThreadPool &pool);
 void relu_inplace(float *x, size_t n);
 void add_inplace(float *y, const float *x, size_t n);  // y += x
-void mul_inplace(float *y, const float *x, size_t n);  // y *= x
 void scale_add_inplace(float *y, const float *s, const float *x, int rows,
                        int dim);  // y += s*x per row
 

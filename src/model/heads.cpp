@@ -42,7 +42,7 @@ void encode_actions(const Model &m, HeadsScratch &s, const float *x, const int32
         timestep_sinusoid(bucket[r], Ha, c + Ha);
     }
     matmul(s.a, s.cat, w.act2.w, w.act2.b, rows, ex);
-    silu_inplace(s.a, size_t(rows) * Ha);
+    silu_inplace(s.a, size_t(rows) * Ha, ex.pool);
     matmul(out, s.a, w.act3.w, w.act3.b, rows, ex);
 }
 

@@ -62,8 +62,7 @@ void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, in
     rms_norm(e.h, x, l.post_norm, rows, dim, p.rms_eps, ex.pool);
     matmul(e.gate, e.h, l.gate.w, nullptr, rows, ex);
     matmul(e.up, e.h, l.up.w, nullptr, rows, ex);
-    silu_inplace(e.gate, size_t(rows) * mlp);
-    mul_inplace(e.gate, e.up, size_t(rows) * mlp);
+    silu_mul_inplace(e.gate, e.up, size_t(rows) * mlp, ex.pool);
     matmul(e.h, e.gate, l.down.w, nullptr, rows, ex);
     add_inplace(x, e.h, size_t(rows) * dim);
 }

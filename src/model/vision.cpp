@@ -64,7 +64,7 @@ void encode_frame(const Model &m, VisionScratch &s, const float *image, float *o
             add_inplace(s.x, s.h, size_t(N) * D);
         layer_norm(s.h, s.x, l.norm2_w, l.norm2_b, N, D, v.ln_eps, ex.pool);
         matmul(s.mlp, s.h, l.fc1.w, l.fc1.b, N, ex);
-        gelu_inplace(s.mlp, size_t(N) * F);
+        gelu_inplace(s.mlp, size_t(N) * F, ex.pool);
         matmul(s.h, s.mlp, l.fc2.w, l.fc2.b, N, ex);
         if (l.ls2)
             scale_add_inplace(s.x, l.ls2, s.h, N, D);
@@ -88,7 +88,7 @@ void encode_frame(const Model &m, VisionScratch &s, const float *image, float *o
     layer_norm(s.shuffled, s.shuffled, w.conn_ln_w, w.conn_ln_b, T, SD, hp.llm.connector_ln_eps,
                ex.pool);
     matmul(s.conn, s.shuffled, w.conn1.w, w.conn1.b, T, ex);
-    gelu_inplace(s.conn, size_t(T) * Hu);
+    gelu_inplace(s.conn, size_t(T) * Hu, ex.pool);
     matmul(out, s.conn, w.conn2.w, w.conn2.b, T, ex);
 }
 
