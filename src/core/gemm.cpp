@@ -114,11 +114,14 @@ void f32_product(float *y, const float *x, const WeightMatrix &w, const float *b
 }
 // Runs fn(panel, m0, rows) over every panel of 16 columns and every chunk of rows. A chunk's
 // converted activations (row_bytes each) stay in L2 while every panel passes over them, rather
-// than all M rows streaming from L3 once per panel. A row's result does not depend on the rows it
-// is grouped with, so neither the chunking nor the threads change any output.
+// than all M rows streaming from L3 once per panel; each panel's weights are then read once per
+// chunk. 512 KiB is half a typical 1-2 MiB L2, the rest left for the panel being read (larger
+// chunks mean fewer weight passes: tried 192, 384, 640 and 1024 KiB, differences within this
+// machine's noise). A row's result does not depend on the rows it is grouped with, so neither the
+// chunking nor the threads change any output.
 template <class F>
 void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, F &&fn) {
-    constexpr size_t kChunkBytes = 192 << 10;
+    constexpr size_t kChunkBytes = 512 << 10;
     const int panels = n_tiles(N);
     const int chunk = std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
     const int chunks = (M + chunk - 1) / chunk;
@@ -195,7 +198,7 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
                               : quantize_activation_row;
     ex.pool.parallel_for(M, [&](int m, int) {
         quantize(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
-                 const_cast<int32_t *>(xq.sums(m)), const_cast<int8_t *>(xq.q(m)));
+                 const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)));
     });
     if (w.packed_q && int8_path() != Int8Path::kTile) return vnni_product(y, xq, w, bias, M, ex);
     const auto tile = kernel_path() == KernelPath::kAvx2 ? quant_detail::qgemm_tile_avx2

@@ -61,7 +61,7 @@ void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n) {
     }
 }
 
-void quantize_activation_row(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
+void quantize_activation_row(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q) {
     for (int b = 0; b < K / kQBlock; ++b) {
         const float *xb = x + b * kQBlock;
         float amax = 0.0f;
@@ -73,7 +73,7 @@ void quantize_activation_row(const float *x, int K, float *d, int32_t *sums, int
             q[b * kQBlock + i] = int8_t(std::lrintf(xb[i] * id));
             sum += q[b * kQBlock + i];
         }
-        sums[b] = sum;
+        neg_sums[b] = -sum;
     }
 }
 
@@ -90,7 +90,7 @@ void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out) {
                 const int n = p * 16 + j;
                 for (int i = 0; i < kQBlock; ++i) {
                     const int8_t q = n < N ? w[size_t(n) * nb + b].q[i] : int8_t(0);
-                    o.q[i / 4][j][i % 4] = uint8_t(int(q) + PanelBlockQ8::kOffset);
+                    o.q[i / 4][j][i % 4] = uint8_t(int(q) + (1 << PanelBlockQ8::kOffsetShift));
                 }
                 o.d[j] = n < N ? f16_to_f32(w[size_t(n) * nb + b].d) : 0.0f;
             }

@@ -34,10 +34,11 @@ void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n);
 void dequantize_row_q8_0(const BlockQ8_0 *in, float *x, int n);
 void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n);
 
-// Activations quantised on the fly, one row of K values: K/32 float scales, K/32 int32 block
-// sums of the quantised values, then K int8 values (x_i ~= d[i/32] * q[i], d = max|x| / 127 over
-// the block). Unlike weights, the scale is kept in float: it costs nothing to store and removes
-// one rounding. The sums let unsigned-weight kernels (q4_0 nibbles) take out their offset.
+// Activations quantised on the fly, one row of K values: K/32 float scales, K/32 int32 negated
+// block sums of the quantised values (-sum q), then K int8 values (x_i ~= d[i/32] * q[i], d =
+// max|x| / 127 over the block). Unlike weights, the scale is kept in float: it costs nothing to
+// store and removes one rounding. The sums let the VNNI kernels (unsigned weights) take out their
+// offset.
 struct ActRows {
     uint8_t *base = nullptr;
     int K = 0;
@@ -46,17 +47,17 @@ struct ActRows {
     const float *d(int m) const {
         return reinterpret_cast<const float *>(base + size_t(m) * row_bytes());
     }
-    const int32_t *sums(int m) const {
+    const int32_t *neg_sums(int m) const {
         return reinterpret_cast<const int32_t *>(base + size_t(m) * row_bytes() + blocks() * 4);
     }
     const int8_t *q(int m) const {
         return reinterpret_cast<const int8_t *>(base + size_t(m) * row_bytes() + blocks() * 8);
     }
 };
-void quantize_activation_row(const float *x, int K, float *d, int32_t *sums, int8_t *q);
+void quantize_activation_row(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q);
 namespace quant_detail {
 // The same, bytes identical, with AVX2 (call only if the CPU has it).
-void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q);
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q);
 }  // namespace quant_detail
 
 // Weights repacked at load for the VNNI kernels (256- and 512-bit read the same panels). vpdpbusd
@@ -67,9 +68,10 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums
 // Panel p, block b is at index p * (K / 32) + b.
 //
 // q8_0: the int8 weights plus 128 (w ^ 0x80). The kernel removes the offset by starting each
-// block's accumulators at -128 * (sum of the row's quantised activations in the block).
+// block's accumulators at -128 * (sum of the row's quantised activations in the block), made from
+// ActRows' negated sums by one shift (a broadcast from memory and a shift, no scalar work).
 struct PanelBlockQ8 {
-    static constexpr int kOffset = 128;
+    static constexpr int kOffsetShift = 7;  // weights carry +128
     float d[16];
     uint8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
 };
@@ -80,7 +82,7 @@ void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
 // q4_0: the nibbles (0..15, value = d * (n - 8)) as they are, 4-k group h in the low nibble and
 // group h + 4 in the high nibble; the -8 offset is removed the same way.
 struct PanelBlockQ4 {
-    static constexpr int kOffset = 8;
+    static constexpr int kOffsetShift = 3;  // nibbles carry +8
     float d[16];
     uint8_t qs[4][16][4];  // [h][column][k % 4]: low = k 4h + t, high = k 4(h + 4) + t
 };

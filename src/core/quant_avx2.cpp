@@ -120,7 +120,7 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
 
 // The same arithmetic as quantize_activation_row (amax / 127, x * (127 / amax) rounded to nearest
 // even), 32 values at a time, so both give identical bytes.
-void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q) {
     const __m256 sign = _mm256_set1_ps(-0.0f);
     for (int b = 0; b < K / kQBlock; ++b) {
         const float *xb = x + b * kQBlock;
@@ -147,7 +147,7 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums
         __m128i t = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256(s, 1));
         t = _mm_add_epi32(t, _mm_shuffle_epi32(t, 0x4e));
         t = _mm_add_epi32(t, _mm_shuffle_epi32(t, 0xb1));
-        sums[b] = _mm_cvtsi128_si32(t);
+        neg_sums[b] = -_mm_cvtsi128_si32(t);
     }
 }
 

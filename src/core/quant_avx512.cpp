@@ -41,7 +41,9 @@ void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bi
     for (int b = 0; b < nb; ++b) {
         const Block &pb = panel[b];
         __m512i acc[MR];
-        for (int r = 0; r < MR; ++r) acc[r] = _mm512_set1_epi32(-Block::kOffset * x.sums(m + r)[b]);
+        for (int r = 0; r < MR; ++r)
+            acc[r] =
+                _mm512_slli_epi32(_mm512_set1_epi32(x.neg_sums(m + r)[b]), Block::kOffsetShift);
 #pragma GCC unroll 8
         for (int g = 0; g < 8; ++g) {
             const __m512i w = weights(pb, g);

@@ -45,7 +45,8 @@ void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bi
         const Block &pb = panel[b];
         __m256i acc[MR][2];
         for (int r = 0; r < MR; ++r)
-            acc[r][0] = acc[r][1] = _mm256_set1_epi32(-Block::kOffset * x.sums(m + r)[b]);
+            acc[r][0] = acc[r][1] =
+                _mm256_slli_epi32(_mm256_set1_epi32(x.neg_sums(m + r)[b]), Block::kOffsetShift);
         for (int g = 0; g < 8; ++g) {
             __m256i w0, w1;
             weights(pb, g, w0, w1);

@@ -191,7 +191,7 @@ ActRows quantize_activations(const std::vector<float> &x, int M, int K,
     a.K = K;
     for (int m = 0; m < M; ++m)
         quantize_activation_row(x.data() + size_t(m) * K, K, const_cast<float *>(a.d(m)),
-                                const_cast<int32_t *>(a.sums(m)), const_cast<int8_t *>(a.q(m)));
+                                const_cast<int32_t *>(a.neg_sums(m)), const_cast<int8_t *>(a.q(m)));
     return a;
 }
 
