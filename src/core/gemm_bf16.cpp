@@ -28,6 +28,7 @@ template <int MR>
 void rows(float *y, const uint16_t *x, int K2, const uint16_t *panel, const float *bias, int N,
           int n0, int ncols) {
     __m512 f[MR];
+#pragma GCC unroll 12
     for (int r = 0; r < MR; ++r) f[r] = _mm512_setzero_ps();
     for (int k2 = 0; k2 < K2; ++k2) {
         const __m512bh w = (__m512bh)_mm512_loadu_si512(panel + size_t(k2) * 2 * kPanel);
@@ -40,6 +41,7 @@ void rows(float *y, const uint16_t *x, int K2, const uint16_t *panel, const floa
     }
     const __mmask16 keep = __mmask16((1u << ncols) - 1);
     const __m512 bv = bias ? _mm512_maskz_loadu_ps(keep, bias + n0) : _mm512_setzero_ps();
+#pragma GCC unroll 12
     for (int r = 0; r < MR; ++r)
         _mm512_mask_storeu_ps(y + size_t(r) * N + n0, keep, _mm512_add_ps(f[r], bv));
 }

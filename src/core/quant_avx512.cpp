@@ -37,6 +37,7 @@ void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bi
           int ncols) {
     const int nb = x.K / kQBlock;
     __m512 f[MR];
+#pragma GCC unroll 12
     for (int r = 0; r < MR; ++r) f[r] = _mm512_setzero_ps();
     for (int b = 0; b < nb; ++b) {
         const Block &pb = panel[b];
@@ -55,12 +56,14 @@ void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bi
             }
         }
         const __m512 dw = _mm512_loadu_ps(pb.d);
+#pragma GCC unroll 12
         for (int r = 0; r < MR; ++r)
             f[r] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(acc[r]),
                                    _mm512_mul_ps(dw, _mm512_set1_ps(x.d(m + r)[b])), f[r]);
     }
     const __mmask16 keep = __mmask16((1u << ncols) - 1);
     const __m512 bv = bias ? _mm512_maskz_loadu_ps(keep, bias + n0) : _mm512_setzero_ps();
+#pragma GCC unroll 12
     for (int r = 0; r < MR; ++r)
         _mm512_mask_storeu_ps(y + size_t(m + r) * N + n0, keep, _mm512_add_ps(f[r], bv));
 }
