@@ -102,6 +102,26 @@ TEST(ModelFile, NonFiniteWeightsAreRejected) {
     EXPECT_NE(std::string(st.message).find("non-finite"), std::string::npos) << st.message;
 }
 
+TEST(ModelFile, NonFiniteHalfWeightMatricesAreRejected) {
+    // 16-bit weight matrices are kept 16-bit on x86 and checked on their own bits: an f16 inf
+    // and a bf16 NaN in a Linear weight (the path depends on the CPU; either must reject).
+    for (auto [name, bits] : {std::pair<const char *, uint16_t>{"tiny_f16.gguf", 0x7c00},
+                              std::pair<const char *, uint16_t>{"tiny_bf16.gguf", 0x7fc0}}) {
+        auto bad = read_all(model_path(name));
+        std::unique_ptr<gguf::File> f;
+        ASSERT_TRUE(gguf::File::parse_borrowed(bad.data(), bad.size(), &f).ok());
+        const gguf::TensorInfo *t = nullptr;
+        for (const auto &ti : f->tensors())
+            if (ti.n_dims == 2 && ti.name.find("down_proj.weight") != std::string::npos) t = &ti;
+        ASSERT_NE(t, nullptr) << name;
+        const size_t at = size_t(t->data - bad.data()) + 2 * 37;
+        std::memcpy(&bad[at], &bits, 2);
+        Status st = load_bytes(bad);
+        EXPECT_EQ(st.code, BH07_ERR_FORMAT) << name;
+        EXPECT_NE(std::string(st.message).find("non-finite"), std::string::npos) << st.message;
+    }
+}
+
 TEST(ModelFile, WrongArchitectureMissingAndMisshapenTensors) {
     HParams hp = tiny_hparams();
     ASSERT_TRUE(load_written(hp, {}).ok());
