@@ -37,5 +37,6 @@ static void gemm_panel_impl(float *y, const float *x, const float *packed, const
     int m = 0;
     for (; m + kMr <= M; m += kMr)
         panel_block<kMr>(y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
-    for (; m < M; ++m) panel_block<1>(y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
+    for (; m < M; ++m)
+        panel_block<1>(y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
 }
