@@ -37,25 +37,14 @@ if(BH07_SANITIZE)
 endif()
 
 # ---------------------------------------------------------------------------------- library
+include(cmake/kernel_sources.cmake)
 set(BH07_SOURCES
+  ${BH07_KERNEL_SOURCES}
   src/format/gguf.cpp
-  src/core/thread_pool.cpp
-  src/core/gemm.cpp
-  src/core/gemm_generic.cpp
-  src/core/gemm_avx2.cpp
-  src/core/gemm_bf16.cpp
-  src/core/cpu.cpp
-  src/core/quant.cpp
-  src/core/quant_avx2.cpp
-  src/core/quant_vnni.cpp
-  src/core/quant_avx512.cpp
-  src/core/kernels_absent.cpp
-  src/core/ops.cpp
   src/core/attention.cpp
   src/core/attention_avx2.cpp
   src/core/attention_avx512.cpp
   src/core/block_mask.cpp
-  src/core/rng.cpp
   src/model/hparams.cpp
   src/model/weights.cpp
   src/model/model.cpp

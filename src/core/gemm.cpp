@@ -92,6 +92,46 @@ void pack_f32_panels(const float *w, int N, int K, float *out) {
     }
 }
 
+size_t kernel_copy_bytes(uint32_t type, int N, int K) {
+    const bool vnni = int8_path() != Int8Path::kTile, avx2 = kernel_path() == KernelPath::kAvx2;
+    switch (type) {
+        case kQ8_0:
+            return vnni ? panel_q8_blocks(N, K) * sizeof(PanelBlockQ8) : 0;
+        case kQ4_0:
+            return vnni ? panel_q4_blocks(N, K) * sizeof(PanelBlockQ4) : 0;
+        case kBF16:
+            if (use_avx512_bf16()) return packed_bf16_halves(N, K) * 2;
+            return avx2 ? packed_half_count(N, K) * 2 : 0;
+        case kF16:
+            return avx2 ? packed_half_count(N, K) * 2 : 0;
+        default:
+            return 0;
+    }
+}
+
+void make_kernel_copy(const void *src, uint32_t type, int N, int K, void *out) {
+    const auto *h = static_cast<const uint16_t *>(src);
+    auto *o = static_cast<uint16_t *>(out);
+    switch (type) {
+        case kQ8_0:
+            return repack_q8_0_panels(static_cast<const BlockQ8_0 *>(src), N, K,
+                                      static_cast<PanelBlockQ8 *>(out));
+        case kQ4_0:
+            return repack_q4_0_panels(static_cast<const BlockQ4_0 *>(src), N, K,
+                                      static_cast<PanelBlockQ4 *>(out));
+        case kBF16:
+            return use_avx512_bf16() ? pack_bf16_panels(h, N, K, o) : pack_half_panels(h, N, K, o);
+        case kF16:
+            return pack_half_panels(h, N, K, o);
+        default:
+            __builtin_trap();  // kernel_copy_bytes was 0: nothing to make
+    }
+}
+
+bool converts_activations(uint32_t type) {
+    return type == kQ8_0 || type == kQ4_0 || (type == kBF16 && use_avx512_bf16());
+}
+
 namespace {
 void f32_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                  ThreadPool &pool) {

@@ -23,9 +23,8 @@ struct WeightMatrix {
     int rows = 0;                    // N (out features)
     int cols = 0;                    // K (in features)
     const float *packed = nullptr;   // f32 only: the same weights in 16-column panels
-    const void *packed_q = nullptr;  // q8_0/q4_0: PanelBlockQ8/Q4 panels for the VNNI kernels;
-                                     // bf16: pack_bf16_panels on AVX-512 BF16 CPUs; f16 and
-                                     // other bf16: pack_half_panels (AVX2; portable: widened)
+    const void *packed_q = nullptr;  // f16/bf16/q8_0/q4_0: the kernels' own copy, when they
+                                     // read one (make_kernel_copy)
     const float *f32() const { return static_cast<const float *>(data); }
 };
 
@@ -41,6 +40,16 @@ void pack_half_panels(const uint16_t *w, int N, int K, uint16_t *out);
 // pairs, panel[p][k / 2][j][k % 2] = w[16 p + j][k], zero-padded.
 size_t packed_bf16_halves(int N, int K);
 void pack_bf16_panels(const uint16_t *w, int N, int K, uint16_t *out);
+
+// The one place that knows which layout this process's kernels read for a stored weight type
+// (f16, bf16, q8_0, q4_0; f32 always takes pack_f32_panels). kernel_copy_bytes is 0 when the
+// kernels read the stored tensor as it is (q8_0/q4_0 on the tile path) or cannot (f16/bf16 on the
+// portable path: widen to f32 instead). make_kernel_copy writes that copy (src 2-byte aligned);
+// the matrix then points packed_q at it. converts_activations: whether products with this type
+// quantise or round their activations on the fly (they need Exec::act_q).
+size_t kernel_copy_bytes(uint32_t type, int N, int K);
+void make_kernel_copy(const void *src, uint32_t type, int N, int K, void *out);
+bool converts_activations(uint32_t type);
 
 // What a matrix product needs besides its operands: the pool, and scratch for activations
 // converted on the fly (activation_scratch_bytes(max M, max K) bytes: q8_0 blocks or bf16 pairs,

@@ -8,7 +8,6 @@
 #include <cstring>
 
 #include "base/half.h"
-#include "core/cpu.h"
 #include "core/quant.h"
 
 namespace bh07 {
@@ -109,74 +108,50 @@ struct LoadVisitor : TensorVisitor {
         const size_t n = size_t(ti->n_elems);
         m.n_params_ += n;
         const bool quantised = ti->type == gguf::GGML_Q8_0 || ti->type == gguf::GGML_Q4_0;
-        if (quantised) {
-            if (!matrix) {
-                status = make_error(BH07_ERR_UNSUPPORTED,
-                                    "tensor '%s' is %s: only Linear weights may be quantised",
-                                    name.c_str(), gguf::type_traits(ti->type)->name);
-                return;
-            }
-            matrix->data = ti->data;
-            matrix->type = ti->type;
-            m.converts_activations_ = true;
-            status = ti->type == gguf::GGML_Q8_0
-                         ? check_scales<BlockQ8_0>(name, ti->data, n / kQBlock)
-                         : check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
-            if (!status.ok()) return;
-            if (int8_path() != Int8Path::kTile) {
-                // The VNNI kernels read their own panel layout: repack once and release the
-                // mapped blocks (the repacked copy is what counts as weights).
-                const int R = matrix->rows, C = matrix->cols;
-                const size_t bytes = ti->type == gguf::GGML_Q8_0
-                                         ? panel_q8_blocks(R, C) * sizeof(PanelBlockQ8)
-                                         : panel_q4_blocks(R, C) * sizeof(PanelBlockQ4);
-                Model::Buffer buf = Model::allocate(bytes / sizeof(float));
-                if (ti->type == gguf::GGML_Q8_0)
-                    repack_q8_0_panels(reinterpret_cast<const BlockQ8_0 *>(ti->data), R, C,
-                                       reinterpret_cast<PanelBlockQ8 *>(buf.get()));
-                else
-                    repack_q4_0_panels(reinterpret_cast<const BlockQ4_0 *>(ti->data), R, C,
-                                       reinterpret_cast<PanelBlockQ4 *>(buf.get()));
-                matrix->packed_q = buf.get();
-                m.widened_.push_back(std::move(buf));
-                m.weights_bytes_ += bytes;
-                if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
-                return;
-            }
-            m.weights_bytes_ += ti->n_bytes;
-            return;
-        }
-        if (ti->type != gguf::GGML_F32 && ti->type != gguf::GGML_F16 &&
-            ti->type != gguf::GGML_BF16) {
+        const bool half = ti->type == gguf::GGML_F16 || ti->type == gguf::GGML_BF16;
+        if (!quantised && !half && ti->type != gguf::GGML_F32) {
             status = make_error(BH07_ERR_UNSUPPORTED, "tensor '%s' has type %s, not in this build",
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
-        const bool half = ti->type == gguf::GGML_F16 || ti->type == gguf::GGML_BF16;
-        if (matrix && half && kernel_path() == KernelPath::kAvx2) {
-            // Kept in 16 bits: half the bytes of a widened copy. bf16 on AVX-512 BF16 CPUs goes to
-            // vdpbf16ps (k-pair panels); otherwise the AVX2 kernel widens as it loads.
-            status = check_finite_half(name, ti->data, n, ti->type == gguf::GGML_BF16);
+        if (quantised && !matrix) {
+            status = make_error(BH07_ERR_UNSUPPORTED,
+                                "tensor '%s' is %s: only Linear weights may be quantised",
+                                name.c_str(), gguf::type_traits(ti->type)->name);
+            return;
+        }
+        // A Linear weight the kernels read in its own type: q8_0/q4_0 always, f16/bf16 where a
+        // kernel reads 16-bit panels (elsewhere they are widened to f32 below).
+        const size_t copy_bytes =
+            matrix ? kernel_copy_bytes(ti->type, matrix->rows, matrix->cols) : 0;
+        if (quantised || (half && copy_bytes)) {
+            if (ti->type == gguf::GGML_Q8_0)
+                status = check_scales<BlockQ8_0>(name, ti->data, n / kQBlock);
+            else if (ti->type == gguf::GGML_Q4_0)
+                status = check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
+            else
+                status = check_finite_half(name, ti->data, n, ti->type == gguf::GGML_BF16);
             if (!status.ok()) return;
-            const bool dot = ti->type == gguf::GGML_BF16 && use_avx512_bf16();
-            const int R = matrix->rows, C = matrix->cols;
-            const size_t halves = dot ? packed_bf16_halves(R, C) : packed_half_count(R, C);
-            Model::Buffer packed = Model::allocate((halves + 1) / 2);
-            std::vector<uint16_t> source;  // an unaligned mapped tensor is read through a copy
-            const uint16_t *w = reinterpret_cast<const uint16_t *>(ti->data);
-            if (reinterpret_cast<uintptr_t>(ti->data) % alignof(uint16_t) != 0) {
-                source.resize(n);
-                std::memcpy(source.data(), ti->data, n * 2);
-                w = source.data();
-            }
-            auto *out = reinterpret_cast<uint16_t *>(packed.get());
-            dot ? pack_bf16_panels(w, R, C, out) : pack_half_panels(w, R, C, out);
             matrix->type = ti->type;
-            matrix->packed_q = packed.get();
+            matrix->data = ti->data;
+            if (converts_activations(ti->type)) m.converts_activations_ = true;
+            if (!copy_bytes) {  // q8_0/q4_0 blocks read as mapped
+                m.weights_bytes_ += ti->n_bytes;
+                return;
+            }
+            // The kernels' own layout, made once; the mapped source is not read again.
+            std::vector<uint8_t> source;  // an unaligned tensor (a borrowed buffer) via a copy
+            const void *src = ti->data;
+            if (reinterpret_cast<uintptr_t>(ti->data) % alignof(uint16_t) != 0) {
+                source.assign(ti->data, ti->data + ti->n_bytes);
+                src = source.data();
+            }
+            Model::Buffer buf = Model::allocate((copy_bytes + sizeof(float) - 1) / sizeof(float));
+            make_kernel_copy(src, ti->type, matrix->rows, matrix->cols, buf.get());
+            matrix->packed_q = buf.get();
             matrix->data = nullptr;
-            m.widened_.push_back(std::move(packed));
-            m.weights_bytes_ += halves * 2;
-            if (dot) m.converts_activations_ = true;
+            m.widened_.push_back(std::move(buf));
+            m.weights_bytes_ += copy_bytes;
             if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
             return;
         }

@@ -51,12 +51,19 @@ const int kRows[] = {1, 21, 64, 600};
 struct Operands {
     std::vector<float> x, w, y, panels;
     std::vector<BlockQ8_0> q8;
-    std::vector<PanelBlockQ8> q8_panels;
-    std::vector<PanelBlockQ4> q4_panels;
     std::vector<BlockQ4_0> q4;
-    std::vector<uint16_t> bf16_panels;
+    std::vector<uint16_t> bf16;
     std::vector<uint8_t> act;
+    std::vector<uint8_t> q8_copy, q4_copy, bf16_copy;  // as the loader leaves them on this CPU
 };
+
+// The kernels' own copy of a stored weight, made the way the loader makes it (none if they read
+// the stored tensor as it is).
+std::vector<uint8_t> kernel_copy(const void *src, uint32_t type, int N, int K) {
+    std::vector<uint8_t> out(kernel_copy_bytes(type, N, K));
+    if (!out.empty()) make_kernel_copy(src, type, N, K, out.data());
+    return out;
+}
 
 Operands make(int M, int N, int K) {
     Operands o;
@@ -73,19 +80,12 @@ Operands make(int M, int N, int K) {
         quantize_row_q8_0(o.w.data() + size_t(n) * K, o.q8.data() + size_t(n) * K / 32, K);
         quantize_row_q4_0(o.w.data() + size_t(n) * K, o.q4.data() + size_t(n) * K / 32, K);
     }
+    o.bf16.resize(o.w.size());
+    for (size_t i = 0; i < o.w.size(); ++i) o.bf16[i] = f32_to_bf16(o.w[i]);
     o.act.resize(activation_scratch_bytes(M, K));
-    if (int8_path() != Int8Path::kTile) {  // as the loader leaves q8_0 weights on such a CPU
-        o.q8_panels.resize(panel_q8_blocks(N, K));
-        repack_q8_0_panels(o.q8.data(), N, K, o.q8_panels.data());
-        o.q4_panels.resize(panel_q4_blocks(N, K));
-        repack_q4_0_panels(o.q4.data(), N, K, o.q4_panels.data());
-    }
-    if (use_avx512_bf16()) {  // as the loader leaves bf16 weights on such a CPU
-        std::vector<uint16_t> wb(o.w.size());
-        for (size_t i = 0; i < wb.size(); ++i) wb[i] = f32_to_bf16(o.w[i]);
-        o.bf16_panels.resize(packed_bf16_halves(N, K));
-        pack_bf16_panels(wb.data(), N, K, o.bf16_panels.data());
-    }
+    o.q8_copy = kernel_copy(o.q8.data(), 8, N, K);
+    o.q4_copy = kernel_copy(o.q4.data(), 2, N, K);
+    if (use_avx512_bf16()) o.bf16_copy = kernel_copy(o.bf16.data(), 30, N, K);
     o.panels.resize(packed_f32_floats(N, K));
     pack_f32_panels(o.w.data(), N, K, o.panels.data());
     return o;
@@ -104,12 +104,12 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
     Exec ex{pool, o.act.data(), o.act.size()};
     const void *data = type == 0   ? static_cast<const void *>(o.w.data())
                        : type == 8 ? static_cast<const void *>(o.q8.data())
-                                   : static_cast<const void *>(o.q4.data());
+                       : type == 2 ? static_cast<const void *>(o.q4.data())
+                                   : static_cast<const void *>(o.bf16.data());
     WeightMatrix w{data, type, s.N, s.K};
     if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
-    if (type == 8 && !o.q8_panels.empty()) w.packed_q = o.q8_panels.data();
-    if (type == 2 && !o.q4_panels.empty()) w.packed_q = o.q4_panels.data();
-    if (type == 30) w.packed_q = o.bf16_panels.data();
+    const std::vector<uint8_t> &copy = type == 8 ? o.q8_copy : type == 2 ? o.q4_copy : o.bf16_copy;
+    if (type != 0 && !copy.empty()) w.packed_q = copy.data();
     for (auto _ : st) {
         matmul(o.y.data(), o.x.data(), w, nullptr, M, ex);
         benchmark::DoNotOptimize(o.y.data());

@@ -20,21 +20,9 @@ target_include_directories(cross_gtest PUBLIC ${GTEST_SRC}/include PRIVATE ${GTE
 find_package(Threads REQUIRED)
 target_link_libraries(cross_gtest PUBLIC Threads::Threads)
 
-add_executable(bh07_kernel_tests
-  ${ROOT}/tests/unit/kernels_test.cpp
-  ${ROOT}/src/core/thread_pool.cpp
-  ${ROOT}/src/core/cpu.cpp
-  ${ROOT}/src/core/gemm.cpp
-  ${ROOT}/src/core/gemm_generic.cpp
-  ${ROOT}/src/core/gemm_avx2.cpp
-  ${ROOT}/src/core/gemm_bf16.cpp
-  ${ROOT}/src/core/quant.cpp
-  ${ROOT}/src/core/quant_avx2.cpp
-  ${ROOT}/src/core/quant_vnni.cpp
-  ${ROOT}/src/core/quant_avx512.cpp
-  ${ROOT}/src/core/kernels_absent.cpp
-  ${ROOT}/src/core/ops.cpp
-  ${ROOT}/src/core/rng.cpp)
+include(${ROOT}/cmake/kernel_sources.cmake)
+list(TRANSFORM BH07_KERNEL_SOURCES PREPEND ${ROOT}/)
+add_executable(bh07_kernel_tests ${ROOT}/tests/unit/kernels_test.cpp ${BH07_KERNEL_SOURCES})
 target_include_directories(bh07_kernel_tests PRIVATE ${ROOT}/include ${ROOT}/src)
 target_include_directories(bh07_kernel_tests SYSTEM PRIVATE ${EIGEN_INCLUDE})
 target_compile_options(bh07_kernel_tests PRIVATE -Wall -Wextra -Werror)
