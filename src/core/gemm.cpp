@@ -24,10 +24,6 @@ int n_tiles(int N) {
 
 }  // namespace
 
-const char *gemm_path_name() {
-    return kernel_path_name();
-}
-
 size_t activation_scratch_bytes(int max_rows, int max_cols) {
     ActRows a;
     a.K = max_cols / kQBlock * kQBlock;

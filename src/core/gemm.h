@@ -64,9 +64,6 @@ size_t activation_scratch_bytes(int max_rows, int max_cols);
 
 void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex);
 
-// Name of the path in use ("generic" or "avx2").
-const char *gemm_path_name();
-
 namespace gemm_detail {
 // Computes the 16 columns of packed panel p of y for all M rows.
 using PanelFn = void (*)(float *y, const float *x, const float *packed, const float *bias, int M,

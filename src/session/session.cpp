@@ -5,6 +5,7 @@
 #include <cstring>
 #include <thread>
 
+#include "core/cpu.h"
 #include "core/gemm.h"
 #include "core/ops.h"
 #include "core/rng.h"
@@ -88,7 +89,7 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
     s->plan(s->arena_);
 
     rope_table(s->rope_cos_, s->rope_sin_, s->n_slots_, int(hp.llm.head_dim), hp.llm.rope_theta);
-    (void)gemm_path_name();  // decide the kernel path now, not inside the control loop
+    (void)kernel_path_name();  // decide the kernel path now, not inside the control loop
     BH07_TRY(s->reset());
     *out = std::move(s);
     return Status::Ok();

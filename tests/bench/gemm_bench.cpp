@@ -209,7 +209,7 @@ int main(int argc, char **argv) {
         b->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(0.2);
     }
     benchmark::Initialize(&bargc, args.data());
-    std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", gemm_path_name(), g_threads,
+    std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", kernel_path_name(), g_threads,
                 openblas_get_config());
     const Ceilings ceil = probe_ceilings();
     const double fma1 = ceil.f32, int81 = ceil.int8;

@@ -69,7 +69,7 @@ TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
         gemm_detail::panel_avx2(b.data(), x.data(), pm.packed, nullptr, M, N, K, p);
     }
     for (size_t i = 0; i < a.size(); ++i) ASSERT_NEAR(a[i], b[i], 1e-4) << i;
-    std::printf("gemm path in use: %s\n", gemm_path_name());
+    std::printf("gemm path in use: %s\n", kernel_path_name());
 }
 
 TEST(Gemm, HalfPanelsGiveTheF32ProductOfTheWidenedWeights) {
