@@ -53,6 +53,7 @@ set(BH07_SOURCES
   src/model/heads.cpp
   src/model/mot.cpp
   src/session/session.cpp
+  src/session/work_estimate.cpp
   src/api/bh07_api.cpp
 )
 

@@ -20,8 +20,15 @@
  *  - A failed call leaves the model and session usable: the state it had before the call, except
  *    where a call's comment says otherwise.
  *  - Free functions accept NULL.
- *  - Params structs start with `struct_size`; fill them with the matching *_init() first. Fields
- *    are only ever appended, so a program built against an older header keeps working.
+ *  - Every struct starts with `struct_size`. Fields are only ever appended, so a program built
+ *    against an older header keeps working, and one struct_size rule holds for all of them:
+ *      - struct_size must be at least the struct's published BH07_*_MIN_SIZE (its first version)
+ *        and at most BH07_MAX_STRUCT_SIZE, else INVALID_ARGUMENT;
+ *      - structs passed in: fields past struct_size take their defaults; bytes past this
+ *        library's own sizeof (a newer header's fields) must be zero, else UNSUPPORTED;
+ *      - structs filled by the library: only min(struct_size, sizeof) bytes are written, and
+ *        struct_size is set to that count.
+ *    Fill params structs with their *_init() and info structs' struct_size with sizeof.
  *  - No call aborts, throws or exits on bad input (files, lengths, NaN/Inf values, call order).
  *
  * Threading:
@@ -58,6 +65,8 @@ extern "C" {
 
 /* Bumped when a change breaks binary compatibility (never for appended fields or new calls). */
 #define BH07_ABI_VERSION 1
+/* The shared library is libbh07.so.BH07_ABI_VERSION (SOVERSION = ABI version). */
+#define BH07_MAX_STRUCT_SIZE 4096
 
 typedef enum bh07_status {
     BH07_OK = 0,
@@ -68,8 +77,37 @@ typedef enum bh07_status {
     BH07_ERR_OUT_OF_MEMORY = 5,
     BH07_ERR_CAPACITY = 6, /* exceeds a session maximum (tokens, frames)                    */
     BH07_ERR_STATE = 7,    /* call out of order, e.g. sampling before a latent forward      */
-    BH07_ERR_INTERNAL = 8
+    BH07_ERR_INTERNAL = 8,
+    BH07_ERR_NUMERIC = 9 /* appended in ABI 1: a latent, velocity or action came out NaN/Inf  */
 } bh07_status;
+
+/* Sizes this build accepts. A model file beyond any of them fails bh07_model_load with
+ * BH07_ERR_UNSUPPORTED, before anything is allocated from its sizes; the same bounds hold for a
+ * session's parameters. They are far above every published Being-H configuration (the full model:
+ * 2 views x 4 frames x 64 tokens, T = 20, K = 16, 28 layers, widths 2048 / 1024) and keep every
+ * size product inside 64 bits with room to spare. bh07_session_plan tells what a model within
+ * them costs, so a caller can refuse it before paying. */
+#define BH07_MAX_VIEWS 16           /* cameras                                                */
+#define BH07_MAX_FRAMES 32          /* H: frames per view in the window                        */
+#define BH07_MAX_IMAGE_SIZE 1024    /* model input side in pixels                              */
+#define BH07_MAX_FRAME_PATCHES 4096 /* vision patches per frame ((image_size / patch)^2)        */
+#define BH07_MAX_OBS_TOKENS 16384   /* tokens of the whole observation window                  */
+#define BH07_MAX_TEXT_TOKENS 8192   /* instruction capacity of a session                        */
+#define BH07_MAX_SEQUENCE 32768     /* every slot of the planned sequence together              */
+#define BH07_MAX_CHUNK 1024         /* T: actions per chunk                                     */
+#define BH07_MAX_LATENTS 1024       /* K: latent queries                                        */
+#define BH07_MAX_LAYERS 256         /* transformer layers, and vision layers                    */
+#define BH07_MAX_WIDTH 16384        /* hidden widths (vision, understanding, action)           */
+#define BH07_MAX_MLP 65536          /* MLP widths                                               */
+#define BH07_MAX_HEADS 256          /* attention heads (query heads; kv heads divide them)      */
+#define BH07_MAX_HEAD_DIM 512       /* width of one attention head                              */
+#define BH07_MAX_VOCAB 1048576      /* token embedding rows                                     */
+#define BH07_MAX_ACTION_DIM 4096    /* action and state widths                                  */
+#define BH07_MAX_STEPS 1000         /* denoising steps of one bh07_sample_actions               */
+#define BH07_MAX_THREADS 256        /* threads of one session                                   */
+#define BH07_MAX_IMAGE_SIDE 16384   /* a camera frame's width and height, in pixels             */
+/* Largest magnitude accepted in a state, noise or prefix value (inputs are normalised). */
+#define BH07_MAX_INPUT_MAGNITUDE 1e6f
 
 /* BH07_ABI_VERSION of the library actually linked; compare with the header's to detect skew. */
 BH07_API uint32_t bh07_abi_version(void);
@@ -104,24 +142,51 @@ typedef struct bh07_model_params {
     bh07_log_fn log;      /* NULL: silent                                                 */
     void *log_user_data;  /* passed back to `log` untouched                               */
 } bh07_model_params;
+#define BH07_MODEL_PARAMS_MIN_SIZE (offsetof(bh07_model_params, log_user_data) + sizeof(void *))
 /* Fills defaults: use_mmap = 1, no logging. */
 BH07_API void bh07_model_params_init(bh07_model_params *params);
 
 /* Opens a GGUF model file written by bh07-convert and validates all of it (header, metadata,
  * tensor table, tensor extents, names and shapes) before using any byte.
  * params may be NULL (defaults). On failure *out_model is left untouched.
+ * The path must name a regular file: a FIFO, device, socket or directory fails with IO at once
+ * (the file is opened without blocking). Every size in the file is bounded (BH07_MAX_*) and every
+ * metadata float checked against its meaning (finite epsilons, image std >= 1e-4, ...) before
+ * anything is allocated from them; all weights must be finite.
  * Statuses: INVALID_ARGUMENT (NULL path/out), IO (cannot open/map/read), FORMAT (not a bh07 model,
- * truncated, inconsistent), UNSUPPORTED (a feature or tensor type this build lacks),
- * OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0. f32 weight matrices are packed once
- * into the GEMM's panel layout (their mapped pages are then released); f16/bf16 weight matrices
- * stay 16-bit in panels of their own on x86 (widened to f32 on the portable path); q8_0/q4_0 are
- * used as mapped, or repacked once for the VNNI kernels on CPUs that have them. The kernel path is
- * chosen once per process from the CPU; the environment variable BH07_KERNEL=generic|avx2|
- * avxvnni|avx512 narrows it (see README).
- * Load therefore takes time proportional to the weights, once. */
+ * truncated, inconsistent, out-of-range values), UNSUPPORTED (a feature or tensor type this
+ * build lacks, a size over a BH07_MAX_*), OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0.
+ * f32 weight matrices are packed once into the GEMM's panel layout (their mapped pages are then
+ * released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 (widened to f32 on
+ * the portable path); q8_0/q4_0 are used as mapped, or repacked once for the VNNI kernels on CPUs
+ * that have them. The kernel path is chosen once per process from the CPU; the environment variable
+ * BH07_KERNEL=generic|avx2| avxvnni|avx512 narrows it (see README). Load therefore takes time
+ * proportional to the weights, once. */
 BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
                                      bh07_model **out_model);
-/* Frees the model. All sessions made from it must have been freed first. NULL is a no-op. */
+
+/* The same, over a model the caller holds in memory: weights in flash, a memory-mapped
+ * partition, a buffer read by other means. No file system is touched and nothing is copied where
+ * the kernels can read the stored layout as it is: q8_0/q4_0 blocks on CPUs without VNNI and all
+ * one-dimensional f32 tensors are read in place; f32 weight matrices, f16/bf16 tensors and the
+ * VNNI layouts of q8_0/q4_0 are made once at load, as for a file (see above).
+ * `data` must be aligned to BH07_MODEL_MEMORY_ALIGNMENT bytes (INVALID_ARGUMENT otherwise), stay
+ * readable and unchanged until the model is freed (the last session included, see
+ * bh07_model_free), and is never written. params->use_mmap is ignored. Statuses as for
+ * bh07_model_load, without IO. */
+#define BH07_MODEL_MEMORY_ALIGNMENT 8
+BH07_API bh07_status bh07_model_load_from_memory(const void *data, size_t size,
+                                                 const bh07_model_params *params,
+                                                 bh07_model **out_model);
+/* Drops the caller's handle: the handle must not be used again. Sessions still alive keep the
+ * model alive; it is freed with the last of them (bh07_session_free), so the two may be freed in
+ * either order. Thread-safe against bh07_session_free of its sessions. NULL is a no-op.
+ *
+ * A mapped file (use_mmap = 1) must not be truncated or rewritten while the model lives: the
+ * pages the kernels read in place (see above) would vanish, and the process gets SIGBUS on the
+ * next control step — a signal, not a status, since no library can catch it safely. Where the
+ * file may change under the process (a model updated in place, removable media), load with
+ * use_mmap = 0 (the file is read once and then never touched) or replace the file by rename. */
 BH07_API void bh07_model_free(bh07_model *model);
 
 typedef struct bh07_model_info {
@@ -141,9 +206,8 @@ typedef struct bh07_model_info {
     uint32_t vocab_size;      /* appended in ABI 1: valid token ids are 0 .. vocab_size-1 */
     uint32_t max_text_tokens; /* appended in ABI 1: the model's default instruction capacity */
 } bh07_model_info;
-/* Fills *out_info. Set out_info->struct_size first: only the fields that fit in it are written,
- * so an older, shorter struct works too. INVALID_ARGUMENT if struct_size is smaller than the
- * contract's first version of the struct. */
+#define BH07_MODEL_INFO_MIN_SIZE (offsetof(bh07_model_info, n_params) + sizeof(uint64_t))
+/* Fills *out_info (set out_info->struct_size first; the struct_size rule above). */
 BH07_API bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info);
 
 /* ---------------------------------------------------------------------------------------------
@@ -155,15 +219,52 @@ typedef struct bh07_session_params {
     int32_t n_threads;        /* 0: one per core; >0 exactly that many; <0 invalid     */
     uint32_t max_text_tokens; /* 0: the model's default (bh07_model_info.max_text_tokens) */
 } bh07_session_params;
+#define BH07_SESSION_PARAMS_MIN_SIZE \
+    (offsetof(bh07_session_params, max_text_tokens) + sizeof(uint32_t))
 /* Fills defaults: n_threads = 0, max_text_tokens = 0. */
 BH07_API void bh07_session_params_init(bh07_session_params *params);
 
+/* What a session of this model with these params will cost, known before paying for it. */
+typedef struct bh07_plan_info {
+    uint32_t struct_size;     /* caller sets sizeof(bh07_plan_info)                           */
+    uint32_t n_threads;       /* threads the session would run (0 in the params resolved)     */
+    uint64_t arena_bytes;     /* exactly what bh07_session_create takes / _create_in needs    */
+    uint64_t arena_alignment; /* alignment bh07_session_create_in needs (BH07_ARENA_ALIGNMENT)  */
+    uint64_t flops_image;     /* one bh07_context_push_image (vision encoder and connector)   */
+    uint64_t flops_forward;   /* one bh07_forward_latents, instruction capacity recomputed     */
+    uint64_t flops_step;      /* one denoising step of bh07_sample_actions                     */
+    uint64_t flops_sample;    /* one bh07_sample_actions at default_steps                      */
+    uint32_t n_slots;         /* tokens of the planned sequence                                */
+    uint32_t max_text_tokens; /* instruction capacity (0 in the params resolved)               */
+} bh07_plan_info;
+#define BH07_PLAN_INFO_MIN_SIZE (offsetof(bh07_plan_info, max_text_tokens) + sizeof(uint32_t))
+#define BH07_ARENA_ALIGNMENT 64
+/* Fills *out_plan without allocating anything (no heap, no threads). The flop counts are those of
+ * the matrix and attention products (a multiply-add counts 2), with every planned key attended
+ * (an upper bound: the causal mask halves the prefix's real attention work); norms and
+ * activations are not counted. Statuses: INVALID_ARGUMENT (NULL, bad params: the same checks as
+ * bh07_session_create). */
+BH07_API bh07_status bh07_session_plan(const bh07_model *model, const bh07_session_params *params,
+                                       bh07_plan_info *out_plan);
+
 /* All memory the session will ever use is planned and taken here, and its threads started.
- * params may be NULL (defaults). The model must outlive the session.
- * Statuses: INVALID_ARGUMENT, OUT_OF_MEMORY (the arena cannot be taken), INTERNAL. */
+ * params may be NULL (defaults). The session keeps its model alive (see bh07_model_free).
+ * Statuses: INVALID_ARGUMENT (bad params, max_text_tokens over BH07_MAX_TEXT_TOKENS or a sequence
+ * over BH07_MAX_SEQUENCE), OUT_OF_MEMORY (the arena cannot be taken), INTERNAL. */
 BH07_API bh07_status bh07_session_create(const bh07_model *model, const bh07_session_params *params,
                                          bh07_session **out_session);
-/* Stops the session's threads and frees its arena. NULL is a no-op. */
+/* The same, with the arena in memory the caller owns (firmware: a static buffer, a reserved
+ * region). arena must be aligned to BH07_ARENA_ALIGNMENT bytes (INVALID_ARGUMENT otherwise) and
+ * hold at least bh07_session_plan's arena_bytes (CAPACITY otherwise); it must stay valid until
+ * bh07_session_free, and is never freed by the library. Every buffer the context, forward and
+ * sampling calls touch lies in it. Creation itself still makes a few small heap allocations of
+ * its own, independent of the model's sizes: the session handle, the attention block mask
+ * (O((n_slots / 32)^2) bytes) and the n_threads - 1 worker threads (none with n_threads = 1). */
+BH07_API bh07_status bh07_session_create_in(const bh07_model *model,
+                                            const bh07_session_params *params, void *arena,
+                                            size_t arena_bytes, bh07_session **out_session);
+/* Stops the session's threads and frees its arena (not a caller's arena); releases its hold on the
+ * model. NULL is a no-op. */
 BH07_API void bh07_session_free(bh07_session *session);
 /* Message of the last failed call on this session (never NULL; "" if none; "" for NULL). */
 BH07_API const char *bh07_session_last_error(const bh07_session *session);
@@ -173,6 +274,7 @@ typedef struct bh07_memory_info {
     uint64_t arena_bytes;   /* activations, KV cache, frame cache: taken at create */
     uint64_t weights_bytes; /* model tensors (mapped or read)                       */
 } bh07_memory_info;
+#define BH07_MEMORY_INFO_MIN_SIZE (offsetof(bh07_memory_info, weights_bytes) + sizeof(uint64_t))
 /* Fills *out_info (set struct_size first). Never allocates. */
 BH07_API bh07_status bh07_session_get_memory(const bh07_session *session,
                                              bh07_memory_info *out_info);
@@ -205,16 +307,19 @@ typedef struct bh07_image {
     uint32_t width;
     uint32_t height;
     uint32_t stride_bytes; /* 0: width * 3                            */
-    const uint8_t *rgb;    /* interleaved RGB8, top row first         */
+    const uint8_t *rgb;    /* interleaved RGB8, top row first; height * stride bytes */
 } bh07_image;
+#define BH07_IMAGE_MIN_SIZE (offsetof(bh07_image, rgb) + sizeof(void *))
 /* Preprocesses the frame (centre crop to a square, bilinear resize to image_size, ImageNet
  * mean/std), runs the vision encoder once, and appends its tokens to the view's window. The
  * pixels are not referenced after the call returns.
+ * Any stride the buffer really has is valid (all of uint32_t: offsets are 64-bit).
  * INVALID_ARGUMENT for NULL, view >= n_views, zero width/height, stride < width*3, or sizes over
- * 16384 px a side. */
+ * BH07_MAX_IMAGE_SIDE px a side. NUMERIC if the encoder's output is not finite (weights or the
+ * model's image normalisation out of range): the window keeps its frames. */
 BH07_API bh07_status bh07_context_push_image(bh07_session *session, const bh07_image *image);
-/* n == state_dim; normalised unified-space values. INVALID_ARGUMENT for a wrong n or a NaN/Inf
- * value (the previous state is kept). */
+/* n == state_dim; normalised unified-space values. INVALID_ARGUMENT for a wrong n, a NaN/Inf
+ * value or one over BH07_MAX_INPUT_MAGNITUDE in magnitude (the previous state is kept). */
 BH07_API bh07_status bh07_context_push_state(bh07_session *session, const float *state, size_t n);
 
 /* ---------------------------------------------------------------------------------------------
@@ -222,7 +327,9 @@ BH07_API bh07_status bh07_context_push_state(bh07_session *session, const float 
  * ------------------------------------------------------------------------------------------- */
 
 /* Runs everything before the action tokens (context and latent queries) once and keeps its K/V.
- * STATE if some view has no frame yet or no state was pushed since create/reset. */
+ * STATE if some view has no frame yet or no state was pushed since create/reset. NUMERIC if any
+ * hidden state comes out NaN/Inf (weights or inputs out of range): nothing may then be sampled
+ * until a forward succeeds; the session stays usable (push other inputs, forward again). */
 BH07_API bh07_status bh07_forward_latents(bh07_session *session);
 /* n == n_latents * latent_dim: the latent queries' last-layer hidden states (after the
  * understanding expert's final RMSNorm), row-major. STATE before a bh07_forward_latents on the
@@ -237,6 +344,7 @@ typedef struct bh07_sample_params {
     const float *prefix; /* optional prefix_len * action_dim actions kept fixed (inpainted) */
     uint32_t prefix_len; /* 0 .. chunk_len                                                 */
 } bh07_sample_params;
+#define BH07_SAMPLE_PARAMS_MIN_SIZE (offsetof(bh07_sample_params, prefix_len) + sizeof(uint32_t))
 /* Fills defaults: num_steps = 0, seed = 0, no noise, no prefix. */
 BH07_API void bh07_sample_params_init(bh07_sample_params *params);
 
@@ -251,7 +359,9 @@ BH07_API void bh07_sample_params_init(bh07_sample_params *params);
  * params may be NULL (defaults). The cached context is not changed: calling again with another
  * seed samples another chunk for the same observation.
  * INVALID_ARGUMENT for a wrong n, prefix_len > chunk_len, prefix_len > 0 with a NULL prefix,
- * NaN/Inf in noise or prefix, num_steps > 1000; STATE before a forward. */
+ * NaN/Inf or values over BH07_MAX_INPUT_MAGNITUDE in noise or prefix, num_steps > BH07_MAX_STEPS;
+ * STATE before a forward; NUMERIC if a velocity or an action comes out NaN/Inf (out_actions is
+ * then untouched, and the cached context stays usable). Actions returned with OK are finite. */
 BH07_API bh07_status bh07_sample_actions(bh07_session *session, const bh07_sample_params *params,
                                          float *out_actions, size_t n);
 

@@ -72,6 +72,7 @@ add_executable(bh07_unit_tests
   unit/attention_test.cpp
   unit/model_file_test.cpp
   unit/session_test.cpp
+  unit/hostile_input_test.cpp
   ../src/tools/json.cpp
   ../src/tools/presets.cpp)
 target_link_libraries(bh07_unit_tests PRIVATE bh07_objects GTest::gtest_main)

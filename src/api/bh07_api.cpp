@@ -1,5 +1,6 @@
 // The C ABI: argument checks, status/message plumbing, and a catch-all so that no exception ever
 // crosses into C. Everything else is delegated to the session and model layers.
+#include <atomic>
 #include <cstring>
 #include <new>
 
@@ -12,15 +13,29 @@
 #define BH07_VERSION_STRING "0.0.0"
 #endif
 
+// The model lives while its handle or any session made from it does: bh07_model_free drops the
+// caller's reference and the last bh07_session_free drops the last one.
 struct bh07_model {
     std::unique_ptr<bh07::Model> impl;
     bh07_log_fn log = nullptr;
     void *log_user_data = nullptr;
+    std::atomic<uint32_t> refs{1};
 };
 
+namespace {
+void release(bh07_model *m) {
+    if (m && m->refs.fetch_sub(1, std::memory_order_acq_rel) == 1) delete m;
+}
+}  // namespace
+
 struct bh07_session {
+    bh07_model *owner = nullptr;  // holds one reference
     std::unique_ptr<bh07::Session> impl;
     char last_error[256] = {0};
+    ~bh07_session() {
+        impl.reset();  // uses the model: gone before the model may be
+        release(owner);
+    }
 };
 
 namespace {
@@ -56,10 +71,111 @@ bh07::Status null_arg(const char *what) {
     return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "%s is NULL", what);
 }
 
+// The one struct_size rule, for every struct a caller passes in: struct_size >= the published
+// minimum (BH07_*_MIN_SIZE); fields past struct_size keep their defaults (*dst holds them); bytes
+// past this library's sizeof(T) (fields of a newer header) must be zero, or the caller relies on
+// something this library cannot do.
+template <class T>
+bh07::Status read_struct(const T *src, size_t min_size, const char *name, T *dst) {
+    const uint32_t size = src->struct_size;
+    if (size > BH07_MAX_STRUCT_SIZE)
+        return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "%s.struct_size is %u (at most %d)",
+                                name, size, BH07_MAX_STRUCT_SIZE);
+    if (size < min_size)
+        return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
+                                "%s.struct_size is %u, at least %zu: set it to sizeof(%s)", name,
+                                size, min_size, name);
+    const uint8_t *bytes = reinterpret_cast<const uint8_t *>(src);
+    for (size_t i = sizeof(T); i < size; ++i)
+        if (bytes[i] != 0)
+            return bh07::make_error(BH07_ERR_UNSUPPORTED,
+                                    "%s has fields this library (ABI %d, sizeof %zu) does not know",
+                                    name, BH07_ABI_VERSION, sizeof(T));
+    std::memcpy(dst, src, size < sizeof(T) ? size : sizeof(T));
+    dst->struct_size = uint32_t(sizeof(T));
+    return bh07::Status::Ok();
+}
+
+// ... and for every struct the library fills: struct_size >= the minimum; only the first
+// min(struct_size, sizeof(T)) bytes are written, struct_size included (set to that count).
+template <class T>
+bh07::Status write_struct(const T &src, size_t min_size, const char *name, T *dst) {
+    const uint32_t size = dst->struct_size;
+    if (size < min_size)
+        return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
+                                "%s.struct_size is %u, at least %zu: set it to sizeof(%s)", name,
+                                size, min_size, name);
+    T out = src;
+    out.struct_size = size < sizeof(T) ? size : uint32_t(sizeof(T));
+    std::memcpy(dst, &out, out.struct_size);
+    return bh07::Status::Ok();
+}
+
+bh07::Status session_params(const bh07_session_params *params, bh07_session_params *p) {
+    bh07_session_params_init(p);
+    return params ? read_struct(params, BH07_SESSION_PARAMS_MIN_SIZE, "bh07_session_params", p)
+                  : bh07::Status::Ok();
+}
+
 void log_to(const bh07_model *m, bh07_log_level level, const char *msg) {
     if (m && m->log) m->log(level, msg, m->log_user_data);
 }
 
+}  // namespace
+
+namespace {
+// Both load calls: params checked by the one rule, then `open` fills the model.
+template <class Open>
+bh07_status load_model(const bh07_model_params *params, bh07_model **out_model, const char *what,
+                       Open &&open) {
+    return guarded(nullptr, [&]() -> bh07::Status {
+        if (!out_model) return null_arg("out_model");
+        bh07_model_params p;
+        bh07_model_params_init(&p);
+        if (params)
+            BH07_TRY(read_struct(params, BH07_MODEL_PARAMS_MIN_SIZE, "bh07_model_params", &p));
+        std::unique_ptr<bh07_model> m(new bh07_model());
+        m->log = p.log;
+        m->log_user_data = p.log_user_data;
+        bh07::Status st = open(p, &m->impl);
+        if (!st.ok()) {
+            log_to(m.get(), BH07_LOG_ERROR, st.message);
+            return st;
+        }
+        char msg[256];
+        std::snprintf(msg, sizeof(msg), "loaded %s: %llu parameters, %llu weight bytes", what,
+                      (unsigned long long)m->impl->n_params(),
+                      (unsigned long long)m->impl->weights_bytes());
+        log_to(m.get(), BH07_LOG_INFO, msg);
+        *out_model = m.release();
+        return bh07::Status::Ok();
+    });
+}
+}  // namespace
+
+namespace {
+bh07_status create_session(const bh07_model *model, const bh07_session_params *params, void *memory,
+                           size_t memory_bytes, bh07_session **out_session) {
+    return guarded(nullptr, [&]() -> bh07::Status {
+        if (!model) return null_arg("model");
+        if (!out_session) return null_arg("out_session");
+        bh07_session_params p;
+        BH07_TRY(session_params(params, &p));
+        std::unique_ptr<bh07_session> s(new bh07_session());
+        BH07_TRY(bh07::Session::create(*model->impl, p.n_threads, p.max_text_tokens, &s->impl,
+                                       memory, memory_bytes));
+        char msg[160];
+        std::snprintf(msg, sizeof(msg), "session: %d threads, arena %zu bytes%s",
+                      s->impl->n_threads(), s->impl->arena_bytes(),
+                      memory ? " (the caller's)" : "");
+        log_to(model, BH07_LOG_INFO, msg);
+        bh07_model *owner = const_cast<bh07_model *>(model);  // only its count changes
+        owner->refs.fetch_add(1, std::memory_order_relaxed);
+        s->owner = owner;
+        *out_session = s.release();
+        return bh07::Status::Ok();
+    });
+}
 }  // namespace
 
 extern "C" {
@@ -91,6 +207,8 @@ const char *bh07_status_string(bh07_status status) {
             return "call out of order";
         case BH07_ERR_INTERNAL:
             return "internal error";
+        case BH07_ERR_NUMERIC:
+            return "non-finite result";
     }
     return "unknown status";
 }
@@ -108,55 +226,34 @@ void bh07_model_params_init(bh07_model_params *params) {
 
 bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
                             bh07_model **out_model) {
-    return guarded(nullptr, [&]() -> bh07::Status {
-        if (!path) return null_arg("path");
-        if (!out_model) return null_arg("out_model");
-        bh07_model_params p;
-        bh07_model_params_init(&p);
-        if (params) {
-            if (params->struct_size < sizeof(uint32_t) * 2 || params->struct_size > sizeof(p))
-                return bh07::make_error(
-                    BH07_ERR_INVALID_ARGUMENT,
-                    "bh07_model_params.struct_size %u: use bh07_model_params_init",
-                    params->struct_size);
-            std::memcpy(&p, params, params->struct_size);
-        }
-        std::unique_ptr<bh07_model> m(new bh07_model());
-        m->log = p.log;
-        m->log_user_data = p.log_user_data;
-        bh07::Status st = bh07::Model::load(path, p.use_mmap != 0, &m->impl);
-        if (!st.ok()) {
-            log_to(m.get(), BH07_LOG_ERROR, st.message);
-            return st;
-        }
-        char msg[256];
-        std::snprintf(msg, sizeof(msg), "loaded '%s': %llu parameters, %llu weight bytes", path,
-                      (unsigned long long)m->impl->n_params(),
-                      (unsigned long long)m->impl->weights_bytes());
-        log_to(m.get(), BH07_LOG_INFO, msg);
-        *out_model = m.release();
-        return bh07::Status::Ok();
-    });
+    if (!path) return fail(null_arg("path"));
+    return load_model(params, out_model, path,
+                      [&](const bh07_model_params &p, std::unique_ptr<bh07::Model> *out) {
+                          return bh07::Model::load(path, p.use_mmap != 0, out);
+                      });
+}
+
+bh07_status bh07_model_load_from_memory(const void *data, size_t size,
+                                        const bh07_model_params *params, bh07_model **out_model) {
+    if (!data) return fail(null_arg("data"));
+    return load_model(params, out_model, "a model from memory",
+                      [&](const bh07_model_params &, std::unique_ptr<bh07::Model> *out) {
+                          return bh07::Model::load_borrowed(static_cast<const uint8_t *>(data),
+                                                            size, out);
+                      });
 }
 
 void bh07_model_free(bh07_model *model) {
-    delete model;
+    release(model);
 }
 
 bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info) {
     return guarded(nullptr, [&]() -> bh07::Status {
         if (!model) return null_arg("model");
         if (!out_info) return null_arg("out_info");
-        const uint32_t min_size = offsetof(bh07_model_info, n_params) + sizeof(uint64_t);
-        if (out_info->struct_size < min_size)
-            return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                    "bh07_model_info.struct_size %u < %u: set it to sizeof",
-                                    out_info->struct_size, min_size);
         const bh07::HParams &hp = model->impl->hp();
         bh07_model_info info;
         std::memset(&info, 0, sizeof(info));
-        info.struct_size =
-            out_info->struct_size < sizeof(info) ? out_info->struct_size : uint32_t(sizeof(info));
         info.action_dim = hp.action_dim;
         info.state_dim = hp.state_dim;
         info.chunk_len = hp.chunk_len;
@@ -171,8 +268,7 @@ bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_in
         info.n_params = model->impl->n_params();
         info.vocab_size = hp.llm.vocab_size;
         info.max_text_tokens = hp.max_text_tokens;
-        std::memcpy(out_info, &info, info.struct_size);
-        return bh07::Status::Ok();
+        return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out_info);
     });
 }
 
@@ -184,27 +280,36 @@ void bh07_session_params_init(bh07_session_params *params) {
 
 bh07_status bh07_session_create(const bh07_model *model, const bh07_session_params *params,
                                 bh07_session **out_session) {
+    return create_session(model, params, nullptr, 0, out_session);
+}
+
+bh07_status bh07_session_create_in(const bh07_model *model, const bh07_session_params *params,
+                                   void *arena, size_t arena_bytes, bh07_session **out_session) {
+    if (!arena) return fail(null_arg("arena"));
+    return create_session(model, params, arena, arena_bytes, out_session);
+}
+
+bh07_status bh07_session_plan(const bh07_model *model, const bh07_session_params *params,
+                              bh07_plan_info *out_plan) {
     return guarded(nullptr, [&]() -> bh07::Status {
         if (!model) return null_arg("model");
-        if (!out_session) return null_arg("out_session");
+        if (!out_plan) return null_arg("out_plan");
         bh07_session_params p;
-        bh07_session_params_init(&p);
-        if (params) {
-            if (params->struct_size < sizeof(uint32_t) || params->struct_size > sizeof(p))
-                return bh07::make_error(
-                    BH07_ERR_INVALID_ARGUMENT,
-                    "bh07_session_params.struct_size %u: use bh07_session_params_init",
-                    params->struct_size);
-            std::memcpy(&p, params, params->struct_size);
-        }
-        std::unique_ptr<bh07_session> s(new bh07_session());
-        BH07_TRY(bh07::Session::create(*model->impl, p.n_threads, p.max_text_tokens, &s->impl));
-        char msg[160];
-        std::snprintf(msg, sizeof(msg), "session: %d threads, arena %zu bytes",
-                      s->impl->n_threads(), s->impl->arena_bytes());
-        log_to(model, BH07_LOG_INFO, msg);
-        *out_session = s.release();
-        return bh07::Status::Ok();
+        BH07_TRY(session_params(params, &p));
+        bh07::SessionPlan plan;
+        BH07_TRY(bh07::Session::estimate(*model->impl, p.n_threads, p.max_text_tokens, &plan));
+        bh07_plan_info info;
+        std::memset(&info, 0, sizeof(info));
+        info.n_threads = uint32_t(plan.n_threads);
+        info.max_text_tokens = plan.max_text_tokens;
+        info.arena_bytes = plan.arena_bytes;
+        info.arena_alignment = BH07_ARENA_ALIGNMENT;
+        info.flops_image = plan.work.flops_image;
+        info.flops_forward = plan.work.flops_forward;
+        info.flops_step = plan.work.flops_step;
+        info.flops_sample = plan.work.flops_sample;
+        info.n_slots = plan.n_slots;
+        return write_struct(info, BH07_PLAN_INFO_MIN_SIZE, "bh07_plan_info", out_plan);
     });
 }
 
@@ -220,14 +325,11 @@ bh07_status bh07_session_get_memory(const bh07_session *session, bh07_memory_inf
     return guarded(nullptr, [&]() -> bh07::Status {
         if (!session) return null_arg("session");
         if (!out_info) return null_arg("out_info");
-        if (out_info->struct_size < sizeof(bh07_memory_info))
-            return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                    "bh07_memory_info.struct_size %u: set it to sizeof",
-                                    out_info->struct_size);
-        out_info->struct_size = sizeof(bh07_memory_info);
-        out_info->arena_bytes = session->impl->arena_bytes();
-        out_info->weights_bytes = session->impl->model().weights_bytes();
-        return bh07::Status::Ok();
+        bh07_memory_info info;
+        std::memset(&info, 0, sizeof(info));
+        info.arena_bytes = session->impl->arena_bytes();
+        info.weights_bytes = session->impl->model().weights_bytes();
+        return write_struct(info, BH07_MEMORY_INFO_MIN_SIZE, "bh07_memory_info", out_info);
     });
 }
 
@@ -256,12 +358,10 @@ bh07_status bh07_context_push_text(bh07_session *session, const char *utf8) {
 bh07_status bh07_context_push_image(bh07_session *session, const bh07_image *image) {
     BH07_SESSION_CALL(session, [&]() -> bh07::Status {
         if (!image) return null_arg("image");
-        if (image->struct_size < sizeof(bh07_image))
-            return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                    "bh07_image.struct_size %u: set it to sizeof(bh07_image)",
-                                    image->struct_size);
-        return s_->impl->push_image(image->view, image->width, image->height, image->stride_bytes,
-                                    image->rgb);
+        bh07_image img;
+        std::memset(&img, 0, sizeof(img));
+        BH07_TRY(read_struct(image, BH07_IMAGE_MIN_SIZE, "bh07_image", &img));
+        return s_->impl->push_image(img.view, img.width, img.height, img.stride_bytes, img.rgb);
     }());
 }
 
@@ -289,14 +389,8 @@ bh07_status bh07_sample_actions(bh07_session *session, const bh07_sample_params 
     BH07_SESSION_CALL(session, [&]() -> bh07::Status {
         bh07_sample_params p;
         bh07_sample_params_init(&p);
-        if (params) {
-            if (params->struct_size < sizeof(bh07_sample_params))
-                return bh07::make_error(
-                    BH07_ERR_INVALID_ARGUMENT,
-                    "bh07_sample_params.struct_size %u: use bh07_sample_params_init",
-                    params->struct_size);
-            p = *params;
-        }
+        if (params)
+            BH07_TRY(read_struct(params, BH07_SAMPLE_PARAMS_MIN_SIZE, "bh07_sample_params", &p));
         return s_->impl->sample_actions(p.num_steps, p.seed, p.noise, p.prefix, p.prefix_len,
                                         out_actions, n);
     }());

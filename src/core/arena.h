@@ -14,7 +14,9 @@ class Arena {
     static constexpr size_t kAlign = 64;
 
     Arena() = default;  // counting mode
-    ~Arena() { std::free(base_); }
+    ~Arena() {
+        if (owned_) std::free(base_);
+    }
     Arena(const Arena &) = delete;
     Arena &operator=(const Arena &) = delete;
 
@@ -26,7 +28,17 @@ class Arena {
         base_ = static_cast<uint8_t *>(p);
         capacity_ = bytes;
         used_ = 0;
+        owned_ = true;
         return true;
+    }
+
+    // Switches to real mode over memory the caller owns (aligned to kAlign, at least what a
+    // counting pass used); it is never freed here.
+    void adopt(void *memory, size_t bytes) {
+        base_ = static_cast<uint8_t *>(memory);
+        capacity_ = bytes;
+        used_ = 0;
+        owned_ = false;
     }
 
     template <class T>
@@ -46,6 +58,7 @@ class Arena {
     uint8_t *base_ = nullptr;
     size_t used_ = 0;
     size_t capacity_ = 0;
+    bool owned_ = false;
 };
 
 }  // namespace bh07

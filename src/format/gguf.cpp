@@ -196,13 +196,17 @@ File::~File() {
 }
 
 Status File::open(const char *path, bool use_mmap, std::unique_ptr<File> *out) {
-    int fd = ::open(path, O_RDONLY | O_CLOEXEC);
+    // O_NONBLOCK: opening a FIFO (or a device) must not wait for a writer; what is not a regular
+    // file is refused right after. O_NOCTTY: a terminal never becomes ours.
+    int fd = ::open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
     if (fd < 0) return make_error(BH07_ERR_IO, "cannot open '%s': %s", path, std::strerror(errno));
     struct stat st;
     if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
         ::close(fd);
         return make_error(BH07_ERR_IO, "'%s' is not a regular file", path);
     }
+    const int flags = fcntl(fd, F_GETFL);  // a regular file reads the same; clear it anyway
+    if (flags >= 0) (void)fcntl(fd, F_SETFL, flags & ~O_NONBLOCK);
     size_t size = size_t(st.st_size);
     if (size < 24) {
         ::close(fd);
@@ -246,6 +250,10 @@ Status File::open(const char *path, bool use_mmap, std::unique_ptr<File> *out) {
 
 Status File::parse_borrowed(const uint8_t *data, size_t size, std::unique_ptr<File> *out) {
     if (data == nullptr && size != 0) return make_error(BH07_ERR_INVALID_ARGUMENT, "NULL bytes");
+    // With the file's alignment (a multiple of 8), every tensor then lies at an aligned address.
+    if (reinterpret_cast<uintptr_t>(data) % BH07_MODEL_MEMORY_ALIGNMENT != 0)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "model bytes at %p: not aligned to %d bytes",
+                          static_cast<const void *>(data), BH07_MODEL_MEMORY_ALIGNMENT);
     std::unique_ptr<File> f(new File());
     f->bytes_ = data;
     f->size_ = size;
@@ -320,9 +328,12 @@ Status File::parse() {
     if (const Value *a = find("general.alignment")) {
         if (a->type != ValueType::UINT32)
             return make_error(BH07_ERR_FORMAT, "GGUF: general.alignment is not a u32");
+        // The GGUF spec: a multiple of 8 (ggml: and a power of two). It keeps every tensor, and
+        // every quantised block's f16 scale, at an aligned address.
         uint64_t al = a->u;
-        if (al == 0 || (al & (al - 1)) != 0 || al > kMaxAlignment)
-            return make_error(BH07_ERR_FORMAT, "GGUF: alignment %llu is not a power of two <= %u",
+        if (al < 8 || (al & (al - 1)) != 0 || al > kMaxAlignment)
+            return make_error(BH07_ERR_FORMAT,
+                              "GGUF: alignment %llu is not a power of two in 8 .. %u",
                               (unsigned long long)al, kMaxAlignment);
         alignment_ = uint32_t(al);
     }

@@ -1,5 +1,7 @@
 #include "model/hparams.h"
 
+#include <cmath>
+
 #include "format/gguf.h"
 
 namespace bh07 {
@@ -137,11 +139,76 @@ void HParams::write(gguf::Writer &w) const {
     w.add_string_array(P + "sequence.template", seq);
 }
 
+uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
+    uint64_t n = 0;
+    for (Segment g : sequence) {
+        switch (g) {
+            case Segment::kText:
+                n += text_tokens;
+                break;
+            case Segment::kObs:
+                n += uint64_t(n_frames) * n_views * vit.tokens_per_frame();
+                break;
+            case Segment::kState:
+                n += 1;
+                break;
+            case Segment::kLatents:
+                n += n_latents;
+                break;
+            case Segment::kActions:
+                n += chunk_len;
+                break;
+        }
+    }
+    return n;
+}
+
+// Every size is bounded before any product is formed, and products are formed in 64 bits, so no
+// later arithmetic on them (in uint32_t, int or size_t) can wrap. Values outside what the format
+// means are FORMAT errors; meaningful values beyond this build's maxima are UNSUPPORTED.
 Status HParams::validate() const {
     auto bad = [](const char *what) {
         return make_error(BH07_ERR_FORMAT, "model hyper-parameters: %s", what);
     };
-    const uint32_t kBig = 1u << 20;
+    struct Bound {
+        const char *name;
+        uint64_t value, min, max;
+    };
+    const Bound bounds[] = {
+        {"vit.image_size", vit.image_size, 1, BH07_MAX_IMAGE_SIZE},
+        {"vit.patch_size", vit.patch_size, 1, BH07_MAX_IMAGE_SIZE},
+        {"vit.embedding_length", vit.dim, 1, BH07_MAX_WIDTH},
+        {"vit.block_count", vit.n_layers, 0, BH07_MAX_LAYERS},
+        {"vit.head_count", vit.n_heads, 1, BH07_MAX_HEADS},
+        {"vit.feed_forward_length", vit.mlp_dim, 1, BH07_MAX_MLP},
+        {"vit.pixel_shuffle", vit.shuffle, 1, 16},
+        {"llm.block_count", llm.n_layers, 1, BH07_MAX_LAYERS},
+        {"llm.head_count", llm.n_heads, 1, BH07_MAX_HEADS},
+        {"llm.head_count_kv", llm.n_kv_heads, 1, BH07_MAX_HEADS},
+        {"llm.head_dim", llm.head_dim, 2, BH07_MAX_HEAD_DIM},
+        {"llm.vocab_size", llm.vocab_size, 1, BH07_MAX_VOCAB},
+        {"llm.und.embedding_length", llm.und_dim, 1, BH07_MAX_WIDTH},
+        {"llm.und.feed_forward_length", llm.und_mlp, 1, BH07_MAX_MLP},
+        {"llm.act.embedding_length", llm.act_dim, 2, BH07_MAX_WIDTH},
+        {"llm.act.feed_forward_length", llm.act_mlp, 1, BH07_MAX_MLP},
+        {"action.dim", action_dim, 1, BH07_MAX_ACTION_DIM},
+        {"state.dim", state_dim, 1, BH07_MAX_ACTION_DIM},
+        {"action.chunk_length", chunk_len, 1, BH07_MAX_CHUNK},
+        {"action.default_steps", default_steps, 1, BH07_MAX_STEPS},
+        {"latent.count", n_latents, 0, BH07_MAX_LATENTS},
+        {"obs.view_count", n_views, 1, BH07_MAX_VIEWS},
+        {"obs.frame_count", n_frames, 1, BH07_MAX_FRAMES},
+        {"context.max_text_tokens", max_text_tokens, 0, BH07_MAX_TEXT_TOKENS},
+    };
+    for (const Bound &b : bounds) {
+        if (b.value < b.min)
+            return make_error(BH07_ERR_FORMAT, "model hyper-parameters: %s is %llu (at least %llu)",
+                              b.name, (unsigned long long)b.value, (unsigned long long)b.min);
+        if (b.value > b.max)
+            return make_error(BH07_ERR_UNSUPPORTED,
+                              "model hyper-parameters: %s is %llu, this build takes at most %llu",
+                              b.name, (unsigned long long)b.value, (unsigned long long)b.max);
+    }
     if (vit.position_embedding != "learned")
         return make_error(BH07_ERR_UNSUPPORTED,
                           "vision position embedding '%s' is not in this build",
@@ -149,42 +216,40 @@ Status HParams::validate() const {
     if (vit.tubelet != 1)
         return make_error(BH07_ERR_UNSUPPORTED,
                           "vision tubelets of %u frames are not in this build", vit.tubelet);
-    if (vit.patch_size == 0 || vit.image_size == 0 || vit.image_size % vit.patch_size != 0 ||
-        vit.image_size > 4096)
-        return bad("image size must be a multiple of the patch size (<= 4096)");
-    if (vit.shuffle == 0 || vit.grid() % vit.shuffle != 0)
+    if (vit.image_size % vit.patch_size != 0)
+        return bad("image size must be a multiple of the patch size");
+    if (vit.grid() % vit.shuffle != 0)
         return bad("the patch grid must divide by the pixel-shuffle factor");
-    if (vit.dim == 0 || vit.n_heads == 0 || vit.dim % vit.n_heads != 0 || vit.dim > kBig)
-        return bad("vision width must divide by its heads");
-    if (vit.n_layers > 1024 || vit.mlp_dim == 0 || vit.mlp_dim > kBig)
-        return bad("vision depth/MLP");
-    if (vit.mean.size() != 3 || vit.std.size() != 3) return bad("image mean/std need 3 values");
-    for (float s : vit.std)
-        if (!(s > 0.0f)) return bad("image std must be positive");
-    if (llm.n_layers == 0 || llm.n_layers > 1024) return bad("transformer layer count");
-    if (llm.n_heads == 0 || llm.n_kv_heads == 0 || llm.n_heads % llm.n_kv_heads != 0)
-        return bad("query heads must be a multiple of kv heads");
-    if (llm.head_dim == 0 || llm.head_dim % 2 != 0 || llm.head_dim > 1024)
-        return bad("head_dim must be even");
-    if (llm.und_dim == 0 || llm.act_dim == 0 || llm.und_dim > kBig || llm.act_dim > kBig ||
-        llm.und_mlp == 0 || llm.act_mlp == 0 || llm.und_mlp > kBig || llm.act_mlp > kBig)
-        return bad("expert widths");
+    if (vit.n_patches() > BH07_MAX_FRAME_PATCHES)
+        return make_error(BH07_ERR_UNSUPPORTED, "%u vision patches per frame (at most %u)",
+                          vit.n_patches(), BH07_MAX_FRAME_PATCHES);
+    if (vit.dim % vit.n_heads != 0) return bad("vision width must divide by its heads");
+    if (uint64_t(vit.shuffled_dim()) > BH07_MAX_MLP) return bad("pixel-shuffled width");
+    if (llm.n_heads % llm.n_kv_heads != 0) return bad("query heads must be a multiple of kv heads");
+    if (llm.head_dim % 2 != 0) return bad("head_dim must be even");
     if (llm.act_dim % 2 != 0) return bad("action width must be even (timestep sinusoid)");
-    if (llm.vocab_size == 0 || llm.vocab_size > (1u << 24)) return bad("vocab size");
-    if (!(llm.rope_theta > 1.0f) || !(llm.rms_eps > 0) || !(vit.ln_eps > 0) ||
-        !(llm.connector_ln_eps > 0))
-        return bad("rope theta / norm epsilons");
-    if (action_dim == 0 || state_dim == 0 || action_dim > 65536 || state_dim > 65536)
-        return bad("action/state width");
-    if (chunk_len == 0 || chunk_len > 4096) return bad("chunk length");
-    if (default_steps == 0 || default_steps > 1000) return bad("default steps (1..1000)");
-    if (n_latents > 4096 || n_views == 0 || n_views > 64 || n_frames == 0 || n_frames > 256)
-        return bad("latents / views / frames");
-    if (max_text_tokens > 65536) return bad("max text tokens");
-    // Bounds on the sequence a session plans (all slot arithmetic stays far inside int).
-    if (vit.n_tokens() > 65536) return bad("more than 65536 vision tokens per frame");
-    if (uint64_t(n_frames) * n_views * vit.tokens_per_frame() > (1u << 20))
-        return bad("observation window over 2^20 tokens");
+    if (uint64_t(llm.n_heads) * llm.head_dim > BH07_MAX_MLP)
+        return make_error(BH07_ERR_UNSUPPORTED, "query width %llu (heads x head_dim) over %u",
+                          (unsigned long long)(uint64_t(llm.n_heads) * llm.head_dim), BH07_MAX_MLP);
+    // Floats: finite and in the range their meaning allows (a NaN mean or a 1e-45 std would pass
+    // every later step and poison every output).
+    auto in_range = [](float v, float lo, float hi) {
+        return std::isfinite(v) && v >= lo && v <= hi;
+    };
+    if (!in_range(vit.ln_eps, 1e-12f, 1.0f) || !in_range(llm.rms_eps, 1e-12f, 1.0f) ||
+        !in_range(llm.connector_ln_eps, 1e-12f, 1.0f))
+        return bad("norm epsilons must lie in [1e-12, 1]");
+    if (!in_range(llm.rope_theta, 1.0f + 1e-6f, 1e9f))
+        return bad("rope theta must lie in (1, 1e9]");
+    if (vit.mean.size() != 3 || vit.std.size() != 3) return bad("image mean/std need 3 values");
+    for (int c = 0; c < 3; ++c)
+        if (!in_range(vit.mean[c], -16.0f, 16.0f) || !in_range(vit.std[c], 1e-4f, 1e4f))
+            return bad("image mean must lie in [-16, 16] and std in [1e-4, 1e4]");
+    // Sequence sizes (the planned slots must also fit the largest session a caller may ask for).
+    const uint64_t obs = uint64_t(n_frames) * n_views * vit.tokens_per_frame();
+    if (obs > BH07_MAX_OBS_TOKENS)
+        return make_error(BH07_ERR_UNSUPPORTED, "observation window of %llu tokens (at most %u)",
+                          (unsigned long long)obs, BH07_MAX_OBS_TOKENS);
     bool has[5] = {false, false, false, false, false};
     for (Segment s : sequence) has[int(s)] = true;
     if (!has[int(Segment::kObs)] || !has[int(Segment::kState)] || !has[int(Segment::kActions)])
@@ -192,6 +257,9 @@ Status HParams::validate() const {
     if (sequence.back() != Segment::kActions) return bad("actions must be the last segment");
     if (has[int(Segment::kLatents)] != (n_latents > 0))
         return bad("sequence template has latents iff latent.count > 0");
+    if (sequence_slots(max_text_tokens) > BH07_MAX_SEQUENCE)
+        return make_error(BH07_ERR_UNSUPPORTED, "a sequence of %llu slots (at most %u)",
+                          (unsigned long long)sequence_slots(max_text_tokens), BH07_MAX_SEQUENCE);
     return Status::Ok();
 }
 

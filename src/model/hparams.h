@@ -71,7 +71,10 @@ struct HParams {
 
     Status read(const gguf::File &f);
     void write(gguf::Writer &w) const;
+    // Checks every value against its meaning and this build's maxima (BH07_MAX_* in bh07.h).
     Status validate() const;
+    // Slots of the planned sequence with `text_tokens` instruction slots (64-bit: never wraps).
+    uint64_t sequence_slots(uint32_t text_tokens) const;
 };
 
 Status parse_sequence_template(const std::vector<std::string> &names, std::vector<Segment> *out);

@@ -22,16 +22,18 @@ Tap tap(int dst, int in, int out) {
 }
 }  // namespace
 
-void preprocess_image(const uint8_t *rgb, int width, int height, int stride, const VitParams &vp,
-                      float *out) {
-    const int side = std::min(width, height);
-    const int x0 = (width - side) / 2, y0 = (height - side) / 2;
+void preprocess_image(const uint8_t *rgb, uint32_t width, uint32_t height, size_t stride,
+                      const VitParams &vp, float *out) {
+    // Sides are at most BH07_MAX_IMAGE_SIDE (checked by the caller), so they fit an int; every
+    // byte offset is formed in size_t from non-negative parts.
+    const int side = int(std::min(width, height));
+    const int x0 = (int(width) - side) / 2, y0 = (int(height) - side) / 2;
     const int S = int(vp.image_size);
     const size_t plane = size_t(S) * S;
     for (int oy = 0; oy < S; ++oy) {
         Tap ty = tap(oy, side, S);
         const uint8_t *r0 = rgb + size_t(y0 + ty.i0) * stride;
-        const uint8_t *r1 = rgb + size_t(y0 + ty.i1) * stride;
+        const uint8_t *r1 = rgb + size_t(y0 + ty.i1) * stride;  // rows < height: inside the buffer
         for (int ox = 0; ox < S; ++ox) {
             Tap tx = tap(ox, side, S);
             const size_t c0 = size_t(x0 + tx.i0) * 3, c1 = size_t(x0 + tx.i1) * 3;

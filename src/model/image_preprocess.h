@@ -8,13 +8,15 @@
 //   4. (v - mean[c]) / std[c]
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include "model/hparams.h"
 
 namespace bh07 {
 
-void preprocess_image(const uint8_t *rgb, int width, int height, int stride, const VitParams &vp,
-                      float *out);
+// width, height in 1 .. BH07_MAX_IMAGE_SIDE; stride >= 3 * width, the buffer's real row pitch.
+void preprocess_image(const uint8_t *rgb, uint32_t width, uint32_t height, size_t stride,
+                      const VitParams &vp, float *out);
 
 }  // namespace bh07

@@ -15,9 +15,6 @@ namespace bh07 {
 
 namespace {
 constexpr int kMaskBlock = 32;  // attention block: slots per mask block
-constexpr uint32_t kMaxImageSide = 16384;
-constexpr uint32_t kMaxSteps = 1000;
-constexpr int kMaxThreads = 256;
 
 int seg(Segment s) {
     return int(s);
@@ -28,31 +25,43 @@ bool all_finite(const float *x, size_t n) {
         if (!std::isfinite(x[i])) return false;
     return true;
 }
+
+// Caller inputs (state, noise, prefix): finite and within BH07_MAX_INPUT_MAGNITUDE. Returns the
+// index of the first bad value, or n.
+size_t first_bad_input(const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+        if (!(std::fabs(x[i]) <= BH07_MAX_INPUT_MAGNITUDE)) return i;  // NaN fails too
+    return n;
+}
 }  // namespace
 
-Status Session::create(const Model &model, int n_threads, uint32_t max_text_tokens,
-                       std::unique_ptr<Session> *out) {
-    const HParams &hp = model.hp();
-    if (n_threads < 0 || n_threads > kMaxThreads)
+Status Session::layout(int n_threads, uint32_t max_text_tokens) {
+    const HParams &hp = model_.hp();
+    if (n_threads < 0 || n_threads > BH07_MAX_THREADS)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "n_threads %d (0 .. %d)", n_threads,
-                          kMaxThreads);
+                          BH07_MAX_THREADS);
     if (n_threads == 0) {
         n_threads = int(std::thread::hardware_concurrency());
         if (n_threads <= 0) n_threads = 1;
-        if (n_threads > kMaxThreads) n_threads = kMaxThreads;
+        if (n_threads > BH07_MAX_THREADS) n_threads = BH07_MAX_THREADS;
     }
-    if (max_text_tokens > 65536)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "max_text_tokens %u (at most 65536)",
-                          max_text_tokens);
-    std::unique_ptr<Session> s(new Session(model));
+    if (max_text_tokens > BH07_MAX_TEXT_TOKENS)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "max_text_tokens %u (at most %u)",
+                          max_text_tokens, BH07_MAX_TEXT_TOKENS);
+    n_threads_ = n_threads;
     bool has_text = false;
     for (Segment g : hp.sequence) has_text |= g == Segment::kText;
-    s->max_text_ = has_text ? (max_text_tokens ? max_text_tokens : hp.max_text_tokens) : 0;
+    max_text_ = has_text ? (max_text_tokens ? max_text_tokens : hp.max_text_tokens) : 0;
+    if (hp.sequence_slots(max_text_) > BH07_MAX_SEQUENCE)
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "max_text_tokens %u makes a sequence of %llu slots (at most %u)",
+                          max_text_, (unsigned long long)hp.sequence_slots(max_text_),
+                          BH07_MAX_SEQUENCE);
 
-    // Slot layout from the template.
+    // Slot layout from the template (every length is bounded by validate(): ints cannot wrap).
     const int tpf = int(hp.vit.tokens_per_frame());
     int lens[5];
-    lens[seg(Segment::kText)] = int(s->max_text_);
+    lens[seg(Segment::kText)] = int(max_text_);
     lens[seg(Segment::kObs)] = int(hp.n_frames * hp.n_views) * tpf;
     lens[seg(Segment::kState)] = 1;
     lens[seg(Segment::kLatents)] = int(hp.n_latents);
@@ -60,16 +69,56 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
     int at = 0;
     bool dynamic_seen = false;
     for (Segment g : hp.sequence) {
-        s->seg_begin_[seg(g)] = at;
-        s->seg_len_[seg(g)] = lens[seg(g)];
+        seg_begin_[seg(g)] = at;
+        seg_len_[seg(g)] = lens[seg(g)];
         if (g == Segment::kObs || g == Segment::kState) dynamic_seen = true;
         at += lens[seg(g)];
-        if (!dynamic_seen) s->static_end_ = at;
+        if (!dynamic_seen) static_end_ = at;
     }
-    s->n_slots_ = at;
-    s->max_und_rows_ =
+    n_slots_ = at;
+    max_und_rows_ =
         lens[seg(Segment::kText)] + lens[seg(Segment::kObs)] + lens[seg(Segment::kLatents)];
-    s->max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
+    max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
+    return Status::Ok();
+}
+
+Status Session::estimate(const Model &model, int n_threads, uint32_t max_text_tokens,
+                         SessionPlan *out) {
+    Session s(model);  // on the stack: planning takes no memory
+    BH07_TRY(s.layout(n_threads, max_text_tokens));
+    Arena counting;
+    s.plan(counting);
+    SessionPlan p;
+    p.arena_bytes = counting.used();
+    p.n_threads = s.n_threads_;
+    p.max_text_tokens = s.max_text_;
+    p.n_slots = uint32_t(s.n_slots_);
+    estimate_work(model.hp(), s.max_text_, &p.work);
+    *out = p;
+    return Status::Ok();
+}
+
+Status Session::create(const Model &model, int n_threads, uint32_t max_text_tokens,
+                       std::unique_ptr<Session> *out, void *memory, size_t memory_bytes) {
+    const HParams &hp = model.hp();
+    if (memory && reinterpret_cast<uintptr_t>(memory) % Arena::kAlign != 0)
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "the caller's arena must be aligned to %zu bytes", Arena::kAlign);
+    std::unique_ptr<Session> s(new Session(model));
+    BH07_TRY(s->layout(n_threads, max_text_tokens));
+    Arena counting;  // same carving code, no memory: gives the exact size
+    s->plan(counting);
+    if (memory) {
+        if (memory_bytes < counting.used())
+            return make_error(BH07_ERR_CAPACITY,
+                              "the caller's arena has %zu bytes, the session needs %zu",
+                              memory_bytes, counting.used());
+        s->arena_.adopt(memory, memory_bytes);
+    } else if (!s->arena_.allocate(counting.used())) {
+        return make_error(BH07_ERR_OUT_OF_MEMORY, "cannot allocate the session arena (%zu bytes)",
+                          counting.used());
+    }
+    s->plan(s->arena_);
 
     MaskLayout ml;
     ml.n_slots = s->n_slots_;
@@ -79,14 +128,7 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
     ml.action_end = ml.action_begin + int(hp.chunk_len);
     ml.action_bidirectional = hp.action_bidirectional;
     BH07_TRY(s->mask_.build(ml, kMaskBlock));
-
-    s->pool_.reset(new ThreadPool(n_threads));
-    Arena counting;  // same carving code, no memory: gives the exact size
-    s->plan(counting);
-    if (!s->arena_.allocate(counting.used()))
-        return make_error(BH07_ERR_OUT_OF_MEMORY, "cannot allocate the session arena (%zu bytes)",
-                          counting.used());
-    s->plan(s->arena_);
+    s->pool_.reset(new ThreadPool(s->n_threads_));
 
     rope_table(s->rope_cos_, s->rope_sin_, s->n_slots_, int(hp.llm.head_dim), hp.llm.rope_theta);
     (void)kernel_path_name();  // decide the kernel path now, not inside the control loop
@@ -97,13 +139,14 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
 
 void Session::plan(Arena &a) {
     const HParams &hp = model_.hp();
-    const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim), threads = pool_->size();
+    const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim), threads = n_threads_;
     const size_t T = hp.chunk_len, A = hp.action_dim;
     vision_.plan(a, hp, threads);
     mot_.plan(a, hp, max_und_rows_, max_act_rows_, n_slots_, threads);
     heads_.plan(a, hp, max_act_rows_);
     kv_.plan(a, hp, n_slots_);
     frames_ = a.take<float>(size_t(hp.n_views) * hp.n_frames * hp.vit.tokens_per_frame() * Hu);
+    frame_new_ = a.take<float>(size_t(hp.vit.tokens_per_frame()) * Hu);
     x_und_ = a.take<float>(size_t(max_und_rows_) * Hu);
     x_act_ = a.take<float>(size_t(max_act_rows_) * Ha);
     und_slots_ = a.take<int32_t>(size_t(max_und_rows_));
@@ -181,18 +224,27 @@ Status Session::push_image(uint32_t view, uint32_t width, uint32_t height, uint3
     if (rgb == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "image pixels are NULL");
     if (view >= hp.n_views)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "view %u, the model has %u", view, hp.n_views);
-    if (width == 0 || height == 0 || width > kMaxImageSide || height > kMaxImageSide)
+    if (width == 0 || height == 0 || width > BH07_MAX_IMAGE_SIDE || height > BH07_MAX_IMAGE_SIDE)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "image size %ux%u (1 .. %u a side)", width,
-                          height, kMaxImageSide);
-    if (stride == 0) stride = width * 3;
-    if (stride < width * 3)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "stride %u < width * 3 = %u", stride,
-                          width * 3);
+                          height, BH07_MAX_IMAGE_SIDE);
+    // Row strides in 64 bits: any uint32_t stride the caller's buffer really has is addressed
+    // forwards from rgb, never wrapped into a negative offset.
+    const uint64_t row = uint64_t(width) * 3;
+    const uint64_t row_stride = stride == 0 ? row : uint64_t(stride);
+    if (row_stride < row)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "stride %u < width * 3 = %llu", stride,
+                          (unsigned long long)row);
     const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
-    preprocess_image(rgb, int(width), int(height), int(stride), hp.vit, vision_.image);
-    float *dst = frames_ + (size_t(view) * hp.n_frames + frame_head_[view]) * frame;
+    preprocess_image(rgb, width, height, size_t(row_stride), hp.vit, vision_.image);
     Exec ex = exec();
-    encode_frame(model_, vision_, vision_.image, dst, ex);
+    // Encoded aside first: a frame that comes out non-finite must not replace the window's oldest.
+    encode_frame(model_, vision_, vision_.image, frame_new_, ex);
+    if (!all_finite(frame_new_, frame))
+        return make_error(BH07_ERR_NUMERIC,
+                          "the vision encoder produced NaN/Inf for this frame (weights or image "
+                          "normalisation out of range); the window is unchanged");
+    float *dst = frames_ + (size_t(view) * hp.n_frames + frame_head_[view]) * frame;
+    std::memcpy(dst, frame_new_, frame * sizeof(float));
     frame_head_[view] = (frame_head_[view] + 1) % hp.n_frames;
     if (frames_pushed_[view] < hp.n_frames) ++frames_pushed_[view];
     forward_valid_ = false;
@@ -205,9 +257,11 @@ Status Session::push_state(const float *state, size_t n) {
     if (n != hp.state_dim)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "state has %zu values, the model takes %u", n,
                           hp.state_dim);
-    for (size_t i = 0; i < n; ++i)
-        if (!std::isfinite(state[i]))
-            return make_error(BH07_ERR_INVALID_ARGUMENT, "state[%zu] is not finite", i);
+    const size_t i = first_bad_input(state, n);
+    if (i < n)
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "state[%zu] = %g is not finite or over %g in magnitude", i,
+                          double(state[i]), double(BH07_MAX_INPUT_MAGNITUDE));
     std::memcpy(state_, state, n * sizeof(float));
     has_state_ = true;
     forward_valid_ = false;
@@ -292,7 +346,15 @@ Status Session::forward_latents() {
     pass.n_und = nu;
     pass.n_act = na;
     MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
+    static_valid_ = false;  // the cache is being rewritten: valid again only if all of it is finite
+    forward_valid_ = false;
     mot_forward(model_, mot_, kv_, ctx, pass, ex);
+    // Every row's last hidden state; the latents among them are what the caller can read, and the
+    // rest feed every denoising step through the cached K/V.
+    if (!all_finite(x_und_, size_t(nu) * Hu) || !all_finite(x_act_, size_t(na) * Ha))
+        return make_error(BH07_ERR_NUMERIC,
+                          "the forward pass produced NaN/Inf (weights or inputs out of range); "
+                          "push new inputs and forward again");
     if (latent_row >= 0)
         std::memcpy(latents_, x_und_ + size_t(latent_row) * Hu, sizeof(float) * hp.n_latents * Hu);
     static_valid_ = true;
@@ -323,19 +385,22 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
     if (n != T * A)
         return make_error(BH07_ERR_INVALID_ARGUMENT,
                           "n is %zu, expected chunk_len*action_dim = %zu", n, T * A);
-    if (num_steps > kMaxSteps)
+    if (num_steps > BH07_MAX_STEPS)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "num_steps %u (at most %u)", num_steps,
-                          kMaxSteps);
+                          BH07_MAX_STEPS);
     if (prefix_len > T)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %zu",
                           prefix_len, T);
     if (prefix_len > 0 && prefix == nullptr)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u",
                           prefix_len);
-    if (noise && !all_finite(noise, T * A))
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "noise holds NaN/Inf");
-    if (prefix_len && !all_finite(prefix, size_t(prefix_len) * A))
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix holds NaN/Inf");
+    if (noise && first_bad_input(noise, T * A) < T * A)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "noise[%zu] is not finite or over %g",
+                          first_bad_input(noise, T * A), double(BH07_MAX_INPUT_MAGNITUDE));
+    const size_t np = size_t(prefix_len) * A;
+    if (prefix_len && first_bad_input(prefix, np) < np)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix[%zu] is not finite or over %g",
+                          first_bad_input(prefix, np), double(BH07_MAX_INPUT_MAGNITUDE));
     if (!forward_valid_)
         return make_error(BH07_ERR_STATE, "no bh07_forward_latents since the context changed");
 
@@ -361,11 +426,13 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
         encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, ex);
         mot_forward(model_, mot_, kv_, ctx, pass, ex);
         decode_actions(model_, heads_, x_act_, int(T), velocity_, ex);
+        if (!all_finite(velocity_, T * A))
+            return make_error(BH07_ERR_NUMERIC, "denoising step %u produced a NaN/Inf velocity", i);
         for (size_t j = 0; j < T * A; ++j) x_t_[j] += dt * velocity_[j];
         if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
     }
-    if (!all_finite(x_t_, T * A))
-        return make_error(BH07_ERR_INTERNAL, "sampling produced NaN/Inf (inputs out of range?)");
+    if (!all_finite(x_t_, T * A))  // finite velocities can still overflow the sum
+        return make_error(BH07_ERR_NUMERIC, "sampling produced NaN/Inf actions");
     std::memcpy(out, x_t_, T * A * sizeof(float));
     return Status::Ok();
 }

@@ -24,13 +24,29 @@
 #include "model/model.h"
 #include "model/mot.h"
 #include "model/vision.h"
+#include "session/work_estimate.h"
 
 namespace bh07 {
 
+// What a session will cost, known before it is made (bh07_session_plan).
+struct SessionPlan {
+    uint64_t arena_bytes = 0;
+    int n_threads = 0;
+    uint32_t max_text_tokens = 0;
+    uint32_t n_slots = 0;
+    WorkEstimate work;
+};
+
 class Session {
   public:
+    // Computes the plan without allocating anything.
+    static Status estimate(const Model &model, int n_threads, uint32_t max_text_tokens,
+                           SessionPlan *out);
+    // memory == nullptr: the session allocates its arena. Otherwise the arena is the caller's
+    // memory_bytes at memory (aligned to Arena::kAlign; CAPACITY if smaller than the plan).
     static Status create(const Model &model, int n_threads, uint32_t max_text_tokens,
-                         std::unique_ptr<Session> *out);
+                         std::unique_ptr<Session> *out, void *memory = nullptr,
+                         size_t memory_bytes = 0);
 
     Status reset();
     Status push_tokens(const int32_t *ids, size_t n);
@@ -44,7 +60,7 @@ class Session {
 
     const Model &model() const { return model_; }
     size_t arena_bytes() const { return arena_.capacity(); }
-    int n_threads() const { return pool_->size(); }
+    int n_threads() const { return n_threads_; }
     uint32_t max_text_tokens() const { return max_text_; }
 
     // For tests: the connector tokens of the frame at window position `age` (0 = oldest) of a
@@ -55,6 +71,7 @@ class Session {
 
   private:
     explicit Session(const Model &m) : model_(m) {}
+    Status layout(int n_threads, uint32_t max_text_tokens);  // sizes only, no memory
     void plan(Arena &arena);
     void update_positions();
     int window_ring_index(uint32_t view, uint32_t age) const;
@@ -66,6 +83,7 @@ class Session {
     BlockMask mask_;
 
     // layout (slots)
+    int n_threads_ = 1;
     uint32_t max_text_ = 0;
     int n_slots_ = 0;
     int seg_begin_[5] = {0, 0, 0, 0, 0};
@@ -78,7 +96,8 @@ class Session {
     MotScratch mot_;
     HeadsScratch heads_;
     KvCache kv_;
-    float *frames_ = nullptr;  // [views, n_frames (ring), tokens_per_frame, Hu]
+    float *frames_ = nullptr;     // [views, n_frames (ring), tokens_per_frame, Hu]
+    float *frame_new_ = nullptr;  // [tokens_per_frame, Hu]: a frame checked before it enters
     float *x_und_ = nullptr, *x_act_ = nullptr;
     int32_t *und_slots_ = nullptr, *act_slots_ = nullptr;
     int32_t *positions_ = nullptr;
