@@ -2,13 +2,13 @@
 # The whole test suite on a fresh Debian machine (as root): installs what is missing, builds with
 # -Werror, runs every ctest label (unit, c99, parity, slow, python), then the unit and C API tests
 # again under AddressSanitizer+UndefinedBehaviorSanitizer and under ThreadSanitizer, and the
-# kernel tests cross-built for aarch64 under qemu-user.
+# fuzzers for a short budget each and the kernel tests cross-built for aarch64 under qemu-user.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libgtest-dev googletest
       python3 python3-torch python3-numpy python3-pytest libopenblas0-pthread
-      libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user)
+      libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -34,6 +34,10 @@ cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
 cmake --build build-tsan -j"$jobs" --target bh07_api_c99_test bh07-convert bh07_unit_tests
 TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|Session|ThreadPool|Gemm" \
   --output-on-failure
+# libFuzzer harnesses (clang, ASan+UBSan): GGUF from a file and from memory, safetensors,
+# config.json and camera frames, a short fixed budget each (the long runs: see tests/fuzz/).
+bash tests/fuzz/run_fuzzers.sh 20
+
 # The portable kernel path on another architecture: aarch64, run under qemu-user.
 cmake -S tests/cross -B build-aarch64 -DCMAKE_TOOLCHAIN_FILE="$PWD/cmake/aarch64-linux-gnu.cmake"
 cmake --build build-aarch64 -j"$jobs"

@@ -2,6 +2,9 @@
 
 #include <cstdlib>
 #include <cstring>
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
 
 namespace bh07 {
 
@@ -20,13 +23,23 @@ int allowed_level() {
     return level;
 }
 
+#if defined(__x86_64__) || defined(__i386__)
+// One CPUID bit, for the features not every compiler's __builtin_cpu_supports names (clang 14
+// knows neither "f16c" nor "avxvnni"). reg: 0 eax, 1 ebx, 2 ecx, 3 edx.
+bool cpuid_bit(unsigned leaf, unsigned subleaf, int reg, int bit) {
+    unsigned r[4] = {0, 0, 0, 0};
+    if (!__get_cpuid_count(leaf, subleaf, &r[0], &r[1], &r[2], &r[3])) return false;
+    return (r[reg] >> bit) & 1u;
+}
+#endif
+
 }  // namespace
 
 bool cpu_has_avx2_fma() {
 #if defined(BH07_HAVE_AVX2_TU) && (defined(__x86_64__) || defined(__i386__))
     __builtin_cpu_init();
     return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
-           __builtin_cpu_supports("f16c");
+           cpuid_bit(1, 0, 2, 29);  // F16C
 #else
     return false;
 #endif
@@ -34,7 +47,7 @@ bool cpu_has_avx2_fma() {
 
 bool cpu_has_avx_vnni() {
 #if defined(BH07_HAVE_VNNI_TU) && (defined(__x86_64__) || defined(__i386__))
-    return cpu_has_avx2_fma() && __builtin_cpu_supports("avxvnni");
+    return cpu_has_avx2_fma() && cpuid_bit(7, 1, 0, 4);  // AVX-VNNI: leaf 7.1, eax bit 4
 #else
     return false;
 #endif

@@ -5,11 +5,20 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 namespace bh07 {
 
 namespace {
+
+// A JSON number that fits a float (a cast of a larger double is undefined behaviour).
+bool number_to_f32(const json::Value &v, float *out) {
+    if (!v.is_number() || !(std::fabs(v.num) <= double(std::numeric_limits<float>::max())))
+        return false;
+    *out = float(v.num);
+    return true;
+}
 
 struct Reader {
     const json::Value &root;
@@ -35,11 +44,13 @@ struct Reader {
     float f32(const json::Value *obj, const char *key, float dflt) {
         const json::Value *v = at(obj, key);
         if (!v) return dflt;
-        if (!v->is_number()) {
-            if (st.ok()) st = make_error(BH07_ERR_FORMAT, "config.json: %s is not a number", key);
+        float f = 0;
+        if (!number_to_f32(*v, &f)) {
+            if (st.ok())
+                st = make_error(BH07_ERR_FORMAT, "config.json: %s is not a float number", key);
             return dflt;
         }
-        return float(v->num);
+        return f;
     }
     bool boolean(const json::Value *obj, const char *key, bool dflt) {
         const json::Value *v = at(obj, key);
@@ -108,7 +119,9 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
         if (a->type != json::Value::kArray || a->arr.size() != 3)
             return make_error(BH07_ERR_FORMAT, "config.json: %s needs 3 numbers", key);
         std::vector<float> &dst = std::string(key) == "image_mean" ? v.mean : v.std;
-        for (size_t i = 0; i < 3; ++i) dst[i] = float(a->arr[i].num);
+        for (size_t i = 0; i < 3; ++i)
+            if (!number_to_f32(a->arr[i], &dst[i]))
+                return make_error(BH07_ERR_FORMAT, "config.json: %s needs 3 numbers", key);
     }
     hp.chunk_len = r.u32(&cfg, "action_chunk_length", "config");
     hp.default_steps = r.u32(&cfg, "num_inference_timesteps", "config", 4);

@@ -33,6 +33,27 @@ bool preset_hparams(const std::string &name, HParams *out) {
         hp.n_views = 2;
         hp.n_frames = 2;
         hp.max_text_tokens = 16;
+    } else if (name == "micro") {  // the smallest whole model: seeds for the fuzzers
+        hp.action_dim = hp.state_dim = 8;
+        hp.vit.image_size = 28;  // 2x2 patches -> 1 token per frame
+        hp.vit.dim = 8;
+        hp.vit.n_layers = 1;
+        hp.vit.n_heads = 2;
+        hp.vit.mlp_dim = 16;
+        hp.llm.n_layers = 1;
+        hp.llm.n_heads = 2;
+        hp.llm.n_kv_heads = 1;
+        hp.llm.head_dim = 8;
+        hp.llm.vocab_size = 16;
+        hp.llm.und_dim = 16;
+        hp.llm.und_mlp = 16;
+        hp.llm.act_dim = 8;
+        hp.llm.act_mlp = 16;
+        hp.chunk_len = 2;
+        hp.n_latents = 2;
+        hp.n_views = 1;
+        hp.n_frames = 2;
+        hp.max_text_tokens = 4;
     } else if (name == "wide" || name == "full") {
         const bool full = name == "full";
         hp.vit.image_size = 224;

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 
 #include "base/half.h"
@@ -18,39 +19,70 @@ SafetensorsFile::~SafetensorsFile() {
 }
 
 Status SafetensorsFile::open(const std::string &path, std::unique_ptr<SafetensorsFile> *out) {
-    int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    // Non-blocking: a FIFO or device must not hang the converter; only regular files are read.
+    int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
     if (fd < 0)
         return make_error(BH07_ERR_IO, "cannot open '%s': %s", path.c_str(), std::strerror(errno));
     struct stat st;
-    if (fstat(fd, &st) != 0 || st.st_size < 8) {
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        ::close(fd);
+        return make_error(BH07_ERR_IO, "'%s' is not a regular file", path.c_str());
+    }
+    if (st.st_size < 8) {
         ::close(fd);
         return make_error(BH07_ERR_FORMAT, "'%s' is too short for safetensors", path.c_str());
     }
     std::unique_ptr<SafetensorsFile> f(new SafetensorsFile());
-    f->size_ = size_t(st.st_size);
-    void *m = mmap(nullptr, f->size_, PROT_READ, MAP_PRIVATE, fd, 0);
+    void *m = mmap(nullptr, size_t(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0);
     ::close(fd);
     if (m == MAP_FAILED) return make_error(BH07_ERR_IO, "cannot map '%s'", path.c_str());
     f->map_ = static_cast<const uint8_t *>(m);
+    f->size_ = size_t(st.st_size);
+    BH07_TRY(f->parse(f->map_, f->size_, path));
+    *out = std::move(f);
+    return Status::Ok();
+}
+
+Status SafetensorsFile::parse_borrowed(const uint8_t *data, size_t size, const std::string &name,
+                                       std::unique_ptr<SafetensorsFile> *out) {
+    std::unique_ptr<SafetensorsFile> f(new SafetensorsFile());
+    BH07_TRY(f->parse(data, size, name));
+    *out = std::move(f);
+    return Status::Ok();
+}
+
+namespace {
+// A JSON number that is an exact integer in 0 .. max (doubles beyond 2^53 are not exact).
+bool as_count(const json::Value &v, uint64_t max, uint64_t *out) {
+    if (!v.is_number() || !(v.num >= 0) || v.num > double(max) || v.num != std::floor(v.num))
+        return false;
+    *out = uint64_t(v.num);
+    return true;
+}
+}  // namespace
+
+Status SafetensorsFile::parse(const uint8_t *bytes, size_t size, const std::string &path) {
+    if (size < 8)
+        return make_error(BH07_ERR_FORMAT, "'%s' is too short for safetensors", path.c_str());
     uint64_t hlen;
-    std::memcpy(&hlen, f->map_, 8);
-    if (hlen > f->size_ - 8)
+    std::memcpy(&hlen, bytes, 8);
+    if (hlen > size - 8)
         return make_error(BH07_ERR_FORMAT, "'%s': header length %llu exceeds the file",
                           path.c_str(), (unsigned long long)hlen);
     json::Value head;
-    BH07_TRY(
-        with_context(json::parse(reinterpret_cast<const char *>(f->map_ + 8), size_t(hlen), &head),
-                     path.c_str()));
+    BH07_TRY(with_context(
+        json::parse(reinterpret_cast<const char *>(bytes + 8), size_t(hlen), &head), path.c_str()));
     if (head.type != json::Value::kObject)
         return make_error(BH07_ERR_FORMAT, "'%s': header is not an object", path.c_str());
-    const uint8_t *data = f->map_ + 8 + hlen;
-    const uint64_t data_size = f->size_ - 8 - hlen;
+    const uint8_t *data = bytes + 8 + hlen;
+    const uint64_t data_size = size - 8 - hlen;
+    const uint64_t kMaxExact = uint64_t(1) << 53;
     for (const auto &kv : head.obj) {
         if (kv.first == "__metadata__") continue;
         const json::Value *dt = kv.second.get("dtype"), *sh = kv.second.get("shape"),
                           *off = kv.second.get("data_offsets");
         if (!dt || dt->type != json::Value::kString || !sh || sh->type != json::Value::kArray ||
-            !off || off->type != json::Value::kArray || off->arr.size() != 2)
+            sh->arr.size() > 8 || !off || off->type != json::Value::kArray || off->arr.size() != 2)
             return make_error(BH07_ERR_FORMAT, "'%s': tensor '%s' has a bad header entry",
                               path.c_str(), kv.first.c_str());
         SafeTensor t;
@@ -61,23 +93,25 @@ Status SafetensorsFile::open(const std::string &path, std::unique_ptr<Safetensor
             return make_error(BH07_ERR_UNSUPPORTED,
                               "'%s': tensor '%s' has dtype %s (F32/F16/BF16 only)", path.c_str(),
                               kv.first.c_str(), t.dtype.c_str());
+        // The element count is bounded by the data really there, so no product can wrap.
         t.n_elems = 1;
         for (const auto &d : sh->arr) {
-            if (!d.is_number() || d.num < 0 || d.num > 1e12)
+            uint64_t n = 0;
+            if (!as_count(d, kMaxExact, &n) || (n && t.n_elems > data_size / esize / n))
                 return make_error(BH07_ERR_FORMAT, "'%s': tensor '%s' has a bad shape",
                                   path.c_str(), kv.first.c_str());
-            t.shape.push_back(uint64_t(d.num));
-            t.n_elems *= uint64_t(d.num);
+            t.shape.push_back(n);
+            t.n_elems *= n;
         }
-        uint64_t b = uint64_t(off->arr[0].num), e = uint64_t(off->arr[1].num);
-        if (b > e || e > data_size || e - b != t.n_elems * esize)
+        uint64_t b = 0, e = 0;
+        if (!as_count(off->arr[0], kMaxExact, &b) || !as_count(off->arr[1], kMaxExact, &e) ||
+            b > e || e > data_size || e - b != t.n_elems * esize)
             return make_error(BH07_ERR_FORMAT, "'%s': tensor '%s' data offsets do not fit",
                               path.c_str(), kv.first.c_str());
         t.data = data + b;
         t.n_bytes = e - b;
-        f->tensors_[kv.first] = std::move(t);
+        tensors_[kv.first] = std::move(t);
     }
-    *out = std::move(f);
     return Status::Ok();
 }
 

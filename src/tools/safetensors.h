@@ -26,9 +26,13 @@ class SafetensorsFile {
   public:
     ~SafetensorsFile();
     static Status open(const std::string &path, std::unique_ptr<SafetensorsFile> *out);
+    // Over bytes the caller keeps alive (fuzzing, tests); `name` appears in messages.
+    static Status parse_borrowed(const uint8_t *data, size_t size, const std::string &name,
+                                 std::unique_ptr<SafetensorsFile> *out);
     const std::map<std::string, SafeTensor> &tensors() const { return tensors_; }
 
   private:
+    Status parse(const uint8_t *bytes, size_t size, const std::string &name);
     const uint8_t *map_ = nullptr;
     size_t size_ = 0;
     std::map<std::string, SafeTensor> tensors_;

@@ -1,0 +1,14 @@
+# libFuzzer harnesses (clang only; configured with -DBH07_FUZZ=ON, which also instruments the
+# library). tests/fuzz/run_fuzzers.sh builds them with ASan+UBSan, makes the seed corpora with
+# the converter and runs each for a given time.
+set(BH07_FUZZERS fuzz_gguf_buffer fuzz_gguf_file fuzz_safetensors fuzz_config_json fuzz_image)
+foreach(f ${BH07_FUZZERS})
+  add_executable(${f} ${f}.cpp)
+  target_link_libraries(${f} PRIVATE bh07_objects)
+  target_link_options(${f} PRIVATE -fsanitize=fuzzer)
+  target_compile_options(${f} PRIVATE ${BH07_WARNINGS})
+endforeach()
+target_sources(fuzz_safetensors PRIVATE ${PROJECT_SOURCE_DIR}/src/tools/safetensors.cpp
+  ${PROJECT_SOURCE_DIR}/src/tools/json.cpp)
+target_sources(fuzz_config_json PRIVATE ${PROJECT_SOURCE_DIR}/src/tools/checkpoint.cpp
+  ${PROJECT_SOURCE_DIR}/src/tools/safetensors.cpp ${PROJECT_SOURCE_DIR}/src/tools/json.cpp)

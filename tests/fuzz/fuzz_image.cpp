@@ -1,0 +1,72 @@
+// Camera frames of random sizes, strides and views into a tiny model's session
+// (bh07_context_push_image: checks, centre crop, bilinear resize, normalisation, vision encoder).
+// The model comes from $BH07_FUZZ_MODEL. Input: 12 bytes of geometry, then pixels (repeated to
+// fill the buffer).
+#include <sanitizer/asan_interface.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+
+#include "bh07.h"
+
+namespace {
+bh07_model *g_model;
+bh07_session *g_session;
+uint32_t g_views;
+
+constexpr size_t kCapacity = size_t(511) * (511 * 3 + 255) + 64;
+
+uint32_t u32(const uint8_t *p) {
+    uint32_t v;
+    std::memcpy(&v, p, 4);
+    return v;
+}
+}  // namespace
+
+extern "C" int LLVMFuzzerInitialize(int *, char ***) {
+    const char *path = std::getenv("BH07_FUZZ_MODEL");
+    if (!path || bh07_model_load(path, nullptr, &g_model) != BH07_OK) {
+        std::fprintf(stderr, "fuzz_image: set BH07_FUZZ_MODEL to a tiny model (%s)\n",
+                     bh07_last_error());
+        std::exit(2);
+    }
+    bh07_session_params sp;
+    bh07_session_params_init(&sp);
+    sp.n_threads = 1;
+    if (bh07_session_create(g_model, &sp, &g_session) != BH07_OK) std::exit(2);
+    bh07_model_info info;
+    info.struct_size = sizeof(info);
+    if (bh07_model_get_info(g_model, &info) != BH07_OK) std::exit(2);
+    g_views = info.n_views;
+    return 0;
+}
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
+    if (size < 12) return 0;
+    // Sides up to 511 and row padding up to 255 bytes keep each frame under 0.9 MB; the view may
+    // be out of range and the stride below the row on purpose.
+    const uint32_t width = u32(data) % 512, height = u32(data + 4) % 512;
+    const uint32_t pad = data[8], view = data[9] % 4, flags = data[10];
+    const uint32_t row = width * 3;
+    const uint32_t stride = (flags & 1) ? 0 : (flags & 2) ? (row > pad ? row - pad : 0) : row + pad;
+    const size_t pitch = stride ? stride : row;
+    // Exactly the bytes the geometry claims are addressable: the rest of one reused buffer is
+    // poisoned, so ASan reports any read past them (and no input pays for a fresh allocation).
+    const size_t total = size_t(height) * pitch;
+    static uint8_t *buf = new uint8_t[kCapacity];
+    ASAN_UNPOISON_MEMORY_REGION(buf, kCapacity);
+    const size_t n = size - 12 ? size - 12 : 1;
+    static const uint8_t zero = 0;
+    const uint8_t *src = size > 12 ? data + 12 : &zero;
+    for (size_t at = 0; at < total; at += n) std::memcpy(buf + at, src, std::min(n, total - at));
+    ASAN_POISON_MEMORY_REGION(buf + total, kCapacity - total);
+    bh07_image img = {sizeof(bh07_image), view, width, height, stride, buf};
+    bh07_status st = bh07_context_push_image(g_session, &img);
+    const bool valid = width && height && view < g_views && (stride == 0 || stride >= row);
+    if ((st == BH07_OK) != valid) __builtin_trap();
+    return 0;
+}

@@ -1,0 +1,24 @@
+// The converter's safetensors reader: header JSON, dtypes, shapes, offsets; every tensor it
+// accepts is then read whole (its extent must really be inside the buffer).
+#include <cstdint>
+#include <vector>
+
+#include "fuzz_common.h"
+#include "tools/safetensors.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
+    bh07::fuzz::AlignedCopy copy(data, size);
+    std::unique_ptr<bh07::SafetensorsFile> f;
+    bh07::Status st = bh07::SafetensorsFile::parse_borrowed(copy.data, copy.size, "fuzz", &f);
+    if (!st.ok()) {
+        if (st.message[0] == 0) __builtin_trap();
+        return 0;
+    }
+    std::vector<float> out;
+    for (const auto &kv : f->tensors()) {
+        if (kv.second.n_elems * 2 > size) __builtin_trap();  // bounded by the bytes really there
+        out.resize(size_t(kv.second.n_elems));
+        bh07::safetensor_to_f32(kv.second, out.data());
+    }
+    return 0;
+}

@@ -1,0 +1,69 @@
+"""Seed corpora for the fuzzers, from files the project's own tools make.
+
+    make_seeds.py CONVERTER CORPUS_DIR
+
+gguf: bh07-convert --random micro (every weight type) and tiny; safetensors and config.json: the
+reference checkpoint writer's tiny layout (tests/reference/make_checkpoint.py), plus short
+safetensors files cut from it (a few of its real tensors, so the fuzzer's inputs stay small);
+image: a handful of geometries. Needs /usr/bin/python3 with torch (make_checkpoint.py).
+"""
+import json
+import os
+import struct
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def main():
+    converter, out = sys.argv[1], sys.argv[2]
+    dirs = {k: os.path.join(out, k) for k in ("gguf", "safetensors", "config_json", "image")}
+    for d in dirs.values():
+        os.makedirs(d, exist_ok=True)
+    for t in ("f32", "f16", "bf16", "q8_0", "q4_0"):
+        subprocess.run([converter, "--random", "micro", os.path.join(dirs["gguf"], f"micro_{t}.gguf"),
+                        "--seed", "3", "--type", t, "--quiet"], check=True)
+    subprocess.run([converter, "--random", "tiny", os.path.join(dirs["gguf"], "tiny_q8_0.gguf"),
+                    "--seed", "3", "--type", "q8_0", "--layers", "1", "--quiet"], check=True)
+
+    ck = os.path.join(out, "checkpoint")
+    subprocess.run(["/usr/bin/python3", os.path.join(HERE, "..", "reference", "make_checkpoint.py"),
+                    "--preset", "tiny", "--layers", "1", "--dtype", "bf16", "--out", ck], check=True)
+    with open(os.path.join(ck, "config.json")) as f:
+        cfg = json.load(f)
+    with open(os.path.join(dirs["config_json"], "tiny.json"), "w") as f:
+        json.dump(cfg, f)
+    variant = dict(cfg, image_mean=[0.5, 0.5, 0.5], image_std=[0.5, 0.5, 0.5],
+                   sequence_template=["obs", "state", "text", "actions"], num_latent_queries=0)
+    with open(os.path.join(dirs["config_json"], "h05_order.json"), "w") as f:
+        json.dump(variant, f)
+
+    with open(os.path.join(ck, "model.safetensors"), "rb") as f:
+        blob = f.read()
+    (hlen,) = struct.unpack("<Q", blob[:8])
+    head = json.loads(blob[8:8 + hlen])
+    data = blob[8 + hlen:]
+    small = sorted((k for k in head if k != "__metadata__"),
+                   key=lambda k: head[k]["data_offsets"][1] - head[k]["data_offsets"][0])
+    for n in (1, 3, 8):
+        picked, new_head, payload = small[:n], {"__metadata__": {"format": "pt"}}, b""
+        for k in picked:
+            b, e = head[k]["data_offsets"]
+            new_head[k] = dict(head[k], data_offsets=[len(payload), len(payload) + e - b])
+            payload += data[b:e]
+        text = json.dumps(new_head).encode()
+        with open(os.path.join(dirs["safetensors"], f"cut_{n}.safetensors"), "wb") as f:
+            f.write(struct.pack("<Q", len(text)) + text + payload)
+
+    for i, (w, h, pad, view, flags) in enumerate(
+            [(64, 48, 0, 0, 1), (93, 71, 5, 1, 0), (1, 300, 0, 0, 1), (300, 1, 17, 1, 0), (511, 511, 255, 0, 0),
+             (56, 56, 2, 0, 2)]):
+        geom = struct.pack("<IIBBBB", w, h, pad, view, flags, 0)
+        with open(os.path.join(dirs["image"], f"frame_{i}"), "wb") as f:
+            f.write(geom + bytes((j * 37 + i) & 0xff for j in range(97)))
+    print(f"seeds in {out}")
+
+
+if __name__ == "__main__":
+    main()
