@@ -118,6 +118,10 @@ BH07_API const char *bh07_status_string(bh07_status status);
 /* Message of the last failed call made on this thread (never NULL; "" if none). Valid until the
  * next failing call on this thread. */
 BH07_API const char *bh07_last_error(void);
+/* The kernel path this process runs: "generic", "avx2", "avx2+avxvnni",
+ * "avx2+avx512vnni+avx512bf16", ... It is chosen once, at first use, from the CPU and the
+ * BH07_KERNEL environment variable (see bh07_model_load); static storage, never NULL. */
+BH07_API const char *bh07_kernel_path(void);
 
 typedef struct bh07_model bh07_model;     /* immutable after load; shareable across threads */
 typedef struct bh07_session bh07_session; /* one thread at a time */
@@ -257,9 +261,9 @@ BH07_API bh07_status bh07_session_create(const bh07_model *model, const bh07_ses
  * region). arena must be aligned to BH07_ARENA_ALIGNMENT bytes (INVALID_ARGUMENT otherwise) and
  * hold at least bh07_session_plan's arena_bytes (CAPACITY otherwise); it must stay valid until
  * bh07_session_free, and is never freed by the library. Every buffer the context, forward and
- * sampling calls touch lies in it. Creation itself still makes a few small heap allocations of
- * its own, independent of the model's sizes: the session handle, the attention block mask
- * (O((n_slots / 32)^2) bytes) and the n_threads - 1 worker threads (none with n_threads = 1). */
+ * sampling calls touch lies in it. Creation itself still makes a few dozen small heap allocations
+ * of its own: the session handle, the attention block mask (O((n_slots / 32)^2) bytes, a few KB
+ * for the full model) and the thread pool with its n_threads - 1 workers (none for 1 thread). */
 BH07_API bh07_status bh07_session_create_in(const bh07_model *model,
                                             const bh07_session_params *params, void *arena,
                                             size_t arena_bytes, bh07_session **out_session);

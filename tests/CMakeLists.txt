@@ -50,12 +50,17 @@ foreach(m tiny tiny_q8_0 tiny_q4_0)
   set_tests_properties(api_c99_${m}_generic PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
     ENVIRONMENT "BH07_KERNEL=generic")
 endforeach()
-# And with each narrower x86 path (on a CPU without them these fall back, and still pass).
+# And with each narrower x86 path. On a CPU without that path the program exits 77 and ctest
+# reports the test as skipped (a fallback run would only repeat another path's test).
 foreach(path avx2 avxvnni)
+  set(expect ${path})
+  if(path STREQUAL "avxvnni")
+    set(expect "avx2+avxvnni")
+  endif()
   foreach(m tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16)
     add_test(NAME api_c99_${m}_${path} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
     set_tests_properties(api_c99_${m}_${path} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
-      ENVIRONMENT "BH07_KERNEL=${path}")
+      ENVIRONMENT "BH07_KERNEL=${path};BH07_EXPECT_KERNEL=${expect}" SKIP_RETURN_CODE 77)
   endforeach()
 endforeach()
 # The same program against the static library.

@@ -6,6 +6,7 @@
 
 #include "base/status.h"
 #include "bh07.h"
+#include "core/cpu.h"
 #include "model/model.h"
 #include "session/session.h"
 
@@ -101,6 +102,9 @@ bh07::Status read_struct(const T *src, size_t min_size, const char *name, T *dst
 template <class T>
 bh07::Status write_struct(const T &src, size_t min_size, const char *name, T *dst) {
     const uint32_t size = dst->struct_size;
+    if (size > BH07_MAX_STRUCT_SIZE)
+        return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "%s.struct_size is %u (at most %d)",
+                                name, size, BH07_MAX_STRUCT_SIZE);
     if (size < min_size)
         return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
                                 "%s.struct_size is %u, at least %zu: set it to sizeof(%s)", name,
@@ -215,6 +219,10 @@ const char *bh07_status_string(bh07_status status) {
 
 const char *bh07_last_error(void) {
     return t_last_error;
+}
+
+const char *bh07_kernel_path(void) {
+    return bh07::kernel_path_name();
 }
 
 void bh07_model_params_init(bh07_model_params *params) {

@@ -172,6 +172,230 @@ static int all_finite(const float *x, size_t n) {
     return 1;
 }
 
+/* The reference answer on a session: observe step 0, seed 1234 (what main's first session gave). */
+static int gives_reference(bh07_session *s, const float *ref, float *act, size_t n_act) {
+    return observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK &&
+           memcmp(ref, act, n_act * sizeof(float)) == 0;
+}
+
+/* Freeing the model first defers its free to the last session (ASan/UBSan runs see any misuse). */
+static void test_model_outlived_by_sessions(const char *path, const float *ref, float *act,
+                                            size_t n_act) {
+    bh07_model *m = NULL;
+    bh07_session *a = NULL, *b = NULL;
+    bh07_session_params sp;
+    bh07_session_params_init(&sp);
+    sp.n_threads = 2;
+    if (bh07_model_load(path, NULL, &m) != BH07_OK) {
+        CHECK(0, "reload: %s", bh07_last_error());
+        return;
+    }
+    CHECK(bh07_session_create(m, &sp, &a) == BH07_OK && bh07_session_create(m, &sp, &b) == BH07_OK,
+          "two sessions");
+    bh07_model_free(m); /* the sessions keep it alive */
+    CHECK(gives_reference(a, ref, act, n_act), "session after bh07_model_free");
+    bh07_session_free(a);
+    CHECK(gives_reference(b, ref, act, n_act), "last session after bh07_model_free");
+    bh07_session_free(b); /* frees the model */
+}
+
+/* bh07_session_plan: exact arena bytes, flops, no allocation; bh07_session_create_in. */
+static void test_plan_and_caller_arena(const float *ref, float *act, size_t n_act) {
+    bh07_session_params sp;
+    bh07_plan_info plan;
+    bh07_memory_info mi;
+    bh07_session *s = NULL, *sentinel = (bh07_session *)&g_pass;
+    void *raw;
+    uint8_t *arena;
+    long n;
+    bh07_session_params_init(&sp);
+    sp.n_threads = 1;
+    memset(&plan, 0, sizeof(plan));
+    plan.struct_size = sizeof(plan);
+    alloc_count_begin();
+    CHECK(bh07_session_plan(g_model, &sp, &plan) == BH07_OK, "plan: %s", bh07_last_error());
+    n = alloc_count_end();
+    CHECK(n == 0, "bh07_session_plan made %ld heap allocations", n);
+    CHECK(
+        plan.n_threads == 1 && plan.arena_bytes > 0 && plan.arena_alignment == BH07_ARENA_ALIGNMENT,
+        "plan fields");
+    CHECK(plan.flops_image > 0 && plan.flops_forward > plan.flops_step && plan.flops_step > 0 &&
+              plan.flops_sample == plan.flops_step * g_info.default_steps,
+          "plan flops");
+    CHECK(plan.max_text_tokens == g_info.max_text_tokens && plan.n_slots > plan.max_text_tokens,
+          "plan sizes");
+    printf("plan: arena %llu bytes, image %.3g, forward %.3g, step %.3g, sample %.3g flop\n",
+           (unsigned long long)plan.arena_bytes, (double)plan.flops_image,
+           (double)plan.flops_forward, (double)plan.flops_step, (double)plan.flops_sample);
+    EXPECT_STATUS(bh07_session_plan(NULL, &sp, &plan), BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(bh07_session_plan(g_model, &sp, NULL), BH07_ERR_INVALID_ARGUMENT, NULL);
+    sp.n_threads = -3;
+    EXPECT_STATUS(bh07_session_plan(g_model, &sp, &plan), BH07_ERR_INVALID_ARGUMENT, NULL);
+    sp.n_threads = 1;
+    sp.max_text_tokens = BH07_MAX_TEXT_TOKENS + 1;
+    EXPECT_STATUS(bh07_session_plan(g_model, &sp, &plan), BH07_ERR_INVALID_ARGUMENT, NULL);
+    sp.max_text_tokens = 0;
+
+    /* the caller's arena: alignment, capacity, then a session that gives the reference answer */
+    raw = malloc((size_t)plan.arena_bytes + 2 * BH07_ARENA_ALIGNMENT);
+    arena = (uint8_t *)raw + (BH07_ARENA_ALIGNMENT - (uintptr_t)raw % BH07_ARENA_ALIGNMENT);
+    EXPECT_STATUS(bh07_session_create_in(g_model, &sp, arena + 8, (size_t)plan.arena_bytes, &s),
+                  BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(
+        bh07_session_create_in(g_model, &sp, arena, (size_t)plan.arena_bytes - 1, &sentinel),
+        BH07_ERR_CAPACITY, NULL);
+    CHECK(sentinel == (bh07_session *)&g_pass, "out_session written on failure");
+    EXPECT_STATUS(bh07_session_create_in(g_model, &sp, NULL, 1u << 20, &s),
+                  BH07_ERR_INVALID_ARGUMENT, NULL);
+    alloc_count_begin();
+    EXPECT_STATUS(bh07_session_create_in(g_model, &sp, arena, (size_t)plan.arena_bytes, &s),
+                  BH07_OK, NULL);
+    n = alloc_count_end();
+    printf("create_in (1 thread): %ld small heap allocations besides the caller's arena\n", n);
+    if (s) {
+        mi.struct_size = sizeof(mi);
+        CHECK(bh07_session_get_memory(s, &mi) == BH07_OK && mi.arena_bytes == plan.arena_bytes,
+              "caller arena reported");
+        CHECK(gives_reference(s, ref, act, n_act), "session in the caller's arena");
+        alloc_count_begin();
+        CHECK(gives_reference(s, ref, act, n_act), "again");
+        n = alloc_count_end();
+        CHECK(n == 0, "%ld allocations in a caller-arena control step", n);
+        bh07_session_free(s);
+    }
+    /* the plan is what create takes */
+    s = new_session(1);
+    mi.struct_size = sizeof(mi);
+    CHECK(bh07_session_get_memory(s, &mi) == BH07_OK && mi.arena_bytes == plan.arena_bytes,
+          "plan %llu vs arena %llu", (unsigned long long)plan.arena_bytes,
+          (unsigned long long)mi.arena_bytes);
+    bh07_session_free(s);
+    free(raw);
+}
+
+/* bh07_model_load_from_memory: the same answers as from the file; alignment checked. */
+static void test_model_from_memory(const char *path, const float *ref, float *act, size_t n_act) {
+    FILE *f = fopen(path, "rb");
+    long size;
+    void *raw;
+    uint8_t *bytes;
+    bh07_model *m = NULL, *saved = g_model;
+    bh07_session *s;
+    if (!f) {
+        CHECK(0, "cannot reopen %s", path);
+        return;
+    }
+    fseek(f, 0, SEEK_END);
+    size = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    raw = malloc((size_t)size + 64);
+    bytes = (uint8_t *)raw + (64 - (uintptr_t)raw % 64);
+    CHECK(fread(bytes, 1, (size_t)size, f) == (size_t)size, "read model");
+    fclose(f);
+    EXPECT_STATUS(bh07_model_load_from_memory(NULL, 10, NULL, &m), BH07_ERR_INVALID_ARGUMENT, NULL);
+    memmove(bytes + 1, bytes, (size_t)size);
+    EXPECT_STATUS(bh07_model_load_from_memory(bytes + 1, (size_t)size, NULL, &m),
+                  BH07_ERR_INVALID_ARGUMENT, NULL);
+    memmove(bytes, bytes + 1, (size_t)size);
+    EXPECT_STATUS(bh07_model_load_from_memory(bytes, (size_t)size - 100, NULL, &m), BH07_ERR_FORMAT,
+                  NULL);
+    EXPECT_STATUS(bh07_model_load_from_memory(bytes, (size_t)size, NULL, &m), BH07_OK, NULL);
+    if (m) {
+        g_model = m; /* new_session uses g_model */
+        s = new_session(2);
+        CHECK(gives_reference(s, ref, act, n_act), "model from memory gives the file's answer");
+        bh07_model_free(m); /* the session outlives the handle, the caller's bytes outlive both */
+        CHECK(gives_reference(s, ref, act, n_act), "after bh07_model_free");
+        bh07_session_free(s);
+        g_model = saved;
+    }
+    free(raw);
+}
+
+/* One struct_size rule for every struct: the minimum, a newer (longer) struct with zero or
+ * non-zero tail, an absurd size. */
+static void test_struct_size_rule(const char *path) {
+    union {
+        bh07_model_params mp;
+        bh07_session_params sp;
+        bh07_sample_params smp;
+        bh07_image img;
+        bh07_model_info info;
+        bh07_memory_info mem;
+        bh07_plan_info plan;
+        uint8_t bytes[256];
+    } u;
+    bh07_model *m = NULL;
+    bh07_session *s = new_session(1), *t = NULL;
+    float *act = (float *)calloc((size_t)g_info.chunk_len * g_info.action_dim, sizeof(float));
+    const size_t n_act = (size_t)g_info.chunk_len * g_info.action_dim;
+
+    memset(&u, 0, sizeof(u));
+    bh07_model_params_init(&u.mp);
+    u.mp.struct_size = BH07_MODEL_PARAMS_MIN_SIZE - 1;
+    EXPECT_STATUS(bh07_model_load(path, &u.mp, &m), BH07_ERR_INVALID_ARGUMENT, NULL);
+    u.mp.struct_size = sizeof(u.mp) + 16; /* a newer header's struct, new fields zero */
+    EXPECT_STATUS(bh07_model_load(path, &u.mp, &m), BH07_OK, NULL);
+    bh07_model_free(m);
+    u.bytes[sizeof(u.mp) + 3] = 1; /* ... and one this library cannot honour */
+    EXPECT_STATUS(bh07_model_load(path, &u.mp, &m), BH07_ERR_UNSUPPORTED, NULL);
+    u.mp.struct_size = BH07_MAX_STRUCT_SIZE + 1;
+    EXPECT_STATUS(bh07_model_load(path, &u.mp, &m), BH07_ERR_INVALID_ARGUMENT, NULL);
+
+    memset(&u, 0, sizeof(u));
+    bh07_session_params_init(&u.sp);
+    u.sp.struct_size = BH07_SESSION_PARAMS_MIN_SIZE - 1;
+    EXPECT_STATUS(bh07_session_create(g_model, &u.sp, &t), BH07_ERR_INVALID_ARGUMENT, NULL);
+    u.sp.struct_size = sizeof(u.sp) + 8;
+    u.sp.n_threads = 1;
+    EXPECT_STATUS(bh07_session_create(g_model, &u.sp, &t), BH07_OK, NULL);
+    bh07_session_free(t);
+    u.bytes[sizeof(u.sp) + 7] = 9;
+    EXPECT_STATUS(bh07_session_create(g_model, &u.sp, &t), BH07_ERR_UNSUPPORTED, NULL);
+
+    CHECK(observe(s, 0) == BH07_OK, "observe for the struct rule");
+    memset(&u, 0, sizeof(u));
+    bh07_sample_params_init(&u.smp);
+    u.smp.struct_size = BH07_SAMPLE_PARAMS_MIN_SIZE - 1;
+    EXPECT_STATUS(bh07_sample_actions(s, &u.smp, act, n_act), BH07_ERR_INVALID_ARGUMENT, s);
+    u.smp.struct_size = sizeof(u.smp) + 32;
+    EXPECT_STATUS(bh07_sample_actions(s, &u.smp, act, n_act), BH07_OK, s);
+    u.bytes[sizeof(u.smp) + 31] = 1;
+    EXPECT_STATUS(bh07_sample_actions(s, &u.smp, act, n_act), BH07_ERR_UNSUPPORTED, s);
+
+    memset(&u, 0, sizeof(u));
+    u.img.struct_size = BH07_IMAGE_MIN_SIZE - 1;
+    u.img.width = IMG_W;
+    u.img.height = IMG_H;
+    u.img.rgb = g_pixels;
+    EXPECT_STATUS(bh07_context_push_image(s, &u.img), BH07_ERR_INVALID_ARGUMENT, s);
+    u.img.struct_size = sizeof(u.img) + 8;
+    EXPECT_STATUS(bh07_context_push_image(s, &u.img), BH07_OK, s);
+
+    /* filled structs: only struct_size bytes are written, struct_size set to what was written */
+    memset(&u, 0xab, sizeof(u));
+    u.info.struct_size = BH07_MODEL_INFO_MIN_SIZE - 1;
+    EXPECT_STATUS(bh07_model_get_info(g_model, &u.info), BH07_ERR_INVALID_ARGUMENT, NULL);
+    u.info.struct_size = BH07_MODEL_INFO_MIN_SIZE;
+    EXPECT_STATUS(bh07_model_get_info(g_model, &u.info), BH07_OK, NULL);
+    CHECK(u.info.struct_size == BH07_MODEL_INFO_MIN_SIZE && u.info.n_params == g_info.n_params &&
+              u.bytes[BH07_MODEL_INFO_MIN_SIZE] == 0xab,
+          "an old, short bh07_model_info");
+    u.info.struct_size = sizeof(u.info) + 40;
+    EXPECT_STATUS(bh07_model_get_info(g_model, &u.info), BH07_OK, NULL);
+    CHECK(u.info.struct_size == sizeof(u.info) && u.bytes[sizeof(u.info)] == 0xab,
+          "a newer, longer bh07_model_info");
+    memset(&u, 0, sizeof(u));
+    u.mem.struct_size = BH07_MEMORY_INFO_MIN_SIZE - 1;
+    EXPECT_STATUS(bh07_session_get_memory(s, &u.mem), BH07_ERR_INVALID_ARGUMENT, NULL);
+    u.plan.struct_size = BH07_PLAN_INFO_MIN_SIZE - 1;
+    EXPECT_STATUS(bh07_session_plan(g_model, NULL, &u.plan), BH07_ERR_INVALID_ARGUMENT, NULL);
+    u.plan.struct_size = BH07_MAX_STRUCT_SIZE + 1;
+    EXPECT_STATUS(bh07_session_plan(g_model, NULL, &u.plan), BH07_ERR_INVALID_ARGUMENT, NULL);
+    bh07_session_free(s);
+    free(act);
+}
+
 int main(int argc, char **argv) {
     size_t n_act, n_lat;
     float *ref_actions, *ref_latents, *act, *lat, *prefix;
@@ -183,6 +407,17 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: %s MODEL.gguf\n", argv[0]);
         return 2;
     }
+    /* A run meant for one kernel path (BH07_KERNEL narrows, never widens) is skipped, loudly, on a
+     * CPU that falls back to another: it would only repeat that other path's run. */
+    {
+        const char *want = getenv("BH07_EXPECT_KERNEL");
+        if (want && strcmp(want, bh07_kernel_path()) != 0) {
+            printf("SKIP: this run is for the %s kernel path; this CPU runs %s\n", want,
+                   bh07_kernel_path());
+            return 77;
+        }
+    }
+    printf("kernel path: %s\n", bh07_kernel_path());
 
     /* --- version and strings */
     CHECK(bh07_abi_version() == BH07_ABI_VERSION, "abi version %u", bh07_abi_version());
@@ -303,20 +538,26 @@ int main(int argc, char **argv) {
         n = alloc_count_end();
         CHECK(!COUNT_ALLOCS || n > 0, "allocation counter saw nothing during session_create");
         bh07_session_free(probe);
-        observe(s, 2);
-        sample(s, 1, NULL, 0, act); /* warm-up */
+        CHECK(observe(s, 2) == BH07_OK && sample(s, 1, NULL, 0, act) == BH07_OK, "warm-up");
+        /* every status is checked inside the window: a call that failed early would allocate
+         * nothing and prove nothing */
         alloc_count_begin();
         for (step = 0; step < 3; ++step) {
-            observe(s, step);
-            bh07_get_latents(s, lat, n_lat);
-            sample(s, (uint64_t)step, NULL, 0, act);
-            sample(s, (uint64_t)step, prefix, 2, act);
+            CHECK(observe(s, step) == BH07_OK, "observe in the window");
+            CHECK(g_info.n_latents == 0 || bh07_get_latents(s, lat, n_lat) == BH07_OK,
+                  "get_latents in the window");
+            CHECK(sample(s, (uint64_t)step, NULL, 0, act) == BH07_OK, "sample in the window");
+            CHECK(sample(s, (uint64_t)step, prefix, 2, act) == BH07_OK,
+                  "sample with prefix in the window");
         }
-        bh07_context_reset(s);
-        observe(s, 0);
-        bh07_sample_actions(s, NULL, act, n_act);
+        CHECK(bh07_context_reset(s) == BH07_OK, "reset in the window");
+        CHECK(observe(s, 0) == BH07_OK, "observe after reset in the window");
+        CHECK(bh07_sample_actions(s, NULL, act, n_act) == BH07_OK, "default sample in the window");
         /* error paths allocate nothing either */
-        bh07_context_push_state(s, NULL, 3);
+        CHECK(bh07_context_push_state(s, NULL, 3) == BH07_ERR_INVALID_ARGUMENT,
+              "error path in the window");
+        CHECK(bh07_sample_actions(s, NULL, act, n_act + 1) == BH07_ERR_INVALID_ARGUMENT,
+              "sample error path in the window");
         n = alloc_count_end();
         CHECK(!COUNT_ALLOCS || n == 0, "%ld heap allocations in control-loop calls", n);
         printf("allocation check: %s (%ld allocations)\n",
@@ -451,6 +692,11 @@ int main(int argc, char **argv) {
     }
 
     bh07_session_free(s);
+    test_model_outlived_by_sessions(argv[1], ref_actions, act, n_act);
+    test_plan_and_caller_arena(ref_actions, act, n_act);
+    test_model_from_memory(argv[1], ref_actions, act, n_act);
+    test_struct_size_rule(argv[1]);
+    CHECK(strcmp(bh07_status_string(BH07_ERR_NUMERIC), "non-finite result") == 0, "NUMERIC string");
     bh07_model_free(g_model);
     free(ref_actions);
     free(ref_latents);

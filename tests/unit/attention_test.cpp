@@ -106,58 +106,57 @@ TEST(Attention, MaskedMatchesDenseReference) {
         }
 }
 
-TEST(Attention, EveryRowKernelMatchesADoubleReference) {
-    // The SIMD inner loops the CPU has, on head sizes and key counts that reach every block and
-    // remainder (4-key groups, 128/64/32/16-dim blocks, odd key counts).
-    using Scores =
-        void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int, float);
-    using Sum = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int);
-    struct Path {
-        const char *name;
-        bool present;
-        int multiple;
-        Scores scores;
-        Sum sum;
-    };
-    const Path paths[] = {
-        {"avx2", cpu_has_avx2_fma(), 8, attention_detail::scores_avx2,
-         attention_detail::weighted_sum_avx2},
-        {"avx512", cpu_has_avx512(), 16, attention_detail::scores_avx512,
-         attention_detail::weighted_sum_avx512},
-    };
+namespace {
+using Scores = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int,
+                        float);
+using Sum = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int);
+
+// One SIMD path's inner loops against double sums, on head sizes (multiples of the path's
+// width) and key counts that reach every block and remainder (4-key groups, 128/64/32/16-dim
+// blocks, odd key counts).
+void check_row_kernels(const char *name, int multiple, Scores scores, Sum sum) {
     const int stride = 7 * 208;  // rows wider than one head, as in the KV cache
-    for (const Path &path : paths) {
-        if (!path.present) continue;
-        for (int D : {8, 16, 24, 48, 64, 80, 128, 144, 208}) {
-            if (D % path.multiple) continue;
-            for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
-                auto q = randn(size_t(D), 70 + D), k = randn(size_t(stride) * 50, 71),
-                     v = randn(size_t(stride) * 50, 72), p = randn(size_t(n), 73);
-                std::vector<int32_t> keys(static_cast<size_t>(n));
-                for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
-                std::vector<float> s(static_cast<size_t>(n)), o(static_cast<size_t>(D));
-                path.scores(s.data(), q.data(), k.data(), stride, keys.data(), n, D, 0.5f);
-                path.sum(o.data(), p.data(), v.data(), stride, keys.data(), n, D);
+    for (int D : {8, 16, 24, 48, 64, 80, 128, 144, 208}) {
+        if (D % multiple) continue;
+        for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
+            auto q = randn(size_t(D), 70 + D), k = randn(size_t(stride) * 50, 71),
+                 v = randn(size_t(stride) * 50, 72), p = randn(size_t(n), 73);
+            std::vector<int32_t> keys(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
+            std::vector<float> s(static_cast<size_t>(n)), o(static_cast<size_t>(D));
+            scores(s.data(), q.data(), k.data(), stride, keys.data(), n, D, 0.5f);
+            sum(o.data(), p.data(), v.data(), stride, keys.data(), n, D);
+            for (int j = 0; j < n; ++j) {
+                double ref = 0, mag = 0;
+                for (int i = 0; i < D; ++i) {
+                    const double t = double(q[i]) * k[size_t(keys[j]) * stride + i];
+                    ref += t;
+                    mag += std::fabs(t);
+                }
+                ASSERT_NEAR(s[j], 0.5 * ref, 1e-6 * (1 + mag)) << name << " D " << D;
+            }
+            for (int d = 0; d < D; ++d) {
+                double ref = 0, mag = 0;
                 for (int j = 0; j < n; ++j) {
-                    double ref = 0, mag = 0;
-                    for (int i = 0; i < D; ++i) {
-                        const double t = double(q[i]) * k[size_t(keys[j]) * stride + i];
-                        ref += t;
-                        mag += std::fabs(t);
-                    }
-                    ASSERT_NEAR(s[j], 0.5 * ref, 1e-6 * (1 + mag)) << path.name << " D " << D;
+                    const double t = double(p[j]) * v[size_t(keys[j]) * stride + d];
+                    ref += t;
+                    mag += std::fabs(t);
                 }
-                for (int d = 0; d < D; ++d) {
-                    double ref = 0, mag = 0;
-                    for (int j = 0; j < n; ++j) {
-                        const double t = double(p[j]) * v[size_t(keys[j]) * stride + d];
-                        ref += t;
-                        mag += std::fabs(t);
-                    }
-                    ASSERT_NEAR(o[d], ref, 1e-6 * (1 + mag))
-                        << path.name << " D " << D << " n " << n;
-                }
+                ASSERT_NEAR(o[d], ref, 1e-6 * (1 + mag)) << name << " D " << D << " n " << n;
             }
         }
     }
+}
+}  // namespace
+
+TEST(Attention, Avx2RowKernelsMatchADoubleReference) {
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2+FMA on this CPU";
+    check_row_kernels("avx2", 8, attention_detail::scores_avx2,
+                      attention_detail::weighted_sum_avx2);
+}
+
+TEST(Attention, Avx512RowKernelsMatchADoubleReference) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    check_row_kernels("avx512", 16, attention_detail::scores_avx512,
+                      attention_detail::weighted_sum_avx512);
 }

@@ -58,7 +58,8 @@ TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
     }
 }
 
-TEST(Gemm, EveryPathAgreesWithTheGenericPath) {
+TEST(Gemm, Avx2PathAgreesWithTheGenericPath) {
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2+FMA here: the generic path is the only one";
     const int M = 37, N = 45, K = 259;
     auto x = randn(size_t(M) * K, 4), w = randn(size_t(N) * K, 5);
     std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
