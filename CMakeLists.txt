@@ -92,8 +92,14 @@ foreach(t bh07 bh07_static)
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(${t} PRIVATE CXSparse::CXSparse Threads::Threads)
 endforeach()
-set_target_properties(bh07 PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
-  CXX_VISIBILITY_PRESET hidden)
+# SOVERSION is the C ABI version, read from the header, so the two can never disagree.
+file(STRINGS include/bh07.h BH07_ABI_LINE REGEX "^#define BH07_ABI_VERSION [0-9]+")
+string(REGEX REPLACE ".* ([0-9]+)$" "\\1" BH07_ABI_VERSION "${BH07_ABI_LINE}")
+if(NOT BH07_ABI_VERSION MATCHES "^[0-9]+$")
+  message(FATAL_ERROR "cannot read BH07_ABI_VERSION from include/bh07.h")
+endif()
+set_target_properties(bh07 PROPERTIES VERSION ${BH07_ABI_VERSION}.${PROJECT_VERSION}
+  SOVERSION ${BH07_ABI_VERSION} CXX_VISIBILITY_PRESET hidden)
 # Only bh07_* leaves the shared library: the version script also hides what static libraries
 # (libstdc++ pieces, CXSparse) would otherwise re-export.
 target_link_options(bh07 PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/bh07.map"

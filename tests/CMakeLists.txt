@@ -102,9 +102,10 @@ add_test(NAME kernels_portable_path
   COMMAND bh07_unit_tests --gtest_filter=Gemm.*:Attention.*:Quant.*:Ops.*)
 set_tests_properties(kernels_portable_path PROPERTIES LABELS "unit" ENVIRONMENT "BH07_KERNEL=generic")
 
-# The exported symbol list of the shared library: bh07_* only.
+# The exported symbol list of the shared library (bh07_* only) and its SONAME (the ABI version).
 add_test(NAME exported_symbols
-  COMMAND ${CMAKE_COMMAND} -DLIB=$<TARGET_FILE:bh07> -P ${CMAKE_CURRENT_SOURCE_DIR}/check_symbols.cmake)
+  COMMAND ${CMAKE_COMMAND} -DLIB=$<TARGET_FILE:bh07> -DABI=${BH07_ABI_VERSION}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/check_symbols.cmake)
 set_tests_properties(exported_symbols PROPERTIES LABELS "unit")
 
 # Parity against the PyTorch reference (python3-torch): checkpoint -> convert -> golden -> compare.
