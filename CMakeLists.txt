@@ -105,6 +105,11 @@ set_target_properties(bh07 PROPERTIES VERSION ${BH07_ABI_VERSION}.${PROJECT_VERS
 target_link_options(bh07 PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/bh07.map"
   "-Wl,--exclude-libs,ALL")
 set_target_properties(bh07_static PROPERTIES OUTPUT_NAME bh07)
+# A C-only consumer links the static library with its C linker, which knows nothing of C++:
+# the C++ runtime and libm belong in the static library's link interface (and in bh07.pc's
+# Libs.private). GCC and clang on Linux both use libstdc++ unless told otherwise.
+set(BH07_CXX_RUNTIME stdc++ CACHE STRING "C++ runtime library a static consumer links (libc++: c++)")
+target_link_libraries(bh07_static INTERFACE ${BH07_CXX_RUNTIME} m)
 add_library(bh07::bh07 ALIAS bh07)
 add_library(bh07::bh07_static ALIAS bh07_static)
 

@@ -65,8 +65,8 @@ foreach(path avx2 avxvnni)
 endforeach()
 # The same program against the static library.
 add_executable(bh07_api_c99_static_test c/api_c99_test.c)
-target_link_libraries(bh07_api_c99_static_test PRIVATE bh07_static m)
-set_target_properties(bh07_api_c99_static_test PROPERTIES C_STANDARD 99 LINKER_LANGUAGE CXX)
+target_link_libraries(bh07_api_c99_static_test PRIVATE bh07_static)
+set_target_properties(bh07_api_c99_static_test PROPERTIES C_STANDARD 99)  # C linker: as users
 add_test(NAME api_c99_tiny_static COMMAND bh07_api_c99_static_test ${BH07_TEST_MODELS}/tiny.gguf)
 set_tests_properties(api_c99_tiny_static PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
 
@@ -132,3 +132,10 @@ if(BH07_PYTHON)
     ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};PYTHONPATH=${PROJECT_SOURCE_DIR}/bindings/python")
 endif()
 add_subdirectory(bench)
+
+# Downstream consumers against an installed prefix (C-only CMake project with each target, and
+# plain cc lines from pkg-config, shared and --static).
+add_test(NAME consumers_link
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR}
+          ${BH07_TEST_MODELS}/tiny.gguf ${CMAKE_CURRENT_BINARY_DIR}/consumer_work)
+set_tests_properties(consumers_link PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit" TIMEOUT 600)

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Consumers link as they are: install the build into a fresh prefix, then build and run
+# tests/consumer/consumer.c (a C-only program) four ways:
+#   CMake project, bh07::bh07 and bh07::bh07_static;
+#   plain cc with `pkg-config --cflags --libs bh07` (shared) and, against a prefix holding only
+#   the static library (as an SDK for firmware would), `pkg-config --static`.
+#   run.sh BUILD_DIR MODEL.gguf WORK_DIR
+set -euo pipefail
+build=$1 model=$2 work=$3
+src=$(cd "$(dirname "$0")" && pwd)
+rm -rf "$work"
+mkdir -p "$work"
+cmake --install "$build" --prefix "$work/prefix" >/dev/null
+cmake -S "$src" -B "$work/cmake" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$work/cmake" >/dev/null
+LD_LIBRARY_PATH="$work/prefix/lib" "$work/cmake/consumer_shared" "$model"
+"$work/cmake/consumer_static" "$model"
+if readelf -d "$work/cmake/consumer_static" | grep -q 'libbh07'; then
+  echo "consumer_static needs libbh07.so"; exit 1
+fi
+
+pc="$work/prefix/lib/pkgconfig"
+cc -std=c99 "$src/consumer.c" -o "$work/pc_shared" $(PKG_CONFIG_PATH="$pc" pkg-config --cflags --libs bh07)
+LD_LIBRARY_PATH="$work/prefix/lib" "$work/pc_shared" "$model"
+cp -r "$work/prefix" "$work/static_prefix"
+rm -f "$work/static_prefix"/lib/libbh07.so*
+cc -std=c99 "$src/consumer.c" -o "$work/pc_static" \
+  $(PKG_CONFIG_PATH="$work/static_prefix/lib/pkgconfig" pkg-config --static --cflags --libs bh07)
+"$work/pc_static" "$model"
+if readelf -d "$work/pc_static" | grep -q 'libbh07'; then
+  echo "pc_static needs libbh07.so"; exit 1
+fi
+echo "consumers: 4 passed, 0 failed"
