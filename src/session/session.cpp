@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "core/cpu.h"
+#include "core/finite.h"
 #include "core/gemm.h"
 #include "core/ops.h"
 #include "core/rng.h"
@@ -18,12 +19,6 @@ constexpr int kMaskBlock = 32;  // attention block: slots per mask block
 
 int seg(Segment s) {
     return int(s);
-}
-
-bool all_finite(const float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i)
-        if (!std::isfinite(x[i])) return false;
-    return true;
 }
 
 // Caller inputs (state, noise, prefix): finite and within BH07_MAX_INPUT_MAGNITUDE. Returns the

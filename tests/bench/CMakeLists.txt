@@ -12,4 +12,5 @@ else()
 endif()
 
 add_executable(bh07_e2e_bench e2e_bench.cpp)
-target_link_libraries(bh07_e2e_bench PRIVATE bh07)
+# bh07_objects: the public API plus the finiteness check and the file reader it times beside it.
+target_link_libraries(bh07_e2e_bench PRIVATE bh07_objects)

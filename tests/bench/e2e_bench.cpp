@@ -5,7 +5,9 @@
 // Phases: vit_frame (one bh07_context_push_image), prefix (bh07_forward_latents: context +
 // latent queries), step (bh07_sample_actions with 1 denoising step), chunk (forward_latents +
 // sample_actions with the model's default steps). Prints one JSON object on stdout, with the
-// session's arena and weights bytes and the process's peak RSS.
+// session's arena and weights bytes, the process's peak RSS, and the cost of the control loop's
+// finiteness checks: the check itself timed over exactly the floats a push_image, a
+// forward_latents and a denoising step check (the outputs of this model), beside those phases.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -14,9 +16,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <vector>
 
 #include "bh07.h"
+#include "core/finite.h"
+#include "format/gguf.h"
+#include "model/hparams.h"
 
 namespace {
 double now_ms() {
@@ -28,6 +34,22 @@ double median(std::vector<double> v) {
     std::sort(v.begin(), v.end());
     return v.empty() ? 0 : v[v.size() / 2];
 }
+// Microseconds for one all_finite over n floats (median of 9 runs of `inner` calls).
+double finite_check_us(size_t n) {
+    std::vector<float> x(n);
+    for (size_t i = 0; i < n; ++i) x[i] = float(std::sin(double(i)));
+    std::vector<double> runs;
+    const int inner = 200;
+    volatile bool sink = true;
+    for (int r = 0; r < 9; ++r) {
+        double t = now_ms();
+        for (int i = 0; i < inner; ++i) sink = sink & bh07::all_finite(x.data(), n);
+        runs.push_back((now_ms() - t) * 1000.0 / inner);
+    }
+    if (!sink) std::exit(1);
+    return median(runs);
+}
+
 void check(bh07_status st, const char *what) {
     if (st != BH07_OK) {
         std::fprintf(stderr, "%s: %s\n", what, bh07_last_error());
@@ -94,6 +116,19 @@ int main(int argc, char **argv) {
             step.push_back(t3 - t2);
         }
     }
+    // The floats each phase checks (session.cpp): a frame's tokens; every row the forward
+    // computed (instruction, window, latents; the state row); velocity and actions per step.
+    std::unique_ptr<bh07::gguf::File> file;
+    bh07::HParams hp;
+    if (!bh07::gguf::File::open(path, true, &file).ok() || !hp.read(*file).ok()) return 1;
+    const size_t Hu = hp.llm.und_dim, tpf = hp.vit.tokens_per_frame();
+    const size_t rows = ids.size() + size_t(hp.n_frames) * hp.n_views * tpf + hp.n_latents;
+    const size_t TA = size_t(hp.chunk_len) * hp.action_dim;
+    const double check_image = finite_check_us(tpf * Hu);
+    const double check_forward = finite_check_us(rows * Hu + hp.llm.act_dim);
+    const double check_step = finite_check_us(TA);
+    file.reset();
+
     bh07_memory_info mi{};
     mi.struct_size = sizeof(mi);
     bh07_session_get_memory(s, &mi);
@@ -102,10 +137,12 @@ int main(int argc, char **argv) {
     std::printf(
         "{\"vit_frame_ms\": %.2f, \"prefix_ms\": %.2f, \"step_ms\": %.2f, \"chunk_ms\": %.2f, "
         "\"steps\": %u, \"arena_bytes\": %llu, \"weights_bytes\": %llu, \"peak_rss_bytes\": %llu, "
-        "\"threads\": %d, \"reps\": %d}\n",
+        "\"threads\": %d, \"reps\": %d, \"check_image_us\": %.2f, \"check_forward_us\": %.2f, "
+        "\"check_step_us\": %.3f}\n",
         median(vit), median(prefix), median(step), median(chunk), info.default_steps,
         (unsigned long long)mi.arena_bytes, (unsigned long long)mi.weights_bytes,
-        (unsigned long long)ru.ru_maxrss * 1024ull, threads, reps);
+        (unsigned long long)ru.ru_maxrss * 1024ull, threads, reps, check_image, check_forward,
+        check_step);
     bh07_session_free(s);
     bh07_model_free(m);
     return 0;

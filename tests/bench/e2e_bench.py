@@ -137,6 +137,12 @@ def main():
               f"   file {sizes[t] / 2**20:7.1f} MiB, weights {r['weights_bytes'] / 2**20:7.1f} MiB, "
               f"arena {r['arena_bytes'] / 2**20:5.1f} MiB, peak RSS {r['peak_rss_bytes'] / 2**20:7.1f} MiB "
               f"({r['peak_rss_bytes'] / (r['weights_bytes'] + r['arena_bytes']):.3f} x (weights + arena))")
+    for t in TYPES:
+        r = bh[t]
+        print(f"{'  finite checks ' + t:22s} image {r['check_image_us']:.1f} us "
+              f"({100e-3 * r['check_image_us'] / r['vit_frame_ms']:.3f}% of ViT/frame), forward "
+              f"{r['check_forward_us']:.1f} us ({100e-3 * r['check_forward_us'] / r['prefix_ms']:.3f}% of prefix), "
+              f"step {r['check_step_us']:.2f} us ({100e-3 * 2 * r['check_step_us'] / r['step_ms']:.4f}% of 1 step)")
     f, q8 = bh["f32"], bh["q8_0"]
     print("ratios: chunk f32 vs (a) %.2fx, f32 vs (b) %.2fx, q8_0 vs (b) %.2fx; q8_0/f32 prefix %.2fx, "
           "step %.2fx; ViT f32 vs PyTorch %.2fx; q4_0 file / f32 file %.3f"
