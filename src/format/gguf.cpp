@@ -21,6 +21,14 @@ namespace {
 constexpr uint32_t kMagic = 0x46554747u;  // "GGUF" read as little-endian u32
 constexpr uint32_t kVersion = 3;
 constexpr uint32_t kMaxAlignment = 1u << 16;
+// Counts and lengths a file may state, whatever its size: each is far above what any model needs
+// (the full model has ~700 tensors and ~60 keys; a Qwen tokenizer ~152k tokens and merges), and
+// they bound the memory the reader's own tables take to a few MB per entry kind, not a multiple
+// of a hostile file's size.
+constexpr uint64_t kMaxKv = 1u << 16;
+constexpr uint64_t kMaxTensors = 1u << 16;
+constexpr uint64_t kMaxStringArray = 1u << 21;
+constexpr uint64_t kMaxNameBytes = 256;  // keys and tensor names (ggml itself allows 63)
 
 const TypeTraits kF32 = {1, 4, "f32"};
 const TypeTraits kF16 = {1, 2, "f16"};
@@ -273,18 +281,20 @@ Status File::parse() {
         return make_error(BH07_ERR_FORMAT, "GGUF version %u (only version 3 is read)", version);
     if (!c.u64(&n_tensors) || !c.u64(&n_kv)) return truncated("the header", c.pos);
     // Each kv is at least 8+4+1 bytes and each tensor info at least 8+4+8+4+8 bytes.
-    if (n_kv > c.left() / 13)
-        return make_error(BH07_ERR_FORMAT, "GGUF: kv count %llu exceeds the file",
-                          (unsigned long long)n_kv);
-    if (n_tensors > c.left() / 32)
-        return make_error(BH07_ERR_FORMAT, "GGUF: tensor count %llu exceeds the file",
-                          (unsigned long long)n_tensors);
+    if (n_kv > c.left() / 13 || n_kv > kMaxKv)
+        return make_error(BH07_ERR_FORMAT, "GGUF: kv count %llu (at most %llu, and the file's)",
+                          (unsigned long long)n_kv, (unsigned long long)kMaxKv);
+    if (n_tensors > c.left() / 32 || n_tensors > kMaxTensors)
+        return make_error(BH07_ERR_FORMAT, "GGUF: tensor count %llu (at most %llu, and the file's)",
+                          (unsigned long long)n_tensors, (unsigned long long)kMaxTensors);
 
     kv_.reserve(size_t(n_kv));
     for (uint64_t k = 0; k < n_kv; ++k) {
         std::string_view key;
         if (!c.str(&key)) return truncated("a metadata key", c.pos);
-        if (key.empty()) return make_error(BH07_ERR_FORMAT, "GGUF: empty metadata key");
+        if (key.empty() || key.size() > kMaxNameBytes)
+            return make_error(BH07_ERR_FORMAT, "GGUF: metadata key of %zu bytes (1 .. %llu)",
+                              key.size(), (unsigned long long)kMaxNameBytes);
         uint32_t vt = 0;
         if (!c.u32(&vt)) return truncated("a metadata type", c.pos);
         Value v;
@@ -297,6 +307,9 @@ Status File::parse() {
             v.elem_type = ValueType(et);
             if (v.elem_type == ValueType::STRING) {
                 if (v.count > c.left() / 8) return truncated("a string array", c.pos);
+                if (v.count > kMaxStringArray)
+                    return make_error(BH07_ERR_FORMAT, "GGUF: string array of %llu in '%.*s'",
+                                      (unsigned long long)v.count, int(key.size()), key.data());
                 v.strings.resize(size_t(v.count));
                 for (uint64_t j = 0; j < v.count; ++j)
                     if (!c.str(&v.strings[size_t(j)])) return truncated("a string array", c.pos);
@@ -343,9 +356,9 @@ Status File::parse() {
         TensorInfo ti;
         std::string_view name;
         if (!c.str(&name)) return truncated("a tensor name", c.pos);
-        if (name.empty())
-            return make_error(BH07_ERR_FORMAT, "GGUF: tensor %llu has no name",
-                              (unsigned long long)t);
+        if (name.empty() || name.size() > kMaxNameBytes)
+            return make_error(BH07_ERR_FORMAT, "GGUF: tensor %llu has a name of %zu bytes",
+                              (unsigned long long)t, name.size());
         ti.name = std::string(name);
         if (!c.u32(&ti.n_dims)) return truncated("a tensor info", c.pos);
         if (ti.n_dims == 0 || ti.n_dims > kMaxDims)

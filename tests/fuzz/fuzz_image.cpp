@@ -1,8 +1,9 @@
 // Camera frames of random sizes, strides and views into a tiny model's session
 // (bh07_context_push_image: checks, centre crop, bilinear resize, normalisation, vision encoder).
 // The model comes from $BH07_FUZZ_MODEL. Input: 12 bytes of geometry, then pixels (repeated to
-// fill the buffer).
+// fill the buffer). Byte 11 = 0xff selects a stride past 2^31 in a reserved region.
 #include <sanitizer/asan_interface.h>
+#include <sys/mman.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -45,8 +46,29 @@ extern "C" int LLVMFuzzerInitialize(int *, char ***) {
     return 0;
 }
 
+// Strides past 2^31 (legal uint32_t values): two rows in a reserved, never committed region of
+// 2^32 + 2 pages; only the rows' own bytes are written, so only those pages become memory.
+int huge_stride(const uint8_t *data, size_t size, uint32_t width, uint32_t view) {
+    static const size_t kSpan = (size_t(1) << 32) + (size_t(1) << 13);
+    static uint8_t *region = [] {
+        void *p = mmap(nullptr, kSpan, PROT_READ | PROT_WRITE,
+                       MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
+        return p == MAP_FAILED ? nullptr : static_cast<uint8_t *>(p);
+    }();
+    if (!region) return 0;
+    const uint32_t stride = (1u << 31) + (u32(data + 4) % (1u << 30)) * 2;  // 2^31 .. 2^32 - 2
+    const uint32_t height = 2, row = width * 3;
+    for (uint32_t y = 0; y < height; ++y)
+        for (uint32_t x = 0; x < row; ++x) region[size_t(y) * stride + x] = data[(x + y) % size];
+    bh07_image img = {sizeof(bh07_image), view, width, height, stride, region};
+    const bool valid = width && view < g_views;
+    if ((bh07_context_push_image(g_session, &img) == BH07_OK) != valid) __builtin_trap();
+    return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     if (size < 12) return 0;
+    if (data[11] == 0xff) return huge_stride(data, size, u32(data) % 512, data[9] % 4);
     // Sides up to 511 and row padding up to 255 bytes keep each frame under 0.9 MB; the view may
     // be out of range and the stride below the row on purpose.
     const uint32_t width = u32(data) % 512, height = u32(data + 4) % 512;

@@ -59,7 +59,7 @@ def main():
     for i, (w, h, pad, view, flags) in enumerate(
             [(64, 48, 0, 0, 1), (93, 71, 5, 1, 0), (1, 300, 0, 0, 1), (300, 1, 17, 1, 0), (511, 511, 255, 0, 0),
              (56, 56, 2, 0, 2)]):
-        geom = struct.pack("<IIBBBB", w, h, pad, view, flags, 0)
+        geom = struct.pack("<IIBBBB", w, h, pad, view, flags, 0xff if i == 2 else 0)
         with open(os.path.join(dirs["image"], f"frame_{i}"), "wb") as f:
             f.write(geom + bytes((j * 37 + i) & 0xff for j in range(97)))
     print(f"seeds in {out}")

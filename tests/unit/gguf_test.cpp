@@ -155,6 +155,37 @@ TEST(Gguf, RejectsBadTensorTable) {
     EXPECT_EQ(parse(bad).code, BH07_ERR_FORMAT);
 }
 
+TEST(Gguf, CountsAndNamesAreBoundedWhateverTheFileSize) {
+    // Counts a big file could "afford" (13 bytes per kv) would still make the reader's tables a
+    // multiple of the file: they are bounded by fixed maxima instead.
+    std::vector<uint8_t> b(24 + (size_t(1) << 20) * 13, 0);
+    const uint32_t magic = 0x46554747u, version = 3;
+    uint64_t n_tensors = 0, n_kv = (1u << 16) + 1;
+    std::memcpy(&b[0], &magic, 4);
+    std::memcpy(&b[4], &version, 4);
+    std::memcpy(&b[8], &n_tensors, 8);
+    std::memcpy(&b[16], &n_kv, 8);
+    Status st = parse(b);
+    EXPECT_EQ(st.code, BH07_ERR_FORMAT) << st.message;
+    EXPECT_NE(std::strstr(st.message, "kv count"), nullptr) << st.message;
+    n_kv = 0;
+    n_tensors = (1u << 16) + 1;
+    std::memcpy(&b[8], &n_tensors, 8);
+    std::memcpy(&b[16], &n_kv, 8);
+    st = parse(b);
+    EXPECT_NE(std::strstr(st.message, "tensor count"), nullptr) << st.message;
+    // A key of 1000 bytes.
+    n_tensors = 0;
+    n_kv = 1;
+    std::memcpy(&b[8], &n_tensors, 8);
+    std::memcpy(&b[16], &n_kv, 8);
+    const uint64_t len = 1000;
+    std::memcpy(&b[24], &len, 8);
+    std::memset(&b[32], 'k', 1000);
+    st = parse(b);
+    EXPECT_NE(std::strstr(st.message, "metadata key of 1000"), nullptr) << st.message;
+}
+
 TEST(Gguf, TruncatedAnywhereIsAnError) {
     auto good = small_file();
     for (size_t n = 0; n < good.size(); ++n) {

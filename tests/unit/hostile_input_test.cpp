@@ -300,3 +300,37 @@ TEST(Hostile, SessionMaximaAreChecked) {
     ASSERT_TRUE(Session::create(*m, 2, 0, &s).ok());
     EXPECT_EQ(plan.arena_bytes, s->arena_bytes());
 }
+
+TEST(Hostile, NumericInSamplingLeavesTheSessionUsable) {
+    // A decoder weight that overflows every velocity: the forward and its latents are fine, each
+    // sample is a NUMERIC status with the output untouched, and the session keeps working.
+    auto b = tiny_bytes();
+    fill_tensor(b, "action_decoder.layer2.weight", 3e38f);
+    std::unique_ptr<Model> m;
+    ASSERT_TRUE(load_bytes(b, &m).ok());
+    std::unique_ptr<Session> s;
+    ASSERT_TRUE(Session::create(*m, 2, 0, &s).ok());
+    std::vector<uint8_t> px;
+    observe(*s, *m, px);
+    ASSERT_TRUE(s->forward_latents().ok());
+    const size_t n = size_t(m->hp().chunk_len) * m->hp().action_dim;
+    std::vector<float> out(n, 5.0f), lat(size_t(m->hp().n_latents) * m->hp().llm.und_dim);
+    for (int i = 0; i < 2; ++i) {
+        Status st = s->sample_actions(0, uint64_t(i), nullptr, nullptr, 0, out.data(), n);
+        EXPECT_EQ(st.code, BH07_ERR_NUMERIC) << st.message;
+        EXPECT_EQ(out[0], 5.0f);
+    }
+    EXPECT_TRUE(s->get_latents(lat.data(), lat.size()).ok());
+    observe(*s, *m, px);
+    EXPECT_TRUE(s->forward_latents().ok());
+    // A prefix covering the whole chunk sees no velocity it keeps: that chunk is finite.
+    std::vector<float> prefix(n, 0.5f);
+    Status st = s->sample_actions(0, 0, nullptr, prefix.data(), m->hp().chunk_len, out.data(), n);
+    EXPECT_EQ(st.code, BH07_ERR_NUMERIC) << "velocities are still checked: " << st.message;
+}
+
+TEST(Hostile, ImageSizeOverTheMaximumIsRefusedFromTheFile) {
+    auto b = tiny_bytes();
+    patch<uint32_t>(b, "being-h07.vit.image_size", 14 * 256);  // 65536 patches per frame
+    expect_refused(b, BH07_ERR_UNSUPPORTED, "vit.image_size 3584");
+}
