@@ -135,8 +135,12 @@ endif()
 add_subdirectory(bench)
 
 # Downstream consumers against an installed prefix (C-only CMake project with each target, and
-# plain cc lines from pkg-config, shared and --static).
-add_test(NAME consumers_link
-  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR}
-          ${BH07_TEST_MODELS}/tiny.gguf ${CMAKE_CURRENT_BINARY_DIR}/consumer_work)
-set_tests_properties(consumers_link PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit" TIMEOUT 600)
+# plain cc lines from pkg-config, shared and --static). Not in sanitizer builds: a library built
+# with -fsanitize needs the sanitizer runtime, which no consumer links as it is.
+if(NOT BH07_SANITIZE)
+  add_test(NAME consumers_link
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR}
+            ${BH07_TEST_MODELS}/tiny.gguf ${CMAKE_CURRENT_BINARY_DIR}/consumer_work)
+  set_tests_properties(consumers_link PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
+    TIMEOUT 600)
+endif()

@@ -288,7 +288,7 @@ static void test_model_from_memory(const char *path, const float *ref, float *ac
     fseek(f, 0, SEEK_END);
     size = ftell(f);
     fseek(f, 0, SEEK_SET);
-    raw = malloc((size_t)size + 64);
+    raw = malloc((size_t)size + 128); /* room to align to 64 and to shift by one byte */
     bytes = (uint8_t *)raw + (64 - (uintptr_t)raw % 64);
     CHECK(fread(bytes, 1, (size_t)size, f) == (size_t)size, "read model");
     fclose(f);
