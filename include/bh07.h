@@ -33,13 +33,17 @@
  *
  * Threading:
  *  - A bh07_model is immutable after load and may be shared by any number of sessions and threads.
+ *    It lives until its handle and every session made from it are freed, in any order.
  *  - A bh07_session is used by one thread at a time (no internal locking). Its calls run on a
  *    thread pool of n_threads owned by the session (the calling thread is one of them).
  *  - Results are bitwise identical for any n_threads on the same machine and build.
  *
  * Memory:
  *  - Weights are mapped read-only (or read once) at load and shared by all sessions.
- *  - bh07_session_create plans and takes ALL the memory the session will use (one arena).
+ *  - bh07_session_create plans and takes ALL the memory the session will use (one arena);
+ *    bh07_session_plan tells its size (and the work of each call) beforehand, and
+ *    bh07_session_create_in puts it in memory the caller owns. bh07_model_load_from_memory loads
+ *    from a caller's read-only buffer.
  *    bh07_context_*, bh07_forward_latents, bh07_get_latents and bh07_sample_actions allocate
  *    nothing on the heap; they are safe to call from a real-time control loop.
  */
@@ -66,6 +70,8 @@ extern "C" {
 /* Bumped when a change breaks binary compatibility (never for appended fields or new calls). */
 #define BH07_ABI_VERSION 1
 /* The shared library is libbh07.so.BH07_ABI_VERSION (SOVERSION = ABI version). */
+
+/* Largest struct_size any call accepts (see the struct_size rule above). */
 #define BH07_MAX_STRUCT_SIZE 4096
 
 typedef enum bh07_status {
@@ -78,7 +84,8 @@ typedef enum bh07_status {
     BH07_ERR_CAPACITY = 6, /* exceeds a session maximum (tokens, frames)                    */
     BH07_ERR_STATE = 7,    /* call out of order, e.g. sampling before a latent forward      */
     BH07_ERR_INTERNAL = 8,
-    BH07_ERR_NUMERIC = 9 /* appended in ABI 1: a latent, velocity or action came out NaN/Inf  */
+    BH07_ERR_NUMERIC = 9 /* appended in ABI 1: a frame encoding, hidden state, velocity or
+                          * action came out NaN/Inf (nothing non-finite is ever returned) */
 } bh07_status;
 
 /* Sizes this build accepts. A model file beyond any of them fails bh07_model_load with

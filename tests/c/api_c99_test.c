@@ -172,10 +172,11 @@ static int all_finite(const float *x, size_t n) {
     return 1;
 }
 
-/* The reference answer on a session: observe step 0, seed 1234 (what main's first session gave). */
+/* The reference answer on a session: from a reset context, observe step 0, seed 1234 (what
+ * main's first session gave; the reset matters for windows of more than 2 frames). */
 static int gives_reference(bh07_session *s, const float *ref, float *act, size_t n_act) {
-    return observe(s, 0) == BH07_OK && sample(s, 1234, NULL, 0, act) == BH07_OK &&
-           memcmp(ref, act, n_act * sizeof(float)) == 0;
+    return bh07_context_reset(s) == BH07_OK && observe(s, 0) == BH07_OK &&
+           sample(s, 1234, NULL, 0, act) == BH07_OK && memcmp(ref, act, n_act * sizeof(float)) == 0;
 }
 
 /* Freeing the model first defers its free to the last session (ASan/UBSan runs see any misuse). */
