@@ -57,6 +57,16 @@ int main(int argc, char **argv) {
     bh07_session_params sp;
     bh07_session_params_init(&sp);
     sp.n_threads = threads;
+    /* What the session will cost, before paying for it: a controller with a budget would refuse
+     * here (or put the arena in its own memory with bh07_session_create_in). */
+    bh07_plan_info plan;
+    memset(&plan, 0, sizeof(plan));
+    plan.struct_size = sizeof(plan);
+    if (check(bh07_session_plan(model, &sp, &plan), "bh07_session_plan")) return 1;
+    printf("plan: arena %.1f MiB; %.2f GFLOP per frame, %.2f per forward_latents, %.2f per chunk\n",
+           plan.arena_bytes / 1048576.0, plan.flops_image * 1e-9, plan.flops_forward * 1e-9,
+           plan.flops_sample * 1e-9);
+
     bh07_session *sess = NULL;
     t0 = now_ms();
     if (check(bh07_session_create(model, &sp, &sess), "bh07_session_create")) return 1;
