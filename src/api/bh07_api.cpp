@@ -76,9 +76,8 @@ bh07::Status null_arg(const char *what) {
 // minimum (BH07_*_MIN_SIZE); fields past struct_size keep their defaults (*dst holds them); bytes
 // past this library's sizeof(T) (fields of a newer header) must be zero, or the caller relies on
 // something this library cannot do.
-template <class T>
-bh07::Status read_struct(const T *src, size_t min_size, const char *name, T *dst) {
-    const uint32_t size = src->struct_size;
+// The bounds every struct_size must meet, in and out.
+bh07::Status check_struct_size(uint32_t size, size_t min_size, const char *name) {
     if (size > BH07_MAX_STRUCT_SIZE)
         return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "%s.struct_size is %u (at most %d)",
                                 name, size, BH07_MAX_STRUCT_SIZE);
@@ -86,6 +85,13 @@ bh07::Status read_struct(const T *src, size_t min_size, const char *name, T *dst
         return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
                                 "%s.struct_size is %u, at least %zu: set it to sizeof(%s)", name,
                                 size, min_size, name);
+    return bh07::Status::Ok();
+}
+
+template <class T>
+bh07::Status read_struct(const T *src, size_t min_size, const char *name, T *dst) {
+    const uint32_t size = src->struct_size;
+    BH07_TRY(check_struct_size(size, min_size, name));
     const uint8_t *bytes = reinterpret_cast<const uint8_t *>(src);
     for (size_t i = sizeof(T); i < size; ++i)
         if (bytes[i] != 0)
@@ -102,13 +108,7 @@ bh07::Status read_struct(const T *src, size_t min_size, const char *name, T *dst
 template <class T>
 bh07::Status write_struct(const T &src, size_t min_size, const char *name, T *dst) {
     const uint32_t size = dst->struct_size;
-    if (size > BH07_MAX_STRUCT_SIZE)
-        return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "%s.struct_size is %u (at most %d)",
-                                name, size, BH07_MAX_STRUCT_SIZE);
-    if (size < min_size)
-        return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
-                                "%s.struct_size is %u, at least %zu: set it to sizeof(%s)", name,
-                                size, min_size, name);
+    BH07_TRY(check_struct_size(size, min_size, name));
     T out = src;
     out.struct_size = size < sizeof(T) ? size : uint32_t(sizeof(T));
     std::memcpy(dst, &out, out.struct_size);

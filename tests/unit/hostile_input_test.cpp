@@ -24,11 +24,6 @@ using namespace bh07::test;
 
 namespace {
 
-std::vector<uint8_t> read_all(const std::string &path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::vector<uint8_t>(std::istreambuf_iterator<char>(in), {});
-}
-
 std::vector<uint8_t> tiny_bytes() {
     auto b = read_all(model_path("tiny.gguf"));
     EXPECT_GT(b.size(), 1000u);

@@ -14,11 +14,6 @@ using namespace bh07;
 using namespace bh07::test;
 
 namespace {
-std::vector<uint8_t> read_all(const std::string &path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::vector<uint8_t>(std::istreambuf_iterator<char>(in), {});
-}
-
 Status load_bytes(const std::vector<uint8_t> &b) {
     std::unique_ptr<Model> m;
     return Model::load_borrowed(b.data(), b.size(), &m);

@@ -1,8 +1,11 @@
 // Helpers shared by the unit tests: test model paths and small model-file builders.
 #pragma once
 
+#include <cstdint>
 #include <cstdlib>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -12,6 +15,11 @@
 #include "tools/presets.h"
 
 namespace bh07::test {
+
+inline std::vector<uint8_t> read_all(const std::string &path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::vector<uint8_t>(std::istreambuf_iterator<char>(in), {});
+}
 
 inline std::string model_path(const char *name) {
     const char *dir = std::getenv("BH07_TEST_MODELS");
