@@ -586,8 +586,8 @@ Status Writer::add_tensor(const std::string &name, uint32_t ggml_type,
     uint64_t off = 0;
     if (!tensors_.empty()) {
         const TensorInfo &last = tensors_.back();
-        off = (last.offset + last.n_bytes + kDefaultAlignment - 1) / kDefaultAlignment *
-              kDefaultAlignment;
+        off = (last.offset + last.n_bytes + write_alignment_ - 1) / write_alignment_ *
+              write_alignment_;
     }
     ti.offset = off;
     tensors_.push_back(std::move(ti));
@@ -595,6 +595,9 @@ Status Writer::add_tensor(const std::string &name, uint32_t ggml_type,
 }
 
 Status Writer::write(const std::string &path, const EmitFn &emit) const {
+    if (write_alignment_ > kMaxAlignment)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "alignment %u over %u", write_alignment_,
+                          kMaxAlignment);
     std::vector<uint8_t> head;
     put_u32(head, kMagic);
     put_u32(head, kVersion);
@@ -602,7 +605,7 @@ Status Writer::write(const std::string &path, const EmitFn &emit) const {
     put_u64(head, n_kv_ + 1);
     put(head, kv_bytes_.data(), kv_bytes_.size());
     put_key(head, "general.alignment", ValueType::UINT32);
-    put_u32(head, kDefaultAlignment);
+    put_u32(head, write_alignment_);
     for (const TensorInfo &ti : tensors_) {
         put_str(head, ti.name);
         put_u32(head, ti.n_dims);
@@ -610,7 +613,7 @@ Status Writer::write(const std::string &path, const EmitFn &emit) const {
         put_u32(head, ti.type);
         put_u64(head, ti.offset);
     }
-    while (head.size() % kDefaultAlignment) head.push_back(0);
+    while (head.size() % write_alignment_) head.push_back(0);
 
     std::string tmp = path + ".partial";
     FILE *f = std::fopen(tmp.c_str(), "wb");
@@ -619,7 +622,7 @@ Status Writer::write(const std::string &path, const EmitFn &emit) const {
     bool ok = std::fwrite(head.data(), 1, head.size(), f) == head.size();
     uint64_t pos = 0;
     std::vector<uint8_t> buf;
-    static const uint8_t zeros[kDefaultAlignment] = {0};
+    static const uint8_t zeros[kMaxAlignment] = {0};
     for (size_t i = 0; ok && i < tensors_.size(); ++i) {
         const TensorInfo &ti = tensors_[i];
         if (ti.offset > pos)

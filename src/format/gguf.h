@@ -139,6 +139,10 @@ class Writer {
     void add_i32_array(const std::string &key, const std::vector<int32_t> &v);
     void add_string_array(const std::string &key, const std::vector<std::string> &v);
 
+    // general.alignment of the file (default 32); set before the first add_tensor. Any value is
+    // written as given, so tests can make files the reader must refuse.
+    void set_alignment(uint32_t alignment) { write_alignment_ = alignment ? alignment : 1; }
+
     // shape is in PyTorch order (outermost first); stored reversed as ne[].
     Status add_tensor(const std::string &name, uint32_t ggml_type,
                       const std::vector<uint64_t> &shape);
@@ -153,6 +157,7 @@ class Writer {
   private:
     std::vector<uint8_t> kv_bytes_;
     uint64_t n_kv_ = 0;
+    uint32_t write_alignment_ = kDefaultAlignment;
     std::vector<TensorInfo> tensors_;
 };
 

@@ -173,6 +173,18 @@ TEST(Hostile, AlignmentMustBeAMultipleOfEight) {
         patch<uint32_t>(b, "general.alignment", al);
         expect_refused(b, BH07_ERR_FORMAT, "general.alignment");
     }
+    // A whole, consistent file written with alignment 1 and a header of odd length: every tensor
+    // at an odd address (it loaded before; q8_0 blocks there were undefined behaviour).
+    const std::string path = "/tmp/bh07_hostile_align1.gguf";
+    ASSERT_TRUE(write_random_model(path, tiny_hparams(), {}, [](gguf::Writer &w) {
+                    w.set_alignment(1);
+                    w.add_string("x.odd", "abc");
+                }).ok());
+    {
+        auto odd = read_all(path);
+        std::remove(path.c_str());
+        expect_refused(odd, BH07_ERR_FORMAT, "a consistent file with alignment 1");
+    }
     // A borrowed buffer must itself be aligned, or blocks would sit at odd addresses.
     auto b = tiny_bytes();
     std::vector<uint8_t> shifted(b.size() + 8);
