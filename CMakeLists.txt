@@ -54,6 +54,7 @@ set(BH07_SOURCES
   src/core/block_mask.cpp
   src/model/hparams.cpp
   src/model/weights.cpp
+  src/model/tensor_names.cpp
   src/model/model.cpp
   src/model/image_preprocess.cpp
   src/model/vision.cpp

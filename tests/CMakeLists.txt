@@ -79,6 +79,7 @@ add_executable(bh07_unit_tests
   unit/session_test.cpp
   unit/hostile_input_test.cpp
   unit/api_lifetime_test.cpp
+  unit/tensor_names_test.cpp
   ../src/tools/json.cpp
   ../src/tools/presets.cpp)
 target_link_libraries(bh07_unit_tests PRIVATE bh07_objects GTest::gtest_main)

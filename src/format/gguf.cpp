@@ -567,6 +567,10 @@ Status Writer::add_tensor(const std::string &name, uint32_t ggml_type,
                           const std::vector<uint64_t> &shape) {
     const TypeTraits *tt = type_traits(ggml_type);
     if (!tt) return make_error(BH07_ERR_INVALID_ARGUMENT, "unknown tensor type %u", ggml_type);
+    if (name.empty() || name.size() > kMaxNameLength)
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "tensor name '%s' has %zu bytes: ggml readers take 1 .. %u", name.c_str(),
+                          name.size(), kMaxNameLength);
     if (shape.empty() || shape.size() > kMaxDims)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "tensor '%s': %zu dims", name.c_str(),
                           shape.size());

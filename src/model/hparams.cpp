@@ -6,10 +6,11 @@
 
 namespace bh07 {
 
-const char *const kArchitecture = "being-h07";
+// GGUF: an architecture name is [a-z0-9]+ and prefixes the model's own keys.
+const char *const kArchitecture = "beingh07";
 
 namespace {
-const std::string P = "being-h07.";
+const std::string P = std::string(kArchitecture) + ".";
 
 struct U32Key {
     const char *key;
@@ -98,6 +99,10 @@ Status parse_sequence_template(const std::vector<std::string> &names, std::vecto
 Status HParams::read(const gguf::File &f) {
     std::string arch;
     BH07_TRY(f.get_string("general.architecture", &arch));
+    if (arch == "being-h07")  // the name before GGUF's [a-z0-9]+ rule was followed
+        return make_error(BH07_ERR_FORMAT,
+                          "this file was written by an older bh07-convert (architecture "
+                          "'being-h07', long tensor names): convert the checkpoint again");
     if (arch != kArchitecture)
         return make_error(BH07_ERR_FORMAT, "architecture is '%s', expected '%s'", arch.c_str(),
                           kArchitecture);

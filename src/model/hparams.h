@@ -1,4 +1,4 @@
-// Hyper-parameters of a Being-H0.7 model, as stored in the GGUF metadata (keys "being-h07.*").
+// Hyper-parameters of a Being-H0.7 model, as stored in the GGUF metadata (keys "beingh07.*").
 // read() validates every value and every cross-constraint, so later code may trust them.
 #pragma once
 
@@ -15,7 +15,7 @@ class File;
 class Writer;
 }  // namespace gguf
 
-extern const char *const kArchitecture;  // "being-h07"
+extern const char *const kArchitecture;  // "beingh07"
 
 enum class Segment : uint8_t { kText, kObs, kState, kLatents, kActions };
 const char *segment_name(Segment s);

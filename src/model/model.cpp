@@ -9,6 +9,7 @@
 
 #include "base/half.h"
 #include "core/quant.h"
+#include "model/tensor_names.h"
 
 namespace bh07 {
 
@@ -88,21 +89,25 @@ struct LoadVisitor : TensorVisitor {
     void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind,
                 const float **slot, WeightMatrix *matrix) override {
         if (!status.ok()) return;
-        const gguf::TensorInfo *ti = m.file_->tensor(name);
+        const std::string stored = gguf_tensor_name(name);
+        const gguf::TensorInfo *ti = m.file_->tensor(stored);
         if (!ti) {
-            status = make_error(BH07_ERR_FORMAT, "tensor '%s' is missing", name.c_str());
+            status = make_error(BH07_ERR_FORMAT, "tensor '%s' (%s) is missing", stored.c_str(),
+                                name.c_str());
             return;
         }
-        bool same = ti->n_dims == shape.size();
-        for (size_t d = 0; same && d < shape.size(); ++d)
-            same = ti->ne[d] == shape[shape.size() - 1 - d];
+        // Dimensions compared as ggml sees them: ne[] padded with 1s to 4, so a tensor another
+        // writer stored without its trailing dimensions of size 1 is the same shape.
+        bool same = shape.size() <= gguf::kMaxDims;
+        for (size_t d = 0; same && d < gguf::kMaxDims; ++d)
+            same = ti->ne[d] == (d < shape.size() ? shape[shape.size() - 1 - d] : 1);
         if (!same) {
             std::string want, got;
             for (auto s : shape) want += (want.empty() ? "" : "x") + std::to_string(s);
             for (uint32_t d = ti->n_dims; d-- > 0;)
                 got += (got.empty() ? "" : "x") + std::to_string(ti->ne[d]);
-            status = make_error(BH07_ERR_FORMAT, "tensor '%s' has shape %s, expected %s",
-                                name.c_str(), got.c_str(), want.c_str());
+            status = make_error(BH07_ERR_FORMAT, "tensor '%s' (%s) has shape %s, expected %s",
+                                stored.c_str(), name.c_str(), got.c_str(), want.c_str());
             return;
         }
         const size_t n = size_t(ti->n_elems);
@@ -112,6 +117,12 @@ struct LoadVisitor : TensorVisitor {
         if (!quantised && !half && ti->type != gguf::GGML_F32) {
             status = make_error(BH07_ERR_UNSUPPORTED, "tensor '%s' has type %s, not in this build",
                                 name.c_str(), gguf::type_traits(ti->type)->name);
+            return;
+        }
+        if (quantised && !quantization_version_ok()) {
+            status = make_error(
+                BH07_ERR_FORMAT, "tensor '%s' is %s but general.quantization_version is not %u",
+                stored.c_str(), gguf::type_traits(ti->type)->name, gguf::kQuantizationVersion);
             return;
         }
         if (quantised && !matrix) {
@@ -177,6 +188,14 @@ struct LoadVisitor : TensorVisitor {
         m.widened_.push_back(std::move(packed));
         m.weights_bytes_ += packed_n * sizeof(float);
         if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
+    }
+
+    // ggml's block layouts are versioned; q8_0/q4_0 are those of version 2.
+    bool quantization_version_ok() const {
+        uint32_t v = 0;
+        return m.file_->find("general.quantization_version") &&
+               m.file_->get_u32("general.quantization_version", &v).ok() &&
+               v == gguf::kQuantizationVersion;
     }
 
     // Tells the kernel it may drop the mapped pages of a range we will not read again.

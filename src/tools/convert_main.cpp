@@ -20,6 +20,7 @@
 #include "core/quant.h"
 #include "format/gguf.h"
 #include "model/hparams.h"
+#include "model/tensor_names.h"
 #include "model/weights.h"
 #include "tools/checkpoint.h"
 #include "tools/presets.h"
@@ -182,6 +183,7 @@ int main(int argc, char **argv) {
     w.add_string("general.source", preset.empty() ? src : "random:" + preset);
     uint64_t total = 0;
     const bool quantising = gtype == gguf::GGML_Q8_0 || gtype == gguf::GGML_Q4_0;
+    if (quantising) w.add_u32("general.quantization_version", gguf::kQuantizationVersion);
     auto type_of = [&](const Planned &p) -> uint32_t {
         if (p.shape.size() == 1) return gguf::GGML_F32;
         if (!quantising) return gtype;
@@ -193,7 +195,7 @@ int main(int argc, char **argv) {
     for (const Planned &p : plan.list) {
         uint32_t t = type_of(p);
         types.push_back(t);
-        Status st = w.add_tensor(p.name, t, p.shape);
+        Status st = w.add_tensor(gguf_tensor_name(p.name), t, p.shape);
         if (!st.ok()) return fail(st);
         total += w.tensor_bytes(w.n_tensors() - 1);
     }

@@ -62,7 +62,7 @@ void patch(std::vector<uint8_t> &b, const std::string &key, T value, size_t inde
 void fill_tensor(std::vector<uint8_t> &b, const std::string &name, float v) {
     std::unique_ptr<gguf::File> f;
     ASSERT_TRUE(gguf::File::parse_borrowed(b.data(), b.size(), &f).ok());
-    const gguf::TensorInfo *t = f->tensor(name);
+    const gguf::TensorInfo *t = f->tensor(gguf_tensor_name(name));
     ASSERT_NE(t, nullptr) << name;
     ASSERT_EQ(t->type, uint32_t(gguf::GGML_F32));
     const size_t at = size_t(t->data - b.data());
@@ -93,14 +93,14 @@ void observe(Session &s, const Model &m, std::vector<uint8_t> &px) {
 TEST(Hostile, HeadCountThatWrapsUint32IsRefusedAtLoad) {
     // 2^28 + 4 heads of 16: n_heads * head_dim wraps uint32_t to 64, which matched the tensors.
     auto b = tiny_bytes();
-    patch<uint32_t>(b, "being-h07.llm.head_count", (1u << 28) + 4);
+    patch<uint32_t>(b, "beingh07.llm.head_count", (1u << 28) + 4);
     expect_refused(b, BH07_ERR_UNSUPPORTED, "head_count 2^28+4");
 }
 
 TEST(Hostile, WindowOfSixtyFourViewsTimes256FramesIsRefused) {
     auto b = tiny_bytes();
-    patch<uint32_t>(b, "being-h07.obs.view_count", 64);
-    patch<uint32_t>(b, "being-h07.obs.frame_count", 256);
+    patch<uint32_t>(b, "beingh07.obs.view_count", 64);
+    patch<uint32_t>(b, "beingh07.obs.frame_count", 256);
     expect_refused(b, BH07_ERR_UNSUPPORTED, "64 views x 256 frames");
 }
 
@@ -149,16 +149,16 @@ TEST(Hostile, MetadataFloatsOutOfTheirRangeAreFormatErrors) {
         size_t index;
     };
     const Case cases[] = {
-        {"being-h07.vit.image_mean", nan, 1},
-        {"being-h07.vit.image_std", 1e-45f, 0},
-        {"being-h07.vit.image_std", -1.0f, 2},
-        {"being-h07.vit.image_mean", 1e30f, 0},
-        {"being-h07.llm.rms_norm_epsilon", nan, 0},
-        {"being-h07.llm.rms_norm_epsilon", 0.0f, 0},
-        {"being-h07.vit.layer_norm_epsilon", std::numeric_limits<float>::infinity(), 0},
-        {"being-h07.llm.rope.freq_base", nan, 0},
-        {"being-h07.llm.rope.freq_base", 1e30f, 0},
-        {"being-h07.connector.layer_norm_epsilon", 5.0f, 0},
+        {"beingh07.vit.image_mean", nan, 1},
+        {"beingh07.vit.image_std", 1e-45f, 0},
+        {"beingh07.vit.image_std", -1.0f, 2},
+        {"beingh07.vit.image_mean", 1e30f, 0},
+        {"beingh07.llm.rms_norm_epsilon", nan, 0},
+        {"beingh07.llm.rms_norm_epsilon", 0.0f, 0},
+        {"beingh07.vit.layer_norm_epsilon", std::numeric_limits<float>::infinity(), 0},
+        {"beingh07.llm.rope.freq_base", nan, 0},
+        {"beingh07.llm.rope.freq_base", 1e30f, 0},
+        {"beingh07.connector.layer_norm_epsilon", 5.0f, 0},
     };
     for (const Case &c : cases) {
         auto b = tiny_bytes();
@@ -338,6 +338,6 @@ TEST(Hostile, NumericInSamplingLeavesTheSessionUsable) {
 
 TEST(Hostile, ImageSizeOverTheMaximumIsRefusedFromTheFile) {
     auto b = tiny_bytes();
-    patch<uint32_t>(b, "being-h07.vit.image_size", 14 * 256);  // 65536 patches per frame
+    patch<uint32_t>(b, "beingh07.vit.image_size", 14 * 256);  // 65536 patches per frame
     expect_refused(b, BH07_ERR_UNSUPPORTED, "vit.image_size 3584");
 }

@@ -89,7 +89,8 @@ TEST(ModelFile, NonFiniteWeightsAreRejected) {
     auto bad = read_all(model_path("tiny.gguf"));
     std::unique_ptr<gguf::File> f;
     ASSERT_TRUE(gguf::File::parse_borrowed(bad.data(), bad.size(), &f).ok());
-    size_t at = size_t(f->tensor("action_decoder.layer2.weight")->data - bad.data());
+    size_t at =
+        size_t(f->tensor(gguf_tensor_name("action_decoder.layer2.weight"))->data - bad.data());
     float nan = NAN;
     std::memcpy(&bad[at + 8], &nan, 4);
     Status st = load_bytes(bad);
@@ -107,7 +108,7 @@ TEST(ModelFile, NonFiniteHalfWeightMatricesAreRejected) {
         ASSERT_TRUE(gguf::File::parse_borrowed(bad.data(), bad.size(), &f).ok());
         const gguf::TensorInfo *t = nullptr;
         for (const auto &ti : f->tensors())
-            if (ti.n_dims == 2 && ti.name.find("down_proj.weight") != std::string::npos) t = &ti;
+            if (ti.n_dims == 2 && ti.name.find("ffn_down.weight") != std::string::npos) t = &ti;
         ASSERT_NE(t, nullptr) << name;
         const size_t at = size_t(t->data - bad.data()) + 2 * 37;
         std::memcpy(&bad[at], &bits, 2);

@@ -11,6 +11,7 @@
 
 #include "format/gguf.h"
 #include "model/hparams.h"
+#include "model/tensor_names.h"
 #include "model/weights.h"
 #include "tools/presets.h"
 
@@ -54,7 +55,8 @@ inline Status write_random_model(const std::string &path, const HParams &hp,
     gguf::Writer w;
     hp.write(w);
     if (extra_kv) extra_kv(w);
-    for (const auto &t : list) BH07_TRY(w.add_tensor(t.name, gguf::GGML_F32, t.shape));
+    for (const auto &t : list)
+        BH07_TRY(w.add_tensor(gguf_tensor_name(t.name), gguf::GGML_F32, t.shape));
     return w.write(path, [&](size_t i, uint8_t *dst, size_t) {
         random_tensor(list[i].kind, list[i].shape, 11, i, reinterpret_cast<float *>(dst));
         return Status::Ok();
