@@ -122,6 +122,18 @@ if(BH07_PYTHON)
   endforeach()
 endif()
 
+# The official image preprocessing against Pillow, bit for bit (python3-pil).
+add_executable(bh07_preprocess parity/preprocess_main.cpp)
+target_link_libraries(bh07_preprocess PRIVATE bh07_objects)
+target_compile_options(bh07_preprocess PRIVATE ${BH07_WARNINGS})
+if(BH07_PYTHON)
+  add_test(NAME preprocess_pillow
+    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
+            ${CMAKE_CURRENT_SOURCE_DIR}/parity/test_preprocess.py)
+  set_tests_properties(preprocess_pillow PROPERTIES LABELS "parity"
+    ENVIRONMENT "BH07_PREPROCESS=$<TARGET_FILE:bh07_preprocess>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/preprocess_work")
+endif()
+
 add_executable(bh07_parity parity/parity_main.cpp ../src/tools/json.cpp)
 target_link_libraries(bh07_parity PRIVATE bh07_objects)
 target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})

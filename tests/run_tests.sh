@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libgtest-dev googletest
-      python3 python3-torch python3-numpy python3-pytest libopenblas0-pthread
+      python3 python3-torch python3-numpy python3-pytest python3-pil libopenblas0-pthread
       libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done

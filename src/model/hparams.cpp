@@ -70,6 +70,21 @@ const char *segment_name(Segment s) {
     return "?";
 }
 
+const char *image_resize_name(ImageResize r) {
+    return r == ImageResize::kShorterBicubicCrop ? "shorter_bicubic_crop" : "crop_bilinear";
+}
+
+Status parse_image_resize(const std::string &name, ImageResize *out) {
+    for (ImageResize r : {ImageResize::kCropBilinear, ImageResize::kShorterBicubicCrop})
+        if (name == image_resize_name(r)) {
+            *out = r;
+            return Status::Ok();
+        }
+    return make_error(BH07_ERR_UNSUPPORTED,
+                      "image resize '%s' (this build: crop_bilinear, shorter_bicubic_crop)",
+                      name.c_str());
+}
+
 Status parse_sequence_template(const std::vector<std::string> &names, std::vector<Segment> *out) {
     std::vector<Segment> seq;
     for (const auto &n : names) {
@@ -112,6 +127,9 @@ Status HParams::read(const gguf::File &f) {
     BH07_TRY(f.get_bool(P + "vit.use_cls", &vit.use_cls));
     BH07_TRY(f.get_bool(P + "vit.layer_scale", &vit.layer_scale));
     BH07_TRY(f.get_string(P + "vit.position_embedding", &vit.position_embedding));
+    std::string resize;
+    BH07_TRY(f.get_string(P + "vit.image_resize", &resize));
+    BH07_TRY(parse_image_resize(resize, &vit.resize));
     BH07_TRY(f.get_f32_array(P + "vit.image_mean", &vit.mean));
     BH07_TRY(f.get_f32_array(P + "vit.image_std", &vit.std));
     BH07_TRY(f.get_f32(P + "llm.rms_norm_epsilon", &llm.rms_eps));
@@ -133,6 +151,7 @@ void HParams::write(gguf::Writer &w) const {
     w.add_bool(P + "vit.use_cls", vit.use_cls);
     w.add_bool(P + "vit.layer_scale", vit.layer_scale);
     w.add_string(P + "vit.position_embedding", vit.position_embedding);
+    w.add_string(P + "vit.image_resize", image_resize_name(vit.resize));
     w.add_f32_array(P + "vit.image_mean", vit.mean);
     w.add_f32_array(P + "vit.image_std", vit.std);
     w.add_f32(P + "llm.rms_norm_epsilon", llm.rms_eps);

@@ -20,6 +20,14 @@ extern const char *const kArchitecture;  // "beingh07"
 enum class Segment : uint8_t { kText, kObs, kState, kLatents, kActions };
 const char *segment_name(Segment s);
 
+// How a camera frame becomes the model's square input (model/image_preprocess.h).
+enum class ImageResize : uint8_t {
+    kCropBilinear,        // "crop_bilinear": centre square crop, then bilinear to S
+    kShorterBicubicCrop,  // "shorter_bicubic_crop": the official policy's PIL bicubic + crop
+};
+const char *image_resize_name(ImageResize r);
+Status parse_image_resize(const std::string &name, ImageResize *out);
+
 struct VitParams {
     uint32_t image_size = 0;  // input side in pixels
     uint32_t patch_size = 0;
@@ -33,6 +41,7 @@ struct VitParams {
     uint32_t shuffle = 2;  // pixel-shuffle factor per side (downsample ratio 0.5 -> 2)
     std::string position_embedding = "learned";  // "learned" (InternViT); rotary: not in this build
     uint32_t tubelet = 1;                        // frames per patch (V-JEPA: 2; not in this build)
+    ImageResize resize = ImageResize::kCropBilinear;
     std::vector<float> mean = {0.485f, 0.456f, 0.406f};
     std::vector<float> std = {0.229f, 0.224f, 0.225f};
 

@@ -137,6 +137,7 @@ void Session::plan(Arena &a) {
     const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim), threads = n_threads_;
     const size_t T = hp.chunk_len, A = hp.action_dim;
     vision_.plan(a, hp, threads);
+    resize_.plan(a, hp.vit);
     mot_.plan(a, hp, max_und_rows_, max_act_rows_, n_slots_, threads);
     heads_.plan(a, hp, max_act_rows_);
     kv_.plan(a, hp, n_slots_);
@@ -230,7 +231,7 @@ Status Session::push_image(uint32_t view, uint32_t width, uint32_t height, uint3
         return make_error(BH07_ERR_INVALID_ARGUMENT, "stride %u < width * 3 = %llu", stride,
                           (unsigned long long)row);
     const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
-    preprocess_image(rgb, width, height, size_t(row_stride), hp.vit, vision_.image);
+    preprocess_image(rgb, width, height, size_t(row_stride), hp.vit, resize_, vision_.image);
     Exec ex = exec();
     // Encoded aside first: a frame that comes out non-finite must not replace the window's oldest.
     encode_frame(model_, vision_, vision_.image, frame_new_, ex);

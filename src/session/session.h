@@ -21,6 +21,7 @@
 #include "core/block_mask.h"
 #include "core/thread_pool.h"
 #include "model/heads.h"
+#include "model/image_preprocess.h"
 #include "model/model.h"
 #include "model/mot.h"
 #include "model/vision.h"
@@ -93,6 +94,7 @@ class Session {
 
     // arena-backed buffers
     VisionScratch vision_;
+    ResizeScratch resize_;
     MotScratch mot_;
     HeadsScratch heads_;
     KvCache kv_;

@@ -8,7 +8,10 @@
 // f16/bf16 apply to every other tensor. q8_0/q4_0 apply only to Linear weight matrices whose rows
 // are a multiple of 32: embeddings (tokens, positions, CLS), the latent queries, the patch
 // convolution and the small heads (proprio_encoder_robot, action_encoder, action_decoder) stay
-// f32, as does every tensor whose name contains a --keep-f32 PATTERN (repeatable).
+// f32, as does every tensor whose (official) name contains a --keep-f32 PATTERN (repeatable).
+//
+// Image preprocessing (--image-resize): an official checkpoint gets the official policy's
+// shorter_bicubic_crop; a random preset gets crop_bilinear. Either may be asked for explicitly.
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -52,7 +55,9 @@ void usage() {
         "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
         "       bh07-convert --random micro|tiny|wide|full OUT.gguf [--seed N] [--type T]\n"
         "                    [--layers N] [--keep-f32 PATTERN]... [--quiet]\n"
-        "  T: f32 (default), f16, bf16, q8_0, q4_0\n");
+        "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
+        "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
+        "                 the second for random presets)\n");
 }
 
 int fail(const Status &st) {
@@ -69,7 +74,7 @@ std::string shape_str(const std::vector<uint64_t> &s) {
 }  // namespace
 
 int main(int argc, char **argv) {
-    std::string src, out, preset, type = "f32";
+    std::string src, out, preset, type = "f32", resize;
     uint64_t seed = 0;
     long layers = -1;
     bool quiet = false;
@@ -95,6 +100,8 @@ int main(int argc, char **argv) {
             layers = std::strtol(next(), nullptr, 10);
         else if (a == "--quiet")
             quiet = true;
+        else if (a == "--image-resize")
+            resize = next();
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
         else if (a == "-h" || a == "--help") {
@@ -142,6 +149,11 @@ int main(int argc, char **argv) {
         Status st = ckpt.open(src);
         if (!st.ok()) return fail(st);
         hp = ckpt.hp();
+        hp.vit.resize = ImageResize::kShorterBicubicCrop;  // what the official policy runs
+    }
+    if (!resize.empty()) {
+        Status st = parse_image_resize(resize, &hp.vit.resize);
+        if (!st.ok()) return fail(st);
     }
     Status vst = hp.validate();
     if (!vst.ok()) return fail(vst);

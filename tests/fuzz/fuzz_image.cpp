@@ -1,7 +1,7 @@
 // Camera frames of random sizes, strides and views into a tiny model's session
 // (bh07_context_push_image: checks, centre crop, bilinear resize, normalisation, vision encoder).
-// The model comes from $BH07_FUZZ_MODEL. Input: 12 bytes of geometry, then pixels (repeated to
-// fill the buffer). Byte 11 = 0xff selects a stride past 2^31 in a reserved region.
+// The models come from $BH07_FUZZ_MODEL (colon-separated). Input: 12 bytes of geometry, then pixels
+// (repeated to fill the buffer). Byte 11 = 0xff selects a stride past 2^31 in a reserved region.
 #include <sanitizer/asan_interface.h>
 #include <sys/mman.h>
 
@@ -11,13 +11,31 @@
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "bh07.h"
 
 namespace {
-bh07_model *g_model;
-bh07_session *g_session;
-uint32_t g_views;
+// One session per model in $BH07_FUZZ_MODEL (colon-separated: one per preprocessing mode).
+struct Target {
+    bh07_model *model = nullptr;
+    bh07_session *session = nullptr;
+    uint32_t views = 0;
+};
+// A plain array: its handles stay reachable at exit (a vector's buffer would be freed first and
+// LeakSanitizer would report the models as leaked).
+Target g_targets[4];
+int g_n_targets = 0;
+
+// Every target must accept exactly the frames that are valid.
+void push_everywhere(const bh07_image &img, bool valid_geometry, uint32_t view) {
+    for (int i = 0; i < g_n_targets; ++i) {
+        const Target &t = g_targets[i];
+        const bool valid = valid_geometry && view < t.views;
+        if ((bh07_context_push_image(t.session, &img) == BH07_OK) != valid) __builtin_trap();
+    }
+}
 
 constexpr size_t kCapacity = size_t(511) * (511 * 3 + 255) + 64;
 
@@ -29,20 +47,33 @@ uint32_t u32(const uint8_t *p) {
 }  // namespace
 
 extern "C" int LLVMFuzzerInitialize(int *, char ***) {
-    const char *path = std::getenv("BH07_FUZZ_MODEL");
-    if (!path || bh07_model_load(path, nullptr, &g_model) != BH07_OK) {
-        std::fprintf(stderr, "fuzz_image: set BH07_FUZZ_MODEL to a tiny model (%s)\n",
-                     bh07_last_error());
+    const char *env = std::getenv("BH07_FUZZ_MODEL");
+    std::string paths = env ? env : "";
+    for (size_t at = 0; at <= paths.size() && !paths.empty();) {
+        size_t end = paths.find(':', at);
+        if (end == std::string::npos) end = paths.size();
+        Target t;
+        bh07_session_params sp;
+        bh07_session_params_init(&sp);
+        sp.n_threads = 1;
+        bh07_model_info info;
+        info.struct_size = sizeof(info);
+        const std::string path = paths.substr(at, end - at);
+        if (bh07_model_load(path.c_str(), nullptr, &t.model) != BH07_OK ||
+            bh07_session_create(t.model, &sp, &t.session) != BH07_OK ||
+            bh07_model_get_info(t.model, &info) != BH07_OK) {
+            std::fprintf(stderr, "fuzz_image: %s: %s\n", path.c_str(), bh07_last_error());
+            std::exit(2);
+        }
+        t.views = info.n_views;
+        if (g_n_targets == 4) std::exit(2);
+        g_targets[g_n_targets++] = t;
+        at = end + 1;
+    }
+    if (g_n_targets == 0) {
+        std::fprintf(stderr, "fuzz_image: set BH07_FUZZ_MODEL to model paths (a:b)\n");
         std::exit(2);
     }
-    bh07_session_params sp;
-    bh07_session_params_init(&sp);
-    sp.n_threads = 1;
-    if (bh07_session_create(g_model, &sp, &g_session) != BH07_OK) std::exit(2);
-    bh07_model_info info;
-    info.struct_size = sizeof(info);
-    if (bh07_model_get_info(g_model, &info) != BH07_OK) std::exit(2);
-    g_views = info.n_views;
     return 0;
 }
 
@@ -61,8 +92,7 @@ int huge_stride(const uint8_t *data, size_t size, uint32_t width, uint32_t view)
     for (uint32_t y = 0; y < height; ++y)
         for (uint32_t x = 0; x < row; ++x) region[size_t(y) * stride + x] = data[(x + y) % size];
     bh07_image img = {sizeof(bh07_image), view, width, height, stride, region};
-    const bool valid = width && view < g_views;
-    if ((bh07_context_push_image(g_session, &img) == BH07_OK) != valid) __builtin_trap();
+    push_everywhere(img, width != 0, view);
     return 0;
 }
 
@@ -87,8 +117,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     for (size_t at = 0; at < total; at += n) std::memcpy(buf + at, src, std::min(n, total - at));
     ASAN_POISON_MEMORY_REGION(buf + total, kCapacity - total);
     bh07_image img = {sizeof(bh07_image), view, width, height, stride, buf};
-    bh07_status st = bh07_context_push_image(g_session, &img);
-    const bool valid = width && height && view < g_views && (stride == 0 || stride >= row);
-    if ((st == BH07_OK) != valid) __builtin_trap();
+    push_everywhere(img, width && height && (stride == 0 || stride >= row), view);
     return 0;
 }

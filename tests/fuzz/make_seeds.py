@@ -24,6 +24,8 @@ def main():
     for t in ("f32", "f16", "bf16", "q8_0", "q4_0"):
         subprocess.run([converter, "--random", "micro", os.path.join(dirs["gguf"], f"micro_{t}.gguf"),
                         "--seed", "3", "--type", t, "--quiet"], check=True)
+    subprocess.run([converter, "--random", "micro", os.path.join(out, "micro_bicubic.gguf"), "--seed",
+                    "3", "--image-resize", "shorter_bicubic_crop", "--quiet"], check=True)
     subprocess.run([converter, "--random", "tiny", os.path.join(dirs["gguf"], "tiny_q8_0.gguf"),
                     "--seed", "3", "--type", "q8_0", "--layers", "1", "--quiet"], check=True)
 

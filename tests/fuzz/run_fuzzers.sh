@@ -36,7 +36,8 @@ mkdir -p $B/artifacts
 
 export ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-export BH07_FUZZ_MODEL=$PWD/$B/seeds/gguf/micro_f32.gguf
+# The image harness pushes every frame into both preprocessing modes.
+export BH07_FUZZ_MODEL=$PWD/$B/seeds/gguf/micro_f32.gguf:$PWD/$B/seeds/micro_bicubic.gguf
 run() {  # harness seed-dir max-len
   local name=$1 seeds=$2 max_len=$3 corpus=$B/corpus/$1
   mkdir -p "$corpus"

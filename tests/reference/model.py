@@ -15,12 +15,36 @@ Conventions shared with the runtime (see DESIGN.md and include/bh07.h):
 """
 import math
 
+import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def official_preprocess(rgb_u8, size, mean=None, std=None):
+    """The official policy's frame transform on a PIL image, written from what torchvision does
+    with one: Resize(size, BICUBIC, antialias=True) resizes the shorter side to `size` and the
+    longer to int(size * long / short) with PIL's own bicubic; CenterCrop(size) crops at
+    int(round((new - size) / 2.0)) (Python's round); ToTensor divides by 255; Normalize."""
+    from PIL import Image
+    mean = IMAGENET_MEAN if mean is None else mean
+    std = IMAGENET_STD if std is None else std
+    h, w, _ = rgb_u8.shape
+    short, long = (w, h) if w <= h else (h, w)
+    new_long = int(size * long / short)
+    new_w, new_h = (size, new_long) if w <= h else (new_long, size)
+    img = Image.fromarray(np.ascontiguousarray(rgb_u8), "RGB")
+    if (new_w, new_h) != (w, h):
+        img = img.resize((new_w, new_h), Image.BICUBIC)
+    top, left = int(round((new_h - size) / 2.0)), int(round((new_w - size) / 2.0))
+    img = img.crop((left, top, left + size, top + size))
+    t = torch.from_numpy(np.array(img)).permute(2, 0, 1).float().div(255)
+    m = torch.tensor(mean, dtype=torch.float32)[:, None, None]
+    sd = torch.tensor(std, dtype=torch.float32)[:, None, None]
+    return t.sub(m).div(sd)
 
 
 # ----------------------------------------------------------------------------------- vision
@@ -255,17 +279,20 @@ class BeingH07(nn.Module):
     # -- observation
 
     def preprocess(self, rgb_u8):
-        """rgb_u8: numpy uint8 [H, W, 3] -> [3, S, S] float."""
+        """rgb_u8: numpy uint8 [H, W, 3] -> [3, S, S] float. The model's image_resize mode:
+        "shorter_bicubic_crop" (the official policy's, the default) or "crop_bilinear"."""
+        s = self.cfg["vit_config"]["image_size"]
+        mean = self.cfg.get("image_mean", IMAGENET_MEAN)
+        std = self.cfg.get("image_std", IMAGENET_STD)
+        if self.cfg.get("image_resize", "shorter_bicubic_crop") == "shorter_bicubic_crop":
+            return official_preprocess(rgb_u8, s, mean, std)
         h, w, _ = rgb_u8.shape
         side = min(h, w)
         y0, x0 = (h - side) // 2, (w - side) // 2
         crop = torch.from_numpy(rgb_u8[y0:y0 + side, x0:x0 + side].copy()).float() / 255.0
-        s = self.cfg["vit_config"]["image_size"]
         img = F.interpolate(crop.permute(2, 0, 1)[None], size=(s, s), mode="bilinear",
                             align_corners=False, antialias=False)[0]
-        mean = torch.tensor(self.cfg.get("image_mean", IMAGENET_MEAN))[:, None, None]
-        std = torch.tensor(self.cfg.get("image_std", IMAGENET_STD))[:, None, None]
-        return (img - mean) / std
+        return (img - torch.tensor(mean)[:, None, None]) / torch.tensor(std)[:, None, None]
 
     def encode_frame(self, img):
         """img [3, S, S] -> (connector tokens [P/4, Hu], ViT output without CLS [P, D])."""
