@@ -122,6 +122,15 @@ if(BH07_PYTHON)
   endforeach()
 endif()
 
+# The converter's refusals and overrides on official-layout checkpoints.
+if(BH07_PYTHON)
+  add_test(NAME convert_refusals
+    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
+            ${CMAKE_CURRENT_SOURCE_DIR}/parity/test_convert_refusals.py)
+  set_tests_properties(convert_refusals PROPERTIES LABELS "parity"
+    ENVIRONMENT "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/convert_refusals_work")
+endif()
+
 # The official image preprocessing against Pillow, bit for bit (python3-pil).
 add_executable(bh07_preprocess parity/preprocess_main.cpp)
 target_link_libraries(bh07_preprocess PRIVATE bh07_objects)

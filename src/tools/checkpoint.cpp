@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -74,6 +75,61 @@ Status read_file(const std::string &path, std::string *out) {
 
 }  // namespace
 
+namespace {
+// Keys of the official config whose values change the math in ways this runtime does not
+// implement: present with another value, the conversion is refused, naming the key. (Absent keys
+// are taken to mean what the runtime computes; see the note in checkpoint.h.)
+struct Refusal {
+    const char *section;  // "" top level, else vit_config / llm_config
+    const char *key;
+    json::Value::Type type;
+    const char *supported;  // the one value the runtime runs, as text
+};
+const Refusal kRefusals[] = {
+    {"", "use_mpg", json::Value::kBool, "false"},
+    {"", "select_layer", json::Value::kNumber, "-1"},
+    {"vit_config", "qkv_bias", json::Value::kBool, "true"},
+    {"vit_config", "qk_normalization", json::Value::kBool, "false"},
+    {"vit_config", "norm_type", json::Value::kString, "layer_norm"},
+    {"vit_config", "hidden_act", json::Value::kString, "gelu"},
+    {"llm_config", "hidden_act", json::Value::kString, "silu"},
+    {"llm_config", "attention_bias", json::Value::kBool, "false"},
+    {"llm_config", "rope_scaling", json::Value::kNull, "null"},
+};
+
+std::string as_text(const json::Value &v) {
+    switch (v.type) {
+        case json::Value::kNull:
+            return "null";
+        case json::Value::kBool:
+            return v.b ? "true" : "false";
+        case json::Value::kNumber: {
+            char buf[32];
+            std::snprintf(buf, sizeof(buf), "%g", v.num);
+            return buf;
+        }
+        case json::Value::kString:
+            return v.str;
+        default:
+            return v.type == json::Value::kArray ? "[...]" : "{...}";
+    }
+}
+
+Status check_supported(const json::Value &cfg) {
+    for (const Refusal &r : kRefusals) {
+        const json::Value *sec = *r.section ? cfg.get(r.section) : &cfg;
+        const json::Value *v = sec ? sec->get(r.key) : nullptr;
+        if (!v) continue;
+        const std::string got = as_text(*v);
+        if (v->type != r.type || got != r.supported)
+            return make_error(BH07_ERR_UNSUPPORTED,
+                              "config.json: %s%s%s = %s is not supported by this runtime (only %s)",
+                              r.section, *r.section ? "." : "", r.key, got.c_str(), r.supported);
+    }
+    return Status::Ok();
+}
+}  // namespace
+
 Status hparams_from_config(const json::Value &cfg, HParams *out) {
     Reader r{cfg, Status::Ok()};
     HParams hp;
@@ -85,6 +141,7 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
         return make_error(BH07_ERR_FORMAT, "config.json: llm_config/vit_config missing");
     const json::Value *ex = llm->get("expert_config");
     if (!ex) return make_error(BH07_ERR_FORMAT, "config.json: llm_config.expert_config missing");
+    BH07_TRY(check_supported(cfg));
     LlmParams &l = hp.llm;
     l.und_dim = r.u32(llm, "hidden_size", "llm_config");
     l.und_mlp = r.u32(llm, "intermediate_size", "llm_config");
@@ -95,6 +152,15 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     l.vocab_size = r.u32(llm, "vocab_size", "llm_config");
     l.rms_eps = r.f32(llm, "rms_norm_eps", 1e-6f);
     l.rope_theta = r.f32(llm, "rope_theta", 1e6f);
+    // One RMSNorm epsilon serves both experts: an expert_config with its own is refused.
+    if (const json::Value *e = ex->get("rms_norm_eps")) {
+        float eps = 0;
+        if (!number_to_f32(*e, &eps) || eps != l.rms_eps)
+            return make_error(BH07_ERR_UNSUPPORTED,
+                              "config.json: expert_config.rms_norm_eps = %s differs from "
+                              "llm_config.rms_norm_eps = %g: one epsilon for both experts only",
+                              as_text(*e).c_str(), double(l.rms_eps));
+    }
     l.act_dim = r.u32(ex, "hidden_size", "expert_config");
     l.act_mlp = r.u32(ex, "intermediate_size", "expert_config");
     l.connector_ln_eps = r.f32(&cfg, "connector_layer_norm_eps", 1e-5f);

@@ -23,6 +23,12 @@ namespace bh07 {
 //   num_frames [1]; sequence_template [text, obs, state, (latents,) actions];
 //   action_bidirectional [false]; max_text_tokens [64]; connector_layer_norm_eps [1e-5];
 //   image_mean / image_std [ImageNet].
+// Refused with UNSUPPORTED when present with another value than the one the runtime computes:
+//   use_mpg (false), select_layer (-1), vit_config.{qkv_bias (true), qk_normalization (false),
+//   norm_type ("layer_norm"), hidden_act ("gelu")}, llm_config.{hidden_act ("silu"),
+//   attention_bias (false), rope_scaling (null)}, expert_config.rms_norm_eps (= llm_config's).
+// Absent, they are taken as those values (the official classes' own defaults differ for some
+// and are not applied yet: issue 8, point 5).
 Status hparams_from_config(const json::Value &cfg, HParams *hp);
 
 class Checkpoint {

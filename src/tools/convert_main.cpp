@@ -57,7 +57,9 @@ void usage() {
         "                    [--layers N] [--keep-f32 PATTERN]... [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
-        "                 the second for random presets)\n");
+        "                 the second for random presets)\n"
+        "  --views N, --frames H: cameras and frames per view (the official config.json has\n"
+        "                 neither; default: config num_views / num_frames, else 1)\n");
 }
 
 int fail(const Status &st) {
@@ -76,7 +78,7 @@ std::string shape_str(const std::vector<uint64_t> &s) {
 int main(int argc, char **argv) {
     std::string src, out, preset, type = "f32", resize;
     uint64_t seed = 0;
-    long layers = -1;
+    long layers = -1, views = -1, frames = -1;
     bool quiet = false;
     std::vector<std::string> pos;
     std::vector<std::string> keep_f32 = {"proprio_encoder_robot.", "action_encoder.",
@@ -102,6 +104,10 @@ int main(int argc, char **argv) {
             quiet = true;
         else if (a == "--image-resize")
             resize = next();
+        else if (a == "--views")
+            views = std::strtol(next(), nullptr, 10);
+        else if (a == "--frames")
+            frames = std::strtol(next(), nullptr, 10);
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
         else if (a == "-h" || a == "--help") {
@@ -151,6 +157,9 @@ int main(int argc, char **argv) {
         hp = ckpt.hp();
         hp.vit.resize = ImageResize::kShorterBicubicCrop;  // what the official policy runs
     }
+    // The official config.json has no view or frame count (they come from the data config).
+    if (views >= 0) hp.n_views = uint32_t(views < 0x7fffffff ? views : 0x7fffffff);
+    if (frames >= 0) hp.n_frames = uint32_t(frames < 0x7fffffff ? frames : 0x7fffffff);
     if (!resize.empty()) {
         Status st = parse_image_resize(resize, &hp.vit.resize);
         if (!st.ok()) return fail(st);
@@ -176,12 +185,20 @@ int main(int argc, char **argv) {
                 ++n_problems;
             }
         }
+        // Nothing is dropped silently: the documented unused tensors (lm_head) with a note,
+        // anything else the runtime would not run is a refusal naming it.
         for (const auto &kv : ckpt.tensors()) {
             bool known = false;
             for (const Planned &p : plan.list) known |= p.name == kv.first;
-            if (!known && !quiet)
-                std::fprintf(stderr, "bh07-convert: dropping %s tensor '%s'\n",
-                             is_unused_tensor(kv.first) ? "unused" : "unknown", kv.first.c_str());
+            if (known) continue;
+            if (is_unused_tensor(kv.first)) {
+                if (!quiet)
+                    std::fprintf(stderr, "bh07-convert: dropping unused tensor '%s'\n",
+                                 kv.first.c_str());
+            } else {
+                problems += "  not run by this runtime: " + kv.first + "\n";
+                ++n_problems;
+            }
         }
         if (n_problems) {
             std::fprintf(stderr, "bh07-convert: %d tensor problem(s) in '%s':\n%s", n_problems,

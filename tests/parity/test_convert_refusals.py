@@ -1,0 +1,114 @@
+"""The converter on official-layout checkpoints: every feature it cannot run is refused with a
+message naming it (no tensor is dropped silently but lm_head), and --views/--frames supply what
+the official config.json lacks. Checkpoints from tests/reference/make_checkpoint.py."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "reference"))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "bindings", "python"))
+CONVERT = os.environ.get("BH07_CONVERT", "bh07-convert")
+WORK = os.environ.get("BH07_WORKDIR", "/tmp/bh07_convert_refusals")
+
+
+@pytest.fixture(scope="module")
+def checkpoint():
+    path = os.path.join(WORK, "tiny_ckpt")
+    if not os.path.exists(os.path.join(path, "config.json")):
+        subprocess.run(["/usr/bin/python3", os.path.join(HERE, "..", "reference", "make_checkpoint.py"),
+                        "--preset", "tiny", "--layers", "1", "--dtype", "f32", "--out", path],
+                       check=True, capture_output=True)
+    return path
+
+
+def variant(checkpoint, name, edit_config=None, extra_tensors=None):
+    path = os.path.join(WORK, name)
+    shutil.rmtree(path, ignore_errors=True)
+    shutil.copytree(checkpoint, path)
+    if edit_config:
+        with open(os.path.join(path, "config.json")) as f:
+            cfg = json.load(f)
+        edit_config(cfg)
+        with open(os.path.join(path, "config.json"), "w") as f:
+            json.dump(cfg, f)
+    if extra_tensors:
+        import torch
+        from safetensors_io import save_file
+        save_file({k: torch.zeros(4) for k in extra_tensors}, os.path.join(path, "extra.safetensors"))
+    return path
+
+
+def convert(path, *args):
+    out = os.path.join(WORK, os.path.basename(path) + ".gguf")
+    r = subprocess.run([CONVERT, path, out, *args], capture_output=True, text=True)
+    return r.returncode, r.stderr, out
+
+
+def setter(section, key, value):
+    def edit(cfg):
+        (cfg[section] if section else cfg)[key] = value
+    return edit
+
+
+REFUSED = [
+    ("mpg", setter(None, "use_mpg", True), "use_mpg = true"),
+    ("select_layer", setter(None, "select_layer", -2), "select_layer = -2"),
+    ("qkv_bias", setter("vit_config", "qkv_bias", False), "vit_config.qkv_bias = false"),
+    ("qk_norm", setter("vit_config", "qk_normalization", True), "qk_normalization = true"),
+    ("norm_type", setter("vit_config", "norm_type", "rms_norm"), "norm_type = rms_norm"),
+    ("vit_act", setter("vit_config", "hidden_act", "quick_gelu"), "hidden_act = quick_gelu"),
+    ("llm_act", setter("llm_config", "hidden_act", "gelu"), "llm_config.hidden_act = gelu"),
+    ("attn_bias", setter("llm_config", "attention_bias", True), "attention_bias = true"),
+    ("rope_scaling", setter("llm_config", "rope_scaling", {"type": "linear", "factor": 2.0}),
+     "rope_scaling"),
+    ("expert_eps", lambda c: c["llm_config"]["expert_config"].update(rms_norm_eps=1e-5),
+     "expert_config.rms_norm_eps"),
+]
+
+
+@pytest.mark.parametrize("name,edit,message", REFUSED, ids=[r[0] for r in REFUSED])
+def test_unsupported_config_values_are_refused_by_name(checkpoint, name, edit, message):
+    rc, err, out = convert(variant(checkpoint, "cfg_" + name, edit_config=edit))
+    assert rc != 0 and message in err, err
+    assert not os.path.exists(out)
+
+
+def test_supported_values_stated_explicitly_convert(checkpoint):
+    def explicit(cfg):
+        cfg.update(use_mpg=False, select_layer=-1)
+        cfg["vit_config"].update(qkv_bias=True, qk_normalization=False, norm_type="layer_norm",
+                                 hidden_act="gelu")
+        cfg["llm_config"].update(hidden_act="silu", attention_bias=False, rope_scaling=None)
+    rc, err, _ = convert(variant(checkpoint, "cfg_explicit", edit_config=explicit))
+    assert rc == 0, err
+
+
+def test_tensors_the_runtime_would_not_run_are_refused(checkpoint):
+    path = variant(checkpoint, "mpg_tensors",
+                   extra_tensors=["mpg.obs_proj.weight", "action_to_vlm_proj.bias"])
+    rc, err, _ = convert(path)
+    assert rc != 0, err
+    assert "not run by this runtime: mpg.obs_proj.weight" in err, err
+    assert "action_to_vlm_proj.bias" in err, err
+    # The reference checkpoint has an lm_head, as the official ones do: dropped, and said so.
+    rc, err, _ = convert(variant(checkpoint, "lm_head"))
+    assert rc == 0 and "dropping unused tensor 'language_model.lm_head.weight'" in err, err
+
+
+def test_views_and_frames_from_the_command_line(checkpoint):
+    def no_counts(cfg):
+        cfg.pop("num_views", None)
+        cfg.pop("num_frames", None)
+    path = variant(checkpoint, "no_counts", edit_config=no_counts)
+    rc, err, out = convert(path, "--views", "3", "--frames", "2")
+    assert rc == 0, err
+    import bh07
+    m = bh07.Model(out)
+    assert (m.info.n_views, m.info.n_frames) == (3, 2)
+    rc, err, _ = convert(path, "--views", "99")
+    assert rc != 0 and "obs.view_count is 99" in err, err
