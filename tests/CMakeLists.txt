@@ -122,26 +122,26 @@ if(BH07_PYTHON)
   endforeach()
 endif()
 
+# A pytest file under tests/parity as one ctest test (label parity), with its environment.
+function(bh07_parity_pytest name file env)
+  if(BH07_PYTHON)
+    add_test(NAME ${name}
+      COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/parity/${file})
+    set_tests_properties(${name} PROPERTIES LABELS "parity"
+      ENVIRONMENT "${env};BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/${name}_work")
+  endif()
+endfunction()
+
 # The converter's refusals and overrides on official-layout checkpoints.
-if(BH07_PYTHON)
-  add_test(NAME convert_refusals
-    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
-            ${CMAKE_CURRENT_SOURCE_DIR}/parity/test_convert_refusals.py)
-  set_tests_properties(convert_refusals PROPERTIES LABELS "parity"
-    ENVIRONMENT "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/convert_refusals_work")
-endif()
+bh07_parity_pytest(convert_refusals test_convert_refusals.py
+  "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_LIBRARY=$<TARGET_FILE:bh07>")
 
 # The official image preprocessing against Pillow, bit for bit (python3-pil).
 add_executable(bh07_preprocess parity/preprocess_main.cpp)
 target_link_libraries(bh07_preprocess PRIVATE bh07_objects)
 target_compile_options(bh07_preprocess PRIVATE ${BH07_WARNINGS})
-if(BH07_PYTHON)
-  add_test(NAME preprocess_pillow
-    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
-            ${CMAKE_CURRENT_SOURCE_DIR}/parity/test_preprocess.py)
-  set_tests_properties(preprocess_pillow PROPERTIES LABELS "parity"
-    ENVIRONMENT "BH07_PREPROCESS=$<TARGET_FILE:bh07_preprocess>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/preprocess_work")
-endif()
+bh07_parity_pytest(preprocess_pillow test_preprocess.py
+  "BH07_PREPROCESS=$<TARGET_FILE:bh07_preprocess>")
 
 add_executable(bh07_parity parity/parity_main.cpp ../src/tools/json.cpp)
 target_link_libraries(bh07_parity PRIVATE bh07_objects)
