@@ -77,24 +77,26 @@ Status read_file(const std::string &path, std::string *out) {
 
 namespace {
 // Keys of the official config whose values change the math in ways this runtime does not
-// implement: present with another value, the conversion is refused, naming the key. (Absent keys
-// are taken to mean what the runtime computes; see the note in checkpoint.h.)
+// implement. An absent key means the official config class's default (BeingHConfig,
+// InternVisionConfig, Qwen3Config), which for three ViT keys is the 6B model's and not what the
+// runtime computes: such a config is refused too, naming the key and the default.
 struct Refusal {
     const char *section;  // "" top level, else vit_config / llm_config
     const char *key;
     json::Value::Type type;
-    const char *supported;  // the one value the runtime runs, as text
+    const char *supported;         // the one value the runtime runs, as text
+    const char *official_default;  // what an absent key means
 };
 const Refusal kRefusals[] = {
-    {"", "use_mpg", json::Value::kBool, "false"},
-    {"", "select_layer", json::Value::kNumber, "-1"},
-    {"vit_config", "qkv_bias", json::Value::kBool, "true"},
-    {"vit_config", "qk_normalization", json::Value::kBool, "false"},
-    {"vit_config", "norm_type", json::Value::kString, "layer_norm"},
-    {"vit_config", "hidden_act", json::Value::kString, "gelu"},
-    {"llm_config", "hidden_act", json::Value::kString, "silu"},
-    {"llm_config", "attention_bias", json::Value::kBool, "false"},
-    {"llm_config", "rope_scaling", json::Value::kNull, "null"},
+    {"", "use_mpg", json::Value::kBool, "false", "false"},
+    {"", "select_layer", json::Value::kNumber, "-1", "-1"},
+    {"vit_config", "qkv_bias", json::Value::kBool, "true", "false"},
+    {"vit_config", "qk_normalization", json::Value::kBool, "false", "true"},
+    {"vit_config", "norm_type", json::Value::kString, "layer_norm", "rms_norm"},
+    {"vit_config", "hidden_act", json::Value::kString, "gelu", "gelu"},
+    {"llm_config", "hidden_act", json::Value::kString, "silu", "silu"},
+    {"llm_config", "attention_bias", json::Value::kBool, "false", "false"},
+    {"llm_config", "rope_scaling", json::Value::kNull, "null", "null"},
 };
 
 std::string as_text(const json::Value &v) {
@@ -119,7 +121,14 @@ Status check_supported(const json::Value &cfg) {
     for (const Refusal &r : kRefusals) {
         const json::Value *sec = *r.section ? cfg.get(r.section) : &cfg;
         const json::Value *v = sec ? sec->get(r.key) : nullptr;
-        if (!v) continue;
+        if (!v) {
+            if (std::string(r.official_default) != r.supported)
+                return make_error(BH07_ERR_UNSUPPORTED,
+                                  "config.json: %s.%s is absent, which officially means %s; this "
+                                  "runtime computes only %s (state it if the model has it)",
+                                  r.section, r.key, r.official_default, r.supported);
+            continue;
+        }
         const std::string got = as_text(*v);
         if (v->type != r.type || got != r.supported)
             return make_error(BH07_ERR_UNSUPPORTED,
@@ -151,7 +160,7 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     l.head_dim = r.u32(llm, "head_dim", "llm_config", l.n_heads ? l.und_dim / l.n_heads : 0);
     l.vocab_size = r.u32(llm, "vocab_size", "llm_config");
     l.rms_eps = r.f32(llm, "rms_norm_eps", 1e-6f);
-    l.rope_theta = r.f32(llm, "rope_theta", 1e6f);
+    l.rope_theta = r.f32(llm, "rope_theta", 1e4f);  // Qwen3Config's default
     // One RMSNorm epsilon serves both experts: an expert_config with its own is refused.
     if (const json::Value *e = ex->get("rms_norm_eps")) {
         float eps = 0;
@@ -189,7 +198,7 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
             if (!number_to_f32(a->arr[i], &dst[i]))
                 return make_error(BH07_ERR_FORMAT, "config.json: %s needs 3 numbers", key);
     }
-    hp.chunk_len = r.u32(&cfg, "action_chunk_length", "config");
+    hp.chunk_len = r.u32(&cfg, "action_chunk_length", "config", 16);  // BeingHConfig's default
     hp.default_steps = r.u32(&cfg, "num_inference_timesteps", "config", 4);
     hp.action_dim = r.u32(&cfg, "max_action_dim", "config", 200);
     hp.state_dim = r.u32(&cfg, "max_state_dim", "config", 200);

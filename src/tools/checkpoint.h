@@ -15,10 +15,10 @@ namespace bh07 {
 // config.json -> hyper-parameters. Keys read (defaults in brackets):
 //   model_type "beingh"; llm_config.{hidden_size, intermediate_size, num_hidden_layers,
 //   num_attention_heads, num_key_value_heads, head_dim [hidden/heads], rms_norm_eps [1e-6],
-//   rope_theta [1e6], vocab_size}; llm_config.expert_config.{hidden_size, intermediate_size};
-//   vit_config.{image_size, patch_size, hidden_size, num_hidden_layers, num_attention_heads,
-//   intermediate_size, layer_norm_eps [1e-6], use_cls [true], layer_scale [true]};
-//   downsample_ratio [0.5]; action_chunk_length; num_inference_timesteps [4];
+//   rope_theta [1e4, Qwen3Config's], vocab_size}; llm_config.expert_config.{hidden_size,
+//   intermediate_size}; vit_config.{image_size, patch_size, hidden_size, num_hidden_layers,
+//   num_attention_heads, intermediate_size, layer_norm_eps [1e-6], use_cls [true], layer_scale
+//   [true]}; downsample_ratio [0.5]; action_chunk_length [16]; num_inference_timesteps [4];
 //   max_action_dim [200]; max_state_dim [200]; num_latent_queries [0]; num_views [1];
 //   num_frames [1]; sequence_template [text, obs, state, (latents,) actions];
 //   action_bidirectional [false]; max_text_tokens [64]; connector_layer_norm_eps [1e-5];
@@ -27,8 +27,9 @@ namespace bh07 {
 //   use_mpg (false), select_layer (-1), vit_config.{qkv_bias (true), qk_normalization (false),
 //   norm_type ("layer_norm"), hidden_act ("gelu")}, llm_config.{hidden_act ("silu"),
 //   attention_bias (false), rope_scaling (null)}, expert_config.rms_norm_eps (= llm_config's).
-// Absent, they are taken as those values (the official classes' own defaults differ for some
-// and are not applied yet: issue 8, point 5).
+// Absent, they mean the official classes' defaults: for vit_config.qkv_bias (false),
+// qk_normalization (true) and norm_type ("rms_norm") that is not what the runtime computes, so a
+// config must state them (InternViT-300M's own config.json does).
 Status hparams_from_config(const json::Value &cfg, HParams *hp);
 
 class Checkpoint {

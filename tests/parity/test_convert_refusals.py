@@ -78,6 +78,14 @@ def test_unsupported_config_values_are_refused_by_name(checkpoint, name, edit, m
     assert not os.path.exists(out)
 
 
+@pytest.mark.parametrize("key,default", [("qkv_bias", "false"), ("qk_normalization", "true"),
+                                         ("norm_type", "rms_norm")])
+def test_absent_keys_mean_the_official_defaults(checkpoint, key, default):
+    rc, err, _ = convert(variant(checkpoint, "absent_" + key,
+                                 edit_config=lambda c: c["vit_config"].pop(key)))
+    assert rc != 0 and f"vit_config.{key} is absent, which officially means {default}" in err, err
+
+
 def test_supported_values_stated_explicitly_convert(checkpoint):
     def explicit(cfg):
         cfg.update(use_mpg=False, select_layer=-1)

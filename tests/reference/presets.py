@@ -22,6 +22,9 @@ def config_for(preset):
                      max_text_tokens=64)
     else:
         raise ValueError(f"unknown preset {preset!r} (tiny, wide)")
+    # What InternViT-300M's own config.json states (the official config class defaults to the
+    # 6B model's qkv_bias=False, qk_normalization=True, rms_norm): explicit, as in real checkpoints.
+    vit.update(qkv_bias=True, qk_normalization=False, norm_type="layer_norm", hidden_act="gelu")
     cfg = dict(model_type="beingh", architectures=["BeingH"], name_or_path=f"reference-{preset}",
                llm_config=llm, vit_config=vit, downsample_ratio=0.5,
                num_inference_timesteps=4, max_action_dim=200, max_state_dim=200,
