@@ -115,14 +115,26 @@ add_library(bh07::bh07 ALIAS bh07)
 add_library(bh07::bh07_static ALIAS bh07_static)
 
 # ---------------------------------------------------------------------------------- tools
+# JSON (config.json, safetensors headers, test manifests) through nlohmann/json: the tools' and
+# tests' only parser, never linked into the runtime library.
+if(BH07_BUILD_TOOLS OR BH07_BUILD_TESTS OR BH07_FUZZ)
+  find_package(nlohmann_json 3.10 QUIET)
+  if(NOT TARGET nlohmann_json::nlohmann_json)
+    message(FATAL_ERROR "bh07's tools need nlohmann/json (Debian: apt-get install -y nlohmann-json3-dev)")
+  endif()
+  add_library(bh07_json STATIC src/tools/json.cpp)
+  target_include_directories(bh07_json PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+    ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(bh07_json PRIVATE nlohmann_json::nlohmann_json)
+  target_compile_options(bh07_json PRIVATE ${BH07_WARNINGS})
+endif()
 if(BH07_BUILD_TOOLS)
   add_executable(bh07-convert
     src/tools/convert_main.cpp
-    src/tools/json.cpp
     src/tools/safetensors.cpp
     src/tools/checkpoint.cpp
     src/tools/presets.cpp)
-  target_link_libraries(bh07-convert PRIVATE bh07_objects)
+  target_link_libraries(bh07-convert PRIVATE bh07_objects bh07_json)
   target_compile_options(bh07-convert PRIVATE ${BH07_WARNINGS})
   add_executable(bh07-eval-quant src/tools/eval_quant_main.cpp)
   target_link_libraries(bh07-eval-quant PRIVATE bh07_objects)

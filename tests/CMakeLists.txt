@@ -80,9 +80,9 @@ add_executable(bh07_unit_tests
   unit/hostile_input_test.cpp
   unit/api_lifetime_test.cpp
   unit/tensor_names_test.cpp
-  ../src/tools/json.cpp
+  unit/json_test.cpp
   ../src/tools/presets.cpp)
-target_link_libraries(bh07_unit_tests PRIVATE bh07_objects GTest::gtest_main)
+target_link_libraries(bh07_unit_tests PRIVATE bh07_objects bh07_json GTest::gtest_main)
 target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})
 gtest_discover_tests(bh07_unit_tests
   PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
@@ -143,8 +143,8 @@ target_compile_options(bh07_preprocess PRIVATE ${BH07_WARNINGS})
 bh07_parity_pytest(preprocess_pillow test_preprocess.py
   "BH07_PREPROCESS=$<TARGET_FILE:bh07_preprocess>")
 
-add_executable(bh07_parity parity/parity_main.cpp ../src/tools/json.cpp)
-target_link_libraries(bh07_parity PRIVATE bh07_objects)
+add_executable(bh07_parity parity/parity_main.cpp)
+target_link_libraries(bh07_parity PRIVATE bh07_objects bh07_json)
 target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})
 
 # The Python binding (ctypes) against the tiny model.

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libgtest-dev googletest
+pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev nlohmann-json3-dev libgtest-dev googletest
       python3 python3-torch python3-numpy python3-pytest python3-pil libopenblas0-pthread
       libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config)
 missing=()

@@ -20,7 +20,7 @@ while [ $# -gt 0 ]; do
   shift
 done
 
-pkgs=(cmake g++ make libeigen3-dev libsuitesparse-dev libgtest-dev googletest python3
+pkgs=(cmake g++ make libeigen3-dev libsuitesparse-dev nlohmann-json3-dev libgtest-dev googletest python3
       python3-torch python3-numpy libopenblas0-pthread libbenchmark-dev libopenblas-dev)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done

@@ -8,7 +8,8 @@ foreach(f ${BH07_FUZZERS})
   target_link_options(${f} PRIVATE -fsanitize=fuzzer)
   target_compile_options(${f} PRIVATE ${BH07_WARNINGS})
 endforeach()
-target_sources(fuzz_safetensors PRIVATE ${PROJECT_SOURCE_DIR}/src/tools/safetensors.cpp
-  ${PROJECT_SOURCE_DIR}/src/tools/json.cpp)
+target_sources(fuzz_safetensors PRIVATE ${PROJECT_SOURCE_DIR}/src/tools/safetensors.cpp)
+target_link_libraries(fuzz_safetensors PRIVATE bh07_json)
 target_sources(fuzz_config_json PRIVATE ${PROJECT_SOURCE_DIR}/src/tools/checkpoint.cpp
-  ${PROJECT_SOURCE_DIR}/src/tools/safetensors.cpp ${PROJECT_SOURCE_DIR}/src/tools/json.cpp)
+  ${PROJECT_SOURCE_DIR}/src/tools/safetensors.cpp)
+target_link_libraries(fuzz_config_json PRIVATE bh07_json)

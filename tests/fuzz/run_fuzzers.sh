@@ -13,7 +13,7 @@ cd "$(dirname "$0")/../.."
 limit=(-max_total_time=60)
 if [ "${1:-}" = "--runs" ]; then limit=(-runs="$2"); elif [ -n "${1:-}" ]; then limit=(-max_total_time="$1"); fi
 
-pkgs=(clang cmake make libeigen3-dev libsuitesparse-dev python3 python3-torch python3-numpy)
+pkgs=(clang cmake make libeigen3-dev libsuitesparse-dev nlohmann-json3-dev python3 python3-torch python3-numpy)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
