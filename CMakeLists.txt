@@ -26,6 +26,7 @@ if(NOT TARGET Eigen3::Eigen)
   message(FATAL_ERROR "bh07 needs Eigen >= 3.4 (Debian: apt-get install -y libeigen3-dev)")
 endif()
 find_package(CXSparse REQUIRED)
+find_package(Utf8proc REQUIRED)
 find_package(Threads REQUIRED)
 
 set(BH07_WARNINGS -Wall -Wextra)
@@ -52,6 +53,9 @@ set(BH07_SOURCES
   src/core/attention_avx2.cpp
   src/core/attention_avx512.cpp
   src/core/block_mask.cpp
+  src/text/utf8.cpp
+  src/text/pretokenize.cpp
+  src/text/tokenizer.cpp
   src/model/hparams.cpp
   src/model/weights.cpp
   src/model/tensor_names.cpp
@@ -70,7 +74,8 @@ add_library(bh07_objects OBJECT ${BH07_SOURCES})
 target_include_directories(bh07_objects PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)
-target_link_libraries(bh07_objects PUBLIC Eigen3::Eigen CXSparse::CXSparse Threads::Threads)
+target_link_libraries(bh07_objects PUBLIC Eigen3::Eigen CXSparse::CXSparse Utf8proc::Utf8proc
+  Threads::Threads)
 target_compile_options(bh07_objects PRIVATE ${BH07_WARNINGS})
 target_compile_definitions(bh07_objects PRIVATE BH07_BUILD BH07_VERSION_STRING="${PROJECT_VERSION}")
 set_target_properties(bh07_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
@@ -91,7 +96,7 @@ foreach(t bh07 bh07_static)
   target_include_directories(${t} PUBLIC
     $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-  target_link_libraries(${t} PRIVATE CXSparse::CXSparse Threads::Threads)
+  target_link_libraries(${t} PRIVATE CXSparse::CXSparse Utf8proc::Utf8proc Threads::Threads)
 endforeach()
 # SOVERSION is the C ABI version, read from the header, so the two can never disagree.
 file(STRINGS include/bh07.h BH07_ABI_LINE REGEX "^#define BH07_ABI_VERSION [0-9]+")
@@ -133,7 +138,8 @@ if(BH07_BUILD_TOOLS)
     src/tools/convert_main.cpp
     src/tools/safetensors.cpp
     src/tools/checkpoint.cpp
-    src/tools/presets.cpp)
+    src/tools/presets.cpp
+    src/tools/tokenizer_json.cpp)
   target_link_libraries(bh07-convert PRIVATE bh07_objects bh07_json)
   target_compile_options(bh07-convert PRIVATE ${BH07_WARNINGS})
   add_executable(bh07-eval-quant src/tools/eval_quant_main.cpp)
@@ -170,6 +176,7 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bh07ConfigVersion.c
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bh07Config.cmake
   ${CMAKE_CURRENT_BINARY_DIR}/bh07ConfigVersion.cmake
   cmake/FindCXSparse.cmake
+  cmake/FindUtf8proc.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bh07)
 configure_file(cmake/bh07.pc.in ${CMAKE_CURRENT_BINARY_DIR}/bh07.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bh07.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 preset=${1:-wide}
 
-pkgs=(cmake g++ make libeigen3-dev libsuitesparse-dev nlohmann-json3-dev)
+pkgs=(cmake g++ make libeigen3-dev libsuitesparse-dev libutf8proc-dev nlohmann-json3-dev)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

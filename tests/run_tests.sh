@@ -6,11 +6,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev nlohmann-json3-dev libgtest-dev googletest
+pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libutf8proc-dev nlohmann-json3-dev libgtest-dev googletest
       python3 python3-torch python3-numpy python3-pytest python3-pil libopenblas0-pthread
       libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+# Node.js and npm only fetch the tokenizer test's reference (Hugging Face's tokenizers binding):
+# any node/npm on the PATH will do (nodesource's nodejs carries npm; Debian splits them).
+command -v node >/dev/null 2>&1 || missing+=(nodejs)
+command -v npm >/dev/null 2>&1 || missing+=(npm)
 if [ ${#missing[@]} -gt 0 ]; then
   apt-get update -q
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q "${missing[@]}"

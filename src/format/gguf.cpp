@@ -472,14 +472,29 @@ Status File::get_string(std::string_view key, std::string *out) const {
     return Status::Ok();
 }
 
-Status File::get_f32_array(std::string_view key, std::vector<float> *out) const {
+// A 4-byte numeric array: the raw element bytes copied out.
+Status File::get_array32(std::string_view key, ValueType elem, const char *what, void *out,
+                         size_t *count) const {
     const Value *v = find(key);
     if (!v) return missing(key);
-    if (v->type != ValueType::ARRAY || v->elem_type != ValueType::FLOAT32)
-        return wrong_type(key, "an f32 array");
-    out->resize(size_t(v->count));
-    if (v->count) std::memcpy(out->data(), v->elems, size_t(v->count) * 4);
+    if (v->type != ValueType::ARRAY || v->elem_type != elem) return wrong_type(key, what);
+    *count = size_t(v->count);
+    if (out && v->count) std::memcpy(out, v->elems, size_t(v->count) * 4);
     return Status::Ok();
+}
+
+Status File::get_f32_array(std::string_view key, std::vector<float> *out) const {
+    size_t n = 0;
+    BH07_TRY(get_array32(key, ValueType::FLOAT32, "an f32 array", nullptr, &n));
+    out->resize(n);
+    return get_array32(key, ValueType::FLOAT32, "an f32 array", out->data(), &n);
+}
+
+Status File::get_i32_array(std::string_view key, std::vector<int32_t> *out) const {
+    size_t n = 0;
+    BH07_TRY(get_array32(key, ValueType::INT32, "an i32 array", nullptr, &n));
+    out->resize(n);
+    return get_array32(key, ValueType::INT32, "an i32 array", out->data(), &n);
 }
 
 Status File::get_string_array(std::string_view key, std::vector<std::string> *out) const {

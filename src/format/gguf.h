@@ -111,11 +111,14 @@ class File {
     Status get_bool(std::string_view key, bool *out) const;
     Status get_string(std::string_view key, std::string *out) const;
     Status get_f32_array(std::string_view key, std::vector<float> *out) const;
+    Status get_i32_array(std::string_view key, std::vector<int32_t> *out) const;
     Status get_string_array(std::string_view key, std::vector<std::string> *out) const;
 
   private:
     File() = default;
     Status parse();
+    Status get_array32(std::string_view key, ValueType elem, const char *what, void *out,
+                       size_t *count) const;
 
     const uint8_t *bytes_ = nullptr;
     size_t size_ = 0;

@@ -6,6 +6,7 @@
 #include "tools/json.h"
 
 #include <nlohmann/json.hpp>
+#include <unordered_set>
 
 namespace bh07::json {
 
@@ -36,45 +37,89 @@ int nesting(const char *p, const char *end) {
     return worst;
 }
 
-void convert(const nlohmann::ordered_json &j, Value *out) {
-    using T = nlohmann::ordered_json::value_t;
-    switch (j.type()) {
-        case T::null:
-        case T::discarded:
-            out->type = Value::kNull;
-            break;
-        case T::boolean:
-            out->type = Value::kBool;
-            out->b = j.get<bool>();
-            break;
-        case T::number_integer:
-        case T::number_unsigned:
-        case T::number_float:
-            out->type = Value::kNumber;
-            out->num = j.get<double>();
-            break;
-        case T::string:
-            out->type = Value::kString;
-            out->str = j.get_ref<const std::string &>();
-            break;
-        case T::array:
-            out->type = Value::kArray;
-            out->arr.resize(j.size());
-            for (size_t i = 0; i < j.size(); ++i) convert(j[i], &out->arr[i]);
-            break;
-        case T::object:
-            out->type = Value::kObject;
-            out->obj.reserve(j.size());
-            for (const auto &kv : j.items()) {
-                out->obj.emplace_back(kv.key(), Value());
-                convert(kv.value(), &out->obj.back().second);
-            }
-            break;
-        case T::binary:
-            out->type = Value::kNull;
-            break;
+// Builds the Value tree straight from nlohmann's SAX events: objects keep their order and append
+// in O(1) (an ordered_json object searches itself on every insert: minutes for a tokenizer.json
+// vocabulary of 150k keys). A key repeated within an object is refused: which one a reader would
+// take is ambiguous.
+class TreeBuilder : public nlohmann::json_sax<nlohmann::json> {
+  public:
+    explicit TreeBuilder(Value *root) : root_(root) {}
+    std::string error;
+
+    bool null() override { return put(Value()); }
+    bool boolean(bool v) override {
+        Value x;
+        x.type = Value::kBool;
+        x.b = v;
+        return put(std::move(x));
     }
-}
+    bool number_integer(number_integer_t v) override { return number(double(v)); }
+    bool number_unsigned(number_unsigned_t v) override { return number(double(v)); }
+    bool number_float(number_float_t v, const string_t &) override { return number(v); }
+    bool string(string_t &v) override {
+        Value x;
+        x.type = Value::kString;
+        x.str = std::move(v);
+        return put(std::move(x));
+    }
+    bool binary(binary_t &) override { return put(Value()); }
+    bool start_object(std::size_t) override { return open(Value::kObject); }
+    bool key(string_t &k) override {
+        Value *o = stack_.back();
+        if (!keys_.back().insert(k).second) {
+            error = "JSON: the key '" + k.substr(0, 60) + "' is repeated in an object";
+            return false;
+        }
+        o->obj.emplace_back(std::move(k), Value());
+        return true;
+    }
+    bool end_object() override { return close(); }
+    bool start_array(std::size_t) override { return open(Value::kArray); }
+    bool end_array() override { return close(); }
+    bool parse_error(std::size_t, const std::string &,
+                     const nlohmann::detail::exception &e) override {
+        error = std::string("JSON: ") + e.what();  // parse errors and out_of_range (1e999)
+        return false;
+    }
+
+  private:
+    bool number(double v) {
+        Value x;
+        x.type = Value::kNumber;
+        x.num = v;
+        return put(std::move(x));
+    }
+    // The slot the next value fills: the root, the array's new element, or the key's value.
+    Value *slot() {
+        if (stack_.empty()) return root_;
+        Value *c = stack_.back();
+        if (c->type == Value::kArray) {
+            c->arr.emplace_back();
+            return &c->arr.back();
+        }
+        return &c->obj.back().second;
+    }
+    bool put(Value &&v) {
+        *slot() = std::move(v);
+        return true;
+    }
+    bool open(Value::Type t) {
+        Value *v = slot();
+        v->type = t;
+        stack_.push_back(v);
+        keys_.emplace_back();
+        return true;
+    }
+    bool close() {
+        stack_.pop_back();
+        keys_.pop_back();
+        return true;
+    }
+    Value *root_;
+    std::vector<Value *> stack_;  // containers being filled (elements never move while open:
+                                  // only the innermost container grows)
+    std::vector<std::unordered_set<std::string>> keys_;
+};
 
 }  // namespace
 
@@ -88,14 +133,15 @@ const Value *Value::get(const std::string &key) const {
 Status parse(const char *text, size_t size, Value *out) {
     if (nesting(text, text + size) > kMaxDepth)
         return make_error(BH07_ERR_FORMAT, "JSON: nesting deeper than %d", kMaxDepth);
-    nlohmann::ordered_json j;
+    Value v;
+    TreeBuilder builder(&v);
+    bool ok;
     try {
-        j = nlohmann::ordered_json::parse(text, text + size);
-    } catch (const nlohmann::ordered_json::exception &e) {  // parse_error, out_of_range (1e999)
+        ok = nlohmann::json::sax_parse(text, text + size, &builder);
+    } catch (const nlohmann::json::exception &e) {
         return make_error(BH07_ERR_FORMAT, "JSON: %s", e.what());
     }
-    Value v;
-    convert(j, &v);
+    if (!ok) return make_error(BH07_ERR_FORMAT, "%s", builder.error.c_str());
     *out = std::move(v);
     return Status::Ok();
 }

@@ -53,3 +53,20 @@ TEST(Json, NestingIsBoundedBeforeParsing) {
     // Brackets inside strings do not count.
     EXPECT_TRUE(parse("[\"" + std::string(1000, '[') + "\\\"\"]", &v).ok());
 }
+
+TEST(Json, ARepeatedKeyIsRefusedAndObjectsAreFastToBuild) {
+    json::Value v;
+    Status st = parse("{\"a\": 1, \"b\": {\"a\": 2}, \"a\": 3}", &v);
+    EXPECT_EQ(st.code, BH07_ERR_FORMAT);
+    EXPECT_NE(std::string(st.message).find("'a' is repeated"), std::string::npos) << st.message;
+    EXPECT_TRUE(parse("{\"a\": 1, \"b\": {\"a\": 2}}", &v).ok());  // same key, other objects
+    // A tokenizer.json vocabulary: 200k keys in one object, in order.
+    std::string big = "{";
+    for (int i = 0; i < 200000; ++i)
+        big += (i ? ",\"k" : "\"k") + std::to_string(i) + "\":" + std::to_string(i);
+    big += "}";
+    ASSERT_TRUE(parse(big, &v).ok());
+    ASSERT_EQ(v.obj.size(), 200000u);
+    EXPECT_EQ(v.obj[123456].first, "k123456");
+    EXPECT_EQ(v.obj[123456].second.num, 123456);
+}
