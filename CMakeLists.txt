@@ -139,7 +139,8 @@ if(BH07_BUILD_TOOLS)
     src/tools/safetensors.cpp
     src/tools/checkpoint.cpp
     src/tools/presets.cpp
-    src/tools/tokenizer_json.cpp)
+    src/tools/tokenizer_json.cpp
+    src/tools/official_prompt.cpp)
   target_link_libraries(bh07-convert PRIVATE bh07_objects bh07_json)
   target_compile_options(bh07-convert PRIVATE ${BH07_WARNINGS})
   add_executable(bh07-eval-quant src/tools/eval_quant_main.cpp)

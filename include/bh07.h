@@ -100,6 +100,8 @@ typedef enum bh07_status {
 #define BH07_MAX_FRAME_PATCHES 4096 /* vision patches per frame ((image_size / patch)^2)        */
 #define BH07_MAX_OBS_TOKENS 16384   /* tokens of the whole observation window                  */
 #define BH07_MAX_TEXT_TOKENS 8192   /* instruction capacity of a session                        */
+#define BH07_TEXT_BYTES_PER_TOKEN 16 /* push_text takes 16 bytes of text per instruction token   */
+#define BH07_MAX_TOKENIZE_BYTES 131072 /* bh07_tokenize input (BH07_MAX_TEXT_TOKENS * 16)       */
 #define BH07_MAX_SEQUENCE 32768     /* every slot of the planned sequence together              */
 #define BH07_MAX_CHUNK 1024         /* T: actions per chunk                                     */
 #define BH07_MAX_LATENTS 1024       /* K: latent queries                                        */
@@ -221,6 +223,19 @@ typedef struct bh07_model_info {
 /* Fills *out_info (set out_info->struct_size first; the struct_size rule above). */
 BH07_API bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info);
 
+/* The ids of n_bytes of UTF-8 text (no NUL needed; embedded NULs are text) under the model's
+ * tokenizer, exactly as Hugging Face's tokenizers gives them for the checkpoint's tokenizer.json:
+ * NFC, the Qwen pre-tokeniser, byte-level BPE; special tokens written in the text (e.g.
+ * "<|im_end|>") are matched as such; no BOS/EOS and no instruction template are added. Writes up
+ * to max_ids ids and sets *n_ids to the whole count, so a call with max_ids = 0 measures.
+ * Statuses: INVALID_ARGUMENT for bytes that are not UTF-8 (overlong, surrogate, truncated, over
+ * U+10FFFF) or NULL pointers; CAPACITY when the count exceeds max_ids (the first max_ids ids are
+ * written) or n_bytes exceeds BH07_MAX_TOKENIZE_BYTES; UNSUPPORTED without a tokenizer.
+ * For debugging and bindings: it allocates its work space (about 120 bytes per input byte) and is
+ * safe from any thread on a shared model. The control loop uses bh07_context_push_text. */
+BH07_API bh07_status bh07_tokenize(const bh07_model *model, const char *text, size_t n_bytes,
+                                   int32_t *ids, size_t max_ids, size_t *n_ids);
+
 /* ---------------------------------------------------------------------------------------------
  * Session: per-robot state (arena, thread pool, KV cache, frame window, RNG)
  * ------------------------------------------------------------------------------------------- */
@@ -308,8 +323,14 @@ BH07_API bh07_status bh07_context_reset(bh07_session *session);
  * CAPACITY if n_ids exceeds the session's max_text_tokens. On failure the old instruction stays. */
 BH07_API bh07_status bh07_context_push_tokens(bh07_session *session, const int32_t *ids,
                                               size_t n_ids);
-/* Tokenises utf8 with the model's tokenizer and sets it as the instruction.
- * UNSUPPORTED when the model has no tokenizer (has_tokenizer == 0): use push_tokens. */
+/* Sets the instruction from NUL-terminated UTF-8: the model's instruction template (the official
+ * policy's "According to the instruction '{task_description}', ..." or the text alone) is filled
+ * with utf8 and tokenised as bh07_tokenize does, in session memory (no allocation). Every fixed
+ * token of the prompt (roles, system prompt, BOS/EOS, <img>) comes from the model: pass only the
+ * task. At most max_text_tokens * BH07_TEXT_BYTES_PER_TOKEN bytes are read.
+ * Statuses: INVALID_ARGUMENT (not UTF-8, NULL), CAPACITY (too many bytes or tokens), UNSUPPORTED
+ * when the model has no tokenizer (has_tokenizer == 0; the message says why): use push_tokens.
+ * On failure the old instruction stays. */
 BH07_API bh07_status bh07_context_push_text(bh07_session *session, const char *utf8);
 
 typedef struct bh07_image {

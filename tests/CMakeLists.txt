@@ -22,6 +22,11 @@ foreach(q q8_0 q4_0 bf16)
     COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_${q}.gguf --seed 7 --type ${q} --quiet)
   set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
 endforeach()
+# The tiny model with a tokenizer (Qwen3's, cut small: fixtures/README.md) for push_text.
+add_test(NAME make_tiny_tok_model
+  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_tok.gguf --seed 7 --quiet
+          --tokenizer ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/qwen3_296.tokenizer.json)
+set_tests_properties(make_tiny_tok_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
 add_test(NAME make_wide_model
   COMMAND bh07-convert --random wide ${BH07_TEST_MODELS}/wide.gguf --seed 7 --type bf16 --quiet)
 set_tests_properties(make_wide_model PROPERTIES FIXTURES_SETUP wide_model LABELS "slow;c99")
@@ -36,10 +41,13 @@ target_link_libraries(bh07_header_cxx_check PRIVATE bh07)
 target_compile_options(bh07_header_cxx_check PRIVATE -Wall -Wextra -pedantic -Werror)
 add_test(NAME header_cxx17 COMMAND bh07_header_cxx_check)
 set_tests_properties(header_cxx17 PROPERTIES LABELS "unit")
-foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 wide)
+foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 tiny_tok wide)
   add_test(NAME api_c99_${m} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
   if(m STREQUAL "wide")
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED wide_model LABELS "c99;slow")
+  elseif(m STREQUAL "tiny_tok")
+    set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
+      ENVIRONMENT "BH07_EXPECT_TOKENIZER=1")
   else()
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
   endif()
@@ -112,12 +120,15 @@ set_tests_properties(exported_symbols PROPERTIES LABELS "unit")
 
 # Parity against the PyTorch reference (python3-torch): checkpoint -> convert -> golden -> compare.
 if(BH07_PYTHON)
-  foreach(preset tiny wide)
+  # *_official: the official prompt, tokenizer and preprocessing (npm's reference tokenizer is
+  # installed into the build folder on first use).
+  foreach(preset tiny wide tiny_official wide_official)
     add_test(NAME parity_${preset}
       COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
-              ${CMAKE_CURRENT_SOURCE_DIR}/parity/test_parity.py -k ${preset})
+              "${CMAKE_CURRENT_SOURCE_DIR}/parity/test_parity.py::test_parity[${preset}]")
     set_tests_properties(parity_${preset} PROPERTIES LABELS "parity"
-      ENVIRONMENT "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_PARITY=$<TARGET_FILE:bh07_parity>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/parity_work"
+      ENVIRONMENT "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_PARITY=$<TARGET_FILE:bh07_parity>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/parity_work;BH07_NPM_DIR=${CMAKE_CURRENT_BINARY_DIR}/npm"
+      RESOURCE_LOCK npm_dir
       TIMEOUT 1800)
   endforeach()
 endif()
@@ -150,6 +161,7 @@ target_link_libraries(bh07_tokenize PRIVATE bh07_objects bh07_json)
 target_compile_options(bh07_tokenize PRIVATE ${BH07_WARNINGS})
 bh07_parity_pytest(tokenizer_hf test_tokenizer.py
   "BH07_TOKENIZE=$<TARGET_FILE:bh07_tokenize>;BH07_NPM_DIR=${CMAKE_CURRENT_BINARY_DIR}/npm")
+set_tests_properties(tokenizer_hf PROPERTIES RESOURCE_LOCK npm_dir)
 
 add_executable(bh07_parity parity/parity_main.cpp)
 target_link_libraries(bh07_parity PRIVATE bh07_objects bh07_json)

@@ -272,11 +272,30 @@ bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_in
         info.image_size = hp.vit.image_size;
         info.default_steps = hp.default_steps;
         info.n_layers = hp.llm.n_layers;
-        info.has_tokenizer = 0;
+        info.has_tokenizer = model->impl->tokenizer() ? 1 : 0;
         info.n_params = model->impl->n_params();
         info.vocab_size = hp.llm.vocab_size;
         info.max_text_tokens = hp.max_text_tokens;
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out_info);
+    });
+}
+
+bh07_status bh07_tokenize(const bh07_model *model, const char *text, size_t n_bytes, int32_t *ids,
+                          size_t max_ids, size_t *n_ids) {
+    return guarded(nullptr, [&]() -> bh07::Status {
+        if (!model) return null_arg("model");
+        if (!n_ids) return null_arg("n_ids");
+        *n_ids = 0;
+        if (!text && n_bytes) return null_arg("text");
+        if (!ids && max_ids) return null_arg("ids");
+        const bh07::Tokenizer *tok = model->impl->tokenizer();
+        if (!tok)
+            return bh07::make_error(BH07_ERR_UNSUPPORTED, "this model has no tokenizer (%s)",
+                                    model->impl->tokenizer_absent_reason());
+        if (n_bytes > BH07_MAX_TOKENIZE_BYTES)
+            return bh07::make_error(BH07_ERR_CAPACITY, "%zu bytes of text (at most %d)", n_bytes,
+                                    BH07_MAX_TOKENIZE_BYTES);
+        return tok->encode_allocating(text ? text : "", n_bytes, ids, max_ids, n_ids);
     });
 }
 
@@ -357,10 +376,7 @@ bh07_status bh07_context_push_tokens(bh07_session *session, const int32_t *ids, 
 }
 
 bh07_status bh07_context_push_text(bh07_session *session, const char *utf8) {
-    BH07_SESSION_CALL(session, utf8 == nullptr ? null_arg("utf8")
-                                               : bh07::make_error(BH07_ERR_UNSUPPORTED,
-                                                                  "this model has no tokenizer: "
-                                                                  "use bh07_context_push_tokens"));
+    BH07_SESSION_CALL(session, s_->impl->push_text(utf8));
 }
 
 bh07_status bh07_context_push_image(bh07_session *session, const bh07_image *image) {

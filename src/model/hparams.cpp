@@ -3,11 +3,13 @@
 #include <cmath>
 
 #include "format/gguf.h"
+#include "text/utf8.h"
 
 namespace bh07 {
 
 // GGUF: an architecture name is [a-z0-9]+ and prefixes the model's own keys.
 const char *const kArchitecture = "beingh07";
+const char *const kTaskPlaceholder = "{task_description}";
 
 namespace {
 const std::string P = std::string(kArchitecture) + ".";
@@ -66,6 +68,8 @@ const char *segment_name(Segment s) {
             return "latents";
         case Segment::kActions:
             return "actions";
+        case Segment::kFixed:
+            return "fixed";
     }
     return "?";
 }
@@ -99,11 +103,13 @@ Status parse_sequence_template(const std::vector<std::string> &names, std::vecto
             s = Segment::kLatents;
         else if (n == "actions")
             s = Segment::kActions;
+        else if (n == "fixed")
+            s = Segment::kFixed;
         else
             return make_error(BH07_ERR_FORMAT, "sequence template: unknown segment '%s'",
                               n.c_str());
         for (Segment t : seq)
-            if (t == s)
+            if (t == s && s != Segment::kFixed)
                 return make_error(BH07_ERR_FORMAT, "sequence template: '%s' twice", n.c_str());
         seq.push_back(s);
     }
@@ -139,6 +145,38 @@ Status HParams::read(const gguf::File &f) {
     std::vector<std::string> seq;
     BH07_TRY(f.get_string_array(P + "sequence.template", &seq));
     BH07_TRY(parse_sequence_template(seq, &sequence));
+    // Optional keys (files before fixed runs have none of them).
+    fixed.clear();
+    if (f.find(P + "sequence.fixed_lengths")) {
+        std::vector<int32_t> lengths, tokens;
+        BH07_TRY(f.get_i32_array(P + "sequence.fixed_lengths", &lengths));
+        BH07_TRY(f.get_i32_array(P + "sequence.fixed_tokens", &tokens));
+        size_t at = 0;
+        for (int32_t n : lengths) {
+            if (n < 1 || size_t(n) > tokens.size() - at)
+                return make_error(BH07_ERR_FORMAT,
+                                  "sequence.fixed_lengths do not add up to sequence.fixed_tokens");
+            fixed.emplace_back(tokens.begin() + long(at), tokens.begin() + long(at + size_t(n)));
+            at += size_t(n);
+        }
+        if (at != tokens.size())
+            return make_error(BH07_ERR_FORMAT,
+                              "sequence.fixed_lengths do not add up to sequence.fixed_tokens");
+    }
+    obs_order = ObsOrder::kFrameMajor;
+    if (f.find(P + "sequence.obs_order")) {
+        std::string order;
+        BH07_TRY(f.get_string(P + "sequence.obs_order", &order));
+        if (order == "view_major")
+            obs_order = ObsOrder::kViewMajor;
+        else if (order != "frame_major")
+            return make_error(BH07_ERR_FORMAT,
+                              "sequence.obs_order '%.40s' (frame_major or view_major)",
+                              order.c_str());
+    }
+    instruction_template = kTaskPlaceholder;
+    if (f.find(P + "sequence.instruction_template"))
+        BH07_TRY(f.get_string(P + "sequence.instruction_template", &instruction_template));
     return validate();
 }
 
@@ -161,10 +199,21 @@ void HParams::write(gguf::Writer &w) const {
     std::vector<std::string> seq;
     for (Segment s : sequence) seq.push_back(segment_name(s));
     w.add_string_array(P + "sequence.template", seq);
+    std::vector<int32_t> lengths, tokens;
+    for (const auto &run : fixed) {
+        lengths.push_back(int32_t(run.size()));
+        tokens.insert(tokens.end(), run.begin(), run.end());
+    }
+    w.add_i32_array(P + "sequence.fixed_lengths", lengths);
+    w.add_i32_array(P + "sequence.fixed_tokens", tokens);
+    w.add_string(P + "sequence.obs_order",
+                 obs_order == ObsOrder::kViewMajor ? "view_major" : "frame_major");
+    w.add_string(P + "sequence.instruction_template", instruction_template);
 }
 
 uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
     uint64_t n = 0;
+    for (const auto &run : fixed) n += run.size();
     for (Segment g : sequence) {
         switch (g) {
             case Segment::kText:
@@ -182,6 +231,8 @@ uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
             case Segment::kActions:
                 n += chunk_len;
                 break;
+            case Segment::kFixed:
+                break;  // counted above
         }
     }
     return n;
@@ -274,7 +325,31 @@ Status HParams::validate() const {
     if (obs > BH07_MAX_OBS_TOKENS)
         return make_error(BH07_ERR_UNSUPPORTED, "observation window of %llu tokens (at most %u)",
                           (unsigned long long)obs, BH07_MAX_OBS_TOKENS);
-    bool has[5] = {false, false, false, false, false};
+    if (sequence.size() > kMaxSegments) return bad("sequence template of more than 32 segments");
+    size_t n_fixed = 0, fixed_tokens = 0;
+    for (Segment s : sequence) n_fixed += s == Segment::kFixed;
+    if (n_fixed != fixed.size())
+        return bad("sequence template's fixed entries and sequence.fixed_lengths disagree");
+    for (const auto &run : fixed) {
+        fixed_tokens += run.size();
+        for (int32_t id : run)
+            if (id < 0 || uint32_t(id) >= llm.vocab_size)
+                return bad("a fixed token id lies outside the vocabulary");
+    }
+    if (fixed_tokens > kMaxFixedTokens)
+        return make_error(BH07_ERR_UNSUPPORTED, "fixed template tokens: %zu (at most %zu)",
+                          fixed_tokens, kMaxFixedTokens);
+    const size_t placeholder = instruction_template.find(kTaskPlaceholder);
+    if (instruction_template.size() > kMaxInstructionTemplate || placeholder == std::string::npos ||
+        instruction_template.find(kTaskPlaceholder, placeholder + 1) != std::string::npos)
+        return bad(
+            "sequence.instruction_template must hold {task_description} once, in at most "
+            "4096 bytes");
+    size_t bad_at = 0;
+    if (utf8_decode(reinterpret_cast<const uint8_t *>(instruction_template.data()),
+                    instruction_template.size(), nullptr, 0, &bad_at) < 0)
+        return bad("sequence.instruction_template is not UTF-8");
+    bool has[6] = {false, false, false, false, false, false};
     for (Segment s : sequence) has[int(s)] = true;
     if (!has[int(Segment::kObs)] || !has[int(Segment::kState)] || !has[int(Segment::kActions)])
         return bad("sequence template needs obs, state and actions");

@@ -17,8 +17,18 @@ class Writer;
 
 extern const char *const kArchitecture;  // "beingh07"
 
-enum class Segment : uint8_t { kText, kObs, kState, kLatents, kActions };
+// The sequence is a template of segments. Dynamic ones appear at most once: the instruction
+// ("text"), the camera window ("obs"), the robot state, the latent queries and the action chunk.
+// Fixed token runs ("fixed": role markers, system prompt, <img>, BOS/EOS, newlines) may appear
+// anywhere, any number of times, their ids stored in the model.
+enum class Segment : uint8_t { kText, kObs, kState, kLatents, kActions, kFixed };
 const char *segment_name(Segment s);
+
+// Order of the window's frames within the obs segment.
+enum class ObsOrder : uint8_t {
+    kFrameMajor,  // "frame_major": oldest frame's views first (the paper's layout)
+    kViewMajor,   // "view_major": each camera's frames together (the official Being-H0.5 policy)
+};
 
 // How a camera frame becomes the model's square input (model/image_preprocess.h).
 enum class ImageResize : uint8_t {
@@ -75,8 +85,14 @@ struct HParams {
     uint32_t n_latents = 0;      // K
     uint32_t n_views = 1, n_frames = 1;
     bool action_bidirectional = false;
-    uint32_t max_text_tokens = 64;  // default instruction capacity of a session
-    std::vector<Segment> sequence;  // segment order; actions last
+    uint32_t max_text_tokens = 64;            // default instruction capacity of a session
+    std::vector<Segment> sequence;            // segment order; actions last
+    std::vector<std::vector<int32_t>> fixed;  // token ids of each kFixed segment, in order
+    ObsOrder obs_order = ObsOrder::kFrameMajor;
+    // What bh07_context_push_text tokenises: this text with "{task_description}" (exactly once)
+    // replaced by the caller's instruction (the official policy's instruction_template, with {k}
+    // already the chunk length).
+    std::string instruction_template = "{task_description}";
 
     Status read(const gguf::File &f);
     void write(gguf::Writer &w) const;
@@ -86,6 +102,12 @@ struct HParams {
     uint64_t sequence_slots(uint32_t text_tokens) const;
 };
 
+// Names -> segments; fixed runs are the entries "fixed".
 Status parse_sequence_template(const std::vector<std::string> &names, std::vector<Segment> *out);
+
+extern const char *const kTaskPlaceholder;        // "{task_description}"
+constexpr size_t kMaxSegments = 32;               // template entries
+constexpr size_t kMaxFixedTokens = 4096;          // all fixed runs together
+constexpr size_t kMaxInstructionTemplate = 4096;  // bytes
 
 }  // namespace bh07

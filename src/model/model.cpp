@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 
 #include "base/half.h"
@@ -209,6 +210,17 @@ struct LoadVisitor : TensorVisitor {
 
 Status Model::bind() {
     BH07_TRY(hp_.read(*file_));
+    TokenizerData tokens;
+    bool has_tokenizer = false;
+    BH07_TRY(with_context(tokens.read(*file_, &has_tokenizer), "tokenizer"));
+    if (has_tokenizer) {
+        // One this build does not run leaves push_tokens usable; a malformed one fails the load.
+        Status st = Tokenizer::build(tokens, hp_.llm.vocab_size, &tokenizer_);
+        if (st.code == BH07_ERR_UNSUPPORTED)
+            std::snprintf(tokenizer_reason_, sizeof(tokenizer_reason_), "%s", st.message);
+        else
+            BH07_TRY(st);
+    }
     LoadVisitor lv(*this);
     visit_tensors(hp_, &w_, lv);
     return lv.status;

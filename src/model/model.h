@@ -11,6 +11,7 @@
 #include "format/gguf.h"
 #include "model/hparams.h"
 #include "model/weights.h"
+#include "text/tokenizer.h"
 
 namespace bh07 {
 
@@ -28,12 +29,18 @@ class Model {
     // for the AVX-512 BF16 kernel): sessions then plan scratch for them.
     bool converts_activations() const { return converts_activations_; }
     const gguf::File &file() const { return *file_; }
+    // The tokenizer from the file's tokenizer.ggml.* keys; nullptr when it has none, or one this
+    // build does not run (the reason says which).
+    const Tokenizer *tokenizer() const { return tokenizer_.get(); }
+    const char *tokenizer_absent_reason() const { return tokenizer_reason_; }
 
   private:
     friend struct LoadVisitor;
     Status bind();
     HParams hp_;
     ModelWeights w_;
+    std::unique_ptr<Tokenizer> tokenizer_;
+    char tokenizer_reason_[256] = "the file has no tokenizer.ggml.* keys";
     std::unique_ptr<gguf::File> file_;
     struct FreeDeleter {
         void operator()(float *p) const;

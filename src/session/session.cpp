@@ -16,10 +16,7 @@ namespace bh07 {
 
 namespace {
 constexpr int kMaskBlock = 32;  // attention block: slots per mask block
-
-int seg(Segment s) {
-    return int(s);
-}
+constexpr int kTextBytesPerToken = BH07_TEXT_BYTES_PER_TOKEN;
 
 // Caller inputs (state, noise, prefix): finite and within BH07_MAX_INPUT_MAGNITUDE. Returns the
 // index of the first bad value, or n.
@@ -55,25 +52,47 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
 
     // Slot layout from the template (every length is bounded by validate(): ints cannot wrap).
     const int tpf = int(hp.vit.tokens_per_frame());
-    int lens[5];
-    lens[seg(Segment::kText)] = int(max_text_);
-    lens[seg(Segment::kObs)] = int(hp.n_frames * hp.n_views) * tpf;
-    lens[seg(Segment::kState)] = 1;
-    lens[seg(Segment::kLatents)] = int(hp.n_latents);
-    lens[seg(Segment::kActions)] = int(hp.chunk_len);
-    int at = 0;
+    int at = 0, fixed_run = 0, fixed_tokens = 0;
     bool dynamic_seen = false;
+    n_spans_ = 0;
     for (Segment g : hp.sequence) {
-        seg_begin_[seg(g)] = at;
-        seg_len_[seg(g)] = lens[seg(g)];
-        if (g == Segment::kObs || g == Segment::kState) dynamic_seen = true;
-        at += lens[seg(g)];
+        Span sp{g, at, 0, -1};
+        switch (g) {
+            case Segment::kText:
+                sp.len = int(max_text_);
+                text_begin_ = at;
+                text_len_ = sp.len;
+                break;
+            case Segment::kObs:
+                sp.len = int(hp.n_frames * hp.n_views) * tpf;
+                dynamic_seen = true;
+                break;
+            case Segment::kState:
+                sp.len = 1;
+                dynamic_seen = true;
+                break;
+            case Segment::kLatents:
+                sp.len = int(hp.n_latents);
+                break;
+            case Segment::kActions:
+                sp.len = int(hp.chunk_len);
+                action_begin_ = at;
+                break;
+            case Segment::kFixed:
+                sp.fixed = fixed_run;
+                sp.len = int(hp.fixed[size_t(fixed_run++)].size());
+                fixed_tokens += sp.len;
+                break;
+        }
+        spans_[n_spans_++] = sp;
+        at += sp.len;
         if (!dynamic_seen) static_end_ = at;
     }
     n_slots_ = at;
     max_und_rows_ =
-        lens[seg(Segment::kText)] + lens[seg(Segment::kObs)] + lens[seg(Segment::kLatents)];
+        int(max_text_) + int(hp.n_frames * hp.n_views) * tpf + int(hp.n_latents) + fixed_tokens;
     max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
+    max_text_bytes_ = model_.tokenizer() ? size_t(kTextBytesPerToken) * max_text_ : 0;
     return Status::Ok();
 }
 
@@ -117,9 +136,9 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
 
     MaskLayout ml;
     ml.n_slots = s->n_slots_;
-    ml.variable_begin = s->seg_begin_[seg(Segment::kText)];
-    ml.variable_end = ml.variable_begin + s->seg_len_[seg(Segment::kText)];
-    ml.action_begin = s->seg_begin_[seg(Segment::kActions)];
+    ml.variable_begin = s->text_begin_;
+    ml.variable_end = s->text_begin_ + s->text_len_;
+    ml.action_begin = s->action_begin_;
     ml.action_end = ml.action_begin + int(hp.chunk_len);
     ml.action_bidirectional = hp.action_bidirectional;
     BH07_TRY(s->mask_.build(ml, kMaskBlock));
@@ -152,6 +171,12 @@ void Session::plan(Arena &a) {
     rope_cos_ = a.take<float>(size_t(n_slots_) * hp.llm.head_dim / 2);
     rope_sin_ = a.take<float>(size_t(n_slots_) * hp.llm.head_dim / 2);
     text_ = a.take<int32_t>(max_text_ ? max_text_ : 1);
+    if (max_text_bytes_) {  // push_text: the template around the caller's text, then its ids
+        const size_t bytes = max_text_bytes_ + hp.instruction_template.size();
+        text_bytes_ = a.take<char>(bytes);
+        text_new_ = a.take<int32_t>(max_text_);
+        tok_.plan(a, bytes);
+    }
     state_ = a.take<float>(hp.state_dim);
     latents_ = a.take<float>(size_t(hp.n_latents ? hp.n_latents : 1) * Hu);
     x_t_ = a.take<float>(T * A);
@@ -173,7 +198,7 @@ void Session::plan(Arena &a) {
 }
 
 void Session::update_positions() {
-    const int t0 = seg_begin_[seg(Segment::kText)], t1 = t0 + seg_len_[seg(Segment::kText)];
+    const int t0 = text_begin_, t1 = text_begin_ + text_len_;
     int pos = 0;
     for (int slot = 0; slot < n_slots_; ++slot) {
         bool present = slot < t0 || slot >= t1 || slot - t0 < int(n_text_);
@@ -212,6 +237,40 @@ Status Session::push_tokens(const int32_t *ids, size_t n) {
     static_valid_ = false;
     forward_valid_ = false;
     return Status::Ok();
+}
+
+Status Session::push_text(const char *utf8) {
+    const Tokenizer *tok = model_.tokenizer();
+    if (utf8 == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "utf8 is NULL");
+    if (!tok)
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "this model has no tokenizer (%s): use "
+                          "bh07_context_push_tokens",
+                          model_.tokenizer_absent_reason());
+    if (max_text_ == 0)
+        return make_error(BH07_ERR_UNSUPPORTED, "this model's sequence has no instruction");
+    // Bounded scan: a caller's unterminated buffer is read at most one byte past the capacity.
+    const size_t n = strnlen(utf8, max_text_bytes_ + 1);
+    if (n > max_text_bytes_)
+        return make_error(BH07_ERR_CAPACITY,
+                          "the instruction exceeds the session's %zu bytes (%d per instruction "
+                          "token; raise max_text_tokens)",
+                          max_text_bytes_, kTextBytesPerToken);
+    const std::string &t = model_.hp().instruction_template;
+    const size_t at = t.find(kTaskPlaceholder), skip = std::strlen(kTaskPlaceholder);
+    char *p = text_bytes_;
+    std::memcpy(p, t.data(), at);
+    std::memcpy(p + at, utf8, n);
+    std::memcpy(p + at + n, t.data() + at + skip, t.size() - at - skip);
+    const size_t total = t.size() - skip + n;
+    size_t count = 0;
+    Status st = tok->encode(p, total, tok_, text_new_, max_text_, &count);
+    if (st.code == BH07_ERR_CAPACITY && count > max_text_)
+        return make_error(BH07_ERR_CAPACITY,
+                          "the instruction is %zu tokens in its template, the session holds %u",
+                          count, max_text_);
+    BH07_TRY(st);
+    return push_tokens(text_new_, count);
 }
 
 Status Session::push_image(uint32_t view, uint32_t width, uint32_t height, uint32_t stride,
@@ -301,23 +360,31 @@ Status Session::forward_latents() {
     pass.x_act = x_act_;
     pass.act_slots = act_slots_;
     int nu = 0, na = 0, latent_row = -1;
-    for (Segment g : hp.sequence) {
-        const int b = seg_begin_[seg(g)];
+    for (int si = 0; si < n_spans_; ++si) {
+        const Span &sp = spans_[si];
+        const int b = sp.begin;
         if (static_valid_ && b < static_end_) continue;  // instruction K/V already cached
-        switch (g) {
+        switch (sp.kind) {
             case Segment::kText:
-                for (uint32_t i = 0; i < n_text_; ++i, ++nu) {
-                    und_slots_[nu] = b + int(i);
-                    std::memcpy(x_und_ + size_t(nu) * Hu, model_.w().embed + size_t(text_[i]) * Hu,
+            case Segment::kFixed: {
+                const int32_t *ids =
+                    sp.kind == Segment::kText ? text_ : hp.fixed[size_t(sp.fixed)].data();
+                const int n = sp.kind == Segment::kText ? int(n_text_) : sp.len;
+                for (int i = 0; i < n; ++i, ++nu) {
+                    und_slots_[nu] = b + i;
+                    std::memcpy(x_und_ + size_t(nu) * Hu, model_.w().embed + size_t(ids[i]) * Hu,
                                 sizeof(float) * Hu);
                 }
                 break;
+            }
             case Segment::kObs:
                 for (uint32_t h = 0; h < hp.n_frames; ++h)
                     for (uint32_t v = 0; v < hp.n_views; ++v) {
                         const float *src = window_frame(v, h);
-                        for (int j = 0; j < tpf; ++j)
-                            und_slots_[nu + j] = b + int((h * hp.n_views + v) * tpf) + j;
+                        const uint32_t place = hp.obs_order == ObsOrder::kViewMajor
+                                                   ? v * hp.n_frames + h
+                                                   : h * hp.n_views + v;
+                        for (int j = 0; j < tpf; ++j) und_slots_[nu + j] = b + int(place) * tpf + j;
                         std::memcpy(x_und_ + size_t(nu) * Hu, src, sizeof(float) * frame);
                         nu += tpf;
                     }
@@ -406,7 +473,7 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
         std::memcpy(x_t_, noise, T * A * sizeof(float));
     else
         normal_noise(seed, x_t_, T * A);
-    const int a0 = seg_begin_[seg(Segment::kActions)];
+    const int a0 = action_begin_;
     for (size_t r = 0; r < T; ++r) act_slots_[r] = a0 + int(r);
     MotPass pass;
     pass.n_act = int(T);

@@ -2,15 +2,17 @@
 //
 // Slot layout. The sequence is planned once, at creation, as a fixed array of slots: the
 // template's segments in order, each at its maximum length (text: max_text_tokens; obs:
-// n_frames * n_views * tokens_per_frame, time-major then view; state: 1; latents: K; actions: T).
+// n_frames * n_views * tokens_per_frame, frame-major or view-major as the model says; state: 1;
+// latents: K; actions: T; a fixed run: its tokens).
 // Text slots beyond the current instruction are absent: they get no position id and are never
 // attended. Position ids are consecutive over present slots. The KV cache, the block mask and
 // all buffers are indexed by slot, so nothing is re-planned when the instruction changes.
 //
 // Caching. With the causal mask, segments before the first per-step segment (obs or state) — the
-// instruction, in the paper's layout — depend on nothing that changes per step; their K/V are
-// kept until the instruction changes. forward_latents computes the rest of the prefix; every
-// denoising step then runs only the T action rows against the cached K/V.
+// instruction in the paper's layout, the system turn and "<img>" in the official one — depend on
+// nothing that changes per step; their K/V are kept until the instruction changes. forward_latents
+// computes the rest of the prefix; every denoising step then runs only the T action rows against
+// the cached K/V.
 #pragma once
 
 #include <cstdint>
@@ -26,6 +28,7 @@
 #include "model/mot.h"
 #include "model/vision.h"
 #include "session/work_estimate.h"
+#include "text/tokenizer.h"
 
 namespace bh07 {
 
@@ -51,6 +54,10 @@ class Session {
 
     Status reset();
     Status push_tokens(const int32_t *ids, size_t n);
+    // The model's instruction template around utf8 (NUL-terminated), tokenised in session memory.
+    Status push_text(const char *utf8);
+    // Bytes of caller text push_text takes (16 per instruction token the session holds).
+    size_t max_text_bytes() const { return max_text_bytes_; }
     Status push_image(uint32_t view, uint32_t width, uint32_t height, uint32_t stride,
                       const uint8_t *rgb);
     Status push_state(const float *state, size_t n);
@@ -87,8 +94,14 @@ class Session {
     int n_threads_ = 1;
     uint32_t max_text_ = 0;
     int n_slots_ = 0;
-    int seg_begin_[5] = {0, 0, 0, 0, 0};
-    int seg_len_[5] = {0, 0, 0, 0, 0};
+    struct Span {  // one template segment's slots
+        Segment kind;
+        int begin, len;
+        int fixed;  // index into hp.fixed for kFixed
+    };
+    Span spans_[kMaxSegments];
+    int n_spans_ = 0;
+    int text_begin_ = 0, text_len_ = 0, action_begin_ = 0;
     int static_end_ = 0;  // slots before this are the reusable instruction prefix
     int max_und_rows_ = 0, max_act_rows_ = 0;
 
@@ -106,6 +119,10 @@ class Session {
     uint8_t *key_present_ = nullptr;
     float *rope_cos_ = nullptr, *rope_sin_ = nullptr;
     int32_t *text_ = nullptr;
+    int32_t *text_new_ = nullptr;  // push_text's ids before they replace the instruction
+    char *text_bytes_ = nullptr;   // push_text's instruction inside its template
+    size_t max_text_bytes_ = 0;
+    TokenizerScratch tok_;
     float *state_ = nullptr;
     float *latents_ = nullptr;
     float *x_t_ = nullptr, *velocity_ = nullptr;

@@ -339,4 +339,17 @@ Status Tokenizer::encode(const char *text, size_t n, TokenizerScratch &s, int32_
     return Status::Ok();
 }
 
+Status Tokenizer::encode_allocating(const char *text, size_t n, int32_t *ids, size_t max_ids,
+                                    size_t *n_ids) const {
+    *n_ids = 0;
+    Arena counting, arena;
+    TokenizerScratch scratch;
+    scratch.plan(counting, n);
+    if (!arena.allocate(counting.used()))
+        return make_error(BH07_ERR_OUT_OF_MEMORY, "cannot allocate %zu bytes to tokenise %zu",
+                          counting.used(), n);
+    scratch.plan(arena, n);
+    return encode(text, n, scratch, ids, max_ids, n_ids);
+}
+
 }  // namespace bh07

@@ -78,6 +78,11 @@ class Tokenizer {
     Status encode(const char *text, size_t n, TokenizerScratch &s, int32_t *ids, size_t max_ids,
                   size_t *n_ids) const;
 
+    // encode() with its work space allocated for this text (bh07_tokenize, tools): OUT_OF_MEMORY
+    // if that fails. Not for the control loop.
+    Status encode_allocating(const char *text, size_t n, int32_t *ids, size_t max_ids,
+                             size_t *n_ids) const;
+
     // The id of an added (special) token by its content, or -1.
     int32_t added_token(const std::string &content) const;
     size_t vocab() const { return n_tokens_; }

@@ -229,9 +229,8 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
 Status Checkpoint::open(const std::string &dir) {
     std::string text;
     BH07_TRY(read_file(dir + "/config.json", &text));
-    json::Value cfg;
-    BH07_TRY(with_context(json::parse(text.data(), text.size(), &cfg), "config.json"));
-    BH07_TRY(hparams_from_config(cfg, &hp_));
+    BH07_TRY(with_context(json::parse(text.data(), text.size(), &config_), "config.json"));
+    BH07_TRY(hparams_from_config(config_, &hp_));
     if (hp_.name.empty()) hp_.name = dir.substr(dir.find_last_of('/') + 1);
 
     std::vector<std::string> names;

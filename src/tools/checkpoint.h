@@ -36,10 +36,15 @@ class Checkpoint {
   public:
     Status open(const std::string &dir);
     const HParams &hp() const { return hp_; }
+    const json::Value &config() const { return config_; }
+    // config.json gives no sequence_template: an official checkpoint, run with the official
+    // prompt (tools/official_prompt.h). bh07's reference checkpoints state their template.
+    bool official_prompt() const { return config_.get("sequence_template") == nullptr; }
     const std::map<std::string, const SafeTensor *> &tensors() const { return index_; }
 
   private:
     HParams hp_;
+    json::Value config_;
     std::vector<std::unique_ptr<SafetensorsFile>> files_;
     std::map<std::string, const SafeTensor *> index_;
 };

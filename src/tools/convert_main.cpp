@@ -12,6 +12,11 @@
 //
 // Image preprocessing (--image-resize): an official checkpoint gets the official policy's
 // shorter_bicubic_crop; a random preset gets crop_bilinear. Either may be asked for explicitly.
+//
+// Tokenizer and prompt: the checkpoint's tokenizer.json (or --tokenizer PATH) is stored in the
+// tokenizer.ggml.* keys. An official checkpoint (config.json without sequence_template) gets the
+// official policy's prompt, built with that tokenizer (tools/official_prompt.h), and so needs
+// one; --prompt-template long|short overrides config.json's prompt_template.
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -25,8 +30,11 @@
 #include "model/hparams.h"
 #include "model/tensor_names.h"
 #include "model/weights.h"
+#include "text/tokenizer.h"
 #include "tools/checkpoint.h"
+#include "tools/official_prompt.h"
 #include "tools/presets.h"
+#include "tools/tokenizer_json.h"
 
 using namespace bh07;
 
@@ -59,7 +67,10 @@ void usage() {
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
         "                 the second for random presets)\n"
         "  --views N, --frames H: cameras and frames per view (the official config.json has\n"
-        "                 neither; default: config num_views / num_frames, else 1)\n");
+        "                 neither; default: config num_views / num_frames, else 1)\n"
+        "  --tokenizer PATH: tokenizer.json (default: CHECKPOINT_DIR/tokenizer.json if present;\n"
+        "                 a random preset's vocabulary grows to the tokenizer's size)\n"
+        "  --prompt-template long|short: the official instruction template (default: config's)\n");
 }
 
 int fail(const Status &st) {
@@ -76,7 +87,7 @@ std::string shape_str(const std::vector<uint64_t> &s) {
 }  // namespace
 
 int main(int argc, char **argv) {
-    std::string src, out, preset, type = "f32", resize;
+    std::string src, out, preset, type = "f32", resize, tokenizer_path, prompt_template;
     uint64_t seed = 0;
     long layers = -1, views = -1, frames = -1;
     bool quiet = false;
@@ -108,6 +119,10 @@ int main(int argc, char **argv) {
             views = std::strtol(next(), nullptr, 10);
         else if (a == "--frames")
             frames = std::strtol(next(), nullptr, 10);
+        else if (a == "--tokenizer")
+            tokenizer_path = next();
+        else if (a == "--prompt-template")
+            prompt_template = next();
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
         else if (a == "-h" || a == "--help") {
@@ -164,6 +179,41 @@ int main(int argc, char **argv) {
         Status st = parse_image_resize(resize, &hp.vit.resize);
         if (!st.ok()) return fail(st);
     }
+    // The tokenizer (checked against the vocabulary), and the official prompt built with it.
+    TokenizerData tokens;
+    bool has_tokenizer = false;
+    if (tokenizer_path.empty() && preset.empty()) {
+        std::string candidate = src + "/tokenizer.json";
+        if (std::FILE *f = std::fopen(candidate.c_str(), "rb")) {
+            std::fclose(f);
+            tokenizer_path = candidate;
+        }
+    }
+    std::unique_ptr<Tokenizer> tokenizer;
+    if (!tokenizer_path.empty()) {
+        Status st = read_tokenizer_json(tokenizer_path, &tokens);
+        // A random preset's embedding grows to the tokenizer (its weights are random anyway).
+        if (st.ok() && !preset.empty() && tokens.tokens.size() > hp.llm.vocab_size)
+            hp.llm.vocab_size = uint32_t(tokens.tokens.size());
+        if (st.ok()) st = Tokenizer::build(tokens, hp.llm.vocab_size, &tokenizer);
+        if (!st.ok()) return fail(with_context(st, tokenizer_path.c_str()));
+        has_tokenizer = true;
+    }
+    if (preset.empty() && ckpt.official_prompt()) {
+        if (!tokenizer)
+            return fail(make_error(BH07_ERR_FORMAT,
+                                   "'%s' has no tokenizer.json: the official prompt is built "
+                                   "with the checkpoint's tokenizer (give --tokenizer PATH)",
+                                   src.c_str()));
+        OfficialPrompt prompt;
+        Status st =
+            official_prompt_from_config(ckpt.config(), prompt_template, hp.chunk_len, &prompt);
+        if (st.ok()) st = build_official_template(*tokenizer, prompt, &hp);
+        if (!st.ok()) return fail(st);
+    } else if (!prompt_template.empty()) {
+        std::fprintf(stderr, "bh07-convert: --prompt-template is for official checkpoints\n");
+        return 2;
+    }
     Status vst = hp.validate();
     if (!vst.ok()) return fail(vst);
 
@@ -209,6 +259,7 @@ int main(int argc, char **argv) {
 
     gguf::Writer w;
     hp.write(w);
+    if (has_tokenizer) tokens.write(w);
     w.add_string("general.source", preset.empty() ? src : "random:" + preset);
     uint64_t total = 0;
     const bool quantising = gtype == gguf::GGML_Q8_0 || gtype == gguf::GGML_Q4_0;

@@ -179,6 +179,86 @@ static int gives_reference(bh07_session *s, const float *ref, float *act, size_t
            sample(s, 1234, NULL, 0, act) == BH07_OK && memcmp(ref, act, n_act * sizeof(float)) == 0;
 }
 
+/* The model's tokenizer from C: bh07_tokenize's contract, push_text == push_tokens of the same
+ * ids (the random presets' instruction template is the text alone), its errors leaving the old
+ * instruction in place, and no heap allocation in push_text. */
+static void test_text(const float *ref, float *act, size_t n_act) {
+    static const char task[] = "pick up the red cup, then place it in the bowl";
+    static const char bad_utf8[] = "caf\xc3\x28 \xed\xa0\x80";
+    int32_t ids[256];
+    size_t n = 0, n2 = 0, i;
+    char *big;
+    long allocs;
+    bh07_session *s = NULL;
+    bh07_session_params sp;
+    float *act2 = (float *)calloc(n_act, sizeof(float));
+    bh07_session_params_init(&sp);
+    sp.n_threads = 2;
+    sp.max_text_tokens = 64; /* the cut-down tokenizer makes many short tokens */
+    CHECK(bh07_session_create(g_model, &sp, &s) == BH07_OK, "create: %s", bh07_last_error());
+
+    EXPECT_STATUS(bh07_tokenize(g_model, task, strlen(task), ids, 256, &n), BH07_OK, NULL);
+    CHECK(n > 0 && n < strlen(task), "task -> %zu ids", n);
+    for (i = 0; i < n; ++i) CHECK(ids[i] >= 0 && (uint32_t)ids[i] < g_info.vocab_size, "id range");
+    /* measuring with no room: CAPACITY and the whole count */
+    EXPECT_STATUS(bh07_tokenize(g_model, task, strlen(task), NULL, 0, &n2), BH07_ERR_CAPACITY,
+                  NULL);
+    CHECK(n2 == n, "measured %zu ids, tokenised %zu", n2, n);
+    EXPECT_STATUS(bh07_tokenize(g_model, "", 0, NULL, 0, &n2), BH07_OK, NULL);
+    CHECK(n2 == 0, "empty text gives no ids");
+    /* special tokens written in the text are matched as such */
+    EXPECT_STATUS(bh07_tokenize(g_model, "<|im_start|>", 12, ids + 200, 8, &n2), BH07_OK, NULL);
+    CHECK(n2 == 1, "<|im_start|> is one token (%zu)", n2);
+    EXPECT_STATUS(bh07_tokenize(g_model, bad_utf8, strlen(bad_utf8), ids + 200, 8, &n2),
+                  BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(bh07_tokenize(NULL, task, 3, ids, 8, &n2), BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(bh07_tokenize(g_model, task, 3, ids, 8, NULL), BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(bh07_tokenize(g_model, NULL, 3, ids, 8, &n2), BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(bh07_tokenize(g_model, task, BH07_MAX_TOKENIZE_BYTES + 1, ids, 8, &n2),
+                  BH07_ERR_CAPACITY, NULL);
+
+    /* push_text(task) gives what push_tokens(its ids) gives, bit for bit */
+    CHECK(observe(s, 0) == BH07_OK, "observe");
+    CHECK(bh07_context_push_tokens(s, ids, n) == BH07_OK && bh07_forward_latents(s) == BH07_OK &&
+              sample(s, 1234, NULL, 0, act) == BH07_OK,
+          "tokens path: %s", bh07_last_error());
+    CHECK(memcmp(act, ref, n_act * sizeof(float)) != 0, "the instruction changes the actions");
+    CHECK(bh07_context_push_text(s, task) == BH07_OK && bh07_forward_latents(s) == BH07_OK &&
+              sample(s, 1234, NULL, 0, act2) == BH07_OK,
+          "text path: %s", bh07_last_error());
+    CHECK(memcmp(act, act2, n_act * sizeof(float)) == 0, "push_text differs from push_tokens");
+
+    /* failures keep the instruction */
+    EXPECT_STATUS(bh07_context_push_text(s, bad_utf8), BH07_ERR_INVALID_ARGUMENT, s);
+    big = (char *)malloc(70000);
+    memset(big, 'a', 69999);
+    big[69999] = 0;
+    EXPECT_STATUS(bh07_context_push_text(s, big), BH07_ERR_CAPACITY, s);
+    /* within the byte capacity but more tokens than the session holds ("x x x ...") */
+    n2 = 4 * 64;
+    for (i = 0; i < n2; ++i) big[i] = (char)(i % 2 ? ' ' : 'x');
+    big[n2] = 0;
+    EXPECT_STATUS(bh07_context_push_text(s, big), BH07_ERR_CAPACITY, s);
+    CHECK(strstr(bh07_session_last_error(s), "tokens") != NULL, "token capacity message: %s",
+          bh07_session_last_error(s));
+    EXPECT_STATUS(bh07_context_push_text(s, NULL), BH07_ERR_INVALID_ARGUMENT, s);
+    CHECK(bh07_forward_latents(s) == BH07_OK && sample(s, 1234, NULL, 0, act2) == BH07_OK &&
+              memcmp(act, act2, n_act * sizeof(float)) == 0,
+          "a refused push_text changed the instruction");
+
+    /* no allocation: every status checked inside the window */
+    alloc_count_begin();
+    CHECK(bh07_context_push_text(s, "stack the cups") == BH07_OK, "push_text in the window");
+    CHECK(bh07_context_push_text(s, task) == BH07_OK, "push_text again in the window");
+    CHECK(bh07_context_push_text(s, bad_utf8) == BH07_ERR_INVALID_ARGUMENT,
+          "error path in the window");
+    allocs = alloc_count_end();
+    CHECK(allocs == 0, "push_text made %ld heap allocations", allocs);
+    free(big);
+    free(act2);
+    bh07_session_free(s);
+}
+
 /* Freeing the model first defers its free to the last session (ASan/UBSan runs see any misuse). */
 static void test_model_outlived_by_sessions(const char *path, const float *ref, float *act,
                                             size_t n_act) {
@@ -469,6 +549,8 @@ int main(int argc, char **argv) {
     CHECK(g_info.action_dim == 200 && g_info.state_dim == 200, "unified dims %u %u",
           g_info.action_dim, g_info.state_dim);
     CHECK(g_info.chunk_len > 0 && g_info.n_views > 0 && g_info.n_params > 0, "info");
+    if (getenv("BH07_EXPECT_TOKENIZER"))
+        CHECK(g_info.has_tokenizer == 1, "this model should have a tokenizer");
     printf("model: T=%u K=%u views=%u frames=%u layers=%u params=%llu\n", g_info.chunk_len,
            g_info.n_latents, g_info.n_views, g_info.n_frames, g_info.n_layers,
            (unsigned long long)g_info.n_params);
@@ -652,7 +734,13 @@ int main(int argc, char **argv) {
         EXPECT_STATUS(bh07_context_push_tokens(s, ids, 1), BH07_ERR_INVALID_ARGUMENT, s);
         memset(ids, 0, sizeof(ids));
         EXPECT_STATUS(bh07_context_push_tokens(s, ids, 70000), BH07_ERR_CAPACITY, s);
-        EXPECT_STATUS(bh07_context_push_text(s, "pick up the cup"), BH07_ERR_UNSUPPORTED, s);
+        if (!g_info.has_tokenizer) {
+            int32_t one;
+            size_t got;
+            EXPECT_STATUS(bh07_context_push_text(s, "pick up the cup"), BH07_ERR_UNSUPPORTED, s);
+            EXPECT_STATUS(bh07_tokenize(g_model, "pick", 4, &one, 1, &got), BH07_ERR_UNSUPPORTED,
+                          NULL);
+        }
         EXPECT_STATUS(bh07_context_push_text(s, NULL), BH07_ERR_INVALID_ARGUMENT, s);
 
         /* sampling parameters, on a context that is ready */
@@ -696,6 +784,7 @@ int main(int argc, char **argv) {
     test_model_outlived_by_sessions(argv[1], ref_actions, act, n_act);
     test_plan_and_caller_arena(ref_actions, act, n_act);
     test_model_from_memory(argv[1], ref_actions, act, n_act);
+    if (g_info.has_tokenizer) test_text(ref_actions, act, n_act);
     test_struct_size_rule(argv[1]);
     CHECK(strcmp(bh07_status_string(BH07_ERR_NUMERIC), "non-finite result") == 0, "NUMERIC string");
     bh07_model_free(g_model);

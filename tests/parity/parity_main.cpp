@@ -85,7 +85,31 @@ int main(int argc, char **argv) {
 
     std::vector<int32_t> text;
     for (const auto &t : man.get("text")->arr) text.push_back(int32_t(t.num));
-    if (!(st = s->push_tokens(text.data(), text.size())).ok()) return die(st);
+    if (const json::Value *task = man.get("task")) {
+        // Official prompt: the task goes in as text; the model's template and tokenizer must give
+        // the ids the reference took from Hugging Face's tokenizer for the formatted instruction.
+        if (!model->tokenizer())
+            return die(make_error(BH07_ERR_STATE, "the model has no tokenizer"));
+        std::string formatted = hp.instruction_template;
+        formatted.replace(formatted.find(kTaskPlaceholder), std::strlen(kTaskPlaceholder),
+                          task->str);
+        std::vector<int32_t> ids(formatted.size() + 1);
+        size_t n_ids = 0;
+        st = model->tokenizer()->encode_allocating(formatted.data(), formatted.size(), ids.data(),
+                                                   ids.size(), &n_ids);
+        if (!st.ok()) return die(st);
+        ids.resize(n_ids);
+        if (ids != text) {
+            std::printf("instruction ids differ from the reference's (%zu vs %zu tokens)\nFAILED\n",
+                        ids.size(), text.size());
+            return 1;
+        }
+        std::printf("instruction: \"%s\" -> %zu ids, equal to Hugging Face's\n", formatted.c_str(),
+                    ids.size());
+        if (!(st = s->push_text(task->str.c_str())).ok()) return die(st);
+    } else if (!(st = s->push_tokens(text.data(), text.size())).ok()) {
+        return die(st);
+    }
     for (const auto &im : man.get("images")->arr) {
         std::string px = slurp(dir + "/" + im.get("file")->str);
         st = s->push_image(uint32_t(im.get("view")->num), uint32_t(im.get("width")->num),
@@ -110,9 +134,13 @@ int main(int argc, char **argv) {
     if (!(st = s->push_state(state.data(), state.size())).ok()) return die(st);
     if (!(st = s->forward_latents()).ok()) return die(st);
     std::vector<float> ref = load_f32(dir, "latents");
-    got.resize(ref.size());
-    if (!(st = s->get_latents(got.data(), got.size())).ok()) return die(st);
-    ck.compare("latents", got.data(), ref.data(), ref.size());
+    if (hp.n_latents == 0) {
+        std::printf("latents: none (the model has no latent queries)\n");
+    } else {
+        got.resize(ref.size());
+        if (!(st = s->get_latents(got.data(), got.size())).ok()) return die(st);
+        ck.compare("latents", got.data(), ref.data(), ref.size());
+    }
 
     const size_t n = size_t(hp.chunk_len) * hp.action_dim;
     got.resize(n);

@@ -15,7 +15,8 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 REF = os.path.join(HERE, "..", "reference")
 
-CASES = {"tiny": ("--abs", "1e-4"), "wide": ("--rel", "1e-3")}
+CASES = {"tiny": ("--abs", "1e-4"), "wide": ("--rel", "1e-3"),
+         "tiny_official": ("--abs", "1e-4"), "wide_official": ("--rel", "1e-3")}
 
 
 def run(cmd):
@@ -43,6 +44,6 @@ def test_parity(preset):
     mode, tol = CASES[preset]
     out = run([parity, gguf, golden, mode, tol, "--threads", "2"])
     assert "PASSED" in out
-    if preset == "wide":  # keep the build tree small: these are regenerated on every run
+    if preset.startswith("wide"):  # keep the build tree small: these are regenerated on every run
         for p in (gguf,):
             os.remove(p)

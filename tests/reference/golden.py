@@ -51,6 +51,13 @@ def main():
     vocab = cfg["llm_config"]["vocab_size"]
 
     text = [int(t) for t in rng.integers(0, vocab, size=min(7, cfg.get("max_text_tokens", 64)))]
+    task = None
+    if "sequence_template" not in cfg:  # an official checkpoint: the official prompt
+        from official_prompt import official_template
+        task = "pick up the red block, then place it in the bowl"
+        segments, text = official_template(cfg, os.path.join(args.checkpoint, "tokenizer.json"),
+                                           task)
+        model.use_template(segments, obs_view_major=True)
     sizes = [(61, 47), (40, 72), (97, 97), (130, 90), (56, 56)]
     # view 0 gets H+1 frames (the ring wraps), the others one (the oldest fills the window)
     pushes = [(0, i) for i in range(H + 1)] + [(v, 0) for v in range(1, V)]
@@ -87,11 +94,13 @@ def main():
         cached_latents, cache = model.prefix_cache(text, window, state)
         cached = model.sample_cached(cache, noise, 3, prefix)
         drift = max(float((cached - actions_prefix).abs().max()),
-                    float((cached_latents - latents).abs().max()))
+                    float((cached_latents - latents).abs().max()) if latents.numel() else 0.0)
         assert drift < 1e-4, f"prefix-cached reference drifts by {drift}"
 
     os.makedirs(args.out, exist_ok=True)
     manifest = {"text": text, "images": [], "arrays": {}, "steps": steps}
+    if task is not None:  # the runtime is given the task as text (push_text)
+        manifest["task"] = task
     for k, (v, img) in enumerate(images):
         name = f"image{k}.u8"
         img.tofile(os.path.join(args.out, name))

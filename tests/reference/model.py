@@ -8,6 +8,8 @@ cached computation must reproduce.
 Conventions shared with the runtime (see DESIGN.md and include/bh07.h):
   * image: centre crop to a square, /255, bilinear resize (align_corners=False), ImageNet mean/std
   * sequence: segments in config["sequence_template"] order; obs = frames oldest first, then view
+    (or the official prompt of official_prompt.py: fixed token runs between the segments, obs
+    view-major; set with use_template)
   * positions: 0..L-1 over the whole sample; mask: causal (+ bidirectional actions if configured)
   * flow: t=0 noise, t=1 data; Euler with dt = 1/N; timestep bucket floor(1000 i / N); prefix rows
     are overwritten before and after every step and see bucket 1000
@@ -274,7 +276,15 @@ class BeingH07(nn.Module):
         self.proprio_encoder_robot = TwoLayer(S, ha, ha)
         self.action_encoder = ActionEncoder(A, ha)
         self.action_decoder = TwoLayer(ha, ha, A)
-        self.latent_queries = nn.Parameter(torch.zeros(cfg["num_latent_queries"], hu))
+        if cfg.get("num_latent_queries", 0):  # official Being-H0.5 checkpoints have none
+            self.latent_queries = nn.Parameter(torch.zeros(cfg["num_latent_queries"], hu))
+        self.template = cfg.get("sequence_template")
+        self.obs_view_major = False
+
+    def use_template(self, segments, obs_view_major):
+        """Segments: names and ("fixed", ids) runs (official_prompt.official_template)."""
+        self.template = segments
+        self.obs_view_major = obs_view_major
 
     # -- observation
 
@@ -312,11 +322,20 @@ class BeingH07(nn.Module):
         pos = 0
         where = {}
         lm = self.language_model.model
-        for seg in self.cfg["sequence_template"]:
+        for seg in self.template:
+            if isinstance(seg, tuple):  # ("fixed", ids): embedded like text
+                rows = [lm.embed_tokens(torch.tensor(seg[1], dtype=torch.long))]
+                n = rows[0].shape[0]
+                und.extend(rows)
+                und_pos.extend(range(pos, pos + n))
+                pos += n
+                continue
             if seg == "text":
                 e = lm.embed_tokens(torch.tensor(text_ids, dtype=torch.long)) if len(text_ids) \
                     else torch.zeros(0, lm.embed_tokens.embedding_dim)
                 rows = [e]
+            elif seg == "obs" and self.obs_view_major:
+                rows = [window[h][v] for v in range(len(window[0])) for h in range(len(window))]
             elif seg == "obs":
                 rows = [tok for frame in window for tok in frame]
             elif seg == "latents":

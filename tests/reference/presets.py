@@ -1,7 +1,23 @@
 """Checkpoint configurations in the official Being-H config.json layout (tiny / wide)."""
 
 
+# Official-layout presets: the official config.json has no sequence_template, no latent queries,
+# a conversation template and a prompt template; the tokenizer is Qwen3's cut to vocab_base ids
+# plus the Being-H special tokens (hf_tokenizer.derive_small), the embedding a little larger
+# than the tokenizer (as Qwen's 151936 rows hold 151669 tokens).
+OFFICIAL = {"tiny_official": ("tiny", 512, 528), "wide_official": ("wide", 4000, 4096)}
+
+
 def config_for(preset):
+    if preset in OFFICIAL:
+        base, _, vocab = OFFICIAL[preset]
+        cfg = config_for(base)
+        del cfg["sequence_template"]
+        cfg["num_latent_queries"] = 0
+        cfg["llm_config"]["vocab_size"] = vocab
+        cfg.update(template="being_h0", prompt_template="long", max_text_tokens=96,
+                   name_or_path=f"reference-{preset}")
+        return cfg
     if preset == "tiny":
         vit = dict(image_size=56, patch_size=14, hidden_size=32, num_hidden_layers=2,
                    num_attention_heads=2, intermediate_size=64, layer_norm_eps=1e-6)
