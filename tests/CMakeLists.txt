@@ -89,6 +89,7 @@ add_executable(bh07_unit_tests
   unit/api_lifetime_test.cpp
   unit/tensor_names_test.cpp
   unit/json_test.cpp
+  unit/template_test.cpp
   ../src/tools/presets.cpp)
 target_link_libraries(bh07_unit_tests PRIVATE bh07_objects bh07_json GTest::gtest_main)
 target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})

@@ -99,6 +99,9 @@ for name, args in {
     "bh07_session_get_memory": [_p, ctypes.POINTER(_MemoryInfo)],
     "bh07_context_reset": [_p],
     "bh07_context_push_tokens": [_p, ctypes.POINTER(ctypes.c_int32), ctypes.c_size_t],
+    "bh07_context_push_text": [_p, ctypes.c_char_p],
+    "bh07_tokenize": [_p, ctypes.c_char_p, ctypes.c_size_t, ctypes.POINTER(ctypes.c_int32),
+                      ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t)],
     "bh07_context_push_image": [_p, ctypes.POINTER(_Image)],
     "bh07_context_push_state": [_p, _f32p, ctypes.c_size_t],
     "bh07_forward_latents": [_p],
@@ -123,6 +126,14 @@ _U32, _U64, _I32 = (1 << 32) - 1, (1 << 64) - 1, (1 << 31) - 1
 def _check(status):
     if status != 0:
         raise Error(status, _lib.bh07_last_error().decode(errors="replace"))
+
+
+def _utf8(text, name):
+    if isinstance(text, str):
+        return text.encode("utf-8", errors="surrogatepass")  # lone surrogates reach the C check
+    if isinstance(text, (bytes, bytearray)):
+        return bytes(text)
+    raise TypeError(f"{name} must be str or bytes, not {type(text).__name__}")
 
 
 def _int(value, name, lo, hi):
@@ -204,6 +215,21 @@ class Model:
     def session(self, n_threads=0, max_text_tokens=0):
         return Session(self, n_threads, max_text_tokens)
 
+    def tokenize(self, text):
+        """Token ids (int32 array) of text (str, or UTF-8 bytes) under the model's tokenizer, as
+        Hugging Face's tokenizers gives them; no template, no BOS. Bytes that are not UTF-8 raise
+        bh07.Error (INVALID_ARGUMENT), as a model without a tokenizer does (UNSUPPORTED)."""
+        data = _utf8(text, "text")
+        n = ctypes.c_size_t(0)
+        status = _lib.bh07_tokenize(self._handle(), data, len(data), None, 0, ctypes.byref(n))
+        if status not in (0, 6):  # 6: CAPACITY, the measuring call's answer when there are ids
+            _check(status)
+        ids = np.zeros(n.value, dtype=np.int32)
+        _check(_lib.bh07_tokenize(self._handle(), data, len(data),
+                                  ids.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)), ids.size,
+                                  ctypes.byref(n)))
+        return ids
+
     def close(self):
         """Drops this handle; live sessions keep the model itself until they close."""
         h = getattr(self, "_h", None)
@@ -258,6 +284,14 @@ class Session:
         a = np.ascontiguousarray(a, dtype=np.int32)
         _check(_lib.bh07_context_push_tokens(
             self._handle(), a.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)), a.size))
+
+    def push_text(self, text):
+        """The instruction as text (str, or UTF-8 bytes without NUL), through the model's
+        instruction template and tokenizer; bh07.Error when the model has none."""
+        data = _utf8(text, "text")
+        if b"\0" in data:
+            raise ValueError("text holds a NUL byte (the C call reads up to the first one)")
+        _check(_lib.bh07_context_push_text(self._handle(), data))
 
     def push_image(self, view, rgb):
         """rgb: uint8 array of shape (height, width, 3). Rows may be strided (a crop of a larger

@@ -221,3 +221,38 @@ def test_plan_matches_the_session(model):
     assert plan["arena_bytes"] == s.memory()["arena_bytes"]
     assert plan["flops_sample"] == plan["flops_step"] * model.info.default_steps
     assert plan["n_threads"] == 1 and plan["max_text_tokens"] == model.info.max_text_tokens
+
+
+def test_text_through_the_models_tokenizer(model):
+    tok_model = bh07.Model(os.path.join(os.path.dirname(MODEL), "tiny_tok.gguf"))
+    assert tok_model.info.has_tokenizer == 1 and model.info.has_tokenizer == 0
+    ids = tok_model.tokenize("pick up the cup")
+    assert ids.dtype == np.int32 and ids.size > 0
+    assert list(tok_model.tokenize(b"pick up the cup")) == list(ids)
+    assert tok_model.tokenize("").size == 0
+    for bad in (b"\xc3\x28", b"\xed\xa0\x80", "lone \ud800 surrogate"):
+        with pytest.raises(bh07.Error) as e:
+            tok_model.tokenize(bad)
+        assert e.value.status == 1  # INVALID_ARGUMENT
+    with pytest.raises(TypeError):
+        tok_model.tokenize(["pick"])
+    with pytest.raises(bh07.Error):
+        model.tokenize("no tokenizer here")
+
+    # push_text == push_tokens of its ids (the tiny preset's template is the text alone)
+    a = tok_model.session(n_threads=1, max_text_tokens=64)
+    b = tok_model.session(n_threads=1, max_text_tokens=64)
+    for s in (a, b):
+        observe(s, tok_model.info, np.random.default_rng(0))
+    a.push_tokens(ids)
+    b.push_text("pick up the cup")
+    a.forward_latents()
+    b.forward_latents()
+    assert np.array_equal(a.sample(seed=3), b.sample(seed=3))
+    with pytest.raises(ValueError):
+        b.push_text("nul\0inside")
+    with pytest.raises(bh07.Error):
+        b.push_text(b"\xff")
+    plain = model.session(n_threads=1)
+    with pytest.raises(bh07.Error):
+        plain.push_text("no tokenizer")

@@ -18,7 +18,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def main():
     converter, out = sys.argv[1], sys.argv[2]
-    dirs = {k: os.path.join(out, k) for k in ("gguf", "safetensors", "config_json", "image")}
+    dirs = {k: os.path.join(out, k)
+            for k in ("gguf", "safetensors", "config_json", "image", "tokenizer")}
     for d in dirs.values():
         os.makedirs(d, exist_ok=True)
     for t in ("f32", "f16", "bf16", "q8_0", "q4_0"):
@@ -26,6 +27,19 @@ def main():
                         "--seed", "3", "--type", t, "--quiet"], check=True)
     subprocess.run([converter, "--random", "micro", os.path.join(out, "micro_bicubic.gguf"), "--seed",
                     "3", "--image-resize", "shorter_bicubic_crop", "--quiet"], check=True)
+    fixture = os.path.join(HERE, "..", "fixtures", "qwen3_296.tokenizer.json")
+    subprocess.run([converter, "--random", "micro", os.path.join(dirs["gguf"], "micro_tok.gguf"),
+                    "--seed", "3", "--tokenizer", fixture, "--quiet"], check=True)
+    # Tokenizer harness: an even first byte means text, an odd one a tokenizer.json.
+    texts = ["pick up the red cup", "把红色的方块放进碗里", "I'm   here\n\n\tok 42 3.14",
+             "<|im_start|>user\n<img></img><|im_end|>", "e\u0301 \u212b 😀👍🏽"]
+    for i, t in enumerate([t.encode() for t in texts] + [b"ok \xc3\x28 \xed\xa0\x80"]):
+        with open(os.path.join(dirs["tokenizer"], f"text_{i}"), "wb") as f:
+            f.write(b"\0" + t)
+    with open(fixture, "rb") as f:
+        small_json = f.read()
+    with open(os.path.join(dirs["tokenizer"], "tokenizer_json"), "wb") as f:
+        f.write(b"\1" + small_json)
     subprocess.run([converter, "--random", "tiny", os.path.join(dirs["gguf"], "tiny_q8_0.gguf"),
                     "--seed", "3", "--type", "q8_0", "--layers", "1", "--quiet"], check=True)
 
