@@ -63,6 +63,7 @@ set(BH07_SOURCES
   src/model/image_preprocess.cpp
   src/model/vision.cpp
   src/model/heads.cpp
+  src/model/mpg.cpp
   src/model/mot.cpp
   src/session/session.cpp
   src/session/work_estimate.cpp

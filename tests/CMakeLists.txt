@@ -123,7 +123,7 @@ set_tests_properties(exported_symbols PROPERTIES LABELS "unit")
 if(BH07_PYTHON)
   # *_official: the official prompt, tokenizer and preprocessing (npm's reference tokenizer is
   # installed into the build folder on first use).
-  foreach(preset tiny wide tiny_official wide_official)
+  foreach(preset tiny wide tiny_official wide_official tiny_official_mpg wide_official_mpg)
     add_test(NAME parity_${preset}
       COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
               "${CMAKE_CURRENT_SOURCE_DIR}/parity/test_parity.py::test_parity[${preset}]")

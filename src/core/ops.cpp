@@ -28,7 +28,10 @@ void layer_norm(float *y, const float *x, const float *w, const float *b, int ro
             var /= dim;
             float inv = float(1.0 / std::sqrt(var + double(eps)));
             float m = float(mean);
-            for (int i = 0; i < dim; ++i) yr[i] = (xr[i] - m) * inv * w[i] + b[i];
+            if (w)
+                for (int i = 0; i < dim; ++i) yr[i] = (xr[i] - m) * inv * w[i] + b[i];
+            else
+                for (int i = 0; i < dim; ++i) yr[i] = (xr[i] - m) * inv;
         }
     });
 }

@@ -8,7 +8,8 @@ namespace bh07 {
 
 class ThreadPool;
 
-// y = (x - mean) / sqrt(var + eps) * w + b      (biased variance, as torch.nn.LayerNorm)
+// y = (x - mean) / sqrt(var + eps) * w + b      (biased variance, as torch.nn.LayerNorm; w and b
+// may be nullptr: a LayerNorm without affine parameters)
 void layer_norm(float *y, const float *x, const float *w, const float *b, int rows, int dim,
                 float eps, ThreadPool &pool);
 // y = x / sqrt(mean(x^2) + eps) * w               (Qwen3 RMSNorm; also used per head for QK-norm)

@@ -18,6 +18,7 @@ inline uint64_t mix64(uint64_t z) {
     return z ^ (z >> 31);
 }
 
-void normal_noise(uint64_t seed, float *out, size_t n);
+// Elements first .. first+n-1 of the stream of `seed`.
+void normal_noise(uint64_t seed, float *out, size_t n, uint64_t first = 0);
 
 }  // namespace bh07

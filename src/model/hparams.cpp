@@ -174,6 +174,15 @@ Status HParams::read(const gguf::File &f) {
                               "sequence.obs_order '%.40s' (frame_major or view_major)",
                               order.c_str());
     }
+    mpg = MpgParams();
+    if (f.find(P + "mpg.lambda")) {
+        mpg.present = true;
+        BH07_TRY(f.get_f32(P + "mpg.lambda", &mpg.lambda));
+        BH07_TRY(f.get_u32(P + "mpg.projection_count", &mpg.projections));
+        BH07_TRY(f.get_u32(P + "mpg.refinement_iters", &mpg.refinement_iters));
+        BH07_TRY(f.get_f32(P + "mpg.gate_temperature", &mpg.temperature));
+        BH07_TRY(f.get_f32(P + "mpg.layer_norm_epsilon", &mpg.ln_eps));
+    }
     instruction_template = kTaskPlaceholder;
     if (f.find(P + "sequence.instruction_template"))
         BH07_TRY(f.get_string(P + "sequence.instruction_template", &instruction_template));
@@ -209,6 +218,13 @@ void HParams::write(gguf::Writer &w) const {
     w.add_string(P + "sequence.obs_order",
                  obs_order == ObsOrder::kViewMajor ? "view_major" : "frame_major");
     w.add_string(P + "sequence.instruction_template", instruction_template);
+    if (mpg.present) {
+        w.add_f32(P + "mpg.lambda", mpg.lambda);
+        w.add_u32(P + "mpg.projection_count", mpg.projections);
+        w.add_u32(P + "mpg.refinement_iters", mpg.refinement_iters);
+        w.add_f32(P + "mpg.gate_temperature", mpg.temperature);
+        w.add_f32(P + "mpg.layer_norm_epsilon", mpg.ln_eps);
+    }
 }
 
 uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
@@ -325,6 +341,20 @@ Status HParams::validate() const {
     if (obs > BH07_MAX_OBS_TOKENS)
         return make_error(BH07_ERR_UNSUPPORTED, "observation window of %llu tokens (at most %u)",
                           (unsigned long long)obs, BH07_MAX_OBS_TOKENS);
+    if (mpg.present) {
+        if (!in_range(mpg.lambda, -1e3f, 1e3f) || !in_range(mpg.temperature, 1e-3f, 1e6f) ||
+            !in_range(mpg.ln_eps, 1e-12f, 1.0f))
+            return bad(
+                "mpg.lambda must lie in [-1e3, 1e3], the gate temperature in [1e-3, 1e6] "
+                "and the layer-norm epsilon in [1e-12, 1]");
+        if (mpg.projections < 1 || mpg.projections > kMaxMpgProjections ||
+            mpg.refinement_iters > kMaxMpgIters)
+            return make_error(BH07_ERR_UNSUPPORTED,
+                              "MPG with %u projections and %u refinement passes (1 .. %u and at "
+                              "most %u)",
+                              mpg.projections, mpg.refinement_iters, kMaxMpgProjections,
+                              kMaxMpgIters);
+    }
     if (sequence.size() > kMaxSegments) return bad("sequence template of more than 32 segments");
     size_t n_fixed = 0, fixed_tokens = 0;
     for (Segment s : sequence) n_fixed += s == Segment::kFixed;

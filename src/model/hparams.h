@@ -75,6 +75,18 @@ struct LlmParams {
     float connector_ln_eps = 1e-5f;
 };
 
+// MPG (the official policy's "manifold-preserving gating" refinement, model/mpg.h): present when
+// the checkpoint was trained with use_mpg; it runs when lambda > 0 and refinement_iters > 0.
+struct MpgParams {
+    bool present = false;
+    float lambda = 0.0f;            // mpg_lambda: residual strength
+    uint32_t projections = 32;      // mpg_num_projections: sliced-Wasserstein directions
+    uint32_t refinement_iters = 1;  // mpg_refinement_iters: extra sampling passes
+    float temperature = 2.0f;       // mpg_gate_temperature
+    float ln_eps = 1e-5f;           // the parameter-free LayerNorms' epsilon (PyTorch's default)
+    bool active() const { return present && lambda != 0.0f && refinement_iters > 0; }
+};
+
 struct HParams {
     std::string name;
     VitParams vit;
@@ -85,7 +97,8 @@ struct HParams {
     uint32_t n_latents = 0;      // K
     uint32_t n_views = 1, n_frames = 1;
     bool action_bidirectional = false;
-    uint32_t max_text_tokens = 64;            // default instruction capacity of a session
+    uint32_t max_text_tokens = 64;  // default instruction capacity of a session
+    MpgParams mpg;
     std::vector<Segment> sequence;            // segment order; actions last
     std::vector<std::vector<int32_t>> fixed;  // token ids of each kFixed segment, in order
     ObsOrder obs_order = ObsOrder::kFrameMajor;
@@ -109,5 +122,7 @@ extern const char *const kTaskPlaceholder;        // "{task_description}"
 constexpr size_t kMaxSegments = 32;               // template entries
 constexpr size_t kMaxFixedTokens = 4096;          // all fixed runs together
 constexpr size_t kMaxInstructionTemplate = 4096;  // bytes
+constexpr uint32_t kMaxMpgProjections = 1024;
+constexpr uint32_t kMaxMpgIters = 8;
 
 }  // namespace bh07

@@ -58,6 +58,11 @@ const NameMap kNames[] = {
     {"action_encoder.W3", "act_enc.w3"},
     {"action_decoder.layer1", "act_dec.fc1"},
     {"action_decoder.layer2", "act_dec.fc2"},
+    {"action_to_vlm_proj", "mpg.act_to_und"},
+    {"vlm_to_action_proj", "mpg.und_to_act"},
+    {"mpg.obs_proj", "mpg.obs_proj"},
+    {"mpg.action_proj", "mpg.act_proj"},
+    {"mpg.enhancement_proj", "mpg.enh_proj"},
 };
 
 bool ends_with(const std::string &s, const char *tail) {

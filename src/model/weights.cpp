@@ -104,6 +104,13 @@ void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
     wk.linear("action_encoder.W3", w->act3, Ha, Ha, true);
     wk.linear("action_decoder.layer1", w->dec1, Ha, Ha, true);
     wk.linear("action_decoder.layer2", w->dec2, int(hp.action_dim), Ha, true);
+    if (hp.mpg.present) {
+        wk.linear("action_to_vlm_proj", w->act_to_und, Hu, Ha, true);
+        wk.linear("vlm_to_action_proj", w->und_to_act, Ha, Hu, true);
+        wk.linear("mpg.obs_proj", w->mpg_obs, Hu, Hu, true);
+        wk.linear("mpg.action_proj", w->mpg_act, Hu, Ha, true);
+        wk.linear("mpg.enhancement_proj", w->mpg_enh, Hu, Hu, true);
+    }
 }
 
 bool is_unused_tensor(const std::string &name) {

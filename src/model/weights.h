@@ -54,6 +54,9 @@ struct ModelWeights {
     Linear state1, state2;    // state encoder
     Linear act1, act2, act3;  // action encoder W1, W2, W3
     Linear dec1, dec2;        // action decoder
+    // MPG (hp.mpg.present): action_to_vlm_proj, vlm_to_action_proj,
+    // mpg.{obs,action,enhancement}_proj
+    Linear act_to_und, und_to_act, mpg_obs, mpg_act, mpg_enh;
 };
 
 // How a random generator should initialise a tensor (the loader ignores it).

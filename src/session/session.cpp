@@ -159,6 +159,7 @@ void Session::plan(Arena &a) {
     resize_.plan(a, hp.vit);
     mot_.plan(a, hp, max_und_rows_, max_act_rows_, n_slots_, threads);
     heads_.plan(a, hp, max_act_rows_);
+    mpg_.plan(a, hp);
     kv_.plan(a, hp, n_slots_);
     frames_ = a.take<float>(size_t(hp.n_views) * hp.n_frames * hp.vit.tokens_per_frame() * Hu);
     frame_new_ = a.take<float>(size_t(hp.vit.tokens_per_frame()) * Hu);
@@ -187,7 +188,7 @@ void Session::plan(Arena &a) {
     if (model_.converts_activations()) {  // the largest product any pass makes
         const VitParams &v = hp.vit;
         const LlmParams &l = hp.llm;
-        int rows = std::max({int(v.n_tokens()), max_und_rows_, max_act_rows_});
+        int rows = std::max({int(v.n_tokens()), max_und_rows_, max_act_rows_ + 1});
         int cols =
             int(std::max({v.dim, v.mlp_dim, v.shuffled_dim(), 3 * v.patch_size * v.patch_size,
                           l.und_dim, l.und_mlp, l.act_dim, l.act_mlp, 2 * l.act_dim,
@@ -469,10 +470,6 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
 
     const uint32_t N = num_steps ? num_steps : hp.default_steps;
     const size_t dprefix = size_t(prefix_len) * A;
-    if (noise)
-        std::memcpy(x_t_, noise, T * A * sizeof(float));
-    else
-        normal_noise(seed, x_t_, T * A);
     const int a0 = action_begin_;
     for (size_t r = 0; r < T; ++r) act_slots_[r] = a0 + int(r);
     MotPass pass;
@@ -482,20 +479,40 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
     MotContext ctx{&mask_, key_present_, positions_, rope_cos_, rope_sin_};
     const float dt = 1.0f / float(N);
     Exec ex = exec();
-    for (uint32_t i = 0; i < N; ++i) {
-        const int32_t b = int32_t((1000ull * i) / N);
-        for (size_t r = 0; r < T; ++r) bucket_[r] = r < prefix_len ? 1000 : b;
-        if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
-        encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, ex);
-        mot_forward(model_, mot_, kv_, ctx, pass, ex);
-        decode_actions(model_, heads_, x_act_, int(T), velocity_, ex);
-        if (!all_finite(velocity_, T * A))
-            return make_error(BH07_ERR_NUMERIC, "denoising step %u produced a NaN/Inf velocity", i);
-        for (size_t j = 0; j < T * A; ++j) x_t_[j] += dt * velocity_[j];
-        if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
+    // Pass 0 is plain flow sampling. An MPG model then samples again, refinement_iters times,
+    // from fresh noise (elements r*T*A.. of the seed's stream for pass r), each step's action
+    // features refined against the previous pass's clean actions (model/mpg.h); the directions
+    // of pass r's step i are the M*Hu elements after all passes' noise, in (r, i) order.
+    const MpgParams &mpg = hp.mpg;
+    const uint32_t passes = 1 + (mpg.active() ? mpg.refinement_iters : 0);
+    const uint64_t dir_base = uint64_t(passes) * T * A,
+                   dirs_per_step = uint64_t(mpg.projections) * hp.llm.und_dim;
+    for (uint32_t pass_i = 0; pass_i < passes; ++pass_i) {
+        if (pass_i == 0 && noise)
+            std::memcpy(x_t_, noise, T * A * sizeof(float));
+        else
+            normal_noise(seed, x_t_, T * A, uint64_t(pass_i) * T * A);
+        for (uint32_t i = 0; i < N; ++i) {
+            const int32_t b = int32_t((1000ull * i) / N);
+            for (size_t r = 0; r < T; ++r) bucket_[r] = r < prefix_len ? 1000 : b;
+            if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
+            encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, ex);
+            if (pass_i > 0)
+                mpg_refine(model_, mpg_, x_act_, seed,
+                           dir_base + (uint64_t(pass_i - 1) * N + i) * dirs_per_step, ex);
+            mot_forward(model_, mot_, kv_, ctx, pass, ex);
+            decode_actions(model_, heads_, x_act_, int(T), velocity_, ex);
+            if (!all_finite(velocity_, T * A))
+                return make_error(BH07_ERR_NUMERIC,
+                                  "denoising step %u (pass %u) produced a NaN/Inf velocity", i,
+                                  pass_i);
+            for (size_t j = 0; j < T * A; ++j) x_t_[j] += dt * velocity_[j];
+            if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
+        }
+        if (!all_finite(x_t_, T * A))  // finite velocities can still overflow the sum
+            return make_error(BH07_ERR_NUMERIC, "sampling produced NaN/Inf actions");
+        if (pass_i + 1 < passes) mpg_prepare(model_, mpg_, heads_, x_t_, ex);
     }
-    if (!all_finite(x_t_, T * A))  // finite velocities can still overflow the sum
-        return make_error(BH07_ERR_NUMERIC, "sampling produced NaN/Inf actions");
     std::memcpy(out, x_t_, T * A * sizeof(float));
     return Status::Ok();
 }

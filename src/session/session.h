@@ -26,6 +26,7 @@
 #include "model/image_preprocess.h"
 #include "model/model.h"
 #include "model/mot.h"
+#include "model/mpg.h"
 #include "model/vision.h"
 #include "session/work_estimate.h"
 #include "text/tokenizer.h"
@@ -110,6 +111,7 @@ class Session {
     ResizeScratch resize_;
     MotScratch mot_;
     HeadsScratch heads_;
+    MpgScratch mpg_;
     KvCache kv_;
     float *frames_ = nullptr;     // [views, n_frames (ring), tokens_per_frame, Hu]
     float *frame_new_ = nullptr;  // [tokens_per_frame, Hu]: a frame checked before it enters

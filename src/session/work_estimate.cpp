@@ -33,7 +33,10 @@ void estimate_work(const HParams &hp, uint32_t max_text_tokens, WorkEstimate *ou
 
     const uint64_t slots = hp.sequence_slots(max_text_tokens);
     const uint64_t obs = uint64_t(hp.n_frames) * hp.n_views * v.tokens_per_frame();
-    const uint64_t und_rows = max_text_tokens + obs + hp.n_latents, act_rows = 1;
+    // Every slot but the state and the actions is an understanding row (text, frames, fixed runs,
+    // latents).
+    const uint64_t und_rows = slots - 1 - hp.chunk_len, act_rows = 1;
+    (void)obs;
     const uint64_t Ha = l.act_dim, A = hp.action_dim, T = hp.chunk_len;
     w.flops_forward = linear(1, hp.state_dim, Ha) + linear(1, Ha, Ha);
     w.flops_forward +=
@@ -42,7 +45,18 @@ void estimate_work(const HParams &hp, uint32_t max_text_tokens, WorkEstimate *ou
     w.flops_step = linear(T, A, Ha) + linear(T, 2 * Ha, Ha) + linear(T, Ha, Ha);  // encoder
     w.flops_step += uint64_t(l.n_layers) * expert_layer(l, T, Ha, l.act_mlp, slots);
     w.flops_step += linear(T, Ha, Ha) + linear(T, Ha, A);  // decoder
-    w.flops_sample = w.flops_step * hp.default_steps;
+    // MPG: refinement_iters more passes, each step with its refinement, each pass after the
+    // first prepared from the last (model/mpg.h).
+    const MpgParams &g = hp.mpg;
+    const uint64_t passes = 1 + (g.active() ? g.refinement_iters : 0), Hu = l.und_dim;
+    w.flops_mpg_step = g.active()
+                           ? linear(T, Ha, Hu) + linear(T + 1, Hu, Hu) + linear(T, Hu, Hu) +
+                                 linear(T, Hu, Ha) + 4 * uint64_t(g.projections) * (T + 2) * Hu
+                           : 0;
+    const uint64_t prepare =
+        linear(T, A, Ha) + linear(T, 2 * Ha, Ha) + linear(T, Ha, Ha) + linear(T, Ha, Hu);
+    w.flops_sample = w.flops_step * hp.default_steps * passes +
+                     (passes - 1) * (w.flops_mpg_step * hp.default_steps + prepare);
     *out = w;
 }
 

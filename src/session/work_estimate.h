@@ -14,10 +14,11 @@
 namespace bh07 {
 
 struct WorkEstimate {
-    uint64_t flops_image = 0;    // one bh07_context_push_image (vision encoder + connector)
-    uint64_t flops_forward = 0;  // one bh07_forward_latents with the instruction recomputed
-    uint64_t flops_step = 0;     // one denoising step of bh07_sample_actions
-    uint64_t flops_sample = 0;   // one bh07_sample_actions at the model's default_steps
+    uint64_t flops_image = 0;     // one bh07_context_push_image (vision encoder + connector)
+    uint64_t flops_forward = 0;   // one bh07_forward_latents with the instruction recomputed
+    uint64_t flops_step = 0;      // one denoising step of bh07_sample_actions
+    uint64_t flops_sample = 0;    // one bh07_sample_actions at the model's default_steps
+    uint64_t flops_mpg_step = 0;  // MPG models: what refining one step of a refinement pass adds
 };
 
 // max_text_tokens: the session's instruction capacity (the forward counts all of it).

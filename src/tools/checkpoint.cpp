@@ -88,7 +88,6 @@ struct Refusal {
     const char *official_default;  // what an absent key means
 };
 const Refusal kRefusals[] = {
-    {"", "use_mpg", json::Value::kBool, "false", "false"},
     {"", "select_layer", json::Value::kNumber, "-1", "-1"},
     {"vit_config", "qkv_bias", json::Value::kBool, "true", "false"},
     {"vit_config", "qk_normalization", json::Value::kBool, "false", "true"},
@@ -207,6 +206,12 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     hp.n_frames = r.u32(&cfg, "num_frames", "config", 1);
     hp.max_text_tokens = r.u32(&cfg, "max_text_tokens", "config", 64);
     hp.action_bidirectional = r.boolean(&cfg, "action_bidirectional", false);
+    // MPG (BeingHConfig's defaults): its tensors are then required; it runs when lambda > 0.
+    hp.mpg.present = r.boolean(&cfg, "use_mpg", false);
+    hp.mpg.lambda = r.f32(&cfg, "mpg_lambda", 0.0f);
+    hp.mpg.projections = r.u32(&cfg, "mpg_num_projections", "config", 32);
+    hp.mpg.refinement_iters = r.u32(&cfg, "mpg_refinement_iters", "config", 1);
+    hp.mpg.temperature = r.f32(&cfg, "mpg_gate_temperature", 2.0f);
     BH07_TRY(r.st);
     std::vector<std::string> seq;
     if (const json::Value *t = cfg.get("sequence_template")) {

@@ -22,9 +22,11 @@ namespace bh07 {
 //   max_action_dim [200]; max_state_dim [200]; num_latent_queries [0]; num_views [1];
 //   num_frames [1]; sequence_template [text, obs, state, (latents,) actions];
 //   action_bidirectional [false]; max_text_tokens [64]; connector_layer_norm_eps [1e-5];
+//   use_mpg [false] with mpg_lambda [0], mpg_num_projections [32], mpg_refinement_iters [1],
+//   mpg_gate_temperature [2] (model/mpg.h; mpg_use_stop_gradient is training-only);
 //   image_mean / image_std [ImageNet].
 // Refused with UNSUPPORTED when present with another value than the one the runtime computes:
-//   use_mpg (false), select_layer (-1), vit_config.{qkv_bias (true), qk_normalization (false),
+//   select_layer (-1), vit_config.{qkv_bias (true), qk_normalization (false),
 //   norm_type ("layer_norm"), hidden_act ("gelu")}, llm_config.{hidden_act ("silu"),
 //   attention_bias (false), rope_scaling (null)}, expert_config.rms_norm_eps (= llm_config's).
 // Absent, they mean the official classes' defaults: for vit_config.qkv_bias (false),

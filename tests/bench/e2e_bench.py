@@ -11,7 +11,9 @@ warm-up): ViT per frame (preprocess + encoder + connector), prefix (context + la
 denoising step, whole chunk (prefix + default steps). PyTorch baselines:
   (a) as the official Being-H0.5 code runs: the whole sequence through all layers at every step;
   (b) the same algorithm as bh07: prefix K/V computed once, then only the action rows per step.
-Ends with one line of ratios.
+MPG: the same checkpoint with the official MPG modules (lambda 0.5, one refinement pass, 32
+projections), f32, against PyTorch (a) running the official MPG inference; its cost is the chunk
+time against the plain f32 chunk. Ends with one line of ratios.
 """
 import argparse
 import json
@@ -86,6 +88,10 @@ def main():
     if not os.path.exists(os.path.join(ckpt, "config.json")):
         run([py, os.path.join(HERE, "..", "reference", "make_checkpoint.py"), "--preset", "wide",
              "--layers", str(args.layers), "--seed", "5", "--out", ckpt])
+    ckpt_mpg = ckpt + "_mpg"
+    if not os.path.exists(os.path.join(ckpt_mpg, "config.json")):
+        run([py, os.path.join(HERE, "..", "reference", "make_checkpoint.py"), "--preset",
+             "wide_mpg", "--layers", str(args.layers), "--seed", "5", "--out", ckpt_mpg])
     convert = os.path.join(args.build, "bh07-convert")
     bench = os.path.join(args.build, "tests", "bench", "bh07_e2e_bench")
     bh = {}
@@ -96,6 +102,11 @@ def main():
             run([convert, ckpt, path, "--type", t, "--quiet"])
         sizes[t] = os.path.getsize(path)
         bh[t] = json.loads(run([bench, path, "--threads", str(args.threads), "--reps", str(args.reps)]))
+    mpg_path = os.path.join(work, f"wide{args.layers}_mpg_f32.gguf")
+    if not os.path.exists(mpg_path):
+        run([convert, ckpt_mpg, mpg_path, "--quiet"])
+    bh["mpg"] = json.loads(run([bench, mpg_path, "--threads", str(args.threads), "--reps",
+                                str(args.reps)]))
 
     torch.set_num_threads(args.threads)
     blas, libs = torch_blas()
@@ -123,6 +134,13 @@ def main():
             args.reps)
         drift = float((model.sample_cached(cache, noise, steps) -
                        model.sample(text, window, state, noise, steps)).abs().max())
+        cfg_m, model_m = load_checkpoint(ckpt_mpg)
+        R, M = cfg_m["mpg_refinement_iters"], cfg_m["mpg_num_projections"]
+        hu = cfg_m["llm_config"]["hidden_size"]
+        noises = [noise] * (R + 1)
+        dirs = [[torch.nn.functional.normalize(torch.randn(M, hu), dim=1)] * steps] * R
+        pt["a_chunk_mpg_ms"] = timed(
+            lambda: model_m.sample_mpg(text, window, state, noises, steps, dirs), args.reps)
 
     print(f"wide, {args.layers} layers per stack, {V} views x {H} frames, T={T}, {steps} steps; "
           f"{args.threads} threads; median of {args.reps}")
@@ -144,12 +162,18 @@ def main():
               f"({100e-3 * r['check_image_us'] / r['vit_frame_ms']:.3f}% of ViT/frame), forward "
               f"{r['check_forward_us']:.1f} us ({100e-3 * r['check_forward_us'] / r['prefix_ms']:.3f}% of prefix), "
               f"step {r['check_step_us']:.2f} us ({100e-3 * 2 * r['check_step_us'] / r['step_ms']:.4f}% of 1 step)")
+    m = bh["mpg"]
+    print(f"{'PyTorch (a) + MPG':22s}{pt['vit_frame_ms']:11.1f}{'-':>11s}{'-':>11s}{pt['a_chunk_mpg_ms']:11.1f}")
+    print(f"{'bh07 f32 + MPG':22s}{m['vit_frame_ms']:11.1f}{m['prefix_ms']:11.1f}{m['step_ms']:11.1f}{m['chunk_ms']:11.1f}"
+          f"   (one refinement pass: chunk {m['chunk_ms'] / bh['f32']['chunk_ms']:.2f}x the plain f32 chunk; "
+          f"arena {m['arena_bytes'] / 2**20:5.1f} MiB)")
     f, q8 = bh["f32"], bh["q8_0"]
     print("ratios: chunk f32 vs (a) %.2fx, f32 vs (b) %.2fx, q8_0 vs (b) %.2fx; q8_0/f32 prefix %.2fx, "
-          "step %.2fx; ViT f32 vs PyTorch %.2fx; q4_0 file / f32 file %.3f"
+          "step %.2fx; ViT f32 vs PyTorch %.2fx; q4_0 file / f32 file %.3f; MPG chunk f32 vs (a)+MPG "
+          "%.2fx, MPG cost %.2fx the plain chunk"
           % (pt["a_chunk_ms"] / f["chunk_ms"], pt["b_chunk_ms"] / f["chunk_ms"], pt["b_chunk_ms"] / q8["chunk_ms"],
              f["prefix_ms"] / q8["prefix_ms"], f["step_ms"] / q8["step_ms"], pt["vit_frame_ms"] / f["vit_frame_ms"],
-             sizes["q4_0"] / sizes["f32"]))
+             sizes["q4_0"] / sizes["f32"], pt["a_chunk_mpg_ms"] / m["chunk_ms"], m["chunk_ms"] / f["chunk_ms"]))
 
 
 if __name__ == "__main__":

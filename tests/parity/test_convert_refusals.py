@@ -56,7 +56,6 @@ def setter(section, key, value):
 
 
 REFUSED = [
-    ("mpg", setter(None, "use_mpg", True), "use_mpg = true"),
     ("select_layer", setter(None, "select_layer", -2), "select_layer = -2"),
     ("qkv_bias", setter("vit_config", "qkv_bias", False), "vit_config.qkv_bias = false"),
     ("qk_norm", setter("vit_config", "qk_normalization", True), "qk_normalization = true"),
@@ -94,6 +93,12 @@ def test_supported_values_stated_explicitly_convert(checkpoint):
         cfg["llm_config"].update(hidden_act="silu", attention_bias=False, rope_scaling=None)
     rc, err, _ = convert(variant(checkpoint, "cfg_explicit", edit_config=explicit))
     assert rc == 0, err
+
+
+def test_mpg_needs_its_tensors(checkpoint):
+    rc, err, _ = convert(variant(checkpoint, "mpg_without_tensors",
+                                 edit_config=setter(None, "use_mpg", True)))
+    assert rc != 0 and "missing: mpg.obs_proj.weight" in err and "action_to_vlm_proj" in err, err
 
 
 def test_tensors_the_runtime_would_not_run_are_refused(checkpoint):

@@ -16,7 +16,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REF = os.path.join(HERE, "..", "reference")
 
 CASES = {"tiny": ("--abs", "1e-4"), "wide": ("--rel", "1e-3"),
-         "tiny_official": ("--abs", "1e-4"), "wide_official": ("--rel", "1e-3")}
+         "tiny_official": ("--abs", "1e-4"), "wide_official": ("--rel", "1e-3"),
+         "tiny_official_mpg": ("--abs", "1e-4"), "wide_official_mpg": ("--rel", "1e-3")}
 
 
 def run(cmd):

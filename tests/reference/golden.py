@@ -90,10 +90,41 @@ def main():
         steps = cfg.get("num_inference_timesteps", 4)
         actions = model.sample(text, window, state, noise, steps)
         actions_prefix = model.sample(text, window, state, noise, 3, prefix)
+        actions_prefix_plain = actions_prefix  # what the cached sampler (no MPG) must match
+        if cfg.get("use_mpg") and cfg.get("mpg_lambda", 0) and cfg.get("mpg_refinement_iters", 1):
+            # The runtime's MPG passes with seed 0 (bh07_parity's): pass r > 0 draws its noise
+            # and its steps' directions from the seed's counter-based stream (src/model/mpg.h).
+            from rng import normal_noise
+            R, M = cfg.get("mpg_refinement_iters", 1), cfg.get("mpg_num_projections", 32)
+            hu = cfg["llm_config"]["hidden_size"]
+
+            def mpg_sample(n_steps, pre):
+                noises = [noise] + [torch.from_numpy(normal_noise(0, T * A, r * T * A)).view(T, A)
+                                    for r in range(1, R + 1)]
+                base = (R + 1) * T * A
+                dirs = []
+                for r in range(1, R + 1):
+                    per_step = []
+                    for i in range(n_steps):
+                        first = base + ((r - 1) * n_steps + i) * M * hu
+                        dd = torch.from_numpy(normal_noise(0, M * hu, first)).view(M, hu)
+                        per_step.append(dd / torch.norm(dd, dim=1, keepdim=True))
+                    dirs.append(per_step)
+                return model.sample_mpg(text, window, state, noises, n_steps, dirs, pre)
+
+            # "velocity" stays what bh07_parity compares: one step's result minus the noise.
+            velocity = mpg_sample(1, None) - noise
+            plain = actions
+            actions = mpg_sample(steps, None)
+            actions_prefix = mpg_sample(3, prefix)
+            change = float((actions - plain).abs().max())
+            print(f"MPG moves the actions by max {change:.4g} (max |action| "
+                  f"{float(plain.abs().max()):.4g})")
+            assert change > 1e-3, "MPG changes nothing: the parity check would be vacuous"
         # The reference's own prefix-cached sampler must agree with the full-sequence one.
         cached_latents, cache = model.prefix_cache(text, window, state)
         cached = model.sample_cached(cache, noise, 3, prefix)
-        drift = max(float((cached - actions_prefix).abs().max()),
+        drift = max(float((cached - actions_prefix_plain).abs().max()),
                     float((cached_latents - latents).abs().max()) if latents.numel() else 0.0)
         assert drift < 1e-4, f"prefix-cached reference drifts by {drift}"
 

@@ -23,7 +23,7 @@ from safetensors_io import save_file  # noqa: E402
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--preset", required=True, choices=["tiny", "wide"] + sorted(OFFICIAL))
+    ap.add_argument("--preset", required=True, choices=["tiny", "wide", "tiny_mpg", "wide_mpg"] + sorted(OFFICIAL))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", required=True)
     ap.add_argument("--dtype", default="bf16", choices=["bf16", "f32"])

@@ -278,6 +278,13 @@ class BeingH07(nn.Module):
         self.action_decoder = TwoLayer(ha, ha, A)
         if cfg.get("num_latent_queries", 0):  # official Being-H0.5 checkpoints have none
             self.latent_queries = nn.Parameter(torch.zeros(cfg["num_latent_queries"], hu))
+        if cfg.get("use_mpg"):  # the official MPG modules (BeingH/model/layers.py MPGEnhancement)
+            self.action_to_vlm_proj = nn.Linear(ha, hu)
+            self.vlm_to_action_proj = nn.Linear(hu, ha)
+            self.mpg = nn.Module()
+            self.mpg.obs_proj = nn.Linear(hu, hu)
+            self.mpg.action_proj = nn.Linear(ha, hu)
+            self.mpg.enhancement_proj = nn.Linear(hu, hu)
         self.template = cfg.get("sequence_template")
         self.obs_view_major = False
 
@@ -314,7 +321,7 @@ class BeingH07(nn.Module):
 
     # -- transformer
 
-    def embed_sequence(self, text_ids, window, state, x_t, buckets):
+    def embed_sequence(self, text_ids, window, state, x_t, buckets, act_features=None):
         """Segment embeddings in template order. window[h][v] = frame tokens (oldest first).
         Returns (und embeddings, und positions, act embeddings, act positions, latent/action
         position lists, sequence length)."""
@@ -343,7 +350,8 @@ class BeingH07(nn.Module):
             elif seg == "state":
                 rows = [self.proprio_encoder_robot(state[None])]
             elif seg == "actions":
-                rows = [self.action_encoder(x_t, buckets)]
+                rows = [self.action_encoder(x_t, buckets) if act_features is None
+                        else act_features]
             n = sum(r.shape[0] for r in rows)
             where[seg] = list(range(pos, pos + n))
             target, tpos = (act, act_pos) if seg in ("state", "actions") else (und, und_pos)
@@ -405,9 +413,10 @@ class BeingH07(nn.Module):
         hu, ha = lm.norm(xu), lm.norm_mot_gen(xa)
         return (hu, ha, kept) if keep else (hu, ha)
 
-    def run(self, text_ids, window, state, x_t, buckets):
+    def run(self, text_ids, window, state, x_t, buckets, act_features=None):
         """One full-sequence forward: (latents [K, Hu], velocity [T, A])."""
-        xu, iu, xa, ia, where, n = self.embed_sequence(text_ids, window, state, x_t, buckets)
+        xu, iu, xa, ia, where, n = self.embed_sequence(text_ids, window, state, x_t, buckets,
+                                                       act_features)
         self.embed_where = where
         hu, ha = self.mot(xu, iu, xa, ia, n)
         pos_u = {p: r for r, p in enumerate(iu)}
@@ -447,6 +456,49 @@ class BeingH07(nn.Module):
         """Euler flow sampling, the whole sequence through all layers at every step."""
         return self._euler(lambda x, b: self.run(text_ids, window, state, x, b)[1], noise, steps,
                            prefix)
+
+    # -- MPG, as the official get_action runs it (facts in src/model/mpg.h)
+
+    def mpg_refine(self, features, pooled, directions):
+        """features [T, Ha] -> refined [T, Ha]. pooled [Hu]: the clean actions' pooled LN
+        embedding; directions [M, Hu] (unit rows)."""
+        hu = pooled.shape[0]
+        cfg = self.cfg
+        state_row = torch.zeros(1, hu)  # the official code reads the expert model's state from
+        suffix = torch.cat([state_row, self.action_to_vlm_proj(features)])  # the und stream: 0
+        obs = self.mpg.obs_proj(suffix)
+        obs_n = F.layer_norm(obs, (hu,), eps=1e-5)
+        target = pooled[None].expand_as(obs_n)
+        cost = 0.0
+        for d in directions:
+            x = torch.sort(obs_n @ d)[0]
+            y = torch.sort(target @ d)[0]
+            cost = cost + torch.mean((x - y) ** 2)
+        gate = torch.exp(-(cost / len(directions)) / cfg.get("mpg_gate_temperature", 2.0))
+        enhanced = suffix + cfg["mpg_lambda"] * self.mpg.enhancement_proj(obs * gate)
+        return self.vlm_to_action_proj(enhanced[1:])
+
+    def mpg_pool(self, actions):
+        clean = self.action_encoder(actions, torch.zeros(actions.shape[0], dtype=torch.long))
+        emb = self.mpg.action_proj(clean)
+        return F.layer_norm(emb, (emb.shape[-1],), eps=1e-5).mean(dim=0)
+
+    def sample_mpg(self, text_ids, window, state, noises, steps, directions, prefix=None):
+        """noises[r]: pass r's noise; directions[r-1][i]: [M, Hu] unit rows for pass r, step i."""
+        d = 0 if prefix is None else prefix.shape[0]
+        pooled = None
+        for r, noise in enumerate(noises):
+            def velocity(x, b, r=r):
+                feats = self.action_encoder(x, b)
+                if r > 0:
+                    feats = self.mpg_refine(feats, pooled, directions[r - 1][velocity.i])
+                velocity.i += 1
+                return self.run(text_ids, window, state, x, b, feats)[1]
+            velocity.i = 0
+            x = self._euler(velocity, noise, steps, prefix)
+            if r + 1 < len(noises):
+                pooled = self.mpg_pool(x)
+        return x
 
     @staticmethod
     def _euler(velocity, noise, steps, prefix):

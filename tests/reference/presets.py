@@ -5,10 +5,18 @@
 # a conversation template and a prompt template; the tokenizer is Qwen3's cut to vocab_base ids
 # plus the Being-H special tokens (hf_tokenizer.derive_small), the embedding a little larger
 # than the tokenizer (as Qwen's 151936 rows hold 151669 tokens).
-OFFICIAL = {"tiny_official": ("tiny", 512, 528), "wide_official": ("wide", 4000, 4096)}
+OFFICIAL = {"tiny_official": ("tiny", 512, 528), "wide_official": ("wide", 4000, 4096),
+            "tiny_official_mpg": ("tiny", 512, 528), "wide_official_mpg": ("wide", 4000, 4096)}
+# The official LIBERO recipe's MPG settings (lambda > 0 runs the refinement pass).
+MPG = dict(use_mpg=True, mpg_lambda=0.5, mpg_num_projections=32, mpg_refinement_iters=1,
+           mpg_gate_temperature=2.0)
 
 
 def config_for(preset):
+    if preset in ("tiny_mpg", "wide_mpg"):  # the paper's layout with MPG (benchmarks)
+        cfg = config_for(preset[:-4])
+        cfg.update(MPG, name_or_path=f"reference-{preset}")
+        return cfg
     if preset in OFFICIAL:
         base, _, vocab = OFFICIAL[preset]
         cfg = config_for(base)
@@ -17,6 +25,8 @@ def config_for(preset):
         cfg["llm_config"]["vocab_size"] = vocab
         cfg.update(template="being_h0", prompt_template="long", max_text_tokens=96,
                    name_or_path=f"reference-{preset}")
+        if preset.endswith("_mpg"):
+            cfg.update(MPG)
         return cfg
     if preset == "tiny":
         vit = dict(image_size=56, patch_size=14, hidden_size=32, num_hidden_layers=2,

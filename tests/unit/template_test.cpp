@@ -341,3 +341,57 @@ TEST(Tokenizer, PushTextFillsTheInstructionTemplate) {
     ASSERT_TRUE(s->sample_actions(3, 5, nullptr, nullptr, 0, actions.data(), actions.size()).ok());
     EXPECT_EQ(max_diff(want.actions, actions), 0.0f);
 }
+
+// ---------------------------------------------------------------------------------- MPG
+
+TEST(Mpg, RefinementIsDeterministicAndChangesTheActions) {
+    HParams hp = tiny_hparams();
+    hp.mpg.present = true;
+    hp.mpg.lambda = 0.5f;
+    std::unique_ptr<Model> m;
+    ASSERT_TRUE(load_written(hp, nullptr, &m).ok());
+    HParams off = hp;
+    off.mpg.lambda = 0.0f;  // same tensors, refinement not run (as the official code skips it)
+    std::unique_ptr<Model> m_off;
+    ASSERT_TRUE(load_written(off, nullptr, &m_off).ok());
+    auto sample = [&](const Model &model, int threads, uint64_t seed) {
+        std::unique_ptr<Session> s;
+        EXPECT_TRUE(Session::create(model, threads, 0, &s).ok());
+        int32_t ids[3] = {4, 5, 6};
+        EXPECT_TRUE(s->push_tokens(ids, 3).ok());
+        observe(*s, model);
+        EXPECT_TRUE(s->forward_latents().ok());
+        std::vector<float> a(size_t(model.hp().chunk_len) * model.hp().action_dim);
+        Status st = s->sample_actions(3, seed, nullptr, nullptr, 0, a.data(), a.size());
+        EXPECT_TRUE(st.ok()) << st.message;
+        return a;
+    };
+    std::vector<float> a1 = sample(*m, 1, 9), a3 = sample(*m, 3, 9), b = sample(*m, 1, 10);
+    EXPECT_EQ(max_diff(a1, a3), 0.0f);  // any thread count, bit for bit
+    EXPECT_GT(max_diff(a1, b), 0.0f);   // the seed reaches the refinement's noise
+    EXPECT_GT(max_diff(a1, sample(*m_off, 1, 9)), 1e-3f);
+}
+
+TEST(Mpg, ParametersAreBounded) {
+    struct Case {
+        const char *what;
+        std::function<void(MpgParams &)> edit;
+        bh07_status want;
+    };
+    const Case cases[] = {
+        {"no projections", [](MpgParams &g) { g.projections = 0; }, BH07_ERR_UNSUPPORTED},
+        {"2^31 projections", [](MpgParams &g) { g.projections = 1u << 31; }, BH07_ERR_UNSUPPORTED},
+        {"1000 passes", [](MpgParams &g) { g.refinement_iters = 1000; }, BH07_ERR_UNSUPPORTED},
+        {"NaN lambda", [](MpgParams &g) { g.lambda = std::nanf(""); }, BH07_ERR_FORMAT},
+        {"zero temperature", [](MpgParams &g) { g.temperature = 0; }, BH07_ERR_FORMAT},
+        {"infinite epsilon", [](MpgParams &g) { g.ln_eps = INFINITY; }, BH07_ERR_FORMAT},
+    };
+    for (const Case &c : cases) {
+        HParams hp = tiny_hparams();
+        hp.mpg.present = true;
+        c.edit(hp.mpg);
+        std::unique_ptr<Model> m;
+        Status st = load_written(hp, nullptr, &m);
+        EXPECT_EQ(st.code, c.want) << c.what << ": " << st.message;
+    }
+}
