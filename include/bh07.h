@@ -223,6 +223,10 @@ typedef struct bh07_model_info {
 /* Fills *out_info (set out_info->struct_size first; the struct_size rule above). */
 BH07_API bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info);
 
+/* The camera name of a view as the converter stored it (bh07-convert --cameras), or NULL when
+ * the model names none or view >= n_views. The string lives as long as the model. */
+BH07_API const char *bh07_model_camera_name(const bh07_model *model, uint32_t view);
+
 /* The ids of n_bytes of UTF-8 text (no NUL needed; embedded NULs are text) under the model's
  * tokenizer, exactly as Hugging Face's tokenizers gives them for the checkpoint's tokenizer.json:
  * NFC, the Qwen pre-tokeniser, byte-level BPE; special tokens written in the text (e.g.

@@ -115,6 +115,8 @@ _lib.bh07_model_free.restype = None
 _lib.bh07_session_free.argtypes = [_p]
 _lib.bh07_session_free.restype = None
 _lib.bh07_abi_version.restype = ctypes.c_uint32
+_lib.bh07_model_camera_name.argtypes = [_p, ctypes.c_uint32]
+_lib.bh07_model_camera_name.restype = ctypes.c_char_p
 for _name in ("bh07_last_error", "bh07_version_string", "bh07_kernel_path"):
     getattr(_lib, _name).restype = ctypes.c_char_p
 if _lib.bh07_abi_version() != ABI_VERSION:
@@ -214,6 +216,12 @@ class Model:
 
     def session(self, n_threads=0, max_text_tokens=0):
         return Session(self, n_threads, max_text_tokens)
+
+    def camera_names(self):
+        """The views' camera names (bh07-convert --cameras), or None when the model has none."""
+        h = self._handle()
+        names = [_lib.bh07_model_camera_name(h, v) for v in range(self.info.n_views)]
+        return None if names[0] is None else [n.decode() for n in names]
 
     def tokenize(self, text):
         """Token ids (int32 array) of text (str, or UTF-8 bytes) under the model's tokenizer, as

@@ -226,6 +226,7 @@ def test_plan_matches_the_session(model):
 def test_text_through_the_models_tokenizer(model):
     tok_model = bh07.Model(os.path.join(os.path.dirname(MODEL), "tiny_tok.gguf"))
     assert tok_model.info.has_tokenizer == 1 and model.info.has_tokenizer == 0
+    assert model.camera_names() is None
     ids = tok_model.tokenize("pick up the cup")
     assert ids.dtype == np.int32 and ids.size > 0
     assert list(tok_model.tokenize(b"pick up the cup")) == list(ids)

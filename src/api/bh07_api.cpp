@@ -280,6 +280,12 @@ bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_in
     });
 }
 
+const char *bh07_model_camera_name(const bh07_model *model, uint32_t view) {
+    if (!model) return nullptr;
+    const std::vector<std::string> &names = model->impl->hp().camera_names;
+    return view < names.size() ? names[view].c_str() : nullptr;
+}
+
 bh07_status bh07_tokenize(const bh07_model *model, const char *text, size_t n_bytes, int32_t *ids,
                           size_t max_ids, size_t *n_ids) {
     return guarded(nullptr, [&]() -> bh07::Status {

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "base/half.h"
 #include "format/gguf.h"
 #include "text/utf8.h"
 
@@ -174,6 +175,22 @@ Status HParams::read(const gguf::File &f) {
                               "sequence.obs_order '%.40s' (frame_major or view_major)",
                               order.c_str());
     }
+    time_buckets = 1000;
+    if (f.find(P + "action.time_buckets"))
+        BH07_TRY(f.get_u32(P + "action.time_buckets", &time_buckets));
+    prefix_bucket = PrefixBucket::kExact;
+    if (f.find(P + "action.prefix_time_bucket")) {
+        std::string mode;
+        BH07_TRY(f.get_string(P + "action.prefix_time_bucket", &mode));
+        if (mode == "bf16")
+            prefix_bucket = PrefixBucket::kBf16;
+        else if (mode != "exact")
+            return make_error(BH07_ERR_FORMAT, "action.prefix_time_bucket '%.40s' (exact or bf16)",
+                              mode.c_str());
+    }
+    camera_names.clear();
+    if (f.find(P + "obs.camera_names"))
+        BH07_TRY(f.get_string_array(P + "obs.camera_names", &camera_names));
     mpg = MpgParams();
     if (f.find(P + "mpg.lambda")) {
         mpg.present = true;
@@ -218,6 +235,10 @@ void HParams::write(gguf::Writer &w) const {
     w.add_string(P + "sequence.obs_order",
                  obs_order == ObsOrder::kViewMajor ? "view_major" : "frame_major");
     w.add_string(P + "sequence.instruction_template", instruction_template);
+    w.add_u32(P + "action.time_buckets", time_buckets);
+    w.add_string(P + "action.prefix_time_bucket",
+                 prefix_bucket == PrefixBucket::kBf16 ? "bf16" : "exact");
+    if (!camera_names.empty()) w.add_string_array(P + "obs.camera_names", camera_names);
     if (mpg.present) {
         w.add_f32(P + "mpg.lambda", mpg.lambda);
         w.add_u32(P + "mpg.projection_count", mpg.projections);
@@ -225,6 +246,16 @@ void HParams::write(gguf::Writer &w) const {
         w.add_f32(P + "mpg.gate_temperature", mpg.temperature);
         w.add_f32(P + "mpg.layer_norm_epsilon", mpg.ln_eps);
     }
+}
+
+int32_t HParams::time_bucket(uint32_t i, uint32_t n, bool on_prefix_path) const {
+    if (on_prefix_path && prefix_bucket == PrefixBucket::kBf16) {
+        const float t = bf16_to_f32(f32_to_bf16(float(double(i) / double(n))));
+        return int32_t(bf16_to_f32(f32_to_bf16(t * float(time_buckets))));  // .long() truncates
+    }
+    // int(i / float(n) * buckets) in double, as the official plain path; for 1000 buckets this
+    // is floor(1000 i / n) for every n up to BH07_MAX_STEPS.
+    return int32_t(double(i) / double(n) * double(time_buckets));
 }
 
 uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
@@ -286,6 +317,7 @@ Status HParams::validate() const {
         {"state.dim", state_dim, 1, BH07_MAX_ACTION_DIM},
         {"action.chunk_length", chunk_len, 1, BH07_MAX_CHUNK},
         {"action.default_steps", default_steps, 1, BH07_MAX_STEPS},
+        {"action.time_buckets", time_buckets, 1, 1000000},
         {"latent.count", n_latents, 0, BH07_MAX_LATENTS},
         {"obs.view_count", n_views, 1, BH07_MAX_VIEWS},
         {"obs.frame_count", n_frames, 1, BH07_MAX_FRAMES},
@@ -341,6 +373,16 @@ Status HParams::validate() const {
     if (obs > BH07_MAX_OBS_TOKENS)
         return make_error(BH07_ERR_UNSUPPORTED, "observation window of %llu tokens (at most %u)",
                           (unsigned long long)obs, BH07_MAX_OBS_TOKENS);
+    if (!camera_names.empty()) {
+        if (camera_names.size() != n_views) return bad("obs.camera_names must name every view");
+        for (const std::string &c : camera_names) {
+            size_t at = 0;
+            if (c.empty() || c.size() > 64 ||
+                utf8_decode(reinterpret_cast<const uint8_t *>(c.data()), c.size(), nullptr, 0,
+                            &at) < 0)
+                return bad("a camera name is empty, over 64 bytes or not UTF-8");
+        }
+    }
     if (mpg.present) {
         if (!in_range(mpg.lambda, -1e3f, 1e3f) || !in_range(mpg.temperature, 1e-3f, 1e6f) ||
             !in_range(mpg.ln_eps, 1e-12f, 1.0f))

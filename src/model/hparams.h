@@ -87,14 +87,25 @@ struct MpgParams {
     bool active() const { return present && lambda != 0.0f && refinement_iters > 0; }
 };
 
+// How a denoising step's time becomes the action encoder's bucket on the prefix (RTC) path.
+enum class PrefixBucket : uint8_t {
+    kExact,  // "exact": floor(buckets * i / N), as the official policy's plain path
+    kBf16,   // "bf16": the official RTC path of checkpoints trained with training-time RTC, which
+             // computes (t * buckets).long() on a bf16 tensor (t = i/N rounded to bf16, the
+             // product rounded to bf16, then truncated): e.g. step 1 of 3 gets 334, not 333
+};
+
 struct HParams {
     std::string name;
     VitParams vit;
     LlmParams llm;
     uint32_t action_dim = 200, state_dim = 200;
-    uint32_t chunk_len = 0;      // T
-    uint32_t default_steps = 4;  // Euler steps when a call asks for 0
-    uint32_t n_latents = 0;      // K
+    uint32_t chunk_len = 0;        // T
+    uint32_t default_steps = 4;    // Euler steps when a call asks for 0
+    uint32_t time_buckets = 1000;  // num_timestep_buckets: the bucket of t = 1
+    PrefixBucket prefix_bucket = PrefixBucket::kExact;
+    std::vector<std::string> camera_names;  // one per view, or empty (names are for the caller)
+    uint32_t n_latents = 0;                 // K
     uint32_t n_views = 1, n_frames = 1;
     bool action_bidirectional = false;
     uint32_t max_text_tokens = 64;  // default instruction capacity of a session
@@ -111,6 +122,9 @@ struct HParams {
     void write(gguf::Writer &w) const;
     // Checks every value against its meaning and this build's maxima (BH07_MAX_* in bh07.h).
     Status validate() const;
+    // The action encoder's bucket for denoising step i of n (rows outside a prefix);
+    // on_prefix_path: the call has a prefix (the official RTC path).
+    int32_t time_bucket(uint32_t i, uint32_t n, bool on_prefix_path) const;
     // Slots of the planned sequence with `text_tokens` instruction slots (64-bit: never wraps).
     uint64_t sequence_slots(uint32_t text_tokens) const;
 };

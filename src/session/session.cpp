@@ -493,8 +493,9 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
         else
             normal_noise(seed, x_t_, T * A, uint64_t(pass_i) * T * A);
         for (uint32_t i = 0; i < N; ++i) {
-            const int32_t b = int32_t((1000ull * i) / N);
-            for (size_t r = 0; r < T; ++r) bucket_[r] = r < prefix_len ? 1000 : b;
+            const int32_t b = hp.time_bucket(i, N, prefix_len > 0);
+            const int32_t full = hp.time_bucket(N, N, prefix_len > 0);  // prefix rows: t = 1
+            for (size_t r = 0; r < T; ++r) bucket_[r] = r < prefix_len ? full : b;
             if (dprefix) std::memcpy(x_t_, prefix, dprefix * sizeof(float));
             encode_actions(model_, heads_, x_t_, bucket_, int(T), x_act_, ex);
             if (pass_i > 0)

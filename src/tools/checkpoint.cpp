@@ -206,6 +206,13 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     hp.n_frames = r.u32(&cfg, "num_frames", "config", 1);
     hp.max_text_tokens = r.u32(&cfg, "max_text_tokens", "config", 64);
     hp.action_bidirectional = r.boolean(&cfg, "action_bidirectional", false);
+    // Timestep buckets; a checkpoint trained with training-time RTC (and prefix overwrite at
+    // inference) is run by the official policy in bf16 on its prefix path: its buckets there are
+    // bf16 arithmetic (HParams::time_bucket).
+    hp.time_buckets = r.u32(&cfg, "num_timestep_buckets", "config", 1000);
+    if (r.boolean(&cfg, "use_training_time_rtc", false) &&
+        r.boolean(&cfg, "use_inference_prefix_overwrite", false))
+        hp.prefix_bucket = PrefixBucket::kBf16;
     // MPG (BeingHConfig's defaults): its tensors are then required; it runs when lambda > 0.
     hp.mpg.present = r.boolean(&cfg, "use_mpg", false);
     hp.mpg.lambda = r.f32(&cfg, "mpg_lambda", 0.0f);

@@ -70,7 +70,8 @@ void usage() {
         "                 neither; default: config num_views / num_frames, else 1)\n"
         "  --tokenizer PATH: tokenizer.json (default: CHECKPOINT_DIR/tokenizer.json if present;\n"
         "                 a random preset's vocabulary grows to the tokenizer's size)\n"
-        "  --prompt-template long|short: the official instruction template (default: config's)\n");
+        "  --prompt-template long|short: the official instruction template (default: config's)\n"
+        "  --cameras NAME,NAME,...: the views' camera names, in view order (stored for callers)\n");
 }
 
 int fail(const Status &st) {
@@ -87,7 +88,7 @@ std::string shape_str(const std::vector<uint64_t> &s) {
 }  // namespace
 
 int main(int argc, char **argv) {
-    std::string src, out, preset, type = "f32", resize, tokenizer_path, prompt_template;
+    std::string src, out, preset, type = "f32", resize, tokenizer_path, prompt_template, cameras;
     uint64_t seed = 0;
     long layers = -1, views = -1, frames = -1;
     bool quiet = false;
@@ -123,6 +124,8 @@ int main(int argc, char **argv) {
             tokenizer_path = next();
         else if (a == "--prompt-template")
             prompt_template = next();
+        else if (a == "--cameras")
+            cameras = next();
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
         else if (a == "-h" || a == "--help") {
@@ -175,6 +178,15 @@ int main(int argc, char **argv) {
     // The official config.json has no view or frame count (they come from the data config).
     if (views >= 0) hp.n_views = uint32_t(views < 0x7fffffff ? views : 0x7fffffff);
     if (frames >= 0) hp.n_frames = uint32_t(frames < 0x7fffffff ? frames : 0x7fffffff);
+    if (!cameras.empty()) {
+        hp.camera_names.clear();
+        for (size_t at = 0;;) {
+            const size_t comma = cameras.find(',', at);
+            hp.camera_names.push_back(cameras.substr(at, comma - at));
+            if (comma == std::string::npos) break;
+            at = comma + 1;
+        }
+    }
     if (!resize.empty()) {
         Status st = parse_image_resize(resize, &hp.vit.resize);
         if (!st.ok()) return fail(st);

@@ -549,6 +549,9 @@ int main(int argc, char **argv) {
     CHECK(g_info.action_dim == 200 && g_info.state_dim == 200, "unified dims %u %u",
           g_info.action_dim, g_info.state_dim);
     CHECK(g_info.chunk_len > 0 && g_info.n_views > 0 && g_info.n_params > 0, "info");
+    CHECK(bh07_model_camera_name(g_model, g_info.n_views) == NULL &&
+              bh07_model_camera_name(NULL, 0) == NULL,
+          "camera name beyond the views");
     if (getenv("BH07_EXPECT_TOKENIZER"))
         CHECK(g_info.has_tokenizer == 1, "this model should have a tokenizer");
     printf("model: T=%u K=%u views=%u frames=%u layers=%u params=%llu\n", g_info.chunk_len,

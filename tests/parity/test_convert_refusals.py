@@ -125,3 +125,23 @@ def test_views_and_frames_from_the_command_line(checkpoint):
     assert (m.info.n_views, m.info.n_frames) == (3, 2)
     rc, err, _ = convert(path, "--views", "99")
     assert rc != 0 and "obs.view_count is 99" in err, err
+    # Camera names, one per view, in view order; a wrong count is refused.
+    rc, err, out = convert(path, "--views", "2", "--cameras", "agentview,wrist")
+    assert rc == 0, err
+    assert bh07.Model(out).camera_names() == ["agentview", "wrist"]
+    rc, err, _ = convert(path, "--views", "2", "--cameras", "agentview")
+    assert rc != 0 and "camera_names must name every view" in err, err
+
+
+def test_official_checkpoints_need_their_tokenizer(checkpoint):
+    def official(cfg):
+        del cfg["sequence_template"]
+        cfg["num_latent_queries"] = 0
+        cfg["template"] = "being_h0"
+    path = variant(checkpoint, "official_no_tokenizer", edit_config=official)
+    rc, err, _ = convert(path)
+    assert rc != 0 and "has no tokenizer.json: the official prompt" in err, err
+    # A tokenizer larger than the embedding (the tiny reference has 256 rows, this one 304).
+    rc, err, _ = convert(path, "--tokenizer", os.path.join(HERE, "..", "fixtures",
+                                                            "qwen3_296.tokenizer.json"))
+    assert rc != 0 and "304 tokens for an embedding of 256 rows" in err, err

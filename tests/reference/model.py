@@ -500,14 +500,26 @@ class BeingH07(nn.Module):
                 pooled = self.mpg_pool(x)
         return x
 
-    @staticmethod
-    def _euler(velocity, noise, steps, prefix):
+    def time_buckets(self, i, steps, rows, d):
+        """The official get_action's buckets for step i: int(i / steps * B) on its plain path;
+        with a prefix and a checkpoint trained with training-time RTC, its RTC path, which runs
+        on the bf16 model: (where(prefix, 1.0, t) * B).long() on a bf16 tensor."""
+        B = self.cfg.get("num_timestep_buckets", 1000)
+        rtc = self.cfg.get("use_training_time_rtc") and self.cfg.get("use_inference_prefix_overwrite")
+        if d and rtc:
+            t = torch.full((rows,), i / float(steps), dtype=torch.bfloat16)
+            t[:d] = 1.0
+            return (t * B).long()
+        buckets = torch.full((rows,), int(i / float(steps) * B), dtype=torch.long)
+        buckets[:d] = B
+        return buckets
+
+    def _euler(self, velocity, noise, steps, prefix):
         x = noise.clone()
         d = 0 if prefix is None else prefix.shape[0]
         dt = 1.0 / steps
         for i in range(steps):
-            buckets = torch.full((x.shape[0],), (1000 * i) // steps, dtype=torch.long)
-            buckets[:d] = 1000
+            buckets = self.time_buckets(i, steps, x.shape[0], d)
             if d:
                 x[:d] = prefix
             x = x + dt * velocity(x, buckets)

@@ -23,7 +23,9 @@ def config_for(preset):
         del cfg["sequence_template"]
         cfg["num_latent_queries"] = 0
         cfg["llm_config"]["vocab_size"] = vocab
+        # Trained with training-time RTC: a prefix takes the official RTC path (bf16 buckets).
         cfg.update(template="being_h0", prompt_template="long", max_text_tokens=96,
+                   use_training_time_rtc=True, use_inference_prefix_overwrite=True,
                    name_or_path=f"reference-{preset}")
         if preset.endswith("_mpg"):
             cfg.update(MPG)

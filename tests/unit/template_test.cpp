@@ -395,3 +395,34 @@ TEST(Mpg, ParametersAreBounded) {
         EXPECT_EQ(st.code, c.want) << c.what << ": " << st.message;
     }
 }
+
+// ------------------------------------------------------------------------ time buckets, cameras
+
+TEST(TimeBucket, ExactOnThePlainPathAndBf16OnTheRtcPath) {
+    HParams hp = tiny_hparams();
+    for (uint32_t n = 1; n <= 64; ++n)
+        for (uint32_t i = 0; i <= n; ++i)
+            EXPECT_EQ(hp.time_bucket(i, n, true), int32_t(1000 * i / n));
+    hp.prefix_bucket = PrefixBucket::kBf16;
+    EXPECT_EQ(hp.time_bucket(1, 3, false), 333);  // no prefix: the official plain path
+    EXPECT_EQ(hp.time_bucket(1, 3, true), 334);   // bf16(1/3) = 0.333984375, * 1000 -> 334
+    EXPECT_EQ(hp.time_bucket(2, 3, true), 668);   // bf16(2/3) * 1000 = 667.97 -> bf16 668
+    EXPECT_EQ(hp.time_bucket(3, 3, true), 1000);  // t = 1 is exact
+    hp.time_buckets = 500;
+    hp.prefix_bucket = PrefixBucket::kExact;
+    EXPECT_EQ(hp.time_bucket(1, 3, true), 166);
+}
+
+TEST(Cameras, NamesAreStoredPerViewAndChecked) {
+    HParams hp = tiny_hparams();  // 2 views
+    hp.camera_names = {"agentview", "wrist"};
+    std::unique_ptr<Model> m;
+    ASSERT_TRUE(load_written(hp, nullptr, &m).ok());
+    EXPECT_EQ(m->hp().camera_names[1], "wrist");
+    for (auto names : {std::vector<std::string>{"only_one"}, std::vector<std::string>{"a", ""},
+                       std::vector<std::string>{"a", std::string(65, 'x')},
+                       std::vector<std::string>{"a", "\xff"}}) {
+        hp.camera_names = names;
+        EXPECT_EQ(load_written(hp, nullptr, &m).code, BH07_ERR_FORMAT);
+    }
+}
