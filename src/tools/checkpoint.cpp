@@ -89,6 +89,9 @@ struct Refusal {
 };
 const Refusal kRefusals[] = {
     {"", "select_layer", json::Value::kNumber, "-1", "-1"},
+    {"", "use_flow_matching", json::Value::kBool, "true", "false"},
+    {"", "use_expert", json::Value::kBool, "true", "true"},
+    {"", "attn_mode", json::Value::kString, "causal", "causal"},
     {"vit_config", "qkv_bias", json::Value::kBool, "true", "false"},
     {"vit_config", "qk_normalization", json::Value::kBool, "false", "true"},
     {"vit_config", "norm_type", json::Value::kString, "layer_norm", "rms_norm"},
@@ -174,6 +177,15 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     l.connector_ln_eps = r.f32(&cfg, "connector_layer_norm_eps", 1e-5f);
     VitParams &v = hp.vit;
     v.image_size = r.u32(vit, "image_size", "vit_config");
+    // The policy sizes its image transform by force_image_size: another size than the ViT's
+    // would need its position embeddings resampled, which this runtime does not do.
+    if (const json::Value *f = cfg.get("force_image_size"); f && f->type != json::Value::kNull) {
+        if (!f->is_number() || f->num != double(v.image_size))
+            return make_error(BH07_ERR_UNSUPPORTED,
+                              "config.json: force_image_size %s differs from vit_config.image_size "
+                              "%u (resampled position embeddings are not in this build)",
+                              as_text(*f).c_str(), v.image_size);
+    }
     v.patch_size = r.u32(vit, "patch_size", "vit_config");
     v.dim = r.u32(vit, "hidden_size", "vit_config");
     v.n_layers = r.u32(vit, "num_hidden_layers", "vit_config");
@@ -206,10 +218,11 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     hp.n_frames = r.u32(&cfg, "num_frames", "config", 1);
     hp.max_text_tokens = r.u32(&cfg, "max_text_tokens", "config", 64);
     hp.action_bidirectional = r.boolean(&cfg, "action_bidirectional", false);
-    // Timestep buckets; a checkpoint trained with training-time RTC (and prefix overwrite at
-    // inference) is run by the official policy in bf16 on its prefix path: its buckets there are
-    // bf16 arithmetic (HParams::time_bucket).
-    hp.time_buckets = r.u32(&cfg, "num_timestep_buckets", "config", 1000);
+    // Timestep buckets: BeingHConfig sets num_timestep_buckets = 1000 after reading the file, so
+    // a value in config.json never reaches the official model; 1000 it is. A checkpoint trained
+    // with training-time RTC (and prefix overwrite at inference) is run by the official policy in
+    // bf16 on its prefix path: its buckets there are bf16 arithmetic (HParams::time_bucket).
+    hp.time_buckets = 1000;
     if (r.boolean(&cfg, "use_training_time_rtc", false) &&
         r.boolean(&cfg, "use_inference_prefix_overwrite", false))
         hp.prefix_bucket = PrefixBucket::kBf16;

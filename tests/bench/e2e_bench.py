@@ -81,7 +81,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     # Versioned: files from before the GGUF naming / config-key changes are not reused.
-    work = os.path.join(args.build, "bench_work_v2")
+    work = os.path.join(args.build, "bench_work_v3")
     os.makedirs(work, exist_ok=True)
     ckpt = os.path.join(work, f"wide{args.layers}")
     py = sys.executable

@@ -18,11 +18,12 @@ WORK = os.environ.get("BH07_WORKDIR", "/tmp/bh07_convert_refusals")
 
 @pytest.fixture(scope="module")
 def checkpoint():
+    # Made afresh each run (a second): a checkpoint left by an older reference would test old keys.
     path = os.path.join(WORK, "tiny_ckpt")
-    if not os.path.exists(os.path.join(path, "config.json")):
-        subprocess.run(["/usr/bin/python3", os.path.join(HERE, "..", "reference", "make_checkpoint.py"),
-                        "--preset", "tiny", "--layers", "1", "--dtype", "f32", "--out", path],
-                       check=True, capture_output=True)
+    shutil.rmtree(path, ignore_errors=True)
+    subprocess.run(["/usr/bin/python3", os.path.join(HERE, "..", "reference", "make_checkpoint.py"),
+                    "--preset", "tiny", "--layers", "1", "--dtype", "f32", "--out", path],
+                   check=True, capture_output=True)
     return path
 
 
@@ -67,6 +68,10 @@ REFUSED = [
      "rope_scaling"),
     ("expert_eps", lambda c: c["llm_config"]["expert_config"].update(rms_norm_eps=1e-5),
      "expert_config.rms_norm_eps"),
+    ("action_tokens", setter(None, "use_flow_matching", False), "use_flow_matching = false"),
+    ("no_expert", setter(None, "use_expert", False), "use_expert = false"),
+    ("full_attention", setter(None, "attn_mode", "full"), "attn_mode = full"),
+    ("force_size", setter(None, "force_image_size", 448), "force_image_size 448 differs"),
 ]
 
 
@@ -83,6 +88,12 @@ def test_absent_keys_mean_the_official_defaults(checkpoint, key, default):
     rc, err, _ = convert(variant(checkpoint, "absent_" + key,
                                  edit_config=lambda c: c["vit_config"].pop(key)))
     assert rc != 0 and f"vit_config.{key} is absent, which officially means {default}" in err, err
+
+
+def test_absent_use_flow_matching_means_action_tokens(checkpoint):
+    rc, err, _ = convert(variant(checkpoint, "absent_flow",
+                                 edit_config=lambda c: c.pop("use_flow_matching")))
+    assert rc != 0 and ".use_flow_matching is absent, which officially means false" in err, err
 
 
 def test_supported_values_stated_explicitly_convert(checkpoint):

@@ -57,6 +57,7 @@ def config_for(preset):
                llm_config=llm, vit_config=vit, downsample_ratio=0.5,
                num_inference_timesteps=4, max_action_dim=200, max_state_dim=200,
                sequence_template=["text", "obs", "state", "latents", "actions"],
-               action_bidirectional=False, connector_layer_norm_eps=1e-5)
+               action_bidirectional=False, connector_layer_norm_eps=1e-5,
+               use_flow_matching=True, use_expert=True, force_image_size=vit["image_size"])
     cfg.update(extra)
     return cfg
