@@ -164,6 +164,17 @@ bh07_parity_pytest(tokenizer_hf test_tokenizer.py
   "BH07_TOKENIZE=$<TARGET_FILE:bh07_tokenize>;BH07_NPM_DIR=${CMAKE_CURRENT_BINARY_DIR}/npm")
 set_tests_properties(tokenizer_hf PROPERTIES RESOURCE_LOCK npm_dir)
 
+# Trainer layers (src/train/, never in libbh07) against PyTorch autograd.
+add_executable(bh07_train_gradcheck train/gradcheck_main.cpp ../src/train/layers.cpp)
+target_link_libraries(bh07_train_gradcheck PRIVATE bh07_objects bh07_json)
+target_compile_options(bh07_train_gradcheck PRIVATE ${BH07_WARNINGS})
+if(BH07_PYTHON)
+  add_test(NAME train_layers_autograd
+    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/train/test_layers_autograd.py)
+  set_tests_properties(train_layers_autograd PROPERTIES LABELS "parity"
+    ENVIRONMENT "BH07_TRAIN_GRADCHECK=$<TARGET_FILE:bh07_train_gradcheck>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/train_layers_work")
+endif()
+
 add_executable(bh07_parity parity/parity_main.cpp)
 target_link_libraries(bh07_parity PRIVATE bh07_objects bh07_json)
 target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})

@@ -1,0 +1,330 @@
+#include "train/layers.h"
+
+#include <cmath>
+#include <cstring>
+
+#include "core/thread_pool.h"
+
+namespace bh07::train {
+
+namespace {
+constexpr int kRowsPerTask = 4;
+int tasks_for(int rows) {
+    return (rows + kRowsPerTask - 1) / kRowsPerTask;
+}
+// Rows [r0, r1) of task t.
+void task_rows(int t, int rows, int *r0, int *r1) {
+    *r0 = t * kRowsPerTask;
+    *r1 = *r0 + kRowsPerTask < rows ? *r0 + kRowsPerTask : rows;
+}
+}  // namespace
+
+// ---------------------------------------------------------------------------------- linear
+
+void linear_forward(float *y, const float *x, const float *W, const float *b, int M, int K, int N,
+                    ThreadPool &pool) {
+    pool.parallel_for(tasks_for(M), [&](int t, int) {
+        int r0, r1;
+        task_rows(t, M, &r0, &r1);
+        for (int m = r0; m < r1; ++m) {
+            const float *xm = x + size_t(m) * K;
+            for (int n = 0; n < N; ++n) {
+                const float *wn = W + size_t(n) * K;
+                float acc = b ? b[n] : 0.0f;
+                for (int k = 0; k < K; ++k) acc += xm[k] * wn[k];
+                y[size_t(m) * N + n] = acc;
+            }
+        }
+    });
+}
+
+void linear_backward(float *dx, float *dW, float *db, const float *dy, const float *x,
+                     const float *W, int M, int K, int N, ThreadPool &pool) {
+    if (dx)  // dx[m] = sum_n dy[m, n] W[n]
+        pool.parallel_for(tasks_for(M), [&](int t, int) {
+            int r0, r1;
+            task_rows(t, M, &r0, &r1);
+            for (int m = r0; m < r1; ++m) {
+                float *dxm = dx + size_t(m) * K;
+                std::memset(dxm, 0, sizeof(float) * size_t(K));
+                for (int n = 0; n < N; ++n) {
+                    const float a = dy[size_t(m) * N + n];
+                    const float *wn = W + size_t(n) * K;
+                    for (int k = 0; k < K; ++k) dxm[k] += a * wn[k];
+                }
+            }
+        });
+    if (dW || db)  // dW[n] += sum_m dy[m, n] x[m]; db[n] += sum_m dy[m, n]
+        pool.parallel_for(tasks_for(N), [&](int t, int) {
+            int n0, n1;
+            task_rows(t, N, &n0, &n1);
+            for (int n = n0; n < n1; ++n) {
+                float *dwn = dW ? dW + size_t(n) * K : nullptr;
+                float bsum = 0.0f;
+                for (int m = 0; m < M; ++m) {
+                    const float a = dy[size_t(m) * N + n];
+                    bsum += a;
+                    if (dwn) {
+                        const float *xm = x + size_t(m) * K;
+                        for (int k = 0; k < K; ++k) dwn[k] += a * xm[k];
+                    }
+                }
+                if (db) db[n] += bsum;
+            }
+        });
+}
+
+// ---------------------------------------------------------------------------------- norms
+
+void rmsnorm_forward(float *y, float *rstd, const float *x, const float *w, int M, int K, float eps,
+                     ThreadPool &pool) {
+    pool.parallel_for(tasks_for(M), [&](int t, int) {
+        int r0, r1;
+        task_rows(t, M, &r0, &r1);
+        for (int m = r0; m < r1; ++m) {
+            const float *xm = x + size_t(m) * K;
+            double ss = 0;
+            for (int k = 0; k < K; ++k) ss += double(xm[k]) * xm[k];
+            const float r = float(1.0 / std::sqrt(ss / K + double(eps)));
+            rstd[m] = r;
+            float *ym = y + size_t(m) * K;
+            for (int k = 0; k < K; ++k) ym[k] = xm[k] * r * w[k];
+        }
+    });
+}
+
+// With g = dy * w and xhat = x * r:  dx = r * (g - xhat * mean(g * xhat));  dw += dy * xhat.
+void rmsnorm_backward(float *dx, float *dw, const float *dy, const float *x, const float *w,
+                      const float *rstd, int M, int K, ThreadPool &pool) {
+    pool.parallel_for(tasks_for(M), [&](int t, int) {
+        int r0, r1;
+        task_rows(t, M, &r0, &r1);
+        for (int m = r0; m < r1; ++m) {
+            const float *xm = x + size_t(m) * K, *dym = dy + size_t(m) * K;
+            const float r = rstd[m];
+            double dot = 0;
+            for (int k = 0; k < K; ++k) dot += double(dym[k]) * w[k] * xm[k] * r;
+            const float c = float(dot / K);
+            float *dxm = dx + size_t(m) * K;
+            for (int k = 0; k < K; ++k) dxm[k] = r * (dym[k] * w[k] - xm[k] * r * c);
+        }
+    });
+    if (dw)  // over columns, rows in order
+        for (int m = 0; m < M; ++m) {
+            const float *xm = x + size_t(m) * K, *dym = dy + size_t(m) * K;
+            const float r = rstd[m];
+            for (int k = 0; k < K; ++k) dw[k] += dym[k] * xm[k] * r;
+        }
+}
+
+void layernorm_forward(float *y, float *mean, float *rstd, const float *x, const float *w,
+                       const float *b, int M, int K, float eps, ThreadPool &pool) {
+    pool.parallel_for(tasks_for(M), [&](int t, int) {
+        int r0, r1;
+        task_rows(t, M, &r0, &r1);
+        for (int m = r0; m < r1; ++m) {
+            const float *xm = x + size_t(m) * K;
+            double mu = 0, var = 0;
+            for (int k = 0; k < K; ++k) mu += xm[k];
+            mu /= K;
+            for (int k = 0; k < K; ++k) var += (xm[k] - mu) * (xm[k] - mu);
+            var /= K;
+            const float r = float(1.0 / std::sqrt(var + double(eps))), mf = float(mu);
+            mean[m] = mf;
+            rstd[m] = r;
+            float *ym = y + size_t(m) * K;
+            for (int k = 0; k < K; ++k) {
+                const float xhat = (xm[k] - mf) * r;
+                ym[k] = w ? xhat * w[k] + b[k] : xhat;
+            }
+        }
+    });
+}
+
+// With g = dy * w:  dx = r * (g - mean(g) - xhat * mean(g * xhat));  dw += dy * xhat; db += dy.
+void layernorm_backward(float *dx, float *dw, float *db, const float *dy, const float *x,
+                        const float *w, const float *mean, const float *rstd, int M, int K,
+                        ThreadPool &pool) {
+    pool.parallel_for(tasks_for(M), [&](int t, int) {
+        int r0, r1;
+        task_rows(t, M, &r0, &r1);
+        for (int m = r0; m < r1; ++m) {
+            const float *xm = x + size_t(m) * K, *dym = dy + size_t(m) * K;
+            const float r = rstd[m], mu = mean[m];
+            double sg = 0, sgx = 0;
+            for (int k = 0; k < K; ++k) {
+                const double g = double(dym[k]) * (w ? w[k] : 1.0f);
+                sg += g;
+                sgx += g * ((xm[k] - mu) * r);
+            }
+            const float mg = float(sg / K), mgx = float(sgx / K);
+            float *dxm = dx + size_t(m) * K;
+            for (int k = 0; k < K; ++k) {
+                const float g = dym[k] * (w ? w[k] : 1.0f), xhat = (xm[k] - mu) * r;
+                dxm[k] = r * (g - mg - xhat * mgx);
+            }
+        }
+    });
+    for (int m = 0; m < M; ++m) {
+        const float *xm = x + size_t(m) * K, *dym = dy + size_t(m) * K;
+        for (int k = 0; k < K; ++k) {
+            if (dw) dw[k] += dym[k] * ((xm[k] - mean[m]) * rstd[m]);
+            if (db) db[k] += dym[k];
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------- activations
+
+void swiglu_forward(float *h, const float *g, const float *u, size_t n) {
+    for (size_t i = 0; i < n; ++i) h[i] = g[i] / (1.0f + std::exp(-g[i])) * u[i];
+}
+
+// silu'(g) = s (1 + g (1 - s)) with s = sigmoid(g)
+void swiglu_backward(float *dg, float *du, const float *dh, const float *g, const float *u,
+                     size_t n) {
+    for (size_t i = 0; i < n; ++i) {
+        const float s = 1.0f / (1.0f + std::exp(-g[i]));
+        du[i] = dh[i] * g[i] * s;
+        dg[i] = dh[i] * u[i] * s * (1.0f + g[i] * (1.0f - s));
+    }
+}
+
+void gelu_forward(float *y, const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) y[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118f));
+}
+
+// gelu'(x) = Phi(x) + x phi(x)
+void gelu_backward(float *dx, const float *dy, const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) {
+        const float cdf = 0.5f * (1.0f + std::erf(x[i] * 0.70710678118f));
+        const float pdf = 0.39894228040f * std::exp(-0.5f * x[i] * x[i]);
+        dx[i] = dy[i] * (cdf + x[i] * pdf);
+    }
+}
+
+// ---------------------------------------------------------------------------------- RoPE
+
+// y1 = x1 c - x2 s, y2 = x2 c + x1 s (x1 the first half of a head, x2 the second)
+void rope_forward(float *x, const int32_t *pos, const float *cos, const float *sin, int S,
+                  int heads, int D) {
+    const int half = D / 2;
+    for (int t = 0; t < S; ++t) {
+        const float *c = cos + size_t(pos[t]) * half, *s = sin + size_t(pos[t]) * half;
+        for (int h = 0; h < heads; ++h) {
+            float *v = x + (size_t(t) * heads + h) * D;
+            for (int i = 0; i < half; ++i) {
+                const float a = v[i], b = v[half + i];
+                v[i] = a * c[i] - b * s[i];
+                v[half + i] = b * c[i] + a * s[i];
+            }
+        }
+    }
+}
+
+// The transpose: dx1 = dy1 c + dy2 s, dx2 = dy2 c - dy1 s
+void rope_backward(float *dx, const int32_t *pos, const float *cos, const float *sin, int S,
+                   int heads, int D) {
+    const int half = D / 2;
+    for (int t = 0; t < S; ++t) {
+        const float *c = cos + size_t(pos[t]) * half, *s = sin + size_t(pos[t]) * half;
+        for (int h = 0; h < heads; ++h) {
+            float *v = dx + (size_t(t) * heads + h) * D;
+            for (int i = 0; i < half; ++i) {
+                const float a = v[i], b = v[half + i];
+                v[i] = a * c[i] + b * s[i];
+                v[half + i] = b * c[i] - a * s[i];
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------- attention
+
+void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
+                       const uint8_t *mask, int S, int H, int Hk, int D, ThreadPool &pool) {
+    const int group = H / Hk;
+    const float scale = 1.0f / std::sqrt(float(D));
+    const size_t qs = size_t(H) * D, ks = size_t(Hk) * D;
+    pool.parallel_for(H, [&](int h, int) {  // a head's outputs and probabilities are its own
+        const int g = h / group;
+        for (int i = 0; i < S; ++i) {
+            float *p = probs + (size_t(h) * S + i) * S;
+            const float *qi = q + i * qs + size_t(h) * D;
+            float mx = -INFINITY;
+            for (int j = 0; j < S; ++j) {
+                if (!mask[size_t(i) * S + j]) {
+                    p[j] = 0.0f;
+                    continue;
+                }
+                const float *kj = k + j * ks + size_t(g) * D;
+                float dot = 0.0f;
+                for (int d = 0; d < D; ++d) dot += qi[d] * kj[d];
+                p[j] = dot * scale;
+                if (p[j] > mx) mx = p[j];
+            }
+            double sum = 0;
+            for (int j = 0; j < S; ++j)
+                if (mask[size_t(i) * S + j]) {
+                    p[j] = std::exp(p[j] - mx);
+                    sum += p[j];
+                }
+            const float inv = float(1.0 / sum);
+            float *oi = out + i * qs + size_t(h) * D;
+            std::memset(oi, 0, sizeof(float) * size_t(D));
+            for (int j = 0; j < S; ++j) {
+                if (!mask[size_t(i) * S + j]) continue;
+                p[j] *= inv;
+                const float *vj = v + j * ks + size_t(g) * D;
+                for (int d = 0; d < D; ++d) oi[d] += p[j] * vj[d];
+            }
+        }
+    });
+}
+
+// dv_j += p_ij do_i;  dp_ij = do_i . v_j;  ds_ij = p_ij (dp_ij - sum_j' p_ij' dp_ij');
+// dq_i = scale sum_j ds_ij k_j;  dk_j += scale ds_ij q_i. One task per K/V head owns its dk/dv
+// and the dq of its query heads.
+void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
+                        const float *q, const float *k, const float *v, int S, int H, int Hk, int D,
+                        ThreadPool &pool) {
+    const int group = H / Hk;
+    const float scale = 1.0f / std::sqrt(float(D));
+    const size_t qs = size_t(H) * D, ks = size_t(Hk) * D;
+    pool.parallel_for(Hk, [&](int g, int) {
+        for (int j = 0; j < S; ++j) {
+            std::memset(dk + j * ks + size_t(g) * D, 0, sizeof(float) * size_t(D));
+            std::memset(dv + j * ks + size_t(g) * D, 0, sizeof(float) * size_t(D));
+        }
+        for (int h = g * group; h < (g + 1) * group; ++h)
+            for (int i = 0; i < S; ++i) {
+                const float *p = probs + (size_t(h) * S + i) * S;
+                const float *doi = dout + i * qs + size_t(h) * D;
+                const float *qi = q + i * qs + size_t(h) * D;
+                float *dqi = dq + i * qs + size_t(h) * D;
+                std::memset(dqi, 0, sizeof(float) * size_t(D));
+                auto dp = [&](int j) {
+                    const float *vj = v + j * ks + size_t(g) * D;
+                    float acc = 0.0f;
+                    for (int d = 0; d < D; ++d) acc += doi[d] * vj[d];
+                    return acc;
+                };
+                double pdp = 0;
+                for (int j = 0; j < S; ++j)
+                    if (p[j] != 0.0f) pdp += double(p[j]) * dp(j);
+                for (int j = 0; j < S; ++j) {
+                    if (p[j] == 0.0f) continue;
+                    const float ds = p[j] * (dp(j) - float(pdp)) * scale;
+                    const float *kj = k + j * ks + size_t(g) * D;
+                    float *dkj = dk + j * ks + size_t(g) * D, *dvj = dv + j * ks + size_t(g) * D;
+                    for (int d = 0; d < D; ++d) {
+                        dqi[d] += ds * kj[d];
+                        dkj[d] += ds * qi[d];
+                        dvj[d] += p[j] * doi[d];
+                    }
+                }
+            }
+    });
+}
+
+}  // namespace bh07::train

@@ -1,0 +1,144 @@
+"""Each training layer's forward and backward (src/train/layers.cpp) against PyTorch autograd in
+float64 on the same f32 inputs and upstream gradient, and the same answer bit for bit with 1 and
+3 threads. Bar: relative L2 error <= 1e-5 per output (one f32 layer; the model-level bars of the
+trainer issue are looser because errors compound over layers)."""
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+TOOL = os.environ.get("BH07_TRAIN_GRADCHECK")
+WORK = Path(os.environ.get("BH07_WORKDIR", "/tmp/bh07_train_layers"))
+
+
+def rel(a, b):
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30))
+
+
+def run(op, dims, inputs, threads=2):
+    d = WORK / op
+    d.mkdir(parents=True, exist_ok=True)
+    for f in d.glob("out_*.f32"):
+        f.unlink()
+    for name, a in inputs.items():
+        a.tofile(d / f"{name}.bin")
+    (d / "manifest.json").write_text(json.dumps(dims))
+    subprocess.run([TOOL, op, str(d), str(threads)], check=True)
+    return {f.stem[4:]: np.fromfile(f, dtype=np.float32) for f in d.glob("out_*.f32")}
+
+
+def check(op, dims, inputs, ref):
+    """ref: name -> float64 tensor; every one must match, and threads must not matter."""
+    out = run(op, dims, inputs, threads=1)
+    again = run(op, dims, inputs, threads=3)
+    for name, want in ref.items():
+        got = out[name]
+        err = rel(got, want.detach().numpy().reshape(-1))
+        print(f"{op:16s} {name:4s} rel L2 {err:.2e}")
+        assert err <= 1e-5, f"{op} {name}: {err}"
+        assert np.array_equal(got, again[name]), f"{op} {name} depends on the thread count"
+
+
+def f32(rng, *shape, scale=1.0):
+    return (rng.standard_normal(shape) * scale).astype(np.float32)
+
+
+def t64(a, grad=True):
+    return torch.tensor(a, dtype=torch.float64, requires_grad=grad)
+
+
+@pytest.fixture(autouse=True)
+def need_tool():
+    if not TOOL:
+        pytest.skip("BH07_TRAIN_GRADCHECK not set (run through ctest)")
+
+
+def test_linear():
+    rng = np.random.default_rng(1)
+    M, K, N = 13, 37, 29
+    x, W, b, dy = f32(rng, M, K), f32(rng, N, K, scale=0.2), f32(rng, N), f32(rng, M, N)
+    tx, tW, tb = t64(x), t64(W), t64(b)
+    y = F.linear(tx, tW, tb)
+    y.backward(torch.tensor(dy, dtype=torch.float64))
+    check("linear", dict(M=M, K=K, N=N), dict(x=x, W=W, b=b, dy=dy),
+          dict(y=y, dx=tx.grad, dW=tW.grad, db=tb.grad))
+
+
+@pytest.mark.parametrize("op", ["rmsnorm", "layernorm", "layernorm_plain"])
+def test_norms(op):
+    rng = np.random.default_rng(2)
+    M, K, eps = 11, 48, 1e-6
+    x = f32(rng, M, K, scale=3.0) + 0.5
+    w, b, dy = 1 + f32(rng, K, scale=0.1), f32(rng, K, scale=0.1), f32(rng, M, K)
+    tx, tw, tb = t64(x), t64(w), t64(b)
+    if op == "rmsnorm":
+        y = tx * torch.rsqrt((tx * tx).mean(-1, keepdim=True) + eps) * tw
+    elif op == "layernorm":
+        y = F.layer_norm(tx, (K,), tw, tb, eps)
+    else:
+        y = F.layer_norm(tx, (K,), None, None, eps)
+    y.backward(torch.tensor(dy, dtype=torch.float64))
+    ref = dict(y=y, dx=tx.grad)
+    if op != "layernorm_plain":
+        ref["dw"] = tw.grad
+    if op == "layernorm":
+        ref["db"] = tb.grad
+    check(op, dict(M=M, K=K, eps=eps), dict(x=x, w=w, b=b, dy=dy), ref)
+
+
+def test_swiglu_and_gelu():
+    rng = np.random.default_rng(3)
+    g, u, dy = f32(rng, 300, scale=3), f32(rng, 300), f32(rng, 300)
+    tg, tu = t64(g), t64(u)
+    h = F.silu(tg) * tu
+    h.backward(torch.tensor(dy, dtype=torch.float64))
+    check("swiglu", {}, dict(g=g, u=u, dy=dy), dict(y=h, dg=tg.grad, du=tu.grad))
+    tx = t64(g)
+    y = F.gelu(tx)
+    y.backward(torch.tensor(dy, dtype=torch.float64))
+    check("gelu", {}, dict(x=g, dy=dy), dict(y=y, dx=tx.grad))
+
+
+def test_rope():
+    rng = np.random.default_rng(4)
+    S, H, D, P = 9, 3, 16, 40
+    pos = rng.integers(0, P, size=S).astype(np.int32)
+    ang = np.arange(P)[:, None] * (1e6 ** (-np.arange(0, D, 2) / D))[None]
+    cos, sin = np.cos(ang).astype(np.float32), np.sin(ang).astype(np.float32)
+    x, dy = f32(rng, S, H, D), f32(rng, S, H, D)
+    tx = t64(x)
+    c = torch.tensor(cos[pos], dtype=torch.float64)[:, None]
+    s = torch.tensor(sin[pos], dtype=torch.float64)[:, None]
+    x1, x2 = tx[..., :D // 2], tx[..., D // 2:]
+    y = torch.cat([x1 * c - x2 * s, x2 * c + x1 * s], -1)
+    y.backward(torch.tensor(dy, dtype=torch.float64))
+    check("rope", dict(S=S, H=H, D=D), dict(x=x, dy=dy, cos=cos, sin=sin, pos=pos),
+          dict(y=y, dx=tx.grad))
+
+
+def test_attention_with_gqa_and_a_packed_mask():
+    rng = np.random.default_rng(5)
+    S, H, Hk, D = 12, 4, 2, 8
+    # Two packed samples (block diagonal), causal inside each, and a bidirectional pair.
+    mask = np.zeros((S, S), dtype=np.uint8)
+    for a, b in ((0, 7), (7, 12)):
+        for i in range(a, b):
+            mask[i, a:i + 1] = 1
+    mask[3, 4] = 1
+    q, k, v = f32(rng, S, H * D), f32(rng, S, Hk * D), f32(rng, S, Hk * D)
+    dy = f32(rng, S, H * D)
+    tq, tk, tv = t64(q), t64(k), t64(v)
+    qh = tq.view(S, H, D).transpose(0, 1)
+    kh = tk.view(S, Hk, D).transpose(0, 1).repeat_interleave(H // Hk, 0)
+    vh = tv.view(S, Hk, D).transpose(0, 1).repeat_interleave(H // Hk, 0)
+    scores = qh @ kh.transpose(1, 2) / np.sqrt(D)
+    scores = scores.masked_fill(~torch.tensor(mask, dtype=torch.bool)[None], float("-inf"))
+    out = (torch.softmax(scores, -1) @ vh).transpose(0, 1).reshape(S, H * D)
+    out.backward(torch.tensor(dy, dtype=torch.float64))
+    check("attention", dict(S=S, H=H, Hk=Hk, D=D), dict(q=q, k=k, v=v, dy=dy, mask=mask),
+          dict(y=out, dq=tq.grad, dk=tk.grad, dv=tv.grad))
