@@ -205,38 +205,35 @@ void gelu_backward(float *dx, const float *dy, const float *x, size_t n) {
 
 // ---------------------------------------------------------------------------------- RoPE
 
-// y1 = x1 c - x2 s, y2 = x2 c + x1 s (x1 the first half of a head, x2 the second)
-void rope_forward(float *x, const int32_t *pos, const float *cos, const float *sin, int S,
-                  int heads, int D) {
+namespace {
+// Rotates each head's halves by the position's angle times `sign`: y1 = x1 c - x2 s',
+// y2 = x2 c + x1 s' with s' = sign * s. The backward is the rotation by minus the angle (the
+// transpose of an orthogonal map).
+void rotate(float *x, const int32_t *pos, const float *cos, const float *sin, int S, int heads,
+            int D, float sign) {
     const int half = D / 2;
     for (int t = 0; t < S; ++t) {
         const float *c = cos + size_t(pos[t]) * half, *s = sin + size_t(pos[t]) * half;
         for (int h = 0; h < heads; ++h) {
             float *v = x + (size_t(t) * heads + h) * D;
             for (int i = 0; i < half; ++i) {
-                const float a = v[i], b = v[half + i];
-                v[i] = a * c[i] - b * s[i];
-                v[half + i] = b * c[i] + a * s[i];
+                const float a = v[i], b = v[half + i], si = sign * s[i];
+                v[i] = a * c[i] - b * si;
+                v[half + i] = b * c[i] + a * si;
             }
         }
     }
 }
+}  // namespace
 
-// The transpose: dx1 = dy1 c + dy2 s, dx2 = dy2 c - dy1 s
+void rope_forward(float *x, const int32_t *pos, const float *cos, const float *sin, int S,
+                  int heads, int D) {
+    rotate(x, pos, cos, sin, S, heads, D, 1.0f);
+}
+
 void rope_backward(float *dx, const int32_t *pos, const float *cos, const float *sin, int S,
                    int heads, int D) {
-    const int half = D / 2;
-    for (int t = 0; t < S; ++t) {
-        const float *c = cos + size_t(pos[t]) * half, *s = sin + size_t(pos[t]) * half;
-        for (int h = 0; h < heads; ++h) {
-            float *v = dx + (size_t(t) * heads + h) * D;
-            for (int i = 0; i < half; ++i) {
-                const float a = v[i], b = v[half + i];
-                v[i] = a * c[i] + b * s[i];
-                v[half + i] = b * c[i] - a * s[i];
-            }
-        }
-    }
+    rotate(dx, pos, cos, sin, S, heads, D, -1.0f);
 }
 
 // ---------------------------------------------------------------------------------- attention
