@@ -13,6 +13,7 @@
 #include "core/thread_pool.h"
 #include "tools/json.h"
 #include "train/layers.h"
+#include "train/losses.h"
 
 using namespace bh07;
 
@@ -110,6 +111,32 @@ int main(int argc, char **argv) {
         train::attention_backward(dq.data(), dk.data(), dv.data(), dout.data(), probs.data(),
                                   q.data(), k.data(), v.data(), S, H, Hk, D, pool);
         save("y", out), save("dq", dq), save("dk", dk), save("dv", dv);
+    } else if (op == "flow_loss" || op == "align") {
+        auto a = load<float>("a"), b = load<float>("b");
+        std::vector<float> da(a.size(), 0.0f), db(b.size(), 0.0f);
+        float value;
+        if (op == "flow_loss") {
+            auto m = load<float>("m");
+            value = train::flow_loss(a.data(), b.data(), m.data(), a.size(), 1.0f, da.data());
+        } else {
+            value = train::align_loss(a.data(), b.data(), a.size(), 1.0f, da.data(), db.data());
+        }
+        save("value", {value}), save("da", da), save("db", db);
+    } else if (op == "norm_reg" || op == "rank_reg") {
+        const int M = dim("M"), D = dim("D");
+        auto h = load<float>("h");
+        std::vector<float> dh(h.size(), 0.0f);
+        float value;
+        if (op == "norm_reg") {
+            value = train::norm_reg(h.data(), M, D, float(man.get("tau")->num), 1.0f, dh.data());
+        } else {
+            const int n = dim("n");
+            auto P = load<float>("P");
+            train::RankWork *w = train::rank_work_create(M, D, n);
+            value = train::rank_reg(h.data(), P.data(), M, D, n, 1.0f, dh.data(), w);
+            train::rank_work_free(w);
+        }
+        save("value", {value}), save("dh", dh);
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());
         return 2;

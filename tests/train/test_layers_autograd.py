@@ -142,3 +142,84 @@ def test_attention_with_gqa_and_a_packed_mask():
     out.backward(torch.tensor(dy, dtype=torch.float64))
     check("attention", dict(S=S, H=H, Hk=Hk, D=D), dict(q=q, k=k, v=v, dy=dy, mask=mask),
           dict(y=out, dq=tq.grad, dk=tk.grad, dv=tv.grad))
+
+
+# ---------------------------------------------------------------------------------- losses
+
+def flow_ref(v, u, m):
+    return (m * (v - u) ** 2).sum() / (m.sum() + 1e-8)
+
+
+def norm_ref(h, tau):
+    return (torch.relu(tau - h.norm(dim=1)) ** 2).mean()
+
+
+def rank_ref(h, P):
+    y = h @ P
+    yh = y / y.norm(dim=1, keepdim=True)
+    G = yh @ yh.T
+    lam = torch.linalg.eigvalsh(G)
+    lam = torch.where(lam > 1e-12 * torch.trace(G), lam, torch.zeros_like(lam))
+    p = lam / lam.sum()
+    return torch.where(p > 0, p * torch.log(p.clamp(min=1e-300)), torch.zeros_like(p)).sum()
+
+
+def finite_differences(f, x, h=1e-6):
+    """Central differences of a float64 function at every element of x (numpy)."""
+    g = np.zeros_like(x)
+    for idx in np.ndindex(x.shape):
+        xp, xm = x.copy(), x.copy()
+        xp[idx] += h
+        xm[idx] -= h
+        g[idx] = (f(xp) - f(xm)) / (2 * h)
+    return g
+
+
+def test_flow_and_align_losses():
+    rng = np.random.default_rng(6)
+    v, u = f32(rng, 8, 20), f32(rng, 8, 20)
+    m = (rng.random((8, 20)) > 0.3).astype(np.float32)
+    tv, tu = t64(v), t64(u, grad=False)
+    L = flow_ref(tv, tu, torch.tensor(m, dtype=torch.float64))
+    L.backward()
+    check("flow_loss", {}, dict(a=v, b=u, m=m), dict(value=L.reshape(1), da=tv.grad))
+    p, q = f32(rng, 4, 16), f32(rng, 4, 16)
+    tp, tq = t64(p), t64(q)
+    L = ((tp - tq) ** 2).mean()
+    L.backward()
+    check("align", {}, dict(a=p, b=q), dict(value=L.reshape(1), da=tp.grad, db=tq.grad))
+
+
+def test_norm_regulariser_against_autograd_and_finite_differences():
+    rng = np.random.default_rng(7)
+    M, D, tau = 10, 12, 3.5
+    h = f32(rng, M, D)  # norms around sqrt(12) = 3.46: some rows inside tau, some outside
+    th = t64(h)
+    L = norm_ref(th, tau)
+    L.backward()
+    check("norm_reg", dict(M=M, D=D, tau=tau), dict(h=h), dict(value=L.reshape(1), dh=th.grad))
+    fd = finite_differences(lambda x: float(norm_ref(torch.tensor(x), tau)), h.astype(np.float64))
+    got = run("norm_reg", dict(M=M, D=D, tau=tau), dict(h=h))["dh"]
+    err = rel(got, fd.reshape(-1))
+    print(f"norm_reg finite differences rel L2 {err:.2e}")
+    assert err <= 1e-5
+
+
+@pytest.mark.parametrize("M,n", [(6, 8), (12, 5)])  # full rank, and more rows than dimensions
+def test_rank_regulariser_against_autograd_and_finite_differences(M, n):
+    rng = np.random.default_rng(8)
+    D = 16
+    h = f32(rng, M, D)
+    P = f32(rng, D, n, scale=1 / np.sqrt(n))
+    th = t64(h)
+    L = rank_ref(th, torch.tensor(P, dtype=torch.float64))
+    L.backward()
+    inputs = dict(h=h, P=P)
+    check("rank_reg", dict(M=M, D=D, n=n), inputs, dict(value=L.reshape(1), dh=th.grad))
+    fd = finite_differences(
+        lambda x: float(rank_ref(torch.tensor(x), torch.tensor(P, dtype=torch.float64))),
+        h.astype(np.float64))
+    got = run("rank_reg", dict(M=M, D=D, n=n), inputs)["dh"]
+    err = rel(got, fd.reshape(-1))
+    print(f"rank_reg finite differences rel L2 {err:.2e}")
+    assert err <= 1e-5
