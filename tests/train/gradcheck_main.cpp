@@ -14,6 +14,7 @@
 #include "tools/json.h"
 #include "train/layers.h"
 #include "train/losses.h"
+#include "train/optimizer.h"
 
 using namespace bh07;
 
@@ -137,6 +138,37 @@ int main(int argc, char **argv) {
             train::rank_work_free(w);
         }
         save("value", {value}), save("dh", dh);
+    } else if (op == "adamw") {
+        // Steps of: g = p - target for a 2-D weight and a 1-D bias, clipped together, then AdamW
+        // with the schedule (the tensors' gradients are what torch computes identically).
+        auto W = load<float>("W"), b = load<float>("b"), tW = load<float>("tW"),
+             tb = load<float>("tb");
+        train::OptimConfig c;
+        c.total_steps = uint64_t(dim("steps"));
+        c.warmup_steps = uint64_t(dim("warmup"));
+        c.lr = man.get("lr")->num;
+        c.weight_decay = man.get("wd")->num;
+        c.max_grad_norm = man.get("clip")->num;
+        std::vector<float> gW(W.size()), gb(b.size()), mW(W.size(), 0.f), vW(W.size(), 0.f),
+            mb(b.size(), 0.f), vb(b.size(), 0.f), lrs;
+        for (uint64_t k = 0; k < c.total_steps; ++k) {
+            for (size_t i = 0; i < W.size(); ++i) gW[i] = W[i] - tW[i];
+            for (size_t i = 0; i < b.size(); ++i) gb[i] = b[i] - tb[i];
+            const float *gs[2] = {gW.data(), gb.data()};
+            const size_t ns[2] = {gW.size(), gb.size()};
+            const float f = train::clip_factor(train::global_norm(gs, ns, 2), c.max_grad_norm);
+            if (f < 1.0f) {
+                for (float &x : gW) x *= f;
+                for (float &x : gb) x *= f;
+            }
+            const double lr = train::lr_at(c, k);
+            lrs.push_back(float(lr));
+            train::adamw_update(W.data(), gW.data(), mW.data(), vW.data(), W.size(), k + 1, lr, c,
+                                true);
+            train::adamw_update(b.data(), gb.data(), mb.data(), vb.data(), b.size(), k + 1, lr, c,
+                                false);
+        }
+        save("W", W), save("b", b), save("lr", lrs);
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());
         return 2;

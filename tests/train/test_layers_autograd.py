@@ -223,3 +223,45 @@ def test_rank_regulariser_against_autograd_and_finite_differences(M, n):
     err = rel(got, fd.reshape(-1))
     print(f"rank_reg finite differences rel L2 {err:.2e}")
     assert err <= 1e-5
+
+
+# ---------------------------------------------------------------------------------- optimiser
+
+def hf_cosine_with_min_lr(step, warmup, total, base, min_lr):
+    """transformers' get_cosine_with_min_lr_schedule_with_warmup, as a multiplier of base."""
+    if step < warmup:
+        return step / max(1, warmup)
+    progress = (step - warmup) / max(1, total - warmup)
+    factor = 0.5 * (1.0 + np.cos(np.pi * 0.5 * 2.0 * progress))
+    rate = min_lr / base
+    return max(0.0, factor * (1 - rate) + rate)
+
+
+def test_adamw_schedule_and_clipping_against_torch():
+    rng = np.random.default_rng(9)
+    steps, lr, wd, clip = 20, 1e-2, 0.1, 1.0
+    warmup = min(0.05 * steps, 2000)  # the official rule: 1 step here
+    W, b = f32(rng, 6, 5), f32(rng, 5)
+    tW, tb = f32(rng, 6, 5), f32(rng, 5)
+    pW, pb = torch.tensor(W, requires_grad=True), torch.tensor(b, requires_grad=True)
+    opt = torch.optim.AdamW([{"params": [pW], "weight_decay": wd},
+                             {"params": [pb], "weight_decay": 0.0}],
+                            lr=lr, betas=(0.9, 0.999), eps=1e-8, foreach=False)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda k: hf_cosine_with_min_lr(k, warmup, steps, lr, 1e-7))
+    lrs = []
+    for _ in range(steps):
+        opt.zero_grad()
+        pW.grad = pW.detach() - torch.tensor(tW)
+        pb.grad = pb.detach() - torch.tensor(tb)
+        torch.nn.utils.clip_grad_norm_([pW, pb], clip)
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    out = run("adamw", dict(steps=steps, warmup=2000, lr=lr, wd=wd, clip=clip),
+              dict(W=W, b=b, tW=tW, tb=tb))
+    for name, got, want in (("W", out["W"], pW.detach().numpy()), ("b", out["b"], pb.detach().numpy()),
+                            ("lr", out["lr"], np.array(lrs, dtype=np.float32))):
+        err = rel(got, want.reshape(-1))
+        print(f"adamw {name} after {steps} steps: rel L2 {err:.2e}")
+        assert err <= 1e-6, (name, err)
