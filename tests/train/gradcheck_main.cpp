@@ -14,6 +14,7 @@
 #include "tools/json.h"
 #include "train/layers.h"
 #include "train/losses.h"
+#include "train/mot_block.h"
 #include "train/optimizer.h"
 
 using namespace bh07;
@@ -169,6 +170,90 @@ int main(int argc, char **argv) {
                                 false);
         }
         save("W", W), save("b", b), save("lr", lrs);
+    } else if (op == "mot") {
+        // L MoT layers and the final norms; loss = sum(dy_e * y_e): gradients of everything.
+        train::MotDims d;
+        d.S = dim("S"), d.H = dim("H"), d.Hk = dim("Hk"), d.D = dim("D");
+        d.eps = float(man.get("eps")->num);
+        const int L = dim("L");
+        const char *names[11] = {"in_norm", "q",         "k",    "v",  "o",   "q_norm",
+                                 "k_norm",  "post_norm", "gate", "up", "down"};
+        std::vector<std::vector<float>> w[2], gw[2];
+        std::vector<float> x[2], dy[2], fin[2], gfin[2];
+        std::vector<int32_t> slot[2];
+        for (int e = 0; e < 2; ++e) {
+            d.M[e] = dim(e ? "Ma" : "Mu"), d.W[e] = dim(e ? "Wa" : "Wu"),
+            d.F[e] = dim(e ? "Fa" : "Fu");
+            x[e] = load<float>("x" + std::to_string(e));
+            dy[e] = load<float>("dy" + std::to_string(e));
+            slot[e] = load<int32_t>("slot" + std::to_string(e));
+            fin[e] = load<float>("final" + std::to_string(e));
+            gfin[e].assign(fin[e].size(), 0.0f);
+            for (int l = 0; l < L; ++l)
+                for (const char *n : names) {
+                    w[e].push_back(
+                        load<float>("L" + std::to_string(l) + "E" + std::to_string(e) + "_" + n));
+                    gw[e].push_back(std::vector<float>(w[e].back().size(), 0.0f));
+                }
+        }
+        auto pos = load<int32_t>("pos");
+        auto cs = load<float>("cos"), sn = load<float>("sin");
+        auto mask = load<uint8_t>("mask");
+        std::vector<train::MotTape> tapes(static_cast<size_t>(L));
+        for (auto &t : tapes) t.resize(d);
+        train::MotScratch scr;
+        scr.resize(d);
+        std::vector<float> act[2][2];  // ping-pong activations per expert
+        for (int e = 0; e < 2; ++e)
+            for (auto &a : act[e]) a.resize(x[e].size());
+        auto params = [&](int l, int e) {
+            auto at = [&](int i) { return w[e][size_t(l) * 11 + size_t(i)].data(); };
+            return train::ExpertParams{at(0), at(1), at(2), at(3), at(4), at(5),
+                                       at(6), at(7), at(8), at(9), at(10)};
+        };
+        auto grads = [&](int l, int e) {
+            auto at = [&](int i) { return gw[e][size_t(l) * 11 + size_t(i)].data(); };
+            return train::ExpertGrads{at(0), at(1), at(2), at(3), at(4), at(5),
+                                      at(6), at(7), at(8), at(9), at(10)};
+        };
+        std::vector<std::vector<float>> inputs[2];  // each layer's input, per expert
+        std::vector<float> cur[2] = {x[0], x[1]};
+        for (int l = 0; l < L; ++l) {
+            train::ExpertParams p[2] = {params(l, 0), params(l, 1)};
+            const float *xin[2] = {cur[0].data(), cur[1].data()};
+            float *yout[2] = {act[0][0].data(), act[1][0].data()};
+            const int32_t *sl[2] = {slot[0].data(), slot[1].data()};
+            train::mot_block_forward(yout, xin, sl, p, d, pos.data(), cs.data(), sn.data(),
+                                     mask.data(), tapes[size_t(l)], pool);
+            for (int e = 0; e < 2; ++e) cur[e] = act[e][0];
+        }
+        std::vector<float> y[2], rstd[2], dcur[2];
+        for (int e = 0; e < 2; ++e) {
+            y[e].resize(cur[e].size()), rstd[e].resize(size_t(d.M[e])),
+                dcur[e].resize(cur[e].size());
+            train::rmsnorm_forward(y[e].data(), rstd[e].data(), cur[e].data(), fin[e].data(),
+                                   d.M[e], d.W[e], d.eps, pool);
+            train::rmsnorm_backward(dcur[e].data(), gfin[e].data(), dy[e].data(), cur[e].data(),
+                                    fin[e].data(), rstd[e].data(), d.M[e], d.W[e], pool);
+        }
+        for (int l = L - 1; l >= 0; --l) {
+            train::ExpertParams p[2] = {params(l, 0), params(l, 1)};
+            train::ExpertGrads g[2] = {grads(l, 0), grads(l, 1)};
+            float *dxo[2] = {act[0][1].data(), act[1][1].data()};
+            const float *dyi[2] = {dcur[0].data(), dcur[1].data()};
+            const int32_t *sl[2] = {slot[0].data(), slot[1].data()};
+            train::mot_block_backward(dxo, dyi, sl, p, g, d, pos.data(), cs.data(), sn.data(),
+                                      tapes[size_t(l)], scr, pool);
+            for (int e = 0; e < 2; ++e) dcur[e] = act[e][1];
+        }
+        for (int e = 0; e < 2; ++e) {
+            const std::string E = std::to_string(e);
+            save("y" + E, y[e]), save("dx" + E, dcur[e]), save("final" + E, gfin[e]);
+            for (int l = 0; l < L; ++l)
+                for (int i = 0; i < 11; ++i)
+                    save("L" + std::to_string(l) + "E" + E + "_" + names[i],
+                         gw[e][size_t(l) * 11 + size_t(i)]);
+        }
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());
         return 2;

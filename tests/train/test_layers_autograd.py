@@ -265,3 +265,68 @@ def test_adamw_schedule_and_clipping_against_torch():
         err = rel(got, want.reshape(-1))
         print(f"adamw {name} after {steps} steps: rel L2 {err:.2e}")
         assert err <= 1e-6, (name, err)
+
+
+# ---------------------------------------------------------------------------------- MoT stack
+
+def test_mot_stack_against_the_reference_model():
+    """Two MoT layers and the final norms of the tiny reference model (tests/reference/model.py,
+    the runtime's proven forward), over a sequence where the action expert's rows sit between
+    the understanding rows; every weight's gradient and both experts' input gradients."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from model import BeingH07, init_random, rope_tables
+    from presets import config_for
+    cfg = config_for("tiny")
+    model = BeingH07(cfg)
+    init_random(model, 3)
+    lm = model.language_model.model
+    c = cfg["llm_config"]
+    H, Hk, D = c["num_attention_heads"], c["num_key_value_heads"], c["head_dim"]
+    S = 14
+    ia = [5, 10, 11, 12, 13]
+    iu = [i for i in range(S) if i not in ia]
+    rng = np.random.default_rng(10)
+    xu = torch.tensor(f32(rng, len(iu), c["hidden_size"]), requires_grad=True)
+    xa = torch.tensor(f32(rng, len(ia), c["expert_config"]["hidden_size"]), requires_grad=True)
+    hu, ha = model.mot(xu, iu, xa, ia, S)
+    dyu, dya = f32(rng, *hu.shape), f32(rng, *ha.shape)
+    ((hu * torch.tensor(dyu)).sum() + (ha * torch.tensor(dya)).sum()).backward()
+
+    cos, sin = rope_tables(S, D, c.get("rope_theta", 1e6))
+    inputs = dict(x0=xu.detach().numpy(), x1=xa.detach().numpy(), dy0=dyu, dy1=dya,
+                  slot0=np.array(iu, np.int32), slot1=np.array(ia, np.int32),
+                  pos=np.arange(S, dtype=np.int32), cos=cos[:, :D // 2].numpy().copy(),
+                  sin=sin[:, :D // 2].numpy().copy(),
+                  mask=np.tril(np.ones((S, S), np.uint8)),
+                  final0=lm.norm.weight.detach().numpy(), final1=lm.norm_mot_gen.weight.detach().numpy())
+    ref = dict(y0=hu, y1=ha, dx0=xu.grad, dx1=xa.grad, final0=lm.norm.weight.grad,
+               final1=lm.norm_mot_gen.weight.grad)
+    for l, layer in enumerate(lm.layers):
+        at = layer.self_attn
+        for e, sfx in ((0, ""), (1, "_mot_gen")):
+            mods = dict(in_norm=getattr(layer, "input_layernorm" + sfx),
+                        q=getattr(at, "q_proj" + sfx), k=getattr(at, "k_proj" + sfx),
+                        v=getattr(at, "v_proj" + sfx), o=getattr(at, "o_proj" + sfx),
+                        q_norm=getattr(at, "q_norm" + sfx), k_norm=getattr(at, "k_norm" + sfx),
+                        post_norm=getattr(layer, "post_attention_layernorm" + sfx),
+                        gate=getattr(layer, "mlp" + sfx).gate_proj,
+                        up=getattr(layer, "mlp" + sfx).up_proj,
+                        down=getattr(layer, "mlp" + sfx).down_proj)
+            for name, mod in mods.items():
+                key = f"L{l}E{e}_{name}"
+                inputs[key] = mod.weight.detach().numpy()
+                ref[key] = mod.weight.grad
+    dims = dict(S=S, H=H, Hk=Hk, D=D, eps=c["rms_norm_eps"], L=len(lm.layers),
+                Mu=len(iu), Wu=c["hidden_size"], Fu=c["intermediate_size"],
+                Ma=len(ia), Wa=c["expert_config"]["hidden_size"],
+                Fa=c["expert_config"]["intermediate_size"])
+    out = run("mot", dims, inputs, threads=1)
+    again = run("mot", dims, inputs, threads=3)
+    worst = 0.0
+    for name, want in ref.items():
+        err = rel(out[name], want.detach().double().numpy().reshape(-1))
+        worst = max(worst, err)
+        assert err <= 1e-4, f"{name}: {err}"
+        assert np.array_equal(out[name], again[name]), f"{name} depends on the thread count"
+    print(f"MoT stack: {len(ref)} tensors, worst rel L2 {worst:.2e}")
