@@ -12,6 +12,7 @@
 
 #include "core/thread_pool.h"
 #include "tools/json.h"
+#include "train/heads.h"
 #include "train/layers.h"
 #include "train/losses.h"
 #include "train/mot_block.h"
@@ -254,6 +255,43 @@ int main(int argc, char **argv) {
                     save("L" + std::to_string(l) + "E" + E + "_" + names[i],
                          gw[e][size_t(l) * 11 + size_t(i)]);
         }
+    } else if (op == "heads") {
+        const int T = dim("T"), A = dim("A"), Sd = dim("Sd"), Ha = dim("Ha");
+        std::map<std::string, std::vector<float>> w, gw;
+        for (const char *n : {"s1w", "s1b", "s2w", "s2b", "e1w", "e1b", "e2w", "e2b", "e3w", "e3b",
+                              "d1w", "d1b", "d2w", "d2b"}) {
+            w[n] = load<float>(n);
+            gw[n].assign(w[n].size(), 0.0f);
+        }
+        auto P = [&](const char *a, const char *b) {
+            return train::LinearParams{w[a].data(), w[b].data()};
+        };
+        auto G = [&](const char *a, const char *b) {
+            return train::LinearGrads{gw[a].data(), gw[b].data()};
+        };
+        auto state = load<float>("state"), x = load<float>("x"), h = load<float>("h");
+        auto bucket = load<int32_t>("bucket");
+        auto dys = load<float>("dys"), dye = load<float>("dye"), dyd = load<float>("dyd");
+        std::vector<float> ys(static_cast<size_t>(Ha)), ye(size_t(T) * Ha), yd(size_t(T) * A),
+            dstate(state.size()), dx(x.size()), dh(h.size());
+        train::TwoLayerTape ts, td;
+        train::ActionEncoderTape te;
+        train::two_layer_forward(ys.data(), state.data(), P("s1w", "s1b"), P("s2w", "s2b"), 1, Sd,
+                                 Ha, Ha, ts, pool);
+        train::two_layer_backward(dstate.data(), dys.data(), P("s1w", "s1b"), P("s2w", "s2b"),
+                                  G("s1w", "s1b"), G("s2w", "s2b"), 1, Sd, Ha, Ha, ts, pool);
+        train::action_encoder_forward(ye.data(), x.data(), bucket.data(), P("e1w", "e1b"),
+                                      P("e2w", "e2b"), P("e3w", "e3b"), T, A, Ha, te, pool);
+        train::action_encoder_backward(dx.data(), dye.data(), P("e1w", "e1b"), P("e2w", "e2b"),
+                                       P("e3w", "e3b"), G("e1w", "e1b"), G("e2w", "e2b"),
+                                       G("e3w", "e3b"), T, A, Ha, te, pool);
+        train::two_layer_forward(yd.data(), h.data(), P("d1w", "d1b"), P("d2w", "d2b"), T, Ha, Ha,
+                                 A, td, pool);
+        train::two_layer_backward(dh.data(), dyd.data(), P("d1w", "d1b"), P("d2w", "d2b"),
+                                  G("d1w", "d1b"), G("d2w", "d2b"), T, Ha, Ha, A, td, pool);
+        save("ys", ys), save("ye", ye), save("yd", yd);
+        save("dstate", dstate), save("dx", dx), save("dh", dh);
+        for (auto &kv : gw) save(kv.first, kv.second);
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());
         return 2;

@@ -330,3 +330,38 @@ def test_mot_stack_against_the_reference_model():
         assert err <= 1e-4, f"{name}: {err}"
         assert np.array_equal(out[name], again[name]), f"{name} depends on the thread count"
     print(f"MoT stack: {len(ref)} tensors, worst rel L2 {worst:.2e}")
+
+
+def test_heads_against_the_reference_model():
+    """The state encoder, action encoder (with its timestep sinusoid) and action decoder of the
+    tiny reference model, gradients of every weight and input."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from model import BeingH07, init_random
+    from presets import config_for
+    cfg = config_for("tiny")
+    model = BeingH07(cfg)
+    init_random(model, 4)
+    rng = np.random.default_rng(11)
+    T, A, Sd = cfg["action_chunk_length"], cfg["max_action_dim"], cfg["max_state_dim"]
+    Ha = cfg["llm_config"]["expert_config"]["hidden_size"]
+    state = torch.tensor(f32(rng, 1, Sd), requires_grad=True)
+    x = torch.tensor(f32(rng, T, A), requires_grad=True)
+    h = torch.tensor(f32(rng, T, Ha), requires_grad=True)
+    bucket = np.array([0, 250, 500, 750, 999, 1000, 3, 17][:T], dtype=np.int32)
+    ys = model.proprio_encoder_robot(state)
+    ye = model.action_encoder(x, torch.tensor(bucket, dtype=torch.long))
+    yd = model.action_decoder(h)
+    dys, dye, dyd = f32(rng, *ys.shape), f32(rng, *ye.shape), f32(rng, *yd.shape)
+    ((ys * torch.tensor(dys)).sum() + (ye * torch.tensor(dye)).sum()
+     + (yd * torch.tensor(dyd)).sum()).backward()
+    mods = dict(s1=model.proprio_encoder_robot.layer1, s2=model.proprio_encoder_robot.layer2,
+                e1=model.action_encoder.W1, e2=model.action_encoder.W2, e3=model.action_encoder.W3,
+                d1=model.action_decoder.layer1, d2=model.action_decoder.layer2)
+    inputs = dict(state=state.detach().numpy(), x=x.detach().numpy(), h=h.detach().numpy(),
+                  bucket=bucket, dys=dys, dye=dye, dyd=dyd)
+    ref = dict(ys=ys, ye=ye, yd=yd, dstate=state.grad, dx=x.grad, dh=h.grad)
+    for k, m in mods.items():
+        inputs[k + "w"], inputs[k + "b"] = m.weight.detach().numpy(), m.bias.detach().numpy()
+        ref[k + "w"], ref[k + "b"] = m.weight.grad, m.bias.grad
+    check("heads", dict(T=T, A=A, Sd=Sd, Ha=Ha), inputs, ref)

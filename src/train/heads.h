@@ -1,0 +1,42 @@
+// The action expert's small heads for training (model/heads.h has their inference forms).
+//   two-layer (state encoder, action decoder): x [M, I] -> Linear -> ReLU -> Linear -> [M, O]
+//   action encoder: x [T, A], bucket [T] -> cat(W1 x, sinusoid(bucket)) [T, 2H] -> W2 -> SiLU
+//                   -> W3 -> [T, H]
+// Parameter gradients accumulate (nullptr: frozen); input gradients are written (nullptr: none).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace bh07 {
+class ThreadPool;
+namespace train {
+
+struct LinearParams {
+    const float *w, *b;
+};
+struct LinearGrads {
+    float *w, *b;
+};
+
+struct TwoLayerTape {
+    std::vector<float> x, h;  // input, hidden after the ReLU
+};
+void two_layer_forward(float *y, const float *x, LinearParams l1, LinearParams l2, int M, int I,
+                       int Hd, int O, TwoLayerTape &t, ThreadPool &pool);
+void two_layer_backward(float *dx, const float *dy, LinearParams l1, LinearParams l2,
+                        LinearGrads g1, LinearGrads g2, int M, int I, int Hd, int O,
+                        TwoLayerTape &t, ThreadPool &pool);
+
+struct ActionEncoderTape {
+    std::vector<float> x, cat, z, s;  // input, [W1 x | sinusoid], W2 output, SiLU of it
+};
+void action_encoder_forward(float *y, const float *x, const int32_t *bucket, LinearParams w1,
+                            LinearParams w2, LinearParams w3, int T, int A, int H,
+                            ActionEncoderTape &t, ThreadPool &pool);
+void action_encoder_backward(float *dx, const float *dy, LinearParams w1, LinearParams w2,
+                             LinearParams w3, LinearGrads g1, LinearGrads g2, LinearGrads g3, int T,
+                             int A, int H, ActionEncoderTape &t, ThreadPool &pool);
+
+}  // namespace train
+}  // namespace bh07
