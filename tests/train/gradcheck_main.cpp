@@ -8,6 +8,7 @@
 #include <iterator>
 #include <map>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "core/thread_pool.h"
@@ -17,6 +18,7 @@
 #include "train/losses.h"
 #include "train/mot_block.h"
 #include "train/optimizer.h"
+#include "train/vision.h"
 
 using namespace bh07;
 
@@ -291,6 +293,48 @@ int main(int argc, char **argv) {
                                   G("d1w", "d1b"), G("d2w", "d2b"), T, Ha, Ha, A, td, pool);
         save("ys", ys), save("ye", ye), save("yd", yd);
         save("dstate", dstate), save("dx", dx), save("dh", dh);
+        for (auto &kv : gw) save(kv.first, kv.second);
+    } else if (op == "vision") {
+        train::VisionDims d;
+        d.S = dim("S"), d.p = dim("p"), d.D = dim("D"), d.F = dim("F"), d.heads = dim("heads");
+        d.layers = dim("layers"), d.Hu = dim("Hu");
+        d.ln_eps = float(man.get("ln_eps")->num), d.conn_eps = float(man.get("conn_eps")->num);
+        std::map<std::string, std::vector<float>> w, gw;
+        auto get = [&](const std::string &n) {
+            w[n] = load<float>(n);
+            gw[n].assign(w[n].size(), 0.0f);
+            return std::make_pair(w[n].data(), gw[n].data());
+        };
+        train::VisionParams P;
+        train::VisionGrads G;
+        std::tie(P.cls, G.cls) = get("cls");
+        std::tie(P.patch_w, G.patch_w) = get("patch_w");
+        std::tie(P.patch_b, G.patch_b) = get("patch_b");
+        std::tie(P.pos, G.pos) = get("pos");
+        const char *ln[14] = {"n1w", "n1b", "qkvw", "qkvb", "projw", "projb", "ls1",
+                              "n2w", "n2b", "fc1w", "fc1b", "fc2w",  "fc2b",  "ls2"};
+        for (int l = 0; l < d.layers; ++l) {
+            const float *pw[14];
+            float *pg[14];
+            for (int i = 0; i < 14; ++i)
+                std::tie(pw[i], pg[i]) = get("L" + std::to_string(l) + "_" + ln[i]);
+            P.layers.push_back({pw[0], pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], pw[8],
+                                pw[9], pw[10], pw[11], pw[12], pw[13]});
+            G.layers.push_back({pg[0], pg[1], pg[2], pg[3], pg[4], pg[5], pg[6], pg[7], pg[8],
+                                pg[9], pg[10], pg[11], pg[12], pg[13]});
+        }
+        std::tie(P.cln_w, G.cln_w) = get("cln_w");
+        std::tie(P.cln_b, G.cln_b) = get("cln_b");
+        std::tie(P.c1w, G.c1w) = get("c1w");
+        std::tie(P.c1b, G.c1b) = get("c1b");
+        std::tie(P.c2w, G.c2w) = get("c2w");
+        std::tie(P.c2b, G.c2b) = get("c2b");
+        auto image = load<float>("image"), dout = load<float>("dy");
+        std::vector<float> out(size_t(d.T()) * d.Hu), dimage(image.size());
+        train::VisionTape tape;
+        train::vision_forward(out.data(), image.data(), P, d, tape, pool);
+        train::vision_backward(dimage.data(), dout.data(), P, G, d, tape, pool);
+        save("y", out), save("dimage", dimage);
         for (auto &kv : gw) save(kv.first, kv.second);
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());

@@ -1,7 +1,11 @@
-"""Each training layer's forward and backward (src/train/layers.cpp) against PyTorch autograd in
-float64 on the same f32 inputs and upstream gradient, and the same answer bit for bit with 1 and
-3 threads. Bar: relative L2 error <= 1e-5 per output (one f32 layer; the model-level bars of the
-trainer issue are looser because errors compound over layers)."""
+"""The trainer's forward/backward pieces (src/train/) against PyTorch autograd, each bitwise the
+same with 1 and 3 threads:
+  * single layers and losses: autograd in float64 on the same f32 inputs, rel L2 <= 1e-5, and
+    float64 finite differences for R_norm and R_rank;
+  * the optimiser: 20 steps of torch.optim.AdamW with the official schedule and clipping;
+  * composed blocks (the heads, two MoT layers, the ViT and connector): the reference model of
+    tests/reference/model.py in f32 autograd, rel L2 <= 1e-4 per tensor (the trainer issue's
+    tiny bar)."""
 import json
 import os
 import subprocess
@@ -32,16 +36,23 @@ def run(op, dims, inputs, threads=2):
     return {f.stem[4:]: np.fromfile(f, dtype=np.float32) for f in d.glob("out_*.f32")}
 
 
-def check(op, dims, inputs, ref):
-    """ref: name -> float64 tensor; every one must match, and threads must not matter."""
+def check(op, dims, inputs, ref, bar=1e-5, per_tensor=True):
+    """ref: name -> reference tensor; every one must match within bar, and the thread count must
+    not change a bit. Returns the worst relative error."""
     out = run(op, dims, inputs, threads=1)
     again = run(op, dims, inputs, threads=3)
+    worst = 0.0
     for name, want in ref.items():
         got = out[name]
-        err = rel(got, want.detach().numpy().reshape(-1))
-        print(f"{op:16s} {name:4s} rel L2 {err:.2e}")
-        assert err <= 1e-5, f"{op} {name}: {err}"
+        err = rel(got, want.detach().double().numpy().reshape(-1))
+        worst = max(worst, err)
+        if per_tensor:
+            print(f"{op:16s} {name:4s} rel L2 {err:.2e}")
+        assert err <= bar, f"{op} {name}: {err}"
         assert np.array_equal(got, again[name]), f"{op} {name} depends on the thread count"
+    if not per_tensor:
+        print(f"{op}: {len(ref)} tensors, worst rel L2 {worst:.2e}")
+    return worst
 
 
 def f32(rng, *shape, scale=1.0):
@@ -321,15 +332,8 @@ def test_mot_stack_against_the_reference_model():
                 Mu=len(iu), Wu=c["hidden_size"], Fu=c["intermediate_size"],
                 Ma=len(ia), Wa=c["expert_config"]["hidden_size"],
                 Fa=c["expert_config"]["intermediate_size"])
-    out = run("mot", dims, inputs, threads=1)
-    again = run("mot", dims, inputs, threads=3)
-    worst = 0.0
-    for name, want in ref.items():
-        err = rel(out[name], want.detach().double().numpy().reshape(-1))
-        worst = max(worst, err)
-        assert err <= 1e-4, f"{name}: {err}"
-        assert np.array_equal(out[name], again[name]), f"{name} depends on the thread count"
-    print(f"MoT stack: {len(ref)} tensors, worst rel L2 {worst:.2e}")
+    # f32 against f32 autograd through two layers: the issue's tiny bar, 1e-4
+    check("mot", dims, inputs, ref, bar=1e-4, per_tensor=False)
 
 
 def test_heads_against_the_reference_model():
@@ -364,4 +368,45 @@ def test_heads_against_the_reference_model():
     for k, m in mods.items():
         inputs[k + "w"], inputs[k + "b"] = m.weight.detach().numpy(), m.bias.detach().numpy()
         ref[k + "w"], ref[k + "b"] = m.weight.grad, m.bias.grad
-    check("heads", dict(T=T, A=A, Sd=Sd, Ha=Ha), inputs, ref)
+    check("heads", dict(T=T, A=A, Sd=Sd, Ha=Ha), inputs, ref, bar=1e-4)
+
+
+def test_vision_and_connector_against_the_reference_model():
+    """The tiny model's ViT (CLS, positions, 2 layers with layer scale), pixel shuffle and
+    connector: every weight's gradient and the image's."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from model import BeingH07, init_random
+    from presets import config_for
+    cfg = config_for("tiny")
+    model = BeingH07(cfg)
+    init_random(model, 5)
+    v = cfg["vit_config"]
+    rng = np.random.default_rng(12)
+    img = torch.tensor(f32(rng, 3, v["image_size"], v["image_size"]), requires_grad=True)
+    tokens, _ = model.encode_frame(img)
+    dy = f32(rng, *tokens.shape)
+    (tokens * torch.tensor(dy)).sum().backward()
+    vm, emb = model.vit_model, model.vit_model.embeddings
+    conn = model.connector.mlp1
+    params = dict(cls=emb.class_embedding, patch_w=emb.patch_embedding.weight,
+                  patch_b=emb.patch_embedding.bias, pos=emb.position_embedding,
+                  cln_w=conn[0].weight, cln_b=conn[0].bias, c1w=conn[1].weight, c1b=conn[1].bias,
+                  c2w=conn[3].weight, c2b=conn[3].bias)
+    for l, layer in enumerate(vm.encoder.layers):
+        for k, prm in dict(n1w=layer.norm1.weight, n1b=layer.norm1.bias, qkvw=layer.attn.qkv.weight,
+                           qkvb=layer.attn.qkv.bias, projw=layer.attn.proj.weight,
+                           projb=layer.attn.proj.bias, ls1=layer.ls1, n2w=layer.norm2.weight,
+                           n2b=layer.norm2.bias, fc1w=layer.mlp.fc1.weight, fc1b=layer.mlp.fc1.bias,
+                           fc2w=layer.mlp.fc2.weight, fc2b=layer.mlp.fc2.bias,
+                           ls2=layer.ls2).items():
+            params[f"L{l}_{k}"] = prm
+    inputs = {k: p.detach().numpy() for k, p in params.items()}
+    inputs.update(image=img.detach().numpy(), dy=dy)
+    ref = {k: p.grad for k, p in params.items()}
+    ref.update(y=tokens, dimage=img.grad)
+    dims = dict(S=v["image_size"], p=v["patch_size"], D=v["hidden_size"], F=v["intermediate_size"],
+                heads=v["num_attention_heads"], layers=v["num_hidden_layers"],
+                Hu=cfg["llm_config"]["hidden_size"], ln_eps=v.get("layer_norm_eps", 1e-6),
+                conn_eps=cfg.get("connector_layer_norm_eps", 1e-5))
+    check("vision", dims, inputs, ref, bar=1e-4, per_tensor=False)

@@ -1,0 +1,185 @@
+#include "train/vision.h"
+
+#include <cstring>
+
+#include "train/layers.h"
+
+namespace bh07::train {
+
+namespace {
+// Calls f(patch element, image element) for every pixel: patch row (py, px), column
+// (c, ky, kx), the conv weight's flattening order; image [3, S, S].
+template <class Fn>
+void patch_map(int S, int p, Fn f) {
+    const int g = S / p;
+    for (int py = 0; py < g; ++py)
+        for (int px = 0; px < g; ++px)
+            for (int c = 0; c < 3; ++c)
+                for (int ky = 0; ky < p; ++ky)
+                    for (int kx = 0; kx < p; ++kx)
+                        f((size_t(py * g + px) * 3 + c) * p * p + ky * p + kx,
+                          size_t(c) * S * S + size_t(py * p + ky) * S + px * p + kx);
+}
+// Pixel shuffle (InternVL, s = 2): token (a, b) takes channel block (dr*2 + dc) from patch
+// (2a + dr, 2b + dc). back: the same map, gradients scattered the other way.
+void shuffle(float *out, float *grid, int g, int D, bool back) {
+    const int g2 = g / 2, SD = 4 * D;
+    for (int a = 0; a < g2; ++a)
+        for (int b = 0; b < g2; ++b)
+            for (int dr = 0; dr < 2; ++dr)
+                for (int dc = 0; dc < 2; ++dc) {
+                    float *o = out + size_t(a * g2 + b) * SD + size_t(dr * 2 + dc) * D;
+                    float *in = grid + size_t((2 * a + dr) * g + 2 * b + dc) * D;
+                    if (back)
+                        std::memcpy(in, o, sizeof(float) * size_t(D));
+                    else
+                        std::memcpy(o, in, sizeof(float) * size_t(D));
+                }
+}
+void add(float *y, const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) y[i] += x[i];
+}
+}  // namespace
+
+void vision_forward(float *out, const float *image, const VisionParams &w, const VisionDims &d,
+                    VisionTape &t, ThreadPool &pool) {
+    const int P = d.P(), N = d.N(), D = d.D, F = d.F, pp = 3 * d.p * d.p;
+    t.patches.resize(size_t(P) * pp);
+    patch_map(d.S, d.p, [&](size_t r, size_t i) { t.patches[r] = image[i]; });
+    t.x.resize(size_t(N) * D);
+    linear_forward(t.x.data() + D, t.patches.data(), w.patch_w, w.patch_b, P, pp, D, pool);
+    std::memcpy(t.x.data(), w.cls, sizeof(float) * size_t(D));
+    add(t.x.data(), w.pos, size_t(N) * D);
+    t.layers.resize(size_t(d.layers));
+    const int hd = D / d.heads;
+    std::vector<uint8_t> all(size_t(N) * N, 1);
+    std::vector<float> qkv(size_t(N) * 3 * D);
+    for (int l = 0; l < d.layers; ++l) {
+        VisionTape::Layer &L = t.layers[size_t(l)];
+        const VitLayerParams &p = w.layers[size_t(l)];
+        L.x = t.x;
+        L.h1.resize(size_t(N) * D), L.mean1.resize(N), L.rstd1.resize(N);
+        layernorm_forward(L.h1.data(), L.mean1.data(), L.rstd1.data(), L.x.data(), p.n1w, p.n1b, N,
+                          D, d.ln_eps, pool);
+        linear_forward(qkv.data(), L.h1.data(), p.qkvw, p.qkvb, N, D, 3 * D, pool);
+        L.q.resize(size_t(N) * D), L.k.resize(size_t(N) * D), L.v.resize(size_t(N) * D);
+        for (int r = 0; r < N; ++r)
+            for (int j = 0; j < 3; ++j)
+                std::memcpy((j == 0   ? L.q
+                             : j == 1 ? L.k
+                                      : L.v)
+                                    .data() +
+                                size_t(r) * D,
+                            qkv.data() + size_t(r) * 3 * D + size_t(j) * D, sizeof(float) * D);
+        L.probs.resize(size_t(d.heads) * N * N), L.att.resize(size_t(N) * D);
+        attention_forward(L.att.data(), L.probs.data(), L.q.data(), L.k.data(), L.v.data(),
+                          all.data(), N, d.heads, d.heads, hd, pool);
+        L.proj.resize(size_t(N) * D);
+        linear_forward(L.proj.data(), L.att.data(), p.projw, p.projb, N, D, D, pool);
+        L.x1 = L.x;
+        for (int r = 0; r < N; ++r)
+            for (int c = 0; c < D; ++c)
+                L.x1[size_t(r) * D + c] += p.ls1[c] * L.proj[size_t(r) * D + c];
+        L.h2.resize(size_t(N) * D), L.mean2.resize(N), L.rstd2.resize(N);
+        layernorm_forward(L.h2.data(), L.mean2.data(), L.rstd2.data(), L.x1.data(), p.n2w, p.n2b, N,
+                          D, d.ln_eps, pool);
+        L.f1.resize(size_t(N) * F), L.f1g.resize(size_t(N) * F), L.f2.resize(size_t(N) * D);
+        linear_forward(L.f1.data(), L.h2.data(), p.fc1w, p.fc1b, N, D, F, pool);
+        gelu_forward(L.f1g.data(), L.f1.data(), L.f1.size());
+        linear_forward(L.f2.data(), L.f1g.data(), p.fc2w, p.fc2b, N, F, D, pool);
+        t.x = L.x1;
+        for (int r = 0; r < N; ++r)
+            for (int c = 0; c < D; ++c)
+                t.x[size_t(r) * D + c] += p.ls2[c] * L.f2[size_t(r) * D + c];
+    }
+    const int T = d.T(), SD = 4 * D;
+    t.shuffled.resize(size_t(T) * SD);
+    shuffle(t.shuffled.data(), t.x.data() + D, d.g(), D, false);
+    t.sn.resize(t.shuffled.size()), t.smean.resize(T), t.srstd.resize(T);
+    layernorm_forward(t.sn.data(), t.smean.data(), t.srstd.data(), t.shuffled.data(), w.cln_w,
+                      w.cln_b, T, SD, d.conn_eps, pool);
+    t.c1.resize(size_t(T) * d.Hu), t.c1g.resize(size_t(T) * d.Hu);
+    linear_forward(t.c1.data(), t.sn.data(), w.c1w, w.c1b, T, SD, d.Hu, pool);
+    gelu_forward(t.c1g.data(), t.c1.data(), t.c1.size());
+    linear_forward(out, t.c1g.data(), w.c2w, w.c2b, T, d.Hu, d.Hu, pool);
+}
+
+void vision_backward(float *dimage, const float *dout, const VisionParams &w, const VisionGrads &g,
+                     const VisionDims &d, VisionTape &t, ThreadPool &pool) {
+    const int P = d.P(), N = d.N(), D = d.D, F = d.F, T = d.T(), SD = 4 * D, pp = 3 * d.p * d.p;
+    const int hd = D / d.heads;
+    std::vector<float> dc1g(size_t(T) * d.Hu), dc1(dc1g.size()), dsn(size_t(T) * SD),
+        dsh(dsn.size());
+    linear_backward(dc1g.data(), g.c2w, g.c2b, dout, t.c1g.data(), w.c2w, T, d.Hu, d.Hu, pool);
+    gelu_backward(dc1.data(), dc1g.data(), t.c1.data(), dc1.size());
+    linear_backward(dsn.data(), g.c1w, g.c1b, dc1.data(), t.sn.data(), w.c1w, T, SD, d.Hu, pool);
+    layernorm_backward(dsh.data(), g.cln_w, g.cln_b, dsn.data(), t.shuffled.data(), w.cln_w,
+                       t.smean.data(), t.srstd.data(), T, SD, pool);
+    std::vector<float> dx(size_t(N) * D, 0.0f);  // the CLS row gets no gradient from the output
+    shuffle(dsh.data(), dx.data() + D, d.g(), D, true);
+
+    std::vector<float> dx1, tmp(size_t(N) * D), df2(size_t(N) * D), df1g(size_t(N) * F),
+        df1(size_t(N) * F), datt(size_t(N) * D), dq(size_t(N) * D), dk(size_t(N) * D),
+        dv(size_t(N) * D), dqkv(size_t(N) * 3 * D), qkv(size_t(N) * 3 * D);
+    for (int l = d.layers - 1; l >= 0; --l) {
+        VisionTape::Layer &L = t.layers[size_t(l)];
+        const VitLayerParams &p = w.layers[size_t(l)];
+        const VitLayerGrads &q = g.layers[size_t(l)];
+        // y = x1 + ls2 * f2
+        dx1 = dx;
+        for (int r = 0; r < N; ++r)
+            for (int c = 0; c < D; ++c) {
+                const size_t i = size_t(r) * D + c;
+                if (q.ls2) q.ls2[c] += dx[i] * L.f2[i];
+                df2[i] = dx[i] * p.ls2[c];
+            }
+        linear_backward(df1g.data(), q.fc2w, q.fc2b, df2.data(), L.f1g.data(), p.fc2w, N, F, D,
+                        pool);
+        gelu_backward(df1.data(), df1g.data(), L.f1.data(), df1.size());
+        linear_backward(tmp.data(), q.fc1w, q.fc1b, df1.data(), L.h2.data(), p.fc1w, N, D, F, pool);
+        std::vector<float> &dh2 = tmp;
+        std::vector<float> dpart(size_t(N) * D);
+        layernorm_backward(dpart.data(), q.n2w, q.n2b, dh2.data(), L.x1.data(), p.n2w,
+                           L.mean2.data(), L.rstd2.data(), N, D, pool);
+        add(dx1.data(), dpart.data(), dx1.size());
+        // x1 = x + ls1 * proj
+        dx = dx1;
+        for (int r = 0; r < N; ++r)
+            for (int c = 0; c < D; ++c) {
+                const size_t i = size_t(r) * D + c;
+                if (q.ls1) q.ls1[c] += dx1[i] * L.proj[i];
+                df2[i] = dx1[i] * p.ls1[c];  // d proj
+            }
+        linear_backward(datt.data(), q.projw, q.projb, df2.data(), L.att.data(), p.projw, N, D, D,
+                        pool);
+        attention_backward(dq.data(), dk.data(), dv.data(), datt.data(), L.probs.data(), L.q.data(),
+                           L.k.data(), L.v.data(), N, d.heads, d.heads, hd, pool);
+        for (int r = 0; r < N; ++r)
+            for (int j = 0; j < 3; ++j) {
+                std::memcpy(dqkv.data() + size_t(r) * 3 * D + size_t(j) * D,
+                            (j == 0   ? dq
+                             : j == 1 ? dk
+                                      : dv)
+                                    .data() +
+                                size_t(r) * D,
+                            sizeof(float) * D);
+            }
+        linear_backward(tmp.data(), q.qkvw, q.qkvb, dqkv.data(), L.h1.data(), p.qkvw, N, D, 3 * D,
+                        pool);
+        layernorm_backward(dpart.data(), q.n1w, q.n1b, tmp.data(), L.x.data(), p.n1w,
+                           L.mean1.data(), L.rstd1.data(), N, D, pool);
+        add(dx.data(), dpart.data(), dx.size());
+    }
+    // x0 = [cls; patches W^T + b] + pos
+    if (g.pos) add(g.pos, dx.data(), dx.size());
+    if (g.cls) add(g.cls, dx.data(), size_t(D));
+    std::vector<float> dpatch(size_t(P) * pp);
+    linear_backward(dimage ? dpatch.data() : nullptr, g.patch_w, g.patch_b, dx.data() + D,
+                    t.patches.data(), w.patch_w, P, pp, D, pool);
+    if (dimage) {
+        std::memset(dimage, 0, sizeof(float) * size_t(3) * d.S * d.S);
+        patch_map(d.S, d.p, [&](size_t r, size_t i) { dimage[i] += dpatch[r]; });
+    }
+}
+
+}  // namespace bh07::train
