@@ -239,18 +239,19 @@ void rope_backward(float *dx, const int32_t *pos, const float *cos, const float 
 // ---------------------------------------------------------------------------------- attention
 
 void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
-                       const uint8_t *mask, int S, int H, int Hk, int D, ThreadPool &pool) {
+                       const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D,
+                       ThreadPool &pool) {
     const int group = H / Hk;
     const float scale = 1.0f / std::sqrt(float(D));
     const size_t qs = size_t(H) * D, ks = size_t(Hk) * D;
     pool.parallel_for(H, [&](int h, int) {  // a head's outputs and probabilities are its own
         const int g = h / group;
-        for (int i = 0; i < S; ++i) {
-            float *p = probs + (size_t(h) * S + i) * S;
+        for (int i = 0; i < Sq; ++i) {
+            float *p = probs + (size_t(h) * Sq + i) * Sk;
             const float *qi = q + i * qs + size_t(h) * D;
             float mx = -INFINITY;
-            for (int j = 0; j < S; ++j) {
-                if (!mask[size_t(i) * S + j]) {
+            for (int j = 0; j < Sk; ++j) {
+                if (!mask[size_t(i) * Sk + j]) {
                     p[j] = 0.0f;
                     continue;
                 }
@@ -261,16 +262,16 @@ void attention_forward(float *out, float *probs, const float *q, const float *k,
                 if (p[j] > mx) mx = p[j];
             }
             double sum = 0;
-            for (int j = 0; j < S; ++j)
-                if (mask[size_t(i) * S + j]) {
+            for (int j = 0; j < Sk; ++j)
+                if (mask[size_t(i) * Sk + j]) {
                     p[j] = std::exp(p[j] - mx);
                     sum += p[j];
                 }
             const float inv = float(1.0 / sum);
             float *oi = out + i * qs + size_t(h) * D;
             std::memset(oi, 0, sizeof(float) * size_t(D));
-            for (int j = 0; j < S; ++j) {
-                if (!mask[size_t(i) * S + j]) continue;
+            for (int j = 0; j < Sk; ++j) {
+                if (!mask[size_t(i) * Sk + j]) continue;
                 p[j] *= inv;
                 const float *vj = v + j * ks + size_t(g) * D;
                 for (int d = 0; d < D; ++d) oi[d] += p[j] * vj[d];
@@ -283,19 +284,19 @@ void attention_forward(float *out, float *probs, const float *q, const float *k,
 // dq_i = scale sum_j ds_ij k_j;  dk_j += scale ds_ij q_i. One task per K/V head owns its dk/dv
 // and the dq of its query heads.
 void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
-                        const float *q, const float *k, const float *v, int S, int H, int Hk, int D,
-                        ThreadPool &pool) {
+                        const float *q, const float *k, const float *v, int Sq, int Sk, int H,
+                        int Hk, int D, ThreadPool &pool) {
     const int group = H / Hk;
     const float scale = 1.0f / std::sqrt(float(D));
     const size_t qs = size_t(H) * D, ks = size_t(Hk) * D;
     pool.parallel_for(Hk, [&](int g, int) {
-        for (int j = 0; j < S; ++j) {
+        for (int j = 0; j < Sk; ++j) {
             std::memset(dk + j * ks + size_t(g) * D, 0, sizeof(float) * size_t(D));
             std::memset(dv + j * ks + size_t(g) * D, 0, sizeof(float) * size_t(D));
         }
         for (int h = g * group; h < (g + 1) * group; ++h)
-            for (int i = 0; i < S; ++i) {
-                const float *p = probs + (size_t(h) * S + i) * S;
+            for (int i = 0; i < Sq; ++i) {
+                const float *p = probs + (size_t(h) * Sq + i) * Sk;
                 const float *doi = dout + i * qs + size_t(h) * D;
                 const float *qi = q + i * qs + size_t(h) * D;
                 float *dqi = dq + i * qs + size_t(h) * D;
@@ -307,9 +308,9 @@ void attention_backward(float *dq, float *dk, float *dv, const float *dout, cons
                     return acc;
                 };
                 double pdp = 0;
-                for (int j = 0; j < S; ++j)
+                for (int j = 0; j < Sk; ++j)
                     if (p[j] != 0.0f) pdp += double(p[j]) * dp(j);
-                for (int j = 0; j < S; ++j) {
+                for (int j = 0; j < Sk; ++j) {
                     if (p[j] == 0.0f) continue;
                     const float ds = p[j] * (dp(j) - float(pdp)) * scale;
                     const float *kj = k + j * ks + size_t(g) * D;

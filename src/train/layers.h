@@ -59,15 +59,16 @@ void rope_forward(float *x, const int32_t *pos, const float *cos, const float *s
 void rope_backward(float *dx, const int32_t *pos, const float *cos, const float *sin, int S,
                    int heads, int D);
 
-// Masked multi-head attention with grouped K/V over one packed sequence:
-//   q [S, H*D], k, v [S, Hk*D], mask [S, S] (1: query i may attend to key j; every row needs
-//   one), out [S, H*D], probs [H, S, S] saved for the backward (softmax of q k^T / sqrt(D)).
+// Masked multi-head attention with grouped K/V, Sq queries over Sk keys (self-attention over a
+// packed sequence: Sq = Sk = S; cross-attention: queries of their own):
+//   q [Sq, H*D], k, v [Sk, Hk*D], mask [Sq, Sk] (1: query i may attend to key j; every row needs
+//   one), out [Sq, H*D], probs [H, Sq, Sk] saved for the backward (softmax of q k^T / sqrt(D)).
 void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
-                       const uint8_t *mask, int S, int H, int Hk, int D, ThreadPool &pool);
-// Writes dq [S, H*D], dk, dv [S, Hk*D].
+                       const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D, ThreadPool &pool);
+// Writes dq [Sq, H*D], dk, dv [Sk, Hk*D].
 void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
-                        const float *q, const float *k, const float *v, int S, int H, int Hk, int D,
-                        ThreadPool &pool);
+                        const float *q, const float *k, const float *v, int Sq, int Sk, int H,
+                        int Hk, int D, ThreadPool &pool);
 
 }  // namespace train
 }  // namespace bh07

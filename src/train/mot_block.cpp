@@ -75,7 +75,7 @@ void mot_block_forward(float *const y[2], const float *const x[2], const int32_t
     rope_forward(tape.q.data(), pos, cos, sin, d.S, d.H, d.D);
     rope_forward(tape.k.data(), pos, cos, sin, d.S, d.Hk, d.D);
     attention_forward(tape.out.data(), tape.probs.data(), tape.q.data(), tape.k.data(),
-                      tape.v.data(), mask, d.S, d.H, d.Hk, d.D, pool);
+                      tape.v.data(), mask, d.S, d.S, d.H, d.Hk, d.D, pool);
     for (int e = 0; e < 2; ++e) {
         MotTape::Expert &t = tape.e[e];
         const int M = d.M[e], W = d.W[e], F = d.F[e];
@@ -120,7 +120,7 @@ void mot_block_backward(float *const dx[2], const float *const dy[2], const int3
         scatter(s.dout.data(), s.t1[e].data(), slot[e], M, qd);
     }
     attention_backward(s.dq.data(), s.dk.data(), s.dv.data(), s.dout.data(), tape.probs.data(),
-                       tape.q.data(), tape.k.data(), tape.v.data(), d.S, d.H, d.Hk, d.D, pool);
+                       tape.q.data(), tape.k.data(), tape.v.data(), d.S, d.S, d.H, d.Hk, d.D, pool);
     rope_backward(s.dq.data(), pos, cos, sin, d.S, d.H, d.D);
     rope_backward(s.dk.data(), pos, cos, sin, d.S, d.Hk, d.D);
     for (int e = 0; e < 2; ++e) {  // QK-norm, projections, input norm

@@ -73,7 +73,7 @@ void vision_forward(float *out, const float *image, const VisionParams &w, const
                             qkv.data() + size_t(r) * 3 * D + size_t(j) * D, sizeof(float) * D);
         L.probs.resize(size_t(d.heads) * N * N), L.att.resize(size_t(N) * D);
         attention_forward(L.att.data(), L.probs.data(), L.q.data(), L.k.data(), L.v.data(),
-                          all.data(), N, d.heads, d.heads, hd, pool);
+                          all.data(), N, N, d.heads, d.heads, hd, pool);
         L.proj.resize(size_t(N) * D);
         linear_forward(L.proj.data(), L.att.data(), p.projw, p.projb, N, D, D, pool);
         L.x1 = L.x;
@@ -153,7 +153,7 @@ void vision_backward(float *dimage, const float *dout, const VisionParams &w, co
         linear_backward(datt.data(), q.projw, q.projb, df2.data(), L.att.data(), p.projw, N, D, D,
                         pool);
         attention_backward(dq.data(), dk.data(), dv.data(), datt.data(), L.probs.data(), L.q.data(),
-                           L.k.data(), L.v.data(), N, d.heads, d.heads, hd, pool);
+                           L.k.data(), L.v.data(), N, N, d.heads, d.heads, hd, pool);
         for (int r = 0; r < N; ++r)
             for (int j = 0; j < 3; ++j) {
                 std::memcpy(dqkv.data() + size_t(r) * 3 * D + size_t(j) * D,

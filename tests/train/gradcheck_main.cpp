@@ -105,16 +105,16 @@ int main(int argc, char **argv) {
         train::rope_backward(dy.data(), pos.data(), cs.data(), sn.data(), S, Hh, D);
         save("y", x), save("dx", dy);
     } else if (op == "attention") {
-        const int S = dim("S"), H = dim("H"), Hk = dim("Hk"), D = dim("D");
+        const int Sq = dim("Sq"), Sk = dim("Sk"), H = dim("H"), Hk = dim("Hk"), D = dim("D");
         auto q = load<float>("q"), k = load<float>("k"), v = load<float>("v"),
              dout = load<float>("dy");
         auto mask = load<uint8_t>("mask");
-        std::vector<float> out(q.size()), probs(size_t(H) * S * S), dq(q.size()), dk(k.size()),
+        std::vector<float> out(q.size()), probs(size_t(H) * Sq * Sk), dq(q.size()), dk(k.size()),
             dv(v.size());
         train::attention_forward(out.data(), probs.data(), q.data(), k.data(), v.data(),
-                                 mask.data(), S, H, Hk, D, pool);
+                                 mask.data(), Sq, Sk, H, Hk, D, pool);
         train::attention_backward(dq.data(), dk.data(), dv.data(), dout.data(), probs.data(),
-                                  q.data(), k.data(), v.data(), S, H, Hk, D, pool);
+                                  q.data(), k.data(), v.data(), Sq, Sk, H, Hk, D, pool);
         save("y", out), save("dq", dq), save("dk", dk), save("dv", dv);
     } else if (op == "flow_loss" || op == "align") {
         auto a = load<float>("a"), b = load<float>("b");

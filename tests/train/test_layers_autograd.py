@@ -132,27 +132,38 @@ def test_rope():
           dict(y=y, dx=tx.grad))
 
 
-def test_attention_with_gqa_and_a_packed_mask():
-    rng = np.random.default_rng(5)
-    S, H, Hk, D = 12, 4, 2, 8
-    # Two packed samples (block diagonal), causal inside each, and a bidirectional pair.
-    mask = np.zeros((S, S), dtype=np.uint8)
-    for a, b in ((0, 7), (7, 12)):
-        for i in range(a, b):
-            mask[i, a:i + 1] = 1
-    mask[3, 4] = 1
-    q, k, v = f32(rng, S, H * D), f32(rng, S, Hk * D), f32(rng, S, Hk * D)
-    dy = f32(rng, S, H * D)
-    tq, tk, tv = t64(q), t64(k), t64(v)
-    qh = tq.view(S, H, D).transpose(0, 1)
-    kh = tk.view(S, Hk, D).transpose(0, 1).repeat_interleave(H // Hk, 0)
-    vh = tv.view(S, Hk, D).transpose(0, 1).repeat_interleave(H // Hk, 0)
+def attention_ref(q, k, v, mask, H, Hk, D):
+    Sq, Sk = mask.shape
+    qh = q.view(Sq, H, D).transpose(0, 1)
+    kh = k.view(Sk, Hk, D).transpose(0, 1).repeat_interleave(H // Hk, 0)
+    vh = v.view(Sk, Hk, D).transpose(0, 1).repeat_interleave(H // Hk, 0)
     scores = qh @ kh.transpose(1, 2) / np.sqrt(D)
     scores = scores.masked_fill(~torch.tensor(mask, dtype=torch.bool)[None], float("-inf"))
-    out = (torch.softmax(scores, -1) @ vh).transpose(0, 1).reshape(S, H * D)
+    return (torch.softmax(scores, -1) @ vh).transpose(0, 1).reshape(Sq, H * D)
+
+
+@pytest.mark.parametrize("cross", [False, True])
+def test_attention_with_gqa_and_a_packed_mask(cross):
+    rng = np.random.default_rng(5)
+    H, Hk, D = 4, 2, 8
+    if cross:  # 5 queries over 12 keys, each query sees a random half (at least one)
+        Sq, Sk = 5, 12
+        mask = (rng.random((Sq, Sk)) < 0.5).astype(np.uint8)
+        mask[np.arange(Sq), rng.integers(0, Sk, Sq)] = 1
+    else:  # two packed samples (block diagonal), causal inside each, and a bidirectional pair
+        Sq = Sk = 12
+        mask = np.zeros((Sq, Sk), dtype=np.uint8)
+        for a, b in ((0, 7), (7, 12)):
+            for i in range(a, b):
+                mask[i, a:i + 1] = 1
+        mask[3, 4] = 1
+    q, k, v = f32(rng, Sq, H * D), f32(rng, Sk, Hk * D), f32(rng, Sk, Hk * D)
+    dy = f32(rng, Sq, H * D)
+    tq, tk, tv = t64(q), t64(k), t64(v)
+    out = attention_ref(tq, tk, tv, mask, H, Hk, D)
     out.backward(torch.tensor(dy, dtype=torch.float64))
-    check("attention", dict(S=S, H=H, Hk=Hk, D=D), dict(q=q, k=k, v=v, dy=dy, mask=mask),
-          dict(y=out, dq=tq.grad, dk=tk.grad, dv=tv.grad))
+    check("attention", dict(Sq=Sq, Sk=Sk, H=H, Hk=Hk, D=D),
+          dict(q=q, k=k, v=v, dy=dy, mask=mask), dict(y=out, dq=tq.grad, dk=tk.grad, dv=tv.grad))
 
 
 # ---------------------------------------------------------------------------------- losses
