@@ -18,6 +18,7 @@
 #include "train/losses.h"
 #include "train/mot_block.h"
 #include "train/optimizer.h"
+#include "train/resampler.h"
 #include "train/vision.h"
 
 using namespace bh07;
@@ -335,6 +336,46 @@ int main(int argc, char **argv) {
         train::vision_forward(out.data(), image.data(), P, d, tape, pool);
         train::vision_backward(dimage.data(), dout.data(), P, G, d, tape, pool);
         save("y", out), save("dimage", dimage);
+        for (auto &kv : gw) save(kv.first, kv.second);
+    } else if (op == "resampler") {
+        train::ResamplerDims d;
+        d.K = dim("K"), d.Nf = dim("Nf"), d.Hu = dim("Hu"), d.heads = dim("heads");
+        d.Fr = dim("Fr"), d.blocks = dim("blocks");
+        std::map<std::string, std::vector<float>> w, gw;
+        auto get = [&](const std::string &n) {
+            w[n] = load<float>(n);
+            gw[n].assign(w[n].size(), 0.0f);
+            return std::make_pair(w[n].data(), gw[n].data());
+        };
+        train::ResamplerParams P;
+        train::ResamplerGrads G;
+        std::tie(P.queries, G.queries) = get("queries");
+        const char *names[24] = {
+            "ln_q.weight",    "ln_q.bias",      "ln_kv.weight", "ln_kv.bias",     "cross_q.weight",
+            "cross_q.bias",   "cross_k.weight", "cross_k.bias", "cross_v.weight", "cross_v.bias",
+            "cross_o.weight", "cross_o.bias",   "ln_s.weight",  "ln_s.bias",      "self_qkv.weight",
+            "self_qkv.bias",  "self_o.weight",  "self_o.bias",  "ln_m.weight",    "ln_m.bias",
+            "fc1.weight",     "fc1.bias",       "fc2.weight",   "fc2.bias"};
+        for (int b = 0; b < d.blocks; ++b) {
+            const float *pw[24];
+            float *pg[24];
+            for (int i = 0; i < 24; ++i)
+                std::tie(pw[i], pg[i]) = get("blocks." + std::to_string(b) + "." + names[i]);
+            P.blocks.push_back({pw[0],  pw[1],  pw[2],  pw[3],  pw[4],  pw[5],  pw[6],  pw[7],
+                                pw[8],  pw[9],  pw[10], pw[11], pw[12], pw[13], pw[14], pw[15],
+                                pw[16], pw[17], pw[18], pw[19], pw[20], pw[21], pw[22], pw[23]});
+            G.blocks.push_back({pg[0],  pg[1],  pg[2],  pg[3],  pg[4],  pg[5],  pg[6],  pg[7],
+                                pg[8],  pg[9],  pg[10], pg[11], pg[12], pg[13], pg[14], pg[15],
+                                pg[16], pg[17], pg[18], pg[19], pg[20], pg[21], pg[22], pg[23]});
+        }
+        std::tie(P.lno_w, G.lno_w) = get("ln_out.weight");
+        std::tie(P.lno_b, G.lno_b) = get("ln_out.bias");
+        auto future = load<float>("future"), dZ = load<float>("dy");
+        std::vector<float> Z(size_t(d.K) * d.Hu), dfuture(future.size());
+        train::ResamplerTape tape;
+        train::resampler_forward(Z.data(), future.data(), P, d, tape, pool);
+        train::resampler_backward(dfuture.data(), dZ.data(), P, G, d, tape, pool);
+        save("y", Z), save("dfuture", dfuture);
         for (auto &kv : gw) save(kv.first, kv.second);
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());

@@ -44,7 +44,14 @@ def check(op, dims, inputs, ref, bar=1e-5, per_tensor=True):
     worst = 0.0
     for name, want in ref.items():
         got = out[name]
-        err = rel(got, want.detach().double().numpy().reshape(-1))
+        w = want.detach().double().numpy().reshape(-1)
+        if np.linalg.norm(w) < 1e-5:
+            # Zero in exact arithmetic (e.g. a key bias: it shifts every score of a query alike,
+            # which softmax ignores); both sides then hold rounding noise, compared absolutely.
+            assert np.linalg.norm(got) < 1e-4, f"{op} {name}: {np.linalg.norm(got)} vs ~0"
+            assert np.array_equal(got, again[name]), f"{op} {name} depends on the thread count"
+            continue
+        err = rel(got, w)
         worst = max(worst, err)
         if per_tensor:
             print(f"{op:16s} {name:4s} rel L2 {err:.2e}")
@@ -421,3 +428,29 @@ def test_vision_and_connector_against_the_reference_model():
                 Hu=cfg["llm_config"]["hidden_size"], ln_eps=v.get("layer_norm_eps", 1e-6),
                 conn_eps=cfg.get("connector_layer_norm_eps", 1e-5))
     check("vision", dims, inputs, ref, bar=1e-4, per_tensor=False)
+
+
+def test_resampler_against_its_reference():
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from posterior import Resampler
+    torch.manual_seed(0)
+    K, Nf, Hu, heads, Fr, blocks = 4, 10, 32, 4, 48, 2
+    r = Resampler(K, Hu, heads, Fr, blocks)
+    with torch.no_grad():
+        for name, prm in r.named_parameters():  # LayerNorm weights near 1, the rest random
+            prm.copy_(torch.randn_like(prm) * 0.3 + (1.0 if name.endswith("ln_q.weight") or
+                                                     ".ln_" in name and "weight" in name else 0.0))
+        r.queries.copy_(torch.randn(K, Hu))
+    rng = np.random.default_rng(13)
+    future = torch.tensor(f32(rng, Nf, Hu), requires_grad=True)
+    Z = r(future)
+    dy = f32(rng, *Z.shape)
+    (Z * torch.tensor(dy)).sum().backward()
+    named = dict(r.named_parameters())
+    inputs = {k: p.detach().numpy() for k, p in named.items()}
+    inputs.update(future=future.detach().numpy(), dy=dy)
+    ref = {k: p.grad for k, p in named.items()}
+    ref.update(y=Z, dfuture=future.grad)
+    check("resampler", dict(K=K, Nf=Nf, Hu=Hu, heads=heads, Fr=Fr, blocks=blocks), inputs, ref,
+          bar=1e-4, per_tensor=False)
