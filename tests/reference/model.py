@@ -360,22 +360,32 @@ class BeingH07(nn.Module):
             pos += n
         return torch.cat(und), und_pos, torch.cat(act), act_pos, where, pos
 
-    def mot(self, xu, iu, xa, ia, n, past=None, keep=False):
+    def mot(self, xu, iu, xa, ia, n, past=None, keep=False, mask=None, positions=None,
+            layer_outputs=None):
         """Joint MoT over n new tokens at absolute positions P .. P+n-1, where P is the length of
         `past` (per-layer K/V of earlier positions, after RoPE; None: P = 0). xu/xa are the
         experts' rows at absolute positions iu/ia. Returns the final-normed hidden states of both
-        experts and, with keep=True, every layer's K/V over all P+n positions."""
+        experts and, with keep=True, every layer's K/V over all P+n positions. The trainer's
+        packed sequences (train_ref.py, no past) give their own mask [n, n], position ids [n],
+        and a list that collects each layer's understanding-stream output."""
         c = self.cfg["llm_config"]
         heads, kv_heads = c["num_attention_heads"], c["num_key_value_heads"]
         hd = c.get("head_dim", c["hidden_size"] // heads)
         P = 0 if past is None else past[0][0].shape[0]
         total = P + n
-        cos, sin = rope_tables(total, hd, c.get("rope_theta", 1e6))
-        cos, sin = cos[P:], sin[P:]
+        if positions is None:
+            cos, sin = rope_tables(total, hd, c.get("rope_theta", 1e6))
+            cos, sin = cos[P:], sin[P:]
+        else:
+            cos, sin = rope_tables(int(positions.max()) + 1, hd, c.get("rope_theta", 1e6))
+            cos, sin = cos[positions], sin[positions]
         iu = torch.tensor(iu, dtype=torch.long) - P
         ia = torch.tensor(ia, dtype=torch.long) - P
         qpos, kpos = torch.arange(P, total), torch.arange(total)
-        mask = kpos[None, :] <= qpos[:, None]
+        if mask is None:
+            mask = kpos[None, :] <= qpos[:, None]
+        elif self.cfg.get("action_bidirectional", False):
+            raise ValueError("a given mask already says which actions see each other")
         if self.cfg.get("action_bidirectional", False):
             acts = torch.zeros(total, dtype=torch.bool)
             acts[torch.tensor(self.embed_where["actions"])] = True
@@ -409,6 +419,8 @@ class BeingH07(nn.Module):
             xa = xa + at.o_proj_mot_gen(out[ia])
             xu = xu + layer.mlp(layer.post_attention_layernorm(xu))
             xa = xa + layer.mlp_mot_gen(layer.post_attention_layernorm_mot_gen(xa))
+            if layer_outputs is not None:
+                layer_outputs.append(xu)
         lm = self.language_model.model
         hu, ha = lm.norm(xu), lm.norm_mot_gen(xa)
         return (hu, ha, kept) if keep else (hu, ha)

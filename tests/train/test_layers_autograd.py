@@ -184,13 +184,10 @@ def norm_ref(h, tau):
 
 
 def rank_ref(h, P):
-    y = h @ P
-    yh = y / y.norm(dim=1, keepdim=True)
-    G = yh @ yh.T
-    lam = torch.linalg.eigvalsh(G)
-    lam = torch.where(lam > 1e-12 * torch.trace(G), lam, torch.zeros_like(lam))
-    p = lam / lam.sum()
-    return torch.where(p > 0, p * torch.log(p.clamp(min=1e-300)), torch.zeros_like(p)).sum()
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from train_ref import rank_term
+    return rank_term(h, P)
 
 
 def finite_differences(f, x, h=1e-6):
@@ -454,3 +451,69 @@ def test_resampler_against_its_reference():
     ref.update(y=Z, dfuture=future.grad)
     check("resampler", dict(K=K, Nf=Nf, Hu=Hu, heads=heads, Fr=Fr, blocks=blocks), inputs, ref,
           bar=1e-4, per_tensor=False)
+
+
+# ---------------------------------------------------------------------------------- the step
+
+def test_packed_dual_branch_step_against_the_reference():
+    """Two packed samples through the whole policy step of tests/reference/train_ref.py (tiny
+    model, two MoT layers, a one-block resampler, every loss term on): the loss terms and every
+    parameter's gradient, plus the frame tokens' gradients for the vision backward."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from model import BeingH07, init_random
+    from posterior import Resampler
+    from presets import config_for
+    from train_ref import train_loss
+    cfg = config_for("tiny")
+    model = BeingH07(cfg)
+    init_random(model, 6)
+    c, e = cfg["llm_config"], cfg["llm_config"]["expert_config"]
+    Hu, K, T, A, Sd = c["hidden_size"], cfg["num_latent_queries"], cfg["action_chunk_length"], \
+        cfg["max_action_dim"], cfg["max_state_dim"]
+    torch.manual_seed(1)
+    res = Resampler(K, Hu, 4, 96, 1)
+    with torch.no_grad():
+        for name, prm in res.named_parameters():
+            prm.copy_(torch.randn_like(prm) * 0.2 + (1.0 if ".ln_" in name and "weight" in name else 0.0))
+        res.queries.copy_(torch.randn(K, Hu))
+        res.ln_out.weight.fill_(1.0)
+    rng = np.random.default_rng(14)
+    batch = []
+    for i, (n_text, n_obs, nf, t) in enumerate(((3, 4, 6, 0.37), (5, 8, 4, 0.81))):
+        mask = (rng.random((T, A)) < 0.8).astype(np.float32)
+        batch.append(dict(text=[int(x) for x in rng.integers(0, c["vocab_size"], n_text)],
+                          frames=torch.tensor(f32(rng, n_obs, Hu), requires_grad=True),
+                          future=torch.tensor(f32(rng, nf, Hu)), state=torch.tensor(f32(rng, Sd)),
+                          a=torch.tensor(f32(rng, T, A)), eps=torch.tensor(f32(rng, T, A)), t=t,
+                          mask=torch.tensor(mask)))
+    n = 6  # M = 2 samples x K = 8 rows over 6 dimensions: a rank-deficient Gram
+    P = torch.tensor(f32(rng, Hu, n) / np.sqrt(n))
+    w = dict(align=0.3, norm=0.2, rank=0.1, tau=9.0, align_layers=2, P=P)
+    terms = train_loss(model, res, batch, w)
+    terms["total"].backward()
+    assert float(terms["norm"]) > 0, "tau below every latent norm: R_norm would test nothing"
+
+    params = {k: p for k, p in model.named_parameters()}
+    params.update({"resampler." + k: p for k, p in res.named_parameters()})
+    inputs = {k: p.detach().numpy() for k, p in params.items()}
+    for i, b in enumerate(batch):
+        inputs.update({f"text{i}": np.array(b["text"], np.int32), f"frames{i}": b["frames"].detach().numpy(),
+                       f"future{i}": b["future"].numpy(), f"state{i}": b["state"].numpy(),
+                       f"a{i}": b["a"].numpy(), f"eps{i}": b["eps"].numpy(), f"mask{i}": b["mask"].numpy(),
+                       f"t{i}": np.array([b["t"]], np.float32)})
+    inputs["P"] = P.numpy()
+    dims = dict(Hu=Hu, Ha=e["hidden_size"], Fu=c["intermediate_size"], Fa=e["intermediate_size"],
+                H=c["num_attention_heads"], Hk=c["num_key_value_heads"], D=c["head_dim"],
+                L=c["num_hidden_layers"], K=K, T=T, A=A, Sd=Sd, eps=c["rms_norm_eps"],
+                theta=c["rope_theta"], r_heads=4, r_Fr=96, r_blocks=1, B=len(batch),
+                w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"], tau=w["tau"],
+                align_layers=w["align_layers"], n=n)
+    # Every parameter the step reaches (the vision and lm_head tensors are not in it, and the
+    # understanding stream's final norm feeds no loss term).
+    ref = {k: p.grad for k, p in params.items() if p.grad is not None}
+    ref["terms"] = torch.stack([terms[k] for k in ("fm_prior", "fm_post", "align", "norm", "rank", "total")])
+    for i, b in enumerate(batch):
+        ref[f"dframes{i}"] = b["frames"].grad
+    print("loss terms:", {k: round(float(v), 6) for k, v in terms.items()})
+    check("policy", dims, inputs, ref, bar=1e-4, per_tensor=False)
