@@ -34,6 +34,7 @@ struct PolicyGrads {  // accumulated; nullptr members are frozen
 };
 struct PolicyDims {
     int Hu, Ha, Fu, Fa, H, Hk, D, L, K, T, A, Sd;
+    int vocab = 0;  // token embedding rows
     float eps, theta;
     ResamplerDims resampler;  // K, Hu as above; Nf per sample below
 };

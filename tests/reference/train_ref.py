@@ -14,6 +14,8 @@ x_t = (1 - t) eps + t a and bucket int(1000 t); the target is a - eps.
   R_norm, R_rank: each the mean over the two branches of the last layer's latent states
            (all samples' K rows together; R_rank with the projection P [Hu, n])
 """
+import math
+
 import torch
 
 
@@ -127,3 +129,61 @@ def train_loss(model, resampler, batch, w):
     total = fm["a_prior"] + fm["a_post"] + w["align"] * align + w["norm"] * norm + w["rank"] * rank
     return dict(fm_prior=fm["a_prior"], fm_post=fm["a_post"], align=align, norm=norm, rank=rank,
                 total=total)
+
+
+def future_encoder(model):
+    """A frozen copy of the context ViT and connector (the posterior's future encoder)."""
+    import copy
+    vit, conn = copy.deepcopy(model.vit_model), copy.deepcopy(model.connector)
+    for p in list(vit.parameters()) + list(conn.parameters()):
+        p.requires_grad_(False)
+    return vit, conn
+
+
+def encode(model, vit, conn, img):
+    from model import pixel_shuffle
+    x = vit(img[None])[:, 1:]
+    g = int(x.shape[1] ** 0.5)
+    shuffled = pixel_shuffle(x.reshape(1, g, g, -1))
+    return conn.mlp1(shuffled.reshape(1, -1, shuffled.shape[-1]))[0]
+
+
+def hf_cosine_with_min_lr(step, warmup, total, base, min_lr):
+    """transformers' get_cosine_with_min_lr_schedule_with_warmup, as a multiplier of base."""
+    if step < warmup:
+        return step / max(1, warmup)
+    progress = (step - warmup) / max(1, total - warmup)
+    factor = 0.5 * (1.0 + math.cos(math.pi * 0.5 * 2.0 * progress))
+    rate = min_lr / base
+    return max(0.0, factor * (1 - rate) + rate)
+
+
+def ref_train(model, res, fut, batch, w, steps, lr, wd, clip, warmup_steps=2000, min_lr=1e-7):
+    """The trainer's loop in PyTorch: every step the same batch (images in, frames and future
+    tokens encoded), the loss of train_loss, torch.optim.AdamW (decay on >= 2-D tensors),
+    clip_grad_norm_, transformers' cosine schedule. Returns the per-step loss totals."""
+    params = [p for p in list(model.parameters()) + list(res.parameters()) if p.requires_grad]
+    decay = [p for p in params if p.dim() >= 2]
+    rest = [p for p in params if p.dim() < 2]
+    opt = torch.optim.AdamW([{"params": decay, "weight_decay": wd},
+                             {"params": rest, "weight_decay": 0.0}], lr=lr, betas=(0.9, 0.999),
+                            eps=1e-8, foreach=False)
+    warmup = min(0.05 * steps, warmup_steps)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda k: hf_cosine_with_min_lr(k, warmup, steps, lr, min_lr))
+    vit, conn = fut
+    totals = []
+    for _ in range(steps):
+        opt.zero_grad()
+        step_batch = []
+        for b in batch:
+            frames = torch.cat([model.encode_frame(img)[0] for img in b["images"]])
+            future = torch.cat([encode(model, vit, conn, img) for img in b["future_images"]])
+            step_batch.append(dict(b, frames=frames, future=future))
+        terms = train_loss(model, res, step_batch, w)
+        terms["total"].backward()
+        torch.nn.utils.clip_grad_norm_(params, clip)
+        opt.step()
+        sched.step()
+        totals.append(float(terms["total"]))
+    return totals

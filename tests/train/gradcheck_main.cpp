@@ -20,6 +20,7 @@
 #include "train/optimizer.h"
 #include "train/policy_step.h"
 #include "train/resampler.h"
+#include "train/trainer.h"
 #include "train/vision.h"
 
 using namespace bh07;
@@ -42,6 +43,55 @@ void save(const std::string &name, const std::vector<float> &v) {
     std::ofstream out(g_dir + "/out_" + name + ".f32", std::ios::binary);
     out.write(reinterpret_cast<const char *>(v.data()), std::streamsize(v.size() * sizeof(float)));
 }
+int num(const json::Value &man, const char *k) {
+    return int(man.get(k)->num);
+}
+
+train::PolicyDims policy_dims(const json::Value &man) {
+    train::PolicyDims d;
+    for (auto &kv : std::map<std::string, int *>{{"Hu", &d.Hu},
+                                                 {"Ha", &d.Ha},
+                                                 {"Fu", &d.Fu},
+                                                 {"Fa", &d.Fa},
+                                                 {"H", &d.H},
+                                                 {"Hk", &d.Hk},
+                                                 {"D", &d.D},
+                                                 {"L", &d.L},
+                                                 {"K", &d.K},
+                                                 {"T", &d.T},
+                                                 {"A", &d.A},
+                                                 {"Sd", &d.Sd},
+                                                 {"vocab", &d.vocab}})
+        *kv.second = num(man, kv.first.c_str());
+    d.eps = float(man.get("eps")->num), d.theta = float(man.get("theta")->num);
+    d.resampler.K = d.K, d.resampler.Hu = d.Hu, d.resampler.heads = num(man, "r_heads");
+    d.resampler.Fr = num(man, "r_Fr"), d.resampler.blocks = num(man, "r_blocks");
+    return d;
+}
+
+train::LossConfig loss_config(const json::Value &man, const float *P) {
+    train::LossConfig c;
+    c.w_align = float(man.get("w_align")->num), c.w_norm = float(man.get("w_norm")->num);
+    c.w_rank = float(man.get("w_rank")->num), c.tau = float(man.get("tau")->num);
+    c.align_layers = num(man, "align_layers"), c.n = num(man, "n");
+    c.P = P;
+    return c;
+}
+
+// Every declared tensor's value from its file (named as the tensor).
+bool load_store(train::ParamStore &store) {
+    for (train::Param &prm : store.all()) {
+        std::vector<float> v = load<float>(prm.name);
+        if (v.size() != prm.size()) {
+            std::fprintf(stderr, "%s: %zu values for %zu\n", prm.name.c_str(), v.size(),
+                         prm.size());
+            return false;
+        }
+        prm.value = v;
+    }
+    return true;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -379,98 +429,14 @@ int main(int argc, char **argv) {
         save("y", Z), save("dfuture", dfuture);
         for (auto &kv : gw) save(kv.first, kv.second);
     } else if (op == "policy") {
-        // The packed dual-branch step of train_ref.py: parameters by their checkpoint names.
-        train::PolicyDims d;
-        for (auto &kv : std::map<std::string, int *>{{"Hu", &d.Hu},
-                                                     {"Ha", &d.Ha},
-                                                     {"Fu", &d.Fu},
-                                                     {"Fa", &d.Fa},
-                                                     {"H", &d.H},
-                                                     {"Hk", &d.Hk},
-                                                     {"D", &d.D},
-                                                     {"L", &d.L},
-                                                     {"K", &d.K},
-                                                     {"T", &d.T},
-                                                     {"A", &d.A},
-                                                     {"Sd", &d.Sd}})
-            *kv.second = dim(kv.first.c_str());
-        d.eps = float(man.get("eps")->num), d.theta = float(man.get("theta")->num);
-        d.resampler.K = d.K, d.resampler.Hu = d.Hu, d.resampler.heads = dim("r_heads");
-        d.resampler.Fr = dim("r_Fr"), d.resampler.blocks = dim("r_blocks");
-        std::map<std::string, std::vector<float>> w, gw;
-        auto get = [&](const std::string &n) {
-            if (!w.count(n)) {
-                w[n] = load<float>(n);
-                gw[n].assign(w[n].size(), 0.0f);
-            }
-            return std::make_pair(w[n].data(), gw[n].data());
-        };
+        // The packed dual-branch step of train_ref.py, bound by the trainer's own tensor names.
+        train::PolicyDims d = policy_dims(man);
+        train::ParamStore store;
+        train::declare_policy_params(store, d);
+        if (!load_store(store)) return 1;
         train::PolicyParams P;
         train::PolicyGrads G;
-        std::tie(P.embed, G.embed) = get("language_model.model.embed_tokens.weight");
-        std::tie(P.latents, G.latents) = get("latent_queries");
-        const char *ex[11] = {
-            "input_layernorm",  "self_attn.q_proj", "self_attn.k_proj", "self_attn.v_proj",
-            "self_attn.o_proj", "self_attn.q_norm", "self_attn.k_norm", "post_attention_layernorm",
-            "mlp.gate_proj",    "mlp.up_proj",      "mlp.down_proj"};
-        for (int l = 0; l < d.L; ++l)
-            for (int e = 0; e < 2; ++e) {
-                const float *pw[11];
-                float *pg[11];
-                for (int i = 0; i < 11; ++i) {
-                    std::string n = ex[i];
-                    if (e == 1) {  // the action expert's names: _mot_gen after the module
-                        const size_t dot = n.find('.');
-                        n = dot == std::string::npos || n.rfind("mlp", 0) == 0
-                                ? (n.rfind("mlp", 0) == 0 ? "mlp_mot_gen" + n.substr(3)
-                                                          : n + "_mot_gen")
-                                : n + "_mot_gen";
-                    }
-                    std::tie(pw[i], pg[i]) = get("language_model.model.layers." +
-                                                 std::to_string(l) + "." + n + ".weight");
-                }
-                P.layers[e].push_back(
-                    {pw[0], pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], pw[8], pw[9], pw[10]});
-                G.layers[e].push_back(
-                    {pg[0], pg[1], pg[2], pg[3], pg[4], pg[5], pg[6], pg[7], pg[8], pg[9], pg[10]});
-            }
-        std::tie(P.final_norm[0], G.final_norm[0]) = get("language_model.model.norm.weight");
-        std::tie(P.final_norm[1], G.final_norm[1]) =
-            get("language_model.model.norm_mot_gen.weight");
-        auto lin = [&](const std::string &n, train::LinearParams *lp, train::LinearGrads *lg) {
-            std::tie(lp->w, lg->w) = get(n + ".weight");
-            std::tie(lp->b, lg->b) = get(n + ".bias");
-        };
-        lin("proprio_encoder_robot.layer1", &P.state1, &G.state1);
-        lin("proprio_encoder_robot.layer2", &P.state2, &G.state2);
-        lin("action_encoder.W1", &P.enc1, &G.enc1);
-        lin("action_encoder.W2", &P.enc2, &G.enc2);
-        lin("action_encoder.W3", &P.enc3, &G.enc3);
-        lin("action_decoder.layer1", &P.dec1, &G.dec1);
-        lin("action_decoder.layer2", &P.dec2, &G.dec2);
-        const char *rn[24] = {"ln_q.weight",    "ln_q.bias",    "ln_kv.weight",    "ln_kv.bias",
-                              "cross_q.weight", "cross_q.bias", "cross_k.weight",  "cross_k.bias",
-                              "cross_v.weight", "cross_v.bias", "cross_o.weight",  "cross_o.bias",
-                              "ln_s.weight",    "ln_s.bias",    "self_qkv.weight", "self_qkv.bias",
-                              "self_o.weight",  "self_o.bias",  "ln_m.weight",     "ln_m.bias",
-                              "fc1.weight",     "fc1.bias",     "fc2.weight",      "fc2.bias"};
-        std::tie(P.resampler.queries, G.resampler.queries) = get("resampler.queries");
-        for (int b = 0; b < d.resampler.blocks; ++b) {
-            const float *pw[24];
-            float *pg[24];
-            for (int i = 0; i < 24; ++i)
-                std::tie(pw[i], pg[i]) = get("resampler.blocks." + std::to_string(b) + "." + rn[i]);
-            P.resampler.blocks.push_back({pw[0],  pw[1],  pw[2],  pw[3],  pw[4],  pw[5],
-                                          pw[6],  pw[7],  pw[8],  pw[9],  pw[10], pw[11],
-                                          pw[12], pw[13], pw[14], pw[15], pw[16], pw[17],
-                                          pw[18], pw[19], pw[20], pw[21], pw[22], pw[23]});
-            G.resampler.blocks.push_back({pg[0],  pg[1],  pg[2],  pg[3],  pg[4],  pg[5],
-                                          pg[6],  pg[7],  pg[8],  pg[9],  pg[10], pg[11],
-                                          pg[12], pg[13], pg[14], pg[15], pg[16], pg[17],
-                                          pg[18], pg[19], pg[20], pg[21], pg[22], pg[23]});
-        }
-        std::tie(P.resampler.lno_w, G.resampler.lno_w) = get("resampler.ln_out.weight");
-        std::tie(P.resampler.lno_b, G.resampler.lno_b) = get("resampler.ln_out.bias");
+        train::bind_policy(store, d, &P, &G);
         std::vector<train::TrainSample> batch(static_cast<size_t>(dim("B")));
         for (size_t b = 0; b < batch.size(); ++b) {
             const std::string s = std::to_string(b);
@@ -481,17 +447,57 @@ int main(int argc, char **argv) {
             x.mask = load<float>("mask" + s);
             x.t = load<float>("t" + s)[0];
         }
-        train::LossConfig c;
-        c.w_align = float(man.get("w_align")->num), c.w_norm = float(man.get("w_norm")->num);
-        c.w_rank = float(man.get("w_rank")->num), c.tau = float(man.get("tau")->num);
-        c.align_layers = dim("align_layers"), c.n = dim("n");
         auto proj = load<float>("P");
-        c.P = proj.data();
+        const train::LossConfig c = loss_config(man, proj.data());
         std::vector<std::vector<float>> dframes;
         const train::LossTerms lt = train::policy_step(batch, P, G, d, c, &dframes, pool);
         save("terms", {lt.fm_prior, lt.fm_post, lt.align, lt.norm, lt.rank, lt.total});
         for (size_t b = 0; b < dframes.size(); ++b) save("dframes" + std::to_string(b), dframes[b]);
-        for (auto &kv : gw) save(kv.first, kv.second);
+        for (train::Param &prm : store.all()) save(prm.name, prm.grad);
+    } else if (op == "train") {
+        // Steps of the whole trainer on one batch of images: the final value of every tensor.
+        train::TrainDims d;
+        d.policy = policy_dims(man);
+        for (auto &kv : std::map<std::string, int *>{{"S", &d.vision.S},
+                                                     {"p", &d.vision.p},
+                                                     {"vD", &d.vision.D},
+                                                     {"vF", &d.vision.F},
+                                                     {"vheads", &d.vision.heads},
+                                                     {"vlayers", &d.vision.layers}})
+            *kv.second = dim(kv.first.c_str());
+        d.vision.Hu = d.policy.Hu;
+        d.vision.ln_eps = float(man.get("ln_eps")->num);
+        d.vision.conn_eps = float(man.get("conn_eps")->num);
+        train::ParamStore store;
+        train::declare_params(store, d);
+        if (!load_store(store)) return 1;
+        auto proj = load<float>("P");
+        const train::LossConfig c = loss_config(man, proj.data());
+        train::OptimConfig o;
+        o.total_steps = uint64_t(dim("steps")), o.lr = man.get("lr")->num;
+        o.weight_decay = man.get("wd")->num, o.max_grad_norm = man.get("clip")->num;
+        std::vector<train::ImageSample> batch(static_cast<size_t>(dim("B")));
+        const size_t img = size_t(3) * d.vision.S * d.vision.S;
+        for (size_t b = 0; b < batch.size(); ++b) {
+            const std::string s = std::to_string(b);
+            train::ImageSample &x = batch[b];
+            auto images = load<float>("images" + s), future = load<float>("future_images" + s);
+            for (size_t i = 0; i < images.size() / img; ++i)
+                x.images.emplace_back(images.begin() + long(i * img),
+                                      images.begin() + long((i + 1) * img));
+            for (size_t i = 0; i < future.size() / img; ++i)
+                x.future_images.emplace_back(future.begin() + long(i * img),
+                                             future.begin() + long((i + 1) * img));
+            x.s.text = load<int32_t>("text" + s), x.s.state = load<float>("state" + s);
+            x.s.a = load<float>("a" + s), x.s.eps = load<float>("eps" + s);
+            x.s.mask = load<float>("mask" + s), x.s.t = load<float>("t" + s)[0];
+        }
+        train::Trainer trainer(store, d, c, o);
+        std::vector<float> totals;
+        for (uint64_t k = 0; k < o.total_steps; ++k)
+            totals.push_back(trainer.step(batch, pool).total);
+        save("totals", totals);
+        for (train::Param &prm : store.all()) save(prm.name, prm.value);
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());
         return 2;

@@ -52,11 +52,13 @@ def check(op, dims, inputs, ref, bar=1e-5, per_tensor=True):
             assert np.array_equal(got, again[name]), f"{op} {name} depends on the thread count"
             continue
         err = rel(got, w)
+        if err > bar:
+            print(f"  {op} {name}: rel L2 {err:.2e}")
         worst = max(worst, err)
         if per_tensor:
             print(f"{op:16s} {name:4s} rel L2 {err:.2e}")
-        assert err <= bar, f"{op} {name}: {err}"
         assert np.array_equal(got, again[name]), f"{op} {name} depends on the thread count"
+    assert worst <= bar, f"{op}: worst rel L2 {worst} over {bar}"
     if not per_tensor:
         print(f"{op}: {len(ref)} tensors, worst rel L2 {worst:.2e}")
     return worst
@@ -253,17 +255,10 @@ def test_rank_regulariser_against_autograd_and_finite_differences(M, n):
 
 # ---------------------------------------------------------------------------------- optimiser
 
-def hf_cosine_with_min_lr(step, warmup, total, base, min_lr):
-    """transformers' get_cosine_with_min_lr_schedule_with_warmup, as a multiplier of base."""
-    if step < warmup:
-        return step / max(1, warmup)
-    progress = (step - warmup) / max(1, total - warmup)
-    factor = 0.5 * (1.0 + np.cos(np.pi * 0.5 * 2.0 * progress))
-    rate = min_lr / base
-    return max(0.0, factor * (1 - rate) + rate)
-
-
 def test_adamw_schedule_and_clipping_against_torch():
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from train_ref import hf_cosine_with_min_lr
     rng = np.random.default_rng(9)
     steps, lr, wd, clip = 20, 1e-2, 0.1, 1.0
     warmup = min(0.05 * steps, 2000)  # the official rule: 1 step here
@@ -455,6 +450,15 @@ def test_resampler_against_its_reference():
 
 # ---------------------------------------------------------------------------------- the step
 
+def random_resampler(res):
+    """Random weights: LayerNorm weights near 1, everything else N(0, 0.2), queries N(0, 1)."""
+    with torch.no_grad():
+        for name, prm in res.named_parameters():
+            prm.copy_(torch.randn_like(prm) * 0.2 + (1.0 if ".ln_" in name and "weight" in name else 0.0))
+        res.queries.copy_(torch.randn_like(res.queries))
+        res.ln_out.weight.fill_(1.0)
+
+
 def test_packed_dual_branch_step_against_the_reference():
     """Two packed samples through the whole policy step of tests/reference/train_ref.py (tiny
     model, two MoT layers, a one-block resampler, every loss term on): the loss terms and every
@@ -473,11 +477,7 @@ def test_packed_dual_branch_step_against_the_reference():
         cfg["max_action_dim"], cfg["max_state_dim"]
     torch.manual_seed(1)
     res = Resampler(K, Hu, 4, 96, 1)
-    with torch.no_grad():
-        for name, prm in res.named_parameters():
-            prm.copy_(torch.randn_like(prm) * 0.2 + (1.0 if ".ln_" in name and "weight" in name else 0.0))
-        res.queries.copy_(torch.randn(K, Hu))
-        res.ln_out.weight.fill_(1.0)
+    random_resampler(res)
     rng = np.random.default_rng(14)
     batch = []
     for i, (n_text, n_obs, nf, t) in enumerate(((3, 4, 6, 0.37), (5, 8, 4, 0.81))):
@@ -495,7 +495,7 @@ def test_packed_dual_branch_step_against_the_reference():
     assert float(terms["norm"]) > 0, "tau below every latent norm: R_norm would test nothing"
 
     params = {k: p for k, p in model.named_parameters()}
-    params.update({"resampler." + k: p for k, p in res.named_parameters()})
+    params.update({"posterior.resampler." + k: p for k, p in res.named_parameters()})
     inputs = {k: p.detach().numpy() for k, p in params.items()}
     for i, b in enumerate(batch):
         inputs.update({f"text{i}": np.array(b["text"], np.int32), f"frames{i}": b["frames"].detach().numpy(),
@@ -507,8 +507,8 @@ def test_packed_dual_branch_step_against_the_reference():
                 H=c["num_attention_heads"], Hk=c["num_key_value_heads"], D=c["head_dim"],
                 L=c["num_hidden_layers"], K=K, T=T, A=A, Sd=Sd, eps=c["rms_norm_eps"],
                 theta=c["rope_theta"], r_heads=4, r_Fr=96, r_blocks=1, B=len(batch),
-                w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"], tau=w["tau"],
-                align_layers=w["align_layers"], n=n)
+                vocab=c["vocab_size"], w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"],
+                tau=w["tau"], align_layers=w["align_layers"], n=n)
     # Every parameter the step reaches (the vision and lm_head tensors are not in it, and the
     # understanding stream's final norm feeds no loss term).
     ref = {k: p.grad for k, p in params.items() if p.grad is not None}
@@ -517,3 +517,94 @@ def test_packed_dual_branch_step_against_the_reference():
         ref[f"dframes{i}"] = b["frames"].grad
     print("loss terms:", {k: round(float(v), 6) for k, v in terms.items()})
     check("policy", dims, inputs, ref, bar=1e-4, per_tensor=False)
+
+
+def test_twenty_trainer_steps_follow_the_pytorch_reference():
+    """The whole trainer (ViT, frozen future encoder, resampler, packed dual-branch step, vision
+    backward, clipping, AdamW, schedule) for 20 steps on one batch of two samples with images,
+    against train_ref.ref_train: every tensor's final value (the issue's trajectory bar, 1e-4)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from model import BeingH07, init_random
+    from posterior import Resampler
+    from presets import config_for
+    from train_ref import future_encoder, ref_train
+    cfg = config_for("tiny")
+    model = BeingH07(cfg)
+    # Seed 8: worst 3.4e-6. (Seed 7 ends at 8.6e-5 in the patch embedding, whose gradient
+    # entries near zero Adam's normalisation turns into lr-sized steps either way: still within
+    # the bar, but with little room on a machine whose BLAS rounds otherwise.)
+    init_random(model, 8)
+    c, e, v = cfg["llm_config"], cfg["llm_config"]["expert_config"], cfg["vit_config"]
+    Hu, K, T, A, Sd = c["hidden_size"], cfg["num_latent_queries"], cfg["action_chunk_length"], \
+        cfg["max_action_dim"], cfg["max_state_dim"]
+    torch.manual_seed(2)
+    res = Resampler(K, Hu, 4, 96, 1)
+    random_resampler(res)
+    fut = future_encoder(model)
+    with torch.no_grad():  # its own weights, not the context ViT's
+        for p in list(fut[0].parameters()) + list(fut[1].parameters()):
+            p.mul_(1.1)
+    names = {k: p for k, p in model.named_parameters()}
+    names.update({"posterior.resampler." + k: p for k, p in res.named_parameters()})
+    names.update({"posterior.future_encoder.vit_model." + k: p for k, p in fut[0].named_parameters()})
+    names.update({"posterior.future_encoder.connector." + k: p for k, p in fut[1].named_parameters()})
+    inputs = {k: p.detach().numpy().copy() for k, p in names.items()}
+    rng = np.random.default_rng(15)
+    S = v["image_size"]
+    batch = []
+    for i, (n_text, n_img, n_fut, t) in enumerate(((3, 2, 1, 0.37), (5, 1, 2, 0.81))):
+        b = dict(text=[int(x) for x in rng.integers(0, c["vocab_size"], n_text)],
+                 images=[torch.tensor(f32(rng, 3, S, S)) for _ in range(n_img)],
+                 future_images=[torch.tensor(f32(rng, 3, S, S)) for _ in range(n_fut)],
+                 state=torch.tensor(f32(rng, Sd)), a=torch.tensor(f32(rng, T, A)),
+                 eps=torch.tensor(f32(rng, T, A)), t=t,
+                 mask=torch.tensor((rng.random((T, A)) < 0.8).astype(np.float32)))
+        batch.append(b)
+        inputs.update({f"text{i}": np.array(b["text"], np.int32),
+                       f"images{i}": np.stack([x.numpy() for x in b["images"]]),
+                       f"future_images{i}": np.stack([x.numpy() for x in b["future_images"]]),
+                       f"state{i}": b["state"].numpy(), f"a{i}": b["a"].numpy(),
+                       f"eps{i}": b["eps"].numpy(), f"mask{i}": b["mask"].numpy(),
+                       f"t{i}": np.array([t], np.float32)})
+    n = 6
+    P = torch.tensor(f32(rng, Hu, n) / np.sqrt(n))
+    inputs["P"] = P.numpy()
+    w = dict(align=0.3, norm=0.2, rank=0.1, tau=9.0, align_layers=2, P=P)
+    steps, lr, wd, clip = 20, 1e-3, 0.01, 1.0
+    totals = ref_train(model, res, fut, batch, w, steps, lr, wd, clip)
+    dims = dict(Hu=Hu, Ha=e["hidden_size"], Fu=c["intermediate_size"], Fa=e["intermediate_size"],
+                H=c["num_attention_heads"], Hk=c["num_key_value_heads"], D=c["head_dim"],
+                L=c["num_hidden_layers"], K=K, T=T, A=A, Sd=Sd, vocab=c["vocab_size"], S=S,
+                p=v["patch_size"], vD=v["hidden_size"], vF=v["intermediate_size"],
+                vheads=v["num_attention_heads"], vlayers=v["num_hidden_layers"],
+                ln_eps=v.get("layer_norm_eps", 1e-6), conn_eps=cfg.get("connector_layer_norm_eps", 1e-5),
+                eps=c["rms_norm_eps"], theta=c["rope_theta"], r_heads=4, r_Fr=96, r_blocks=1,
+                B=len(batch), w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"], tau=w["tau"],
+                align_layers=w["align_layers"], n=n, steps=steps, lr=lr, wd=wd, clip=clip)
+    ref = {k: p for k, p in names.items() if k != "language_model.lm_head.weight"}
+    ref["totals"] = torch.tensor(totals)
+    # Key biases get no gradient in exact arithmetic (they shift all of a query's scores alike),
+    # only rounding noise, which Adam's normalisation turns into steps of about lr in a direction
+    # rounding picks: those slices are held to lr * steps absolutely, the rest to the bar.
+    key_slices = {}
+    for k, p in ref.items():
+        if k.endswith(("attn.qkv.bias", "self_qkv.bias")):
+            n3 = p.shape[0] // 3
+            key_slices[k] = slice(n3, 2 * n3)
+        elif k.endswith("cross_k.bias"):
+            key_slices[k] = slice(0, p.shape[0])
+    moved = max(float((p.detach() - torch.tensor(inputs[k])).abs().max()) for k, p in ref.items()
+                if k != "totals")
+    print(f"losses {totals[0]:.4f} -> {totals[-1]:.4f}; parameters moved by up to {moved:.3g}")
+    assert totals[-1] < totals[0] and moved > 1e-3
+    strict = {k: p for k, p in ref.items() if k not in key_slices}
+    check("train", dims, inputs, strict, bar=1e-4, per_tensor=False)
+    for k, sl in key_slices.items():
+        got = np.fromfile(WORK / "train" / f"out_{k}.f32", dtype=np.float32)
+        want = ref[k].detach().numpy()
+        keep = np.ones(got.shape[0], dtype=bool)
+        keep[sl] = False
+        if keep.any():
+            assert rel(got[keep], want[keep]) <= 1e-4, k
+        assert np.abs(got[sl] - want[sl]).max() <= lr * steps, k

@@ -1,0 +1,281 @@
+#include "train/trainer.h"
+
+#include <cstring>
+
+namespace bh07::train {
+
+namespace {
+
+using Shape = std::vector<uint64_t>;
+uint64_t u(int v) {
+    return uint64_t(v);
+}
+
+// The 11 tensors of one expert in one layer, in ExpertParams order; the action expert's names
+// carry _mot_gen after the module (mlp_mot_gen.gate_proj, self_attn.q_proj_mot_gen).
+std::vector<std::pair<std::string, Shape>> expert_tensors(int l, int e, const PolicyDims &d) {
+    const int W = e ? d.Ha : d.Hu, F = e ? d.Fa : d.Fu, q = d.H * d.D, k = d.Hk * d.D;
+    const std::string b = "language_model.model.layers." + std::to_string(l) + ".";
+    const std::string sx = e ? "_mot_gen" : "", mlp = e ? "mlp_mot_gen." : "mlp.";
+    return {{b + "input_layernorm" + sx + ".weight", {u(W)}},
+            {b + "self_attn.q_proj" + sx + ".weight", {u(q), u(W)}},
+            {b + "self_attn.k_proj" + sx + ".weight", {u(k), u(W)}},
+            {b + "self_attn.v_proj" + sx + ".weight", {u(k), u(W)}},
+            {b + "self_attn.o_proj" + sx + ".weight", {u(W), u(q)}},
+            {b + "self_attn.q_norm" + sx + ".weight", {u(d.D)}},
+            {b + "self_attn.k_norm" + sx + ".weight", {u(d.D)}},
+            {b + "post_attention_layernorm" + sx + ".weight", {u(W)}},
+            {b + mlp + "gate_proj.weight", {u(F), u(W)}},
+            {b + mlp + "up_proj.weight", {u(F), u(W)}},
+            {b + mlp + "down_proj.weight", {u(W), u(F)}}};
+}
+
+// (name, shape) of the vision encoder and connector under `prefix`, in VisionParams order.
+std::vector<std::pair<std::string, Shape>> vision_tensors(const std::string &prefix,
+                                                          const VisionDims &v, int Hu) {
+    const std::string e = prefix + "vit_model.embeddings.";
+    std::vector<std::pair<std::string, Shape>> t = {
+        {e + "class_embedding", {1, 1, u(v.D)}},
+        {e + "patch_embedding.weight", {u(v.D), 3, u(v.p), u(v.p)}},
+        {e + "patch_embedding.bias", {u(v.D)}},
+        {e + "position_embedding", {1, u(v.N()), u(v.D)}}};
+    for (int l = 0; l < v.layers; ++l) {
+        const std::string b = prefix + "vit_model.encoder.layers." + std::to_string(l) + ".";
+        for (auto &x :
+             std::vector<std::pair<std::string, Shape>>{{"norm1.weight", {u(v.D)}},
+                                                        {"norm1.bias", {u(v.D)}},
+                                                        {"attn.qkv.weight", {u(3 * v.D), u(v.D)}},
+                                                        {"attn.qkv.bias", {u(3 * v.D)}},
+                                                        {"attn.proj.weight", {u(v.D), u(v.D)}},
+                                                        {"attn.proj.bias", {u(v.D)}},
+                                                        {"ls1", {u(v.D)}},
+                                                        {"norm2.weight", {u(v.D)}},
+                                                        {"norm2.bias", {u(v.D)}},
+                                                        {"mlp.fc1.weight", {u(v.F), u(v.D)}},
+                                                        {"mlp.fc1.bias", {u(v.F)}},
+                                                        {"mlp.fc2.weight", {u(v.D), u(v.F)}},
+                                                        {"mlp.fc2.bias", {u(v.D)}},
+                                                        {"ls2", {u(v.D)}}})
+            t.push_back({b + x.first, x.second});
+    }
+    const std::string c = prefix + "connector.mlp1.";
+    const uint64_t SD = u(4 * v.D);
+    for (auto &x : std::vector<std::pair<std::string, Shape>>{{"0.weight", {SD}},
+                                                              {"0.bias", {SD}},
+                                                              {"1.weight", {u(Hu), SD}},
+                                                              {"1.bias", {u(Hu)}},
+                                                              {"3.weight", {u(Hu), u(Hu)}},
+                                                              {"3.bias", {u(Hu)}}})
+        t.push_back({c + x.first, x.second});
+    return t;
+}
+
+const char *const kResamplerBlock[24] = {
+    "ln_q.weight",    "ln_q.bias",      "ln_kv.weight", "ln_kv.bias",     "cross_q.weight",
+    "cross_q.bias",   "cross_k.weight", "cross_k.bias", "cross_v.weight", "cross_v.bias",
+    "cross_o.weight", "cross_o.bias",   "ln_s.weight",  "ln_s.bias",      "self_qkv.weight",
+    "self_qkv.bias",  "self_o.weight",  "self_o.bias",  "ln_m.weight",    "ln_m.bias",
+    "fc1.weight",     "fc1.bias",       "fc2.weight",   "fc2.bias"};
+
+std::vector<std::pair<std::string, Shape>> resampler_tensors(const ResamplerDims &r) {
+    const std::string p = "posterior.resampler.";
+    const uint64_t H = u(r.Hu), F = u(r.Fr);
+    std::vector<std::pair<std::string, Shape>> t = {{p + "queries", {u(r.K), H}}};
+    for (int b = 0; b < r.blocks; ++b)
+        for (const char *n : kResamplerBlock) {
+            const std::string s = n;
+            Shape sh = {H};
+            if (s == "self_qkv.weight")
+                sh = {3 * H, H};
+            else if (s == "self_qkv.bias")
+                sh = {3 * H};
+            else if (s == "fc1.weight")
+                sh = {F, H};
+            else if (s == "fc1.bias")
+                sh = {F};
+            else if (s == "fc2.weight")
+                sh = {H, F};
+            else if (s.find(".weight") != std::string::npos && s.rfind("ln_", 0) != 0)
+                sh = {H, H};
+            t.push_back({p + "blocks." + std::to_string(b) + "." + s, sh});
+        }
+    t.push_back({p + "ln_out.weight", {H}});
+    t.push_back({p + "ln_out.bias", {H}});
+    return t;
+}
+
+std::vector<std::pair<std::string, Shape>> policy_tensors(const PolicyDims &d, uint32_t vocab) {
+    std::vector<std::pair<std::string, Shape>> t = {
+        {"language_model.model.embed_tokens.weight", {vocab, u(d.Hu)}},
+        {"latent_queries", {u(d.K), u(d.Hu)}}};
+    for (int l = 0; l < d.L; ++l)
+        for (int e = 0; e < 2; ++e)
+            for (auto &x : expert_tensors(l, e, d)) t.push_back(x);
+    t.push_back({"language_model.model.norm.weight", {u(d.Hu)}});
+    t.push_back({"language_model.model.norm_mot_gen.weight", {u(d.Ha)}});
+    const int Ha = d.Ha;
+    for (auto &x : std::vector<std::pair<std::string, Shape>>{
+             {"proprio_encoder_robot.layer1.weight", {u(Ha), u(d.Sd)}},
+             {"proprio_encoder_robot.layer1.bias", {u(Ha)}},
+             {"proprio_encoder_robot.layer2.weight", {u(Ha), u(Ha)}},
+             {"proprio_encoder_robot.layer2.bias", {u(Ha)}},
+             {"action_encoder.W1.weight", {u(Ha), u(d.A)}},
+             {"action_encoder.W1.bias", {u(Ha)}},
+             {"action_encoder.W2.weight", {u(Ha), u(2 * Ha)}},
+             {"action_encoder.W2.bias", {u(Ha)}},
+             {"action_encoder.W3.weight", {u(Ha), u(Ha)}},
+             {"action_encoder.W3.bias", {u(Ha)}},
+             {"action_decoder.layer1.weight", {u(Ha), u(Ha)}},
+             {"action_decoder.layer1.bias", {u(Ha)}},
+             {"action_decoder.layer2.weight", {u(d.A), u(Ha)}},
+             {"action_decoder.layer2.bias", {u(d.A)}}})
+        t.push_back(x);
+    for (auto &x : resampler_tensors(d.resampler)) t.push_back(x);
+    return t;
+}
+
+void bind_vision(ParamStore &s, const std::string &prefix, const VisionDims &v, int Hu,
+                 VisionParams *p, VisionGrads *g) {
+    auto t = vision_tensors(prefix, v, Hu);
+    size_t i = 0;
+    auto next = [&](const float **pv, float **pgr) {
+        *pv = s.value(t[i].first);
+        *pgr = s.grad(t[i].first);
+        ++i;
+    };
+    next(&p->cls, &g->cls), next(&p->patch_w, &g->patch_w), next(&p->patch_b, &g->patch_b);
+    next(&p->pos, &g->pos);
+    p->layers.resize(size_t(v.layers)), g->layers.resize(size_t(v.layers));
+    for (int l = 0; l < v.layers; ++l) {
+        VitLayerParams &a = p->layers[size_t(l)];
+        VitLayerGrads &b = g->layers[size_t(l)];
+        next(&a.n1w, &b.n1w), next(&a.n1b, &b.n1b), next(&a.qkvw, &b.qkvw), next(&a.qkvb, &b.qkvb);
+        next(&a.projw, &b.projw), next(&a.projb, &b.projb), next(&a.ls1, &b.ls1);
+        next(&a.n2w, &b.n2w), next(&a.n2b, &b.n2b), next(&a.fc1w, &b.fc1w), next(&a.fc1b, &b.fc1b);
+        next(&a.fc2w, &b.fc2w), next(&a.fc2b, &b.fc2b), next(&a.ls2, &b.ls2);
+    }
+    next(&p->cln_w, &g->cln_w), next(&p->cln_b, &g->cln_b), next(&p->c1w, &g->c1w);
+    next(&p->c1b, &g->c1b), next(&p->c2w, &g->c2w), next(&p->c2b, &g->c2b);
+}
+
+}  // namespace
+
+void declare_policy_params(ParamStore &store, const PolicyDims &d) {
+    for (auto &x : policy_tensors(d, uint32_t(d.vocab))) store.add(x.first, x.second);
+}
+
+void declare_params(ParamStore &store, const TrainDims &d) {
+    for (auto &x : vision_tensors("", d.vision, d.policy.Hu)) store.add(x.first, x.second);
+    declare_policy_params(store, d.policy);
+    for (auto &x : vision_tensors("posterior.future_encoder.", d.vision, d.policy.Hu)) {
+        store.add(x.first, x.second).trainable = false;  // frozen, always
+    }
+}
+
+void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, PolicyGrads *g) {
+    auto t = policy_tensors(d, uint32_t(d.vocab));
+    size_t i = 0;
+    auto next = [&](const float **pv, float **pgr) {
+        *pv = store.value(t[i].first);
+        *pgr = store.grad(t[i].first);
+        ++i;
+    };
+    next(&(*p).embed, &(*g).embed), next(&(*p).latents, &(*g).latents);
+    for (int e = 0; e < 2; ++e) (*p).layers[e].clear(), (*g).layers[e].clear();
+    for (int l = 0; l < d.L; ++l)
+        for (int e = 0; e < 2; ++e) {
+            ExpertParams a;
+            ExpertGrads b;
+            next(&a.in_norm, &b.in_norm), next(&a.q, &b.q), next(&a.k, &b.k), next(&a.v, &b.v);
+            next(&a.o, &b.o), next(&a.q_norm, &b.q_norm), next(&a.k_norm, &b.k_norm);
+            next(&a.post_norm, &b.post_norm), next(&a.gate, &b.gate), next(&a.up, &b.up);
+            next(&a.down, &b.down);
+            (*p).layers[e].push_back(a), (*g).layers[e].push_back(b);
+        }
+    next(&(*p).final_norm[0], &(*g).final_norm[0]), next(&(*p).final_norm[1], &(*g).final_norm[1]);
+    for (auto pr :
+         {std::make_pair(&(*p).state1, &(*g).state1), std::make_pair(&(*p).state2, &(*g).state2),
+          std::make_pair(&(*p).enc1, &(*g).enc1), std::make_pair(&(*p).enc2, &(*g).enc2),
+          std::make_pair(&(*p).enc3, &(*g).enc3), std::make_pair(&(*p).dec1, &(*g).dec1),
+          std::make_pair(&(*p).dec2, &(*g).dec2)}) {
+        next(&pr.first->w, &pr.second->w);
+        next(&pr.first->b, &pr.second->b);
+    }
+    next(&(*p).resampler.queries, &(*g).resampler.queries);
+    (*p).resampler.blocks.resize(size_t(d.resampler.blocks));
+    (*g).resampler.blocks.resize(size_t(d.resampler.blocks));
+    using BP = ResamplerBlockParams;
+    using BG = ResamplerBlockGrads;
+    static const float *BP::*const kP[24] = {
+        &BP::lnq_w, &BP::lnq_b, &BP::lnkv_w, &BP::lnkv_b, &BP::xq_w,  &BP::xq_b,
+        &BP::xk_w,  &BP::xk_b,  &BP::xv_w,   &BP::xv_b,   &BP::xo_w,  &BP::xo_b,
+        &BP::lns_w, &BP::lns_b, &BP::sqkv_w, &BP::sqkv_b, &BP::so_w,  &BP::so_b,
+        &BP::lnm_w, &BP::lnm_b, &BP::fc1_w,  &BP::fc1_b,  &BP::fc2_w, &BP::fc2_b};
+    static float *BG::*const kG[24] = {
+        &BG::lnq_w, &BG::lnq_b, &BG::lnkv_w, &BG::lnkv_b, &BG::xq_w,  &BG::xq_b,
+        &BG::xk_w,  &BG::xk_b,  &BG::xv_w,   &BG::xv_b,   &BG::xo_w,  &BG::xo_b,
+        &BG::lns_w, &BG::lns_b, &BG::sqkv_w, &BG::sqkv_b, &BG::so_w,  &BG::so_b,
+        &BG::lnm_w, &BG::lnm_b, &BG::fc1_w,  &BG::fc1_b,  &BG::fc2_w, &BG::fc2_b};
+    for (int b = 0; b < d.resampler.blocks; ++b)  // kResamplerBlock's order
+        for (int k = 0; k < 24; ++k)
+            next(&((*p).resampler.blocks[size_t(b)].*kP[k]),
+                 &((*g).resampler.blocks[size_t(b)].*kG[k]));
+    next(&(*p).resampler.lno_w, &(*g).resampler.lno_w),
+        next(&(*p).resampler.lno_b, &(*g).resampler.lno_b);
+}
+
+Trainer::Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss,
+                 const OptimConfig &opt)
+    : store_(store), d_(d), loss_(loss), opt_(opt) {
+    bind_vision(store, "", d.vision, d.policy.Hu, &vp_, &vg_);
+    bind_vision(store, "posterior.future_encoder.", d.vision, d.policy.Hu, &fp_, &fg_);
+    bind_policy(store, d.policy, &pp_, &pg_);
+}
+
+LossTerms Trainer::step(std::vector<ImageSample> &batch, ThreadPool &pool) {
+    const VisionDims &v = d_.vision;
+    const int Hu = d_.policy.Hu, T = v.T();
+    for (Param &p : store_.all()) std::fill(p.grad.begin(), p.grad.end(), 0.0f);
+    std::vector<std::vector<VisionTape>> tapes(batch.size());
+    std::vector<TrainSample> samples;
+    VisionTape frozen;
+    for (size_t b = 0; b < batch.size(); ++b) {
+        ImageSample &x = batch[b];
+        TrainSample s = x.s;
+        s.frames.assign(x.images.size() * size_t(T) * Hu, 0.0f);
+        tapes[b].resize(x.images.size());
+        for (size_t i = 0; i < x.images.size(); ++i)
+            vision_forward(&s.frames[i * size_t(T) * Hu], x.images[i].data(), vp_, v, tapes[b][i],
+                           pool);
+        s.future.assign(x.future_images.size() * size_t(T) * Hu, 0.0f);
+        for (size_t i = 0; i < x.future_images.size(); ++i)
+            vision_forward(&s.future[i * size_t(T) * Hu], x.future_images[i].data(), fp_, v, frozen,
+                           pool);
+        samples.push_back(std::move(s));
+    }
+    std::vector<std::vector<float>> dframes;
+    const LossTerms lt = policy_step(samples, pp_, pg_, d_.policy, loss_, &dframes, pool);
+    for (size_t b = 0; b < batch.size(); ++b)
+        for (size_t i = 0; i < batch[b].images.size(); ++i)
+            vision_backward(nullptr, &dframes[b][i * size_t(T) * Hu], vp_, vg_, v, tapes[b][i],
+                            pool);
+    // Clip over every trainable tensor, then AdamW.
+    std::vector<const float *> grads;
+    std::vector<size_t> sizes;
+    for (Param &p : store_.all())
+        if (p.trainable) grads.push_back(p.grad.data()), sizes.push_back(p.size());
+    const float f =
+        clip_factor(global_norm(grads.data(), sizes.data(), int(grads.size())), opt_.max_grad_norm);
+    const double lr = lr_at(opt_, steps_);
+    ++steps_;
+    for (Param &p : store_.all()) {
+        if (!p.trainable) continue;
+        if (f < 1.0f)
+            for (float &x : p.grad) x *= f;
+        adamw_update(p.value.data(), p.grad.data(), p.m.data(), p.v.data(), p.size(), steps_, lr,
+                     opt_, p.decays());
+    }
+    return lt;
+}
+
+}  // namespace bh07::train
