@@ -46,6 +46,7 @@ class Trainer {
     // Forward, backward and one optimiser step; returns the loss terms (before the update).
     LossTerms step(std::vector<ImageSample> &batch, ThreadPool &pool);
     uint64_t steps_done() const { return steps_; }
+    void set_steps_done(uint64_t k) { steps_ = k; }  // a resumed state's count
 
   private:
     ParamStore &store_;

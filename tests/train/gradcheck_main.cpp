@@ -20,6 +20,7 @@
 #include "train/optimizer.h"
 #include "train/policy_step.h"
 #include "train/resampler.h"
+#include "train/state_file.h"
 #include "train/trainer.h"
 #include "train/vision.h"
 
@@ -492,12 +493,43 @@ int main(int argc, char **argv) {
             x.s.a = load<float>("a" + s), x.s.eps = load<float>("eps" + s);
             x.s.mask = load<float>("mask" + s), x.s.t = load<float>("t" + s)[0];
         }
+        // The straight run; with resume_at, also a run stopped there, saved, reloaded into a new
+        // store and trainer and continued, which must end bitwise where the straight one did.
+        train::ParamStore initial = store;
         train::Trainer trainer(store, d, c, o);
         std::vector<float> totals;
         for (uint64_t k = 0; k < o.total_steps; ++k)
             totals.push_back(trainer.step(batch, pool).total);
         save("totals", totals);
         for (train::Param &prm : store.all()) save(prm.name, prm.value);
+        if (const json::Value *at = man.get("resume_at")) {
+            const uint64_t stop = uint64_t(at->num);
+            train::Trainer first(initial, d, c, o);
+            for (uint64_t k = 0; k < stop; ++k) first.step(batch, pool);
+            const std::string path = g_dir + "/state.gguf";
+            Status st = train::save_state(path, initial, first.steps_done());
+            train::ParamStore resumed;
+            train::declare_params(resumed, d);
+            uint64_t done = 0;
+            if (st.ok()) st = train::load_state(path, resumed, &done);
+            if (!st.ok()) {
+                std::fprintf(stderr, "state file: %s\n", st.message);
+                return 1;
+            }
+            train::Trainer second(resumed, d, c, o);
+            second.set_steps_done(done);
+            for (uint64_t k = done; k < o.total_steps; ++k) second.step(batch, pool);
+            for (size_t i = 0; i < store.all().size(); ++i) {
+                const train::Param &a = store.all()[i], &b = resumed.all()[i];
+                if (a.value != b.value || a.m != b.m || a.v != b.v) {
+                    std::printf("resume: %s differs from the straight run\n", a.name.c_str());
+                    return 3;
+                }
+            }
+            std::printf(
+                "resume at step %llu: every tensor and moment bitwise as the straight run\n",
+                (unsigned long long)stop);
+        }
     } else {
         std::fprintf(stderr, "unknown op %s\n", op.c_str());
         return 2;

@@ -581,7 +581,8 @@ def test_twenty_trainer_steps_follow_the_pytorch_reference():
                 ln_eps=v.get("layer_norm_eps", 1e-6), conn_eps=cfg.get("connector_layer_norm_eps", 1e-5),
                 eps=c["rms_norm_eps"], theta=c["rope_theta"], r_heads=4, r_Fr=96, r_blocks=1,
                 B=len(batch), w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"], tau=w["tau"],
-                align_layers=w["align_layers"], n=n, steps=steps, lr=lr, wd=wd, clip=clip)
+                align_layers=w["align_layers"], n=n, steps=steps, lr=lr, wd=wd, clip=clip,
+                resume_at=7)  # also: stop at 7, save the state file, resume = the straight run
     ref = {k: p for k, p in names.items() if k != "language_model.lm_head.weight"}
     ref["totals"] = torch.tensor(totals)
     # Key biases get no gradient in exact arithmetic (they shift all of a query's scores alike),

@@ -1,0 +1,87 @@
+#include "train/state_file.h"
+
+#include <cstring>
+#include <memory>
+
+#include "format/gguf.h"
+
+namespace bh07::train {
+
+namespace {
+const char *const kKind[3] = {"value", "m", "v"};
+std::vector<float> Param::*const kField[3] = {&Param::value, &Param::m, &Param::v};
+std::string short_name(size_t i, int k) {
+    return "t." + std::to_string(i) + "." + kKind[k];
+}
+}  // namespace
+
+Status save_state(const std::string &path, ParamStore &store, uint64_t steps_done) {
+    if (steps_done > 0xffffffffull)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "%llu steps do not fit the state file",
+                          (unsigned long long)steps_done);
+    gguf::Writer w;
+    w.add_string("general.architecture", "bh07train");
+    w.add_u32("bh07train.steps_done", uint32_t(steps_done));
+    std::vector<std::string> names;
+    std::vector<int32_t> trainable;
+    for (const Param &p : store.all()) {
+        names.push_back(p.name);
+        trainable.push_back(p.trainable ? 1 : 0);
+    }
+    w.add_string_array("bh07train.tensor_names", names);
+    w.add_i32_array("bh07train.trainable", trainable);
+    std::vector<std::pair<const Param *, int>> order;
+    for (size_t i = 0; i < store.all().size(); ++i)
+        for (int k = 0; k < 3; ++k) {
+            const Param &p = store.all()[i];
+            BH07_TRY(w.add_tensor(short_name(i, k), gguf::GGML_F32, p.shape));
+            order.push_back({&p, k});
+        }
+    return w.write(path, [&](size_t i, uint8_t *dst, size_t n) {
+        const std::vector<float> &src = order[i].first->*kField[order[i].second];
+        std::memcpy(dst, src.data(), n);
+        return Status::Ok();
+    });
+}
+
+Status load_state(const std::string &path, ParamStore &store, uint64_t *steps_done) {
+    std::unique_ptr<gguf::File> f;
+    BH07_TRY(gguf::File::open(path.c_str(), false, &f));
+    std::string arch;
+    BH07_TRY(f->get_string("general.architecture", &arch));
+    if (arch != "bh07train")
+        return make_error(BH07_ERR_FORMAT, "%s is not a training state (architecture '%.40s')",
+                          path.c_str(), arch.c_str());
+    uint32_t steps = 0;
+    BH07_TRY(f->get_u32("bh07train.steps_done", &steps));
+    std::vector<std::string> names;
+    std::vector<int32_t> trainable;
+    BH07_TRY(f->get_string_array("bh07train.tensor_names", &names));
+    BH07_TRY(f->get_i32_array("bh07train.trainable", &trainable));
+    if (trainable.size() != names.size())
+        return make_error(BH07_ERR_FORMAT, "training state: %zu names, %zu trainable flags",
+                          names.size(), trainable.size());
+    size_t matched = 0;
+    for (size_t i = 0; i < names.size(); ++i) {
+        Param *p = store.find(names[i]);
+        if (!p) continue;  // a tensor this architecture does not have: left alone
+        for (int k = 0; k < 3; ++k) {
+            const gguf::TensorInfo *t = f->tensor(short_name(i, k));
+            if (!t || t->type != gguf::GGML_F32 || t->n_elems != p->size())
+                return make_error(BH07_ERR_FORMAT,
+                                  "training state: tensor %s (%s) is missing or "
+                                  "of another size",
+                                  names[i].c_str(), kKind[k]);
+            std::memcpy((p->*kField[k]).data(), t->data, p->size() * sizeof(float));
+        }
+        p->trainable = trainable[i] != 0;
+        ++matched;
+    }
+    if (matched != store.all().size())
+        return make_error(BH07_ERR_FORMAT, "training state: %zu of the model's %zu tensors in %s",
+                          matched, store.all().size(), path.c_str());
+    *steps_done = steps;
+    return Status::Ok();
+}
+
+}  // namespace bh07::train
