@@ -169,7 +169,7 @@ add_executable(bh07_train_gradcheck train/gradcheck_main.cpp ../src/train/layers
   ../src/train/losses.cpp ../src/train/optimizer.cpp ../src/train/mot_block.cpp
   ../src/train/heads.cpp ../src/train/vision.cpp ../src/train/resampler.cpp
   ../src/train/policy_step.cpp ../src/train/param_store.cpp ../src/train/trainer.cpp
-  ../src/train/state_file.cpp)
+  ../src/train/state_file.cpp ../src/train/export.cpp ../src/tools/presets.cpp)
 target_link_libraries(bh07_train_gradcheck PRIVATE bh07_objects bh07_json)
 target_compile_options(bh07_train_gradcheck PRIVATE ${BH07_WARNINGS})
 if(BH07_PYTHON)

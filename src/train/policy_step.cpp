@@ -25,7 +25,8 @@ void add(float *y, const float *x, size_t n) {
 
 LossTerms policy_step(const std::vector<TrainSample> &batch, const PolicyParams &p,
                       const PolicyGrads &g, const PolicyDims &d, const LossConfig &c,
-                      std::vector<std::vector<float>> *dframes, ThreadPool &pool) {
+                      std::vector<std::vector<float>> *dframes, ThreadPool &pool,
+                      PolicyOutputs *outputs) {
     const int Hu = d.Hu, Ha = d.Ha, K = d.K, T = d.T, A = d.A, B = int(batch.size());
     // ---- layout: slots, positions, branch of each slot, mask
     std::vector<SampleSlots> ss(static_cast<size_t>(B));
@@ -203,6 +204,13 @@ LossTerms policy_step(const std::vector<TrainSample> &batch, const PolicyParams 
             scatter_add(dlayer[size_t(d.L - 1)], dh, *rows);
         }
         rank_work_free(rw);
+    }
+    if (outputs) {
+        std::vector<float> q = gather(und_out[size_t(d.L - 1)], qrows), r(static_cast<size_t>(MK));
+        outputs->latents.resize(q.size());
+        rmsnorm_forward(outputs->latents.data(), r.data(), q.data(), p.final_norm[0], MK, Hu, d.eps,
+                        pool);
+        outputs->velocity = v[0];
     }
     lt.total =
         lt.fm_prior + lt.fm_post + c.w_align * lt.align + c.w_norm * lt.norm + c.w_rank * lt.rank;

@@ -52,6 +52,12 @@ struct TrainSample {
     std::vector<float> a, eps, mask;  // [T, A]
     float t = 0.5f;
 };
+// The prior branch's outputs, as the runtime computes them at inference: its latents after the
+// understanding stream's final RMSNorm, and its velocity at the batch's x_t and bucket.
+struct PolicyOutputs {
+    std::vector<float> latents;   // [B*K, Hu]
+    std::vector<float> velocity;  // [B*T, A]
+};
 struct LossTerms {
     float fm_prior, fm_post, align, norm, rank, total;
 };
@@ -60,7 +66,8 @@ struct LossTerms {
 // written when dframes is not nullptr.
 LossTerms policy_step(const std::vector<TrainSample> &batch, const PolicyParams &p,
                       const PolicyGrads &g, const PolicyDims &d, const LossConfig &c,
-                      std::vector<std::vector<float>> *dframes, ThreadPool &pool);
+                      std::vector<std::vector<float>> *dframes, ThreadPool &pool,
+                      PolicyOutputs *outputs = nullptr);
 
 }  // namespace train
 }  // namespace bh07

@@ -134,8 +134,10 @@ std::vector<std::pair<std::string, Shape>> policy_tensors(const PolicyDims &d, u
     return t;
 }
 
-void bind_vision(ParamStore &s, const std::string &prefix, const VisionDims &v, int Hu,
-                 VisionParams *p, VisionGrads *g) {
+}  // namespace
+
+void bind_vision_params(ParamStore &s, const std::string &prefix, const VisionDims &v, int Hu,
+                        VisionParams *p, VisionGrads *g) {
     auto t = vision_tensors(prefix, v, Hu);
     size_t i = 0;
     auto next = [&](const float **pv, float **pgr) {
@@ -157,8 +159,6 @@ void bind_vision(ParamStore &s, const std::string &prefix, const VisionDims &v, 
     next(&p->cln_w, &g->cln_w), next(&p->cln_b, &g->cln_b), next(&p->c1w, &g->c1w);
     next(&p->c1b, &g->c1b), next(&p->c2w, &g->c2w), next(&p->c2b, &g->c2b);
 }
-
-}  // namespace
 
 void declare_policy_params(ParamStore &store, const PolicyDims &d) {
     for (auto &x : policy_tensors(d, uint32_t(d.vocab))) store.add(x.first, x.second);
@@ -227,8 +227,8 @@ void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, Policy
 Trainer::Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss,
                  const OptimConfig &opt)
     : store_(store), d_(d), loss_(loss), opt_(opt) {
-    bind_vision(store, "", d.vision, d.policy.Hu, &vp_, &vg_);
-    bind_vision(store, "posterior.future_encoder.", d.vision, d.policy.Hu, &fp_, &fg_);
+    bind_vision_params(store, "", d.vision, d.policy.Hu, &vp_, &vg_);
+    bind_vision_params(store, "posterior.future_encoder.", d.vision, d.policy.Hu, &fp_, &fg_);
     bind_policy(store, d.policy, &pp_, &pg_);
 }
 

@@ -38,6 +38,10 @@ void declare_params(ParamStore &store, const TrainDims &d);
 void declare_policy_params(ParamStore &store, const PolicyDims &d);
 // Points p (values) and g (gradients of trainable tensors, else nullptr) into the store.
 void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, PolicyGrads *g);
+// The same for a vision encoder and connector whose names start with prefix ("" or
+// "posterior.future_encoder.").
+void bind_vision_params(ParamStore &store, const std::string &prefix, const VisionDims &v, int Hu,
+                        VisionParams *p, VisionGrads *g);
 
 class Trainer {
   public:

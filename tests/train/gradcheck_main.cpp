@@ -12,7 +12,12 @@
 #include <vector>
 
 #include "core/thread_pool.h"
+#include "model/image_preprocess.h"
+#include "model/model.h"
+#include "session/session.h"
 #include "tools/json.h"
+#include "tools/presets.h"
+#include "train/export.h"
 #include "train/heads.h"
 #include "train/layers.h"
 #include "train/losses.h"
@@ -77,6 +82,22 @@ train::LossConfig loss_config(const json::Value &man, const float *P) {
     c.align_layers = num(man, "align_layers"), c.n = num(man, "n");
     c.P = P;
     return c;
+}
+
+train::TrainDims train_dims(const json::Value &man) {
+    train::TrainDims d;
+    d.policy = policy_dims(man);
+    for (auto &kv : std::map<std::string, int *>{{"S", &d.vision.S},
+                                                 {"p", &d.vision.p},
+                                                 {"vD", &d.vision.D},
+                                                 {"vF", &d.vision.F},
+                                                 {"vheads", &d.vision.heads},
+                                                 {"vlayers", &d.vision.layers}})
+        *kv.second = num(man, kv.first.c_str());
+    d.vision.Hu = d.policy.Hu;
+    d.vision.ln_eps = float(man.get("ln_eps")->num);
+    d.vision.conn_eps = float(man.get("conn_eps")->num);
+    return d;
 }
 
 // Every declared tensor's value from its file (named as the tensor).
@@ -455,20 +476,91 @@ int main(int argc, char **argv) {
         save("terms", {lt.fm_prior, lt.fm_post, lt.align, lt.norm, lt.rank, lt.total});
         for (size_t b = 0; b < dframes.size(); ++b) save("dframes" + std::to_string(b), dframes[b]);
         for (train::Param &prm : store.all()) save(prm.name, prm.grad);
+    } else if (op == "export") {
+        // The trainer's tensors written as a runtime model; the runtime's latents and one-step
+        // velocity on it against the trainer's own prior branch on the same inputs.
+        const train::TrainDims d = train_dims(man);
+        train::ParamStore store;
+        train::declare_params(store, d);
+        if (!load_store(store)) return 1;
+        HParams hp;
+        preset_hparams("tiny", &hp);
+        const std::string path = g_dir + "/exported.gguf";
+        Status st = train::export_model(path, hp, store);
+        std::unique_ptr<Model> model;
+        if (st.ok()) st = Model::load(path.c_str(), false, &model);
+        std::unique_ptr<Session> sess;
+        if (st.ok()) st = Session::create(*model, 2, 0, &sess);
+        if (!st.ok()) {
+            std::fprintf(stderr, "export: %s\n", st.message);
+            return 1;
+        }
+        auto text = load<int32_t>("text0");
+        auto state = load<float>("state0"), eps = load<float>("eps0");
+        auto rgb = load<uint8_t>("rgb");  // two W x H images, one per view
+        const uint32_t W = uint32_t(dim("imgW")), H = uint32_t(dim("imgH"));
+        const size_t one = size_t(W) * H * 3;
+        st = sess->push_tokens(text.data(), text.size());
+        for (uint32_t v = 0; st.ok() && v < 2; ++v)
+            st = sess->push_image(v, W, H, 0, rgb.data() + v * one);
+        if (st.ok()) st = sess->push_state(state.data(), state.size());
+        if (st.ok()) st = sess->forward_latents();
+        std::vector<float> lat(size_t(hp.n_latents) * hp.llm.und_dim), act(eps.size());
+        if (st.ok()) st = sess->get_latents(lat.data(), lat.size());
+        if (st.ok())
+            st = sess->sample_actions(1, 0, eps.data(), nullptr, 0, act.data(), act.size());
+        if (!st.ok()) {
+            std::fprintf(stderr, "runtime: %s\n", st.message);
+            return 1;
+        }
+        for (size_t i = 0; i < act.size(); ++i) act[i] -= eps[i];  // x1 - x0 = v at t = 0
+        // The trainer's prior branch: the runtime's preprocessing, its window (two frames per
+        // view, the oldest repeated, frame-major), t = 0 so x_t is the noise and the bucket 0.
+        Arena counting, arena;
+        ResizeScratch rs;
+        rs.plan(counting, hp.vit);
+        arena.allocate(counting.used());
+        rs.plan(arena, hp.vit);
+        std::vector<float> img[2];
+        for (int v = 0; v < 2; ++v) {
+            img[v].resize(size_t(3) * hp.vit.image_size * hp.vit.image_size);
+            preprocess_image(rgb.data() + size_t(v) * one, W, H, size_t(W) * 3, hp.vit, rs,
+                             img[v].data());
+        }
+        train::ParamStore &ps = store;
+        train::PolicyParams P;
+        train::PolicyGrads G;
+        train::bind_policy(ps, d.policy, &P, &G);
+        train::VisionParams vp;
+        train::VisionGrads vg;
+        train::bind_vision_params(ps, "", d.vision, d.policy.Hu, &vp, &vg);
+        const int T = d.vision.T(), Hu = d.policy.Hu;
+        train::TrainSample x;
+        x.text = text, x.state = state, x.eps = eps, x.a = eps, x.t = 0.0f;
+        x.mask.assign(eps.size(), 1.0f);
+        const int order[4] = {0, 1, 0, 1};
+        x.frames.resize(size_t(4) * T * Hu);
+        for (int i = 0; i < 4; ++i) {
+            train::VisionTape tape;
+            train::vision_forward(&x.frames[size_t(i) * T * Hu], img[order[i]].data(), vp, d.vision,
+                                  tape, pool);
+        }
+        x.future.assign(x.frames.begin(), x.frames.begin() + long(size_t(T) * Hu));
+        auto proj = load<float>("P");
+        const train::LossConfig c = loss_config(man, proj.data());
+        train::PolicyOutputs out;
+        train::policy_step({x}, P, G, d.policy, c, nullptr, pool, &out);
+        float dl = 0, dv = 0;
+        for (size_t i = 0; i < lat.size(); ++i)
+            dl = std::max(dl, std::fabs(lat[i] - out.latents[i]));
+        for (size_t i = 0; i < act.size(); ++i)
+            dv = std::max(dv, std::fabs(act[i] - out.velocity[i]));
+        std::printf("exported model: runtime vs trainer max |diff| latents %.3g, velocity %.3g\n",
+                    double(dl), double(dv));
+        return dl <= 1e-5f && dv <= 1e-5f ? 0 : 3;
     } else if (op == "train") {
         // Steps of the whole trainer on one batch of images: the final value of every tensor.
-        train::TrainDims d;
-        d.policy = policy_dims(man);
-        for (auto &kv : std::map<std::string, int *>{{"S", &d.vision.S},
-                                                     {"p", &d.vision.p},
-                                                     {"vD", &d.vision.D},
-                                                     {"vF", &d.vision.F},
-                                                     {"vheads", &d.vision.heads},
-                                                     {"vlayers", &d.vision.layers}})
-            *kv.second = dim(kv.first.c_str());
-        d.vision.Hu = d.policy.Hu;
-        d.vision.ln_eps = float(man.get("ln_eps")->num);
-        d.vision.conn_eps = float(man.get("conn_eps")->num);
+        const train::TrainDims d = train_dims(man);
         train::ParamStore store;
         train::declare_params(store, d);
         if (!load_store(store)) return 1;

@@ -519,22 +519,22 @@ def test_packed_dual_branch_step_against_the_reference():
     check("policy", dims, inputs, ref, bar=1e-4, per_tensor=False)
 
 
-def test_twenty_trainer_steps_follow_the_pytorch_reference():
-    """The whole trainer (ViT, frozen future encoder, resampler, packed dual-branch step, vision
-    backward, clipping, AdamW, schedule) for 20 steps on one batch of two samples with images,
-    against train_ref.ref_train: every tensor's final value (the issue's trajectory bar, 1e-4)."""
+def tiny_trainer_setup(seed=8):
+    """The tiny reference model, a one-block resampler and a frozen future encoder with random
+    weights, one batch of two samples with images, and the trainer's manifest: what the trainer
+    tests share."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
     from model import BeingH07, init_random
     from posterior import Resampler
     from presets import config_for
-    from train_ref import future_encoder, ref_train
+    from train_ref import future_encoder
     cfg = config_for("tiny")
     model = BeingH07(cfg)
     # Seed 8: worst 3.4e-6. (Seed 7 ends at 8.6e-5 in the patch embedding, whose gradient
     # entries near zero Adam's normalisation turns into lr-sized steps either way: still within
     # the bar, but with little room on a machine whose BLAS rounds otherwise.)
-    init_random(model, 8)
+    init_random(model, seed)
     c, e, v = cfg["llm_config"], cfg["llm_config"]["expert_config"], cfg["vit_config"]
     Hu, K, T, A, Sd = c["hidden_size"], cfg["num_latent_queries"], cfg["action_chunk_length"], \
         cfg["max_action_dim"], cfg["max_state_dim"]
@@ -572,7 +572,6 @@ def test_twenty_trainer_steps_follow_the_pytorch_reference():
     inputs["P"] = P.numpy()
     w = dict(align=0.3, norm=0.2, rank=0.1, tau=9.0, align_layers=2, P=P)
     steps, lr, wd, clip = 20, 1e-3, 0.01, 1.0
-    totals = ref_train(model, res, fut, batch, w, steps, lr, wd, clip)
     dims = dict(Hu=Hu, Ha=e["hidden_size"], Fu=c["intermediate_size"], Fa=e["intermediate_size"],
                 H=c["num_attention_heads"], Hk=c["num_key_value_heads"], D=c["head_dim"],
                 L=c["num_hidden_layers"], K=K, T=T, A=A, Sd=Sd, vocab=c["vocab_size"], S=S,
@@ -583,6 +582,19 @@ def test_twenty_trainer_steps_follow_the_pytorch_reference():
                 B=len(batch), w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"], tau=w["tau"],
                 align_layers=w["align_layers"], n=n, steps=steps, lr=lr, wd=wd, clip=clip,
                 resume_at=7)  # also: stop at 7, save the state file, resume = the straight run
+    return model, res, fut, names, inputs, batch, dims, w
+
+
+def test_twenty_trainer_steps_follow_the_pytorch_reference():
+    """The whole trainer (ViT, frozen future encoder, resampler, packed dual-branch step, vision
+    backward, clipping, AdamW, schedule) for 20 steps on one batch of two samples with images,
+    against train_ref.ref_train: every tensor's final value (the issue's trajectory bar, 1e-4)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from train_ref import ref_train
+    model, res, fut, names, inputs, batch, dims, w = tiny_trainer_setup()
+    steps, lr, wd, clip = dims["steps"], dims["lr"], dims["wd"], dims["clip"]
+    totals = ref_train(model, res, fut, batch, w, steps, lr, wd, clip)
     ref = {k: p for k, p in names.items() if k != "language_model.lm_head.weight"}
     ref["totals"] = torch.tensor(totals)
     # Key biases get no gradient in exact arithmetic (they shift all of a query's scores alike),
@@ -609,3 +621,23 @@ def test_twenty_trainer_steps_follow_the_pytorch_reference():
         if keep.any():
             assert rel(got[keep], want[keep]) <= 1e-4, k
         assert np.abs(got[sl] - want[sl]).max() <= lr * steps, k
+
+
+def test_an_exported_model_gives_the_runtime_the_trainers_answers():
+    """bh07-train's export path: the trainer's tensors as a runtime GGUF (posterior dropped);
+    bh07's session on it (its own preprocessing, window and sampler) against the trainer's prior
+    branch on the same inputs: latents and one velocity within 1e-5."""
+    model, res, fut, names, inputs, batch, dims, w = tiny_trainer_setup()
+    rng = np.random.default_rng(16)
+    W, H = 61, 47
+    inputs["rgb"] = rng.integers(0, 256, size=(2, H, W, 3), dtype=np.uint8)
+    dims = dict(dims, imgW=W, imgH=H)
+    d = WORK / "export"
+    d.mkdir(parents=True, exist_ok=True)
+    for name, a in inputs.items():
+        a.tofile(d / f"{name}.bin")
+    (d / "manifest.json").write_text(json.dumps(dims))
+    r = subprocess.run([TOOL, "export", str(d), "2"], capture_output=True, text=True)
+    print(r.stdout, r.stderr)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "runtime vs trainer" in r.stdout
