@@ -120,6 +120,49 @@ target_link_libraries(bh07_static INTERFACE ${BH07_CXX_RUNTIME} m)
 add_library(bh07::bh07 ALIAS bh07)
 add_library(bh07::bh07_static ALIAS bh07_static)
 
+# ---------------------------------------------------------------------------------- trainer
+# libbh07_train: the trainer (src/train/, include/bh07_train.h), its own shared and static
+# library over the runtime's objects; libbh07 itself does not change.
+set(BH07_TRAIN_SOURCES
+  src/train/layers.cpp
+  src/train/losses.cpp
+  src/train/optimizer.cpp
+  src/train/mot_block.cpp
+  src/train/heads.cpp
+  src/train/vision.cpp
+  src/train/resampler.cpp
+  src/train/policy_step.cpp
+  src/train/param_store.cpp
+  src/train/trainer.cpp
+  src/train/state_file.cpp
+  src/train/export.cpp
+  src/train/train_api.cpp
+)
+add_library(bh07_train_objects OBJECT ${BH07_TRAIN_SOURCES})
+target_link_libraries(bh07_train_objects PUBLIC bh07_objects)
+target_compile_options(bh07_train_objects PRIVATE ${BH07_WARNINGS})
+target_compile_definitions(bh07_train_objects PRIVATE BH07_BUILD)
+set_target_properties(bh07_train_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+add_library(bh07_train SHARED $<TARGET_OBJECTS:bh07_train_objects> $<TARGET_OBJECTS:bh07_objects>)
+add_library(bh07_train_static STATIC $<TARGET_OBJECTS:bh07_train_objects> $<TARGET_OBJECTS:bh07_objects>)
+foreach(t bh07_train bh07_train_static)
+  target_include_directories(${t} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(${t} PRIVATE CXSparse::CXSparse Utf8proc::Utf8proc Threads::Threads)
+endforeach()
+target_link_libraries(bh07_train_static INTERFACE ${BH07_CXX_RUNTIME} m)
+set_target_properties(bh07_train PROPERTIES VERSION ${BH07_ABI_VERSION}.${PROJECT_VERSION}
+  SOVERSION ${BH07_ABI_VERSION} CXX_VISIBILITY_PRESET hidden)
+set_target_properties(bh07_train_static PROPERTIES OUTPUT_NAME bh07_train)
+# Only the trainer's calls leave libbh07_train (not the runtime's bh07_* it carries inside).
+target_link_options(bh07_train PRIVATE
+  "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/bh07_train.map" "-Wl,--exclude-libs,ALL")
+install(TARGETS bh07_train bh07_train_static
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES include/bh07_train.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
 # ---------------------------------------------------------------------------------- tools
 # JSON (config.json, safetensors headers, test manifests) through nlohmann/json: the tools' and
 # tests' only parser, never linked into the runtime library.

@@ -71,6 +71,20 @@ foreach(path avx2 avxvnni)
       ENVIRONMENT "BH07_KERNEL=${path};BH07_EXPECT_KERNEL=${expect}" SKIP_RETURN_CODE 77)
   endforeach()
 endforeach()
+# The trainer's C API from C99 (libbh07_train), on the tiny models.
+add_test(NAME make_tiny_nolat_model
+  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_nolat.gguf --seed 7 --latents 0 --quiet)
+set_tests_properties(make_tiny_nolat_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+add_executable(bh07_train_c99_test c/train_c99_test.c)
+target_link_libraries(bh07_train_c99_test PRIVATE bh07_train bh07 m)
+set_target_properties(bh07_train_c99_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(bh07_train_c99_test PRIVATE -Wall -Wextra -pedantic -Werror)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/train_c99_work)
+add_test(NAME train_c99_tiny
+  COMMAND bh07_train_c99_test ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
+          ${BH07_TEST_MODELS}/tiny_nolat.gguf ${CMAKE_CURRENT_BINARY_DIR}/train_c99_work)
+set_tests_properties(train_c99_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
+
 # The same program against the static library.
 add_executable(bh07_api_c99_static_test c/api_c99_test.c)
 target_link_libraries(bh07_api_c99_static_test PRIVATE bh07_static)
@@ -118,6 +132,12 @@ add_test(NAME exported_symbols
   COMMAND ${CMAKE_COMMAND} -DLIB=$<TARGET_FILE:bh07> -DABI=${BH07_ABI_VERSION}
           -P ${CMAKE_CURRENT_SOURCE_DIR}/check_symbols.cmake)
 set_tests_properties(exported_symbols PROPERTIES LABELS "unit")
+# libbh07_train: only the trainer's calls (it carries the runtime inside, hidden).
+add_test(NAME exported_symbols_train
+  COMMAND ${CMAKE_COMMAND} -DLIB=$<TARGET_FILE:bh07_train> -DABI=${BH07_ABI_VERSION}
+          -DPREFIX=bh07_train -DMIN=14 -DNAME=libbh07_train
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/check_symbols.cmake)
+set_tests_properties(exported_symbols_train PROPERTIES LABELS "unit")
 
 # Parity against the PyTorch reference (python3-torch): checkpoint -> convert -> golden -> compare.
 if(BH07_PYTHON)
@@ -165,12 +185,8 @@ bh07_parity_pytest(tokenizer_hf test_tokenizer.py
 set_tests_properties(tokenizer_hf PROPERTIES RESOURCE_LOCK npm_dir)
 
 # Trainer layers (src/train/, never in libbh07) against PyTorch autograd.
-add_executable(bh07_train_gradcheck train/gradcheck_main.cpp ../src/train/layers.cpp
-  ../src/train/losses.cpp ../src/train/optimizer.cpp ../src/train/mot_block.cpp
-  ../src/train/heads.cpp ../src/train/vision.cpp ../src/train/resampler.cpp
-  ../src/train/policy_step.cpp ../src/train/param_store.cpp ../src/train/trainer.cpp
-  ../src/train/state_file.cpp ../src/train/export.cpp ../src/tools/presets.cpp)
-target_link_libraries(bh07_train_gradcheck PRIVATE bh07_objects bh07_json)
+add_executable(bh07_train_gradcheck train/gradcheck_main.cpp ../src/tools/presets.cpp)
+target_link_libraries(bh07_train_gradcheck PRIVATE bh07_train_objects bh07_objects bh07_json)
 target_compile_options(bh07_train_gradcheck PRIVATE ${BH07_WARNINGS})
 if(BH07_PYTHON)
   add_test(NAME train_layers_autograd

@@ -17,6 +17,7 @@
 // tokenizer.ggml.* keys. An official checkpoint (config.json without sequence_template) gets the
 // official policy's prompt, built with that tokenizer (tools/official_prompt.h), and so needs
 // one; --prompt-template long|short overrides config.json's prompt_template.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -62,7 +63,7 @@ void usage() {
         stderr,
         "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
         "       bh07-convert --random micro|tiny|wide|full OUT.gguf [--seed N] [--type T]\n"
-        "                    [--layers N] [--keep-f32 PATTERN]... [--quiet]\n"
+        "                    [--layers N] [--latents K] [--keep-f32 PATTERN]... [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
         "                 the second for random presets)\n"
@@ -90,7 +91,7 @@ std::string shape_str(const std::vector<uint64_t> &s) {
 int main(int argc, char **argv) {
     std::string src, out, preset, type = "f32", resize, tokenizer_path, prompt_template, cameras;
     uint64_t seed = 0;
-    long layers = -1, views = -1, frames = -1;
+    long layers = -1, views = -1, frames = -1, latents = -1;
     bool quiet = false;
     std::vector<std::string> pos;
     std::vector<std::string> keep_f32 = {"proprio_encoder_robot.", "action_encoder.",
@@ -112,6 +113,8 @@ int main(int argc, char **argv) {
             seed = std::strtoull(next(), nullptr, 10);
         else if (a == "--layers")
             layers = std::strtol(next(), nullptr, 10);
+        else if (a == "--latents")
+            latents = std::strtol(next(), nullptr, 10);
         else if (a == "--quiet")
             quiet = true;
         else if (a == "--image-resize")
@@ -169,6 +172,14 @@ int main(int argc, char **argv) {
             return 2;
         }
         if (layers > 0) hp.vit.n_layers = hp.llm.n_layers = uint32_t(layers);
+        if (latents == 0) {  // a model without latent queries (and so without their segment)
+            hp.n_latents = 0;
+            hp.sequence.erase(
+                std::remove(hp.sequence.begin(), hp.sequence.end(), Segment::kLatents),
+                hp.sequence.end());
+        } else if (latents > 0) {
+            hp.n_latents = uint32_t(latents < 0x7fffffff ? latents : 0x7fffffff);
+        }
     } else {
         Status st = ckpt.open(src);
         if (!st.ok()) return fail(st);

@@ -15,13 +15,20 @@ std::string short_name(size_t i, int k) {
 }
 }  // namespace
 
-Status save_state(const std::string &path, ParamStore &store, uint64_t steps_done) {
-    if (steps_done > 0xffffffffull)
+Status save_state(const std::string &path, ParamStore &store, const StateInfo &info,
+                  const HParams *hp) {
+    if (info.steps_done > 0xffffffffull)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "%llu steps do not fit the state file",
-                          (unsigned long long)steps_done);
+                          (unsigned long long)info.steps_done);
     gguf::Writer w;
-    w.add_string("general.architecture", "bh07train");
-    w.add_u32("bh07train.steps_done", uint32_t(steps_done));
+    if (hp)
+        hp->write(w);  // general.architecture beingh07 and the model's keys
+    else
+        w.add_string("general.architecture", "bh07train");
+    w.add_u32("bh07train.steps_done", uint32_t(info.steps_done));
+    w.add_u32("bh07train.resampler_blocks", info.resampler_blocks);
+    w.add_u32("bh07train.resampler_heads", info.resampler_heads);
+    w.add_u32("bh07train.resampler_mlp", info.resampler_mlp);
     std::vector<std::string> names;
     std::vector<int32_t> trainable;
     for (const Param &p : store.all()) {
@@ -44,16 +51,32 @@ Status save_state(const std::string &path, ParamStore &store, uint64_t steps_don
     });
 }
 
-Status load_state(const std::string &path, ParamStore &store, uint64_t *steps_done) {
+namespace {
+Status read_info(const gguf::File &f, const std::string &path, StateInfo *info) {
+    if (!f.find("bh07train.steps_done"))
+        return make_error(BH07_ERR_FORMAT, "%s is not a training state", path.c_str());
+    uint32_t steps = 0;
+    BH07_TRY(f.get_u32("bh07train.steps_done", &steps));
+    info->steps_done = steps;
+    BH07_TRY(f.get_u32("bh07train.resampler_blocks", &info->resampler_blocks));
+    BH07_TRY(f.get_u32("bh07train.resampler_heads", &info->resampler_heads));
+    BH07_TRY(f.get_u32("bh07train.resampler_mlp", &info->resampler_mlp));
+    return Status::Ok();
+}
+}  // namespace
+
+Status read_state_info(const std::string &path, HParams *hp, StateInfo *info) {
+    std::unique_ptr<gguf::File> f;
+    BH07_TRY(gguf::File::open(path.c_str(), true, &f));
+    BH07_TRY(read_info(*f, path, info));
+    return with_context(hp->read(*f), path.c_str());
+}
+
+Status load_state(const std::string &path, ParamStore &store, StateInfo *info) {
     std::unique_ptr<gguf::File> f;
     BH07_TRY(gguf::File::open(path.c_str(), false, &f));
-    std::string arch;
-    BH07_TRY(f->get_string("general.architecture", &arch));
-    if (arch != "bh07train")
-        return make_error(BH07_ERR_FORMAT, "%s is not a training state (architecture '%.40s')",
-                          path.c_str(), arch.c_str());
-    uint32_t steps = 0;
-    BH07_TRY(f->get_u32("bh07train.steps_done", &steps));
+    StateInfo got;
+    BH07_TRY(read_info(*f, path, &got));
     std::vector<std::string> names;
     std::vector<int32_t> trainable;
     BH07_TRY(f->get_string_array("bh07train.tensor_names", &names));
@@ -80,7 +103,7 @@ Status load_state(const std::string &path, ParamStore &store, uint64_t *steps_do
     if (matched != store.all().size())
         return make_error(BH07_ERR_FORMAT, "training state: %zu of the model's %zu tensors in %s",
                           matched, store.all().size(), path.c_str());
-    *steps_done = steps;
+    *info = got;
     return Status::Ok();
 }
 

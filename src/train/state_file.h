@@ -8,13 +8,23 @@
 #include <string>
 
 #include "base/status.h"
+#include "model/hparams.h"
 #include "train/param_store.h"
 
 namespace bh07::train {
 
-Status save_state(const std::string &path, ParamStore &store, uint64_t steps_done);
+// The model's hyper-parameters and the resampler's sizes go in too (when hp is given), so a
+// state alone can make a trainer again.
+struct StateInfo {
+    uint64_t steps_done = 0;
+    uint32_t resampler_blocks = 0, resampler_heads = 0, resampler_mlp = 0;
+};
+Status save_state(const std::string &path, ParamStore &store, const StateInfo &info,
+                  const HParams *hp = nullptr);
+// Reads the hyper-parameters and sizes only (to declare the store before load_state).
+Status read_state_info(const std::string &path, HParams *hp, StateInfo *info);
 // Every tensor of the store must be in the file with its shape (FORMAT otherwise); the file's
 // values, moments and flags replace the store's.
-Status load_state(const std::string &path, ParamStore &store, uint64_t *steps_done);
+Status load_state(const std::string &path, ParamStore &store, StateInfo *info);
 
 }  // namespace bh07::train

@@ -227,12 +227,22 @@ void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, Policy
 Trainer::Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss,
                  const OptimConfig &opt)
     : store_(store), d_(d), loss_(loss), opt_(opt) {
-    bind_vision_params(store, "", d.vision, d.policy.Hu, &vp_, &vg_);
-    bind_vision_params(store, "posterior.future_encoder.", d.vision, d.policy.Hu, &fp_, &fg_);
-    bind_policy(store, d.policy, &pp_, &pg_);
+    rebind();
+}
+
+void Trainer::rebind() {
+    bind_vision_params(store_, "", d_.vision, d_.policy.Hu, &vp_, &vg_);
+    bind_vision_params(store_, "posterior.future_encoder.", d_.vision, d_.policy.Hu, &fp_, &fg_);
+    bind_policy(store_, d_.policy, &pp_, &pg_);
 }
 
 LossTerms Trainer::step(std::vector<ImageSample> &batch, ThreadPool &pool) {
+    const LossTerms lt = compute(batch, pool);
+    apply();
+    return lt;
+}
+
+LossTerms Trainer::compute(std::vector<ImageSample> &batch, ThreadPool &pool) {
     const VisionDims &v = d_.vision;
     const int Hu = d_.policy.Hu, T = v.T();
     for (Param &p : store_.all()) std::fill(p.grad.begin(), p.grad.end(), 0.0f);
@@ -259,14 +269,19 @@ LossTerms Trainer::step(std::vector<ImageSample> &batch, ThreadPool &pool) {
         for (size_t i = 0; i < batch[b].images.size(); ++i)
             vision_backward(nullptr, &dframes[b][i * size_t(T) * Hu], vp_, vg_, v, tapes[b][i],
                             pool);
+    return lt;
+}
+
+double Trainer::apply() {
     // Clip over every trainable tensor, then AdamW.
     std::vector<const float *> grads;
     std::vector<size_t> sizes;
     for (Param &p : store_.all())
         if (p.trainable) grads.push_back(p.grad.data()), sizes.push_back(p.size());
-    const float f =
-        clip_factor(global_norm(grads.data(), sizes.data(), int(grads.size())), opt_.max_grad_norm);
+    last_grad_norm_ = global_norm(grads.data(), sizes.data(), int(grads.size()));
+    const float f = clip_factor(last_grad_norm_, opt_.max_grad_norm);
     const double lr = lr_at(opt_, steps_);
+    last_lr_ = lr;
     ++steps_;
     for (Param &p : store_.all()) {
         if (!p.trainable) continue;
@@ -275,7 +290,7 @@ LossTerms Trainer::step(std::vector<ImageSample> &batch, ThreadPool &pool) {
         adamw_update(p.value.data(), p.grad.data(), p.m.data(), p.v.data(), p.size(), steps_, lr,
                      opt_, p.decays());
     }
-    return lt;
+    return last_grad_norm_;
 }
 
 }  // namespace bh07::train

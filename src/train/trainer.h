@@ -49,6 +49,17 @@ class Trainer {
     Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss, const OptimConfig &opt);
     // Forward, backward and one optimiser step; returns the loss terms (before the update).
     LossTerms step(std::vector<ImageSample> &batch, ThreadPool &pool);
+    // The two halves: gradients of the batch (every gradient overwritten), then clipping and the
+    // AdamW update (returns the gradient norm before clipping).
+    LossTerms compute(std::vector<ImageSample> &batch, ThreadPool &pool);
+    double apply();
+    double last_grad_norm() const { return last_grad_norm_; }
+    double last_lr() const { return last_lr_; }
+    const TrainDims &dims() const { return d_; }
+    void set_loss(const LossConfig &c) { loss_ = c; }
+    // Binds the tensors again (after trainable flags change: frozen ones get no gradient).
+    void rebind();
+    ParamStore &store() { return store_; }
     uint64_t steps_done() const { return steps_; }
     void set_steps_done(uint64_t k) { steps_ = k; }  // a resumed state's count
 
@@ -62,6 +73,7 @@ class Trainer {
     VisionParams vp_, fp_;
     VisionGrads vg_, fg_;
     uint64_t steps_ = 0;
+    double last_grad_norm_ = 0, last_lr_ = 0;
 };
 
 }  // namespace train

@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "bh07.h"
+#include "check.h"
 
 /* ------------------------------------------------------------------ allocation counting */
 #if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__) && defined(__GLIBC__)
@@ -74,18 +75,6 @@ static long alloc_count_end(void) {
 #endif
 
 /* ------------------------------------------------------------------ tiny test harness */
-static int g_pass = 0, g_fail = 0;
-#define CHECK(cond, ...)                                \
-    do {                                                \
-        if (cond) {                                     \
-            ++g_pass;                                   \
-        } else {                                        \
-            ++g_fail;                                   \
-            printf("FAIL %s:%d: ", __FILE__, __LINE__); \
-            printf(__VA_ARGS__);                        \
-            printf("\n");                               \
-        }                                               \
-    } while (0)
 
 /* A failing call must return `want` and leave a message on the thread and on the session. */
 #define EXPECT_STATUS(call, want, sess)                                                        \

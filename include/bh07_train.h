@@ -1,0 +1,134 @@
+/* bh07_train.h — the Being-H0.7 trainer's C API (libbh07_train, never part of libbh07).
+ *
+ * A trainer holds every tensor of a model in f32 (value, gradient, AdamW moments) plus the
+ * training-only posterior branch: a frozen future-frame encoder (the context ViT and connector,
+ * copied at create) and a Perceiver resampler whose K outputs pair with the K latent queries.
+ * Each step packs the batch into one sequence with both branches (shared context; prior
+ * [latents; actions]; posterior [future embeddings; actions]), computes
+ *     L = L_FM(prior) + L_FM(post) + w_align L_align + w_norm R_norm + w_rank R_rank
+ * and its gradients by hand-written backward passes, clips, and steps AdamW.
+ *
+ * Rules as in bh07.h: opaque handles; structs carry struct_size (set it to sizeof, or use the
+ * *_init functions); every call returns a bh07_status with a message
+ * (bh07_trainer_last_error, or bh07_train_last_error when there is no trainer); out-parameters are
+ * untouched on failure; a failed call leaves the trainer usable. One trainer is used by one
+ * thread at a time; different trainers are independent. Results are bitwise the same for any
+ * thread count. Steps still allocate their working memory (arenas planned up front are the
+ * trainer issue's next part).
+ */
+#ifndef BH07_TRAIN_H
+#define BH07_TRAIN_H
+
+#include "bh07.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BH07_TRAIN_ABI_VERSION 1
+
+typedef struct bh07_trainer bh07_trainer;
+
+/* How to train. Zeros in the "0:" fields mean the default written beside them. */
+typedef struct bh07_train_params {
+    uint32_t struct_size;
+    int32_t n_threads;    /* 0: the hardware's                                            */
+    uint64_t seed;        /* noise, times, R_rank's projections, the resampler's init    */
+    uint64_t total_steps; /* the schedule's length (1 .. 2^32-1); default 1000           */
+    /* AdamW and its schedule (the official defaults): lr 1e-4, betas 0.9 / 0.999, eps 1e-8,
+     * weight decay 1e-5 on tensors of two or more dimensions, warm-up min(warmup_ratio *
+     * total_steps, warmup_steps) = min(5 %, 2000) steps, then cosine to min_lr 1e-7; clipping
+     * of the global gradient norm at 1.0. */
+    float lr, beta1, beta2, adam_eps, weight_decay, max_grad_norm, min_lr, warmup_ratio;
+    uint32_t warmup_steps;
+    /* Loss weights (the paper's): w_align 1e-3, w_norm 1e-4, w_rank 1e-4. */
+    float w_align, w_norm, w_rank;
+    float tau;             /* R_norm's floor on a latent state's norm; 0: sqrt(latent_dim)  */
+    uint32_t align_layers; /* L_align over the last layers; 0: 9/28 of them, at least 1     */
+    uint32_t rank_dim;     /* R_rank's projection width; 0: min(16, latent_dim)             */
+    uint32_t resampler_blocks, resampler_heads, resampler_mlp; /* 0: 2, the LLM's heads, 4x */
+} bh07_train_params;
+#define BH07_TRAIN_PARAMS_MIN_SIZE (offsetof(bh07_train_params, resampler_mlp) + sizeof(uint32_t))
+/* Fills the defaults above (as zeros where "0:" says so). */
+BH07_API void bh07_train_params_init(bh07_train_params *params);
+
+/* A trainer from a runtime model file (f32, f16 or bf16; the paper's sequence layout with latent
+ * queries). Statuses: IO, FORMAT (as bh07_model_load), UNSUPPORTED (quantised weights, a
+ * sequence template with fixed runs), INVALID_ARGUMENT (no latent queries: nothing for the
+ * posterior to pair with; bad params). The posterior is initialised from params.seed. */
+BH07_API bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params *params,
+                                         bh07_trainer **out_trainer);
+/* A trainer from a state file of bh07_trainer_save_state: tensors, moments and step count as
+ * saved; params give the rest (the schedule, weights, threads; its resampler sizes must match). */
+BH07_API bh07_status bh07_trainer_resume(const char *state_path, const bh07_train_params *params,
+                                         bh07_trainer **out_trainer);
+/* NULL is a no-op. */
+BH07_API void bh07_trainer_free(bh07_trainer *trainer);
+/* Message of the trainer's last failed call ("" if none; "" for NULL). */
+BH07_API const char *bh07_trainer_last_error(const bh07_trainer *trainer);
+/* Message of this thread's last failed trainer call, with or without a trainer (never NULL). */
+BH07_API const char *bh07_train_last_error(void);
+
+/* One training sample. Context images: n_views * n_frames of them, oldest frame first, then by
+ * view (the model's window); future images: 1 .. 64 frames after the chunk starts. Images are
+ * preprocessed as the runtime does (bh07_context_push_image); image.view is not read. */
+typedef struct bh07_train_sample {
+    uint32_t struct_size;
+    const int32_t *text_ids; /* the instruction, n_text ids below vocab_size              */
+    uint32_t n_text;
+    const bh07_image *images; /* n_images == n_views * n_frames                           */
+    uint32_t n_images;
+    const bh07_image *future_images;
+    uint32_t n_future;
+    const float *state;       /* state_dim values                                          */
+    const float *actions;     /* chunk_len * action_dim, row-major, the chunk to learn     */
+    const float *action_mask; /* the same size, 1 where a slot is the robot's; NULL: all 1 */
+} bh07_train_sample;
+#define BH07_TRAIN_SAMPLE_MIN_SIZE (offsetof(bh07_train_sample, action_mask) + sizeof(void *))
+
+typedef struct bh07_train_losses {
+    uint32_t struct_size;
+    float total, fm_prior, fm_post, align, norm, rank; /* the loss and its terms (unweighted) */
+    float grad_norm; /* before clipping (bh07_trainer_step only; 0 after compute)           */
+    float lr;        /* the learning rate the step used                                      */
+    uint64_t step;   /* optimiser steps done after the call                                  */
+} bh07_train_losses;
+#define BH07_TRAIN_LOSSES_MIN_SIZE (offsetof(bh07_train_losses, step) + sizeof(uint64_t))
+
+/* Loss and gradients of a batch of n samples (1 .. 64), gradients overwritten; no update. The
+ * noise and time of sample i at step k, and R_rank's projection, come from params.seed's
+ * counter-based stream: the same (seed, step, batch) gives the same gradients.
+ * INVALID_ARGUMENT for NULL or wrong-length arrays, NaN/Inf or values over
+ * BH07_MAX_INPUT_MAGNITUDE, token ids outside the vocabulary, a wrong image count or size;
+ * NUMERIC when the loss or a gradient is not finite (nothing is updated). */
+BH07_API bh07_status bh07_trainer_compute(bh07_trainer *trainer, const bh07_train_sample *batch,
+                                          uint32_t n, bh07_train_losses *out_losses);
+/* compute, then clipping and one AdamW step. */
+BH07_API bh07_status bh07_trainer_step(bh07_trainer *trainer, const bh07_train_sample *batch,
+                                       uint32_t n, bh07_train_losses *out_losses);
+
+/* Tensors by their checkpoint names (the runtime's, plus posterior.future_encoder.* and
+ * posterior.resampler.*). size: the element count; get/set copy exactly n floats (n must be
+ * the size); the gradient is the last compute's. INVALID_ARGUMENT for an unknown name. */
+BH07_API bh07_status bh07_trainer_param_size(bh07_trainer *trainer, const char *name, size_t *n);
+BH07_API bh07_status bh07_trainer_get_param(bh07_trainer *trainer, const char *name, float *out,
+                                            size_t n);
+BH07_API bh07_status bh07_trainer_set_param(bh07_trainer *trainer, const char *name,
+                                            const float *values, size_t n);
+BH07_API bh07_status bh07_trainer_get_grad(bh07_trainer *trainer, const char *name, float *out,
+                                           size_t n);
+/* Trains or freezes every tensor whose name contains pattern (the future encoder stays frozen);
+ * *n_matched tells how many matched: INVALID_ARGUMENT when none did. */
+BH07_API bh07_status bh07_trainer_set_trainable(bh07_trainer *trainer, const char *pattern,
+                                                int trainable, uint32_t *n_matched);
+
+/* The whole state (tensors, moments, trainable flags, step count) in one file. */
+BH07_API bh07_status bh07_trainer_save_state(bh07_trainer *trainer, const char *path);
+/* A runtime model (f32 GGUF for bh07_model_load): the posterior is left out. */
+BH07_API bh07_status bh07_trainer_export(bh07_trainer *trainer, const char *path);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BH07_TRAIN_H */

@@ -1,0 +1,509 @@
+// The extern "C" layer of bh07_train.h over train::Trainer.
+#include <Eigen/Dense>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <new>
+#include <string>
+#include <thread>
+
+#include "api/struct_io.h"
+#include "base/half.h"
+#include "bh07_train.h"
+#include "core/arena.h"
+#include "core/rng.h"
+#include "core/thread_pool.h"
+#include "format/gguf.h"
+#include "model/image_preprocess.h"
+#include "model/tensor_names.h"
+#include "train/export.h"
+#include "train/state_file.h"
+#include "train/trainer.h"
+
+using namespace bh07;
+using api::read_struct;
+using api::write_struct;
+
+struct bh07_trainer {
+    HParams hp;
+    train::ParamStore store;
+    std::unique_ptr<train::Trainer> trainer;
+    std::unique_ptr<ThreadPool> pool;
+    train::LossConfig loss;
+    train::OptimConfig opt;
+    train::StateInfo info;
+    uint64_t seed = 0;
+    std::vector<float> projection;
+    Arena resize_arena;
+    ResizeScratch resize;
+    char last_error[256] = {0};
+};
+
+namespace {
+
+thread_local char t_last_error[256] = {0};
+
+bh07_status fail(const Status &st, bh07_trainer *t = nullptr) {
+    std::memcpy(t_last_error, st.message, sizeof(t_last_error));
+    t_last_error[sizeof(t_last_error) - 1] = 0;
+    if (t) std::memcpy(t->last_error, t_last_error, sizeof(t->last_error));
+    return st.code;
+}
+
+template <class F>
+bh07_status guarded(bh07_trainer *t, F &&f) {
+    try {
+        Status st = f();
+        return st.ok() ? BH07_OK : fail(st, t);
+    } catch (const std::bad_alloc &) {
+        return fail(make_error(BH07_ERR_OUT_OF_MEMORY, "out of memory"), t);
+    } catch (const std::exception &e) {
+        return fail(make_error(BH07_ERR_INTERNAL, "internal error: %s", e.what()), t);
+    }
+}
+
+Status null_arg(const char *what) {
+    return make_error(BH07_ERR_INVALID_ARGUMENT, "%s is NULL", what);
+}
+
+bool finite_bounded(const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+        if (!(std::fabs(x[i]) <= BH07_MAX_INPUT_MAGNITUDE)) return false;
+    return true;
+}
+
+// The resolved parameters: defaults for zeros, bounds checked.
+Status resolve(const bh07_train_params *in, const HParams &hp, bh07_train_params *p) {
+    bh07_train_params_init(p);
+    if (in) BH07_TRY(read_struct(in, BH07_TRAIN_PARAMS_MIN_SIZE, "bh07_train_params", p));
+    const uint32_t Hu = hp.llm.und_dim;
+    if (p->tau == 0) p->tau = std::sqrt(float(Hu));
+    if (p->align_layers == 0) p->align_layers = std::max(1u, (hp.llm.n_layers * 9 + 14) / 28);
+    if (p->rank_dim == 0) p->rank_dim = std::min(16u, Hu);
+    if (p->resampler_blocks == 0) p->resampler_blocks = 2;
+    if (p->resampler_heads == 0) p->resampler_heads = hp.llm.n_heads;
+    if (p->resampler_mlp == 0) p->resampler_mlp = 4 * Hu;
+    auto bad = [](const char *what) {
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "bh07_train_params: %s", what);
+    };
+    if (p->n_threads < 0 || p->n_threads > BH07_MAX_THREADS) return bad("n_threads out of range");
+    if (p->total_steps < 1 || p->total_steps > 0xffffffffull) return bad("total_steps 1 .. 2^32-1");
+    for (float f : {p->lr, p->beta1, p->beta2, p->adam_eps, p->weight_decay, p->max_grad_norm,
+                    p->min_lr, p->warmup_ratio, p->w_align, p->w_norm, p->w_rank, p->tau})
+        if (!(f >= 0 && f <= 1e6f)) return bad("a rate, weight or bound is negative, NaN or huge");
+    if (p->beta1 >= 1 || p->beta2 >= 1) return bad("betas must lie below 1");
+    if (p->align_layers > hp.llm.n_layers) return bad("align_layers exceeds the model's layers");
+    if (p->rank_dim > Hu) return bad("rank_dim exceeds the latent width");
+    if (p->resampler_blocks > 64 || p->resampler_mlp > BH07_MAX_MLP || p->resampler_heads == 0 ||
+        Hu % p->resampler_heads != 0)
+        return bad("resampler sizes (blocks <= 64, heads dividing the width, mlp bounded)");
+    return Status::Ok();
+}
+
+// What the trainer computes: the paper's layout, latent queries, CLS and layer scale, pixel
+// shuffle 2; anything else is refused by name.
+Status check_trainable(const HParams &hp) {
+    const std::vector<Segment> paper = {Segment::kText, Segment::kObs, Segment::kState,
+                                        Segment::kLatents, Segment::kActions};
+    if (hp.n_latents == 0)
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "the model has no latent queries: the posterior has nothing to pair "
+                          "with (train a Being-H0.7 model)");
+    if (hp.sequence != paper)
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "the trainer runs the paper's sequence (text, "
+                          "obs, state, latents, actions); this model has another template");
+    if (!hp.vit.use_cls || !hp.vit.layer_scale || hp.vit.shuffle != 2 || hp.action_bidirectional)
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "the trainer needs a CLS token, layer scale, "
+                          "pixel shuffle 2 and causal actions");
+    return Status::Ok();
+}
+
+train::TrainDims dims_of(const HParams &hp, const bh07_train_params &p) {
+    train::TrainDims d;
+    train::PolicyDims &q = d.policy;
+    const LlmParams &l = hp.llm;
+    q.Hu = int(l.und_dim), q.Ha = int(l.act_dim), q.Fu = int(l.und_mlp), q.Fa = int(l.act_mlp);
+    q.H = int(l.n_heads), q.Hk = int(l.n_kv_heads), q.D = int(l.head_dim), q.L = int(l.n_layers);
+    q.K = int(hp.n_latents), q.T = int(hp.chunk_len), q.A = int(hp.action_dim);
+    q.Sd = int(hp.state_dim), q.vocab = int(l.vocab_size), q.eps = l.rms_eps,
+    q.theta = l.rope_theta;
+    q.resampler.K = q.K, q.resampler.Hu = q.Hu, q.resampler.heads = int(p.resampler_heads);
+    q.resampler.Fr = int(p.resampler_mlp), q.resampler.blocks = int(p.resampler_blocks);
+    const VitParams &v = hp.vit;
+    d.vision.S = int(v.image_size), d.vision.p = int(v.patch_size), d.vision.D = int(v.dim);
+    d.vision.F = int(v.mlp_dim), d.vision.heads = int(v.n_heads), d.vision.layers = int(v.n_layers);
+    d.vision.Hu = q.Hu, d.vision.ln_eps = v.ln_eps, d.vision.conn_eps = l.connector_ln_eps;
+    return d;
+}
+
+// Everything but the tensors: pool, losses, optimiser, the preprocessing scratch.
+Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
+    int threads = p.n_threads ? p.n_threads : int(std::thread::hardware_concurrency());
+    t->pool.reset(new ThreadPool(threads > 0 ? std::min(threads, BH07_MAX_THREADS) : 1));
+    t->seed = p.seed;
+    t->loss.w_align = p.w_align, t->loss.w_norm = p.w_norm, t->loss.w_rank = p.w_rank;
+    t->loss.tau = p.tau, t->loss.align_layers = int(p.align_layers), t->loss.n = int(p.rank_dim);
+    t->opt.lr = p.lr, t->opt.beta1 = p.beta1, t->opt.beta2 = p.beta2, t->opt.eps = p.adam_eps;
+    t->opt.weight_decay = p.weight_decay, t->opt.max_grad_norm = p.max_grad_norm;
+    t->opt.min_lr = p.min_lr, t->opt.warmup_ratio = p.warmup_ratio;
+    t->opt.warmup_steps = p.warmup_steps, t->opt.total_steps = p.total_steps;
+    t->info.resampler_blocks = p.resampler_blocks, t->info.resampler_heads = p.resampler_heads;
+    t->info.resampler_mlp = p.resampler_mlp;
+    Arena counting;
+    t->resize.plan(counting, t->hp.vit);
+    if (!t->resize_arena.allocate(counting.used()))
+        return make_error(BH07_ERR_OUT_OF_MEMORY, "preprocessing scratch");
+    t->resize.plan(t->resize_arena, t->hp.vit);
+    t->trainer.reset(new train::Trainer(t->store, dims_of(t->hp, p), t->loss, t->opt));
+    t->trainer->set_steps_done(t->info.steps_done);
+    return Status::Ok();
+}
+
+// A model tensor as f32 (f32, f16, bf16 files; quantised ones are refused).
+Status read_f32(const gguf::File &f, const std::string &official, train::Param &p) {
+    const std::string name = gguf_tensor_name(official);
+    const gguf::TensorInfo *t = f.tensor(name);
+    if (!t || t->n_elems != p.size())
+        return make_error(BH07_ERR_FORMAT, "the model has no tensor %s of %zu values", name.c_str(),
+                          p.size());
+    if (t->type == gguf::GGML_F32) {
+        std::memcpy(p.value.data(), t->data, p.size() * sizeof(float));
+    } else if (t->type == gguf::GGML_F16 || t->type == gguf::GGML_BF16) {
+        const uint16_t *h = reinterpret_cast<const uint16_t *>(t->data);
+        for (size_t i = 0; i < p.size(); ++i)
+            p.value[i] = t->type == gguf::GGML_F16 ? f16_to_f32(h[i]) : bf16_to_f32(h[i]);
+    } else {
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "%s is quantised: train from an f32, f16 or bf16 "
+                          "model",
+                          name.c_str());
+    }
+    return Status::Ok();
+}
+
+// The resampler's start: its queries the model's latent queries (Z starts where Q is), its
+// LayerNorms identity, its matrices N(0, 1/fan_in) from the seed, its biases zero.
+void init_resampler(bh07_trainer *t) {
+    train::ParamStore &s = t->store;
+    uint64_t stream = 0;
+    for (train::Param &p : s.all()) {
+        if (p.name.rfind("posterior.resampler.", 0) != 0) continue;
+        const bool norm = p.name.find(".ln_") != std::string::npos ||
+                          p.name.rfind("posterior.resampler.ln_out", 0) == 0;
+        if (p.name == "posterior.resampler.queries") {
+            p.value = s.find("latent_queries")->value;
+        } else if (p.shape.size() == 2) {
+            normal_noise(mix64(t->seed ^ 0x5245534D504C5231ull), p.value.data(), p.size(), stream);
+            stream += p.size();
+            const float scale = 1.0f / std::sqrt(float(p.shape[1]));
+            for (float &x : p.value) x *= scale;
+        } else {
+            std::fill(p.value.begin(), p.value.end(),
+                      norm && p.name.find(".weight") != std::string::npos ? 1.0f : 0.0f);
+        }
+    }
+}
+
+Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t index,
+                      train::ImageSample *out) {
+    const HParams &hp = t->hp;
+    bh07_train_sample x;
+    std::memset(&x, 0, sizeof(x));
+    BH07_TRY(read_struct(in, BH07_TRAIN_SAMPLE_MIN_SIZE, "bh07_train_sample", &x));
+    auto bad = [index](const char *what) {
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "sample %u: %s", index, what);
+    };
+    if (x.n_text > BH07_MAX_TEXT_TOKENS) return bad("more than BH07_MAX_TEXT_TOKENS ids");
+    if (x.n_text && !x.text_ids) return bad("text_ids is NULL");
+    for (uint32_t i = 0; i < x.n_text; ++i)
+        if (x.text_ids[i] < 0 || uint32_t(x.text_ids[i]) >= hp.llm.vocab_size)
+            return bad("a token id lies outside the vocabulary");
+    if (x.n_images != hp.n_views * hp.n_frames) return bad("n_images must be n_views * n_frames");
+    if (x.n_future < 1 || x.n_future > 64) return bad("n_future must lie in 1 .. 64");
+    if (!x.images || !x.future_images || !x.state || !x.actions)
+        return bad("images, future_images, state or actions is NULL");
+    const size_t n = size_t(hp.chunk_len) * hp.action_dim;
+    if (!finite_bounded(x.state, hp.state_dim) || !finite_bounded(x.actions, n))
+        return bad("state or actions hold NaN/Inf or values over BH07_MAX_INPUT_MAGNITUDE");
+    if (x.action_mask)
+        for (size_t i = 0; i < n; ++i)
+            if (x.action_mask[i] != 0.0f && x.action_mask[i] != 1.0f)
+                return bad("action_mask holds values other than 0 and 1");
+    const size_t side = hp.vit.image_size, img = 3 * side * side;
+    auto image = [&](const bh07_image &im, std::vector<float> *dst) -> Status {
+        bh07_image m;
+        std::memset(&m, 0, sizeof(m));
+        BH07_TRY(read_struct(&im, BH07_IMAGE_MIN_SIZE, "bh07_image", &m));
+        if (!m.rgb || m.width == 0 || m.height == 0 || m.width > BH07_MAX_IMAGE_SIDE ||
+            m.height > BH07_MAX_IMAGE_SIDE)
+            return bad("an image is NULL or of a size outside 1 .. BH07_MAX_IMAGE_SIDE");
+        const uint64_t stride = m.stride_bytes ? m.stride_bytes : uint64_t(m.width) * 3;
+        if (stride < uint64_t(m.width) * 3) return bad("an image's stride is below width * 3");
+        dst->resize(img);
+        preprocess_image(m.rgb, m.width, m.height, size_t(stride), hp.vit, t->resize, dst->data());
+        return Status::Ok();
+    };
+    out->images.resize(x.n_images), out->future_images.resize(x.n_future);
+    for (uint32_t i = 0; i < x.n_images; ++i) BH07_TRY(image(x.images[i], &out->images[i]));
+    for (uint32_t i = 0; i < x.n_future; ++i)
+        BH07_TRY(image(x.future_images[i], &out->future_images[i]));
+    train::TrainSample &s = out->s;
+    s.text.assign(x.text_ids, x.text_ids + x.n_text);
+    s.state.assign(x.state, x.state + hp.state_dim);
+    s.a.assign(x.actions, x.actions + n);
+    s.mask = x.action_mask ? std::vector<float>(x.action_mask, x.action_mask + n)
+                           : std::vector<float>(n, 1.0f);
+    // Noise and time of this sample at this step, from the seed's counter-based stream:
+    // t = (0.999 - x) / 0.999 with x ~ Beta(1.5, 1) = u^(1/1.5) (Being-H0.5's sample_time).
+    const uint64_t step_seed =
+        mix64(t->seed + 0x9E3779B97F4A7C15ull * (t->trainer->steps_done() + 1));
+    s.eps.resize(n);
+    normal_noise(step_seed, s.eps.data(), n, uint64_t(index) * n);
+    const uint64_t h = mix64(step_seed ^ (0xC2B2AE3D27D4EB4Full + index));
+    const double u = (double(h >> 11) + 0.5) * 0x1.0p-53;
+    s.t = float((0.999 - std::pow(u, 1.0 / 1.5)) / 0.999);
+    return Status::Ok();
+}
+
+// R_rank's projection of this step: an orthonormal basis of a random rank_dim subspace.
+void draw_projection(bh07_trainer *t) {
+    const int Hu = int(t->hp.llm.und_dim), n = t->loss.n;
+    const uint64_t step_seed =
+        mix64(t->seed + 0x9E3779B97F4A7C15ull * (t->trainer->steps_done() + 1));
+    std::vector<float> g(size_t(Hu) * n);
+    normal_noise(mix64(step_seed ^ 0x50524F4A45435431ull), g.data(), g.size());
+    Eigen::MatrixXd M(Hu, n);
+    for (int i = 0; i < Hu; ++i)
+        for (int j = 0; j < n; ++j) M(i, j) = g[size_t(i) * n + j];
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr(M);
+    const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(Hu, n);
+    t->projection.resize(g.size());
+    for (int i = 0; i < Hu; ++i)
+        for (int j = 0; j < n; ++j) t->projection[size_t(i) * n + j] = float(Q(i, j));
+    t->loss.P = t->projection.data();
+}
+
+bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
+                            bh07_train_losses *out, bool step) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!batch) return null_arg("batch");
+        if (!out) return null_arg("out_losses");
+        if (n < 1 || n > 64) return make_error(BH07_ERR_INVALID_ARGUMENT, "n is %u (1 .. 64)", n);
+        BH07_TRY(api::check_struct_size(out->struct_size, BH07_TRAIN_LOSSES_MIN_SIZE,
+                                        "bh07_train_losses"));
+        std::vector<train::ImageSample> samples(n);
+        for (uint32_t i = 0; i < n; ++i) BH07_TRY(convert_sample(t, &batch[i], i, &samples[i]));
+        draw_projection(t);
+        t->trainer->set_loss(t->loss);
+        const train::LossTerms lt = t->trainer->compute(samples, *t->pool);
+        for (train::Param &p : t->store.all())
+            for (float g : p.grad)
+                if (!std::isfinite(g))
+                    return make_error(BH07_ERR_NUMERIC,
+                                      "the gradient of %s is not finite; "
+                                      "nothing was updated",
+                                      p.name.c_str());
+        if (!std::isfinite(lt.total))
+            return make_error(BH07_ERR_NUMERIC, "the loss is not finite; nothing was updated");
+        bh07_train_losses l;
+        std::memset(&l, 0, sizeof(l));
+        l.total = lt.total, l.fm_prior = lt.fm_prior, l.fm_post = lt.fm_post;
+        l.align = lt.align, l.norm = lt.norm, l.rank = lt.rank;
+        l.lr = float(train::lr_at(t->opt, t->trainer->steps_done()));
+        if (step) l.grad_norm = float(t->trainer->apply());
+        l.step = t->trainer->steps_done();
+        return write_struct(l, BH07_TRAIN_LOSSES_MIN_SIZE, "bh07_train_losses", out);
+    });
+}
+
+Status find_param(bh07_trainer *t, const char *name, size_t n, train::Param **out) {
+    if (!name) return null_arg("name");
+    train::Param *p = t->store.find(name);
+    if (!p) return make_error(BH07_ERR_INVALID_ARGUMENT, "no tensor named '%.120s'", name);
+    if (n != p->size())
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "%s has %zu values, n is %zu", name, p->size(),
+                          n);
+    *out = p;
+    return Status::Ok();
+}
+
+// A tensor's values or gradient into the caller's n floats.
+bh07_status copy_out(bh07_trainer *t, const char *name, float *out, size_t n,
+                     std::vector<float> train::Param::*field) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        train::Param *p = nullptr;
+        BH07_TRY(find_param(t, name, n, &p));
+        if (!out) return null_arg("out");
+        std::memcpy(out, (p->*field).data(), n * sizeof(float));
+        return Status::Ok();
+    });
+}
+
+}  // namespace
+
+extern "C" {
+
+void bh07_train_params_init(bh07_train_params *p) {
+    if (!p) return;
+    std::memset(p, 0, sizeof(*p));
+    p->struct_size = sizeof(*p);
+    p->total_steps = 1000;
+    p->lr = 1e-4f, p->beta1 = 0.9f, p->beta2 = 0.999f, p->adam_eps = 1e-8f;
+    p->weight_decay = 1e-5f, p->max_grad_norm = 1.0f, p->min_lr = 1e-7f, p->warmup_ratio = 0.05f;
+    p->warmup_steps = 2000;
+    p->w_align = 1e-3f, p->w_norm = 1e-4f, p->w_rank = 1e-4f;
+}
+
+bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params *params,
+                                bh07_trainer **out) {
+    return guarded(nullptr, [&]() -> Status {
+        if (!model_path) return null_arg("model_path");
+        if (!out) return null_arg("out_trainer");
+        std::unique_ptr<bh07_trainer> t(new bh07_trainer());
+        std::unique_ptr<gguf::File> f;
+        BH07_TRY(gguf::File::open(model_path, true, &f));
+        BH07_TRY(with_context(t->hp.read(*f), model_path));
+        BH07_TRY(check_trainable(t->hp));
+        bh07_train_params p;
+        BH07_TRY(resolve(params, t->hp, &p));
+        const train::TrainDims d = dims_of(t->hp, p);
+        train::declare_params(t->store, d);
+        for (train::Param &prm : t->store.all()) {
+            if (prm.name.rfind("posterior.", 0) == 0) continue;
+            BH07_TRY(read_f32(*f, prm.name, prm));
+        }
+        for (train::Param &prm : t->store.all())  // the future encoder: the context one, copied
+            if (prm.name.rfind("posterior.future_encoder.", 0) == 0)
+                prm.value = t->store.find(prm.name.substr(25))->value;
+        init_resampler(t.get());
+        BH07_TRY(finish_setup(t.get(), p));
+        *out = t.release();
+        return Status::Ok();
+    });
+}
+
+bh07_status bh07_trainer_resume(const char *state_path, const bh07_train_params *params,
+                                bh07_trainer **out) {
+    return guarded(nullptr, [&]() -> Status {
+        if (!state_path) return null_arg("state_path");
+        if (!out) return null_arg("out_trainer");
+        std::unique_ptr<bh07_trainer> t(new bh07_trainer());
+        train::StateInfo info;
+        BH07_TRY(train::read_state_info(state_path, &t->hp, &info));
+        BH07_TRY(check_trainable(t->hp));
+        bh07_train_params p;
+        BH07_TRY(resolve(params, t->hp, &p));
+        p.resampler_blocks = info.resampler_blocks, p.resampler_heads = info.resampler_heads;
+        p.resampler_mlp = info.resampler_mlp;
+        train::declare_params(t->store, dims_of(t->hp, p));
+        BH07_TRY(train::load_state(state_path, t->store, &info));
+        t->info = info;
+        BH07_TRY(finish_setup(t.get(), p));
+        *out = t.release();
+        return Status::Ok();
+    });
+}
+
+void bh07_trainer_free(bh07_trainer *t) {
+    delete t;
+}
+
+const char *bh07_trainer_last_error(const bh07_trainer *t) {
+    return t ? t->last_error : "";
+}
+
+const char *bh07_train_last_error(void) {
+    return t_last_error;
+}
+
+bh07_status bh07_trainer_compute(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
+                                 bh07_train_losses *out) {
+    return compute_or_step(t, batch, n, out, false);
+}
+
+bh07_status bh07_trainer_step(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
+                              bh07_train_losses *out) {
+    return compute_or_step(t, batch, n, out, true);
+}
+
+bh07_status bh07_trainer_param_size(bh07_trainer *t, const char *name, size_t *n) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!name) return null_arg("name");
+        if (!n) return null_arg("n");
+        train::Param *p = t->store.find(name);
+        if (!p) return make_error(BH07_ERR_INVALID_ARGUMENT, "no tensor named '%.120s'", name);
+        *n = p->size();
+        return Status::Ok();
+    });
+}
+
+bh07_status bh07_trainer_get_param(bh07_trainer *t, const char *name, float *out, size_t n) {
+    return copy_out(t, name, out, n, &train::Param::value);
+}
+
+bh07_status bh07_trainer_get_grad(bh07_trainer *t, const char *name, float *out, size_t n) {
+    return copy_out(t, name, out, n, &train::Param::grad);
+}
+
+bh07_status bh07_trainer_set_param(bh07_trainer *t, const char *name, const float *values,
+                                   size_t n) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        train::Param *p = nullptr;
+        BH07_TRY(find_param(t, name, n, &p));
+        if (!values) return null_arg("values");
+        for (size_t i = 0; i < n; ++i)
+            if (!std::isfinite(values[i]))
+                return make_error(BH07_ERR_INVALID_ARGUMENT, "values[%zu] is not finite", i);
+        std::memcpy(p->value.data(), values, n * sizeof(float));
+        return Status::Ok();
+    });
+}
+
+bh07_status bh07_trainer_set_trainable(bh07_trainer *t, const char *pattern, int trainable,
+                                       uint32_t *n_matched) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!pattern) return null_arg("pattern");
+        uint32_t matched = 0;
+        for (train::Param &p : t->store.all()) {
+            if (p.name.find(pattern) == std::string::npos) continue;
+            if (p.name.rfind("posterior.future_encoder.", 0) == 0) continue;  // always frozen
+            ++matched;
+        }
+        if (matched == 0)
+            return make_error(BH07_ERR_INVALID_ARGUMENT, "no trainable tensor matches '%.120s'",
+                              pattern);
+        for (train::Param &p : t->store.all())
+            if (p.name.find(pattern) != std::string::npos &&
+                p.name.rfind("posterior.future_encoder.", 0) != 0)
+                p.trainable = trainable != 0;
+        t->trainer->rebind();  // gradients of frozen tensors are not computed
+        if (n_matched) *n_matched = matched;
+        return Status::Ok();
+    });
+}
+
+bh07_status bh07_trainer_save_state(bh07_trainer *t, const char *path) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!path) return null_arg("path");
+        t->info.steps_done = t->trainer->steps_done();
+        return train::save_state(path, t->store, t->info, &t->hp);
+    });
+}
+
+bh07_status bh07_trainer_export(bh07_trainer *t, const char *path) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!path) return null_arg("path");
+        return train::export_model(path, t->hp, t->store);
+    });
+}
+
+}  // extern "C"

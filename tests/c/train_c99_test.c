@@ -1,0 +1,245 @@
+/* The trainer's C API from C99 (libbh07_train) on the tiny model: create, steps on a synthetic
+ * batch, gradients by name, bad input leaving the trainer usable, bitwise determinism across
+ * thread counts, save/resume equal to never stopping, and export to a model the runtime loads.
+ *
+ *   bh07_train_c99_test TINY.gguf TINY_Q8_0.gguf NO_LATENTS.gguf WORK_DIR */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bh07.h"
+#include "check.h"
+#include "bh07_train.h"
+
+
+enum { W = 40, H = 30, MAXI = 8 };
+static uint8_t g_rgb[MAXI + 2][W * H * 3];
+static bh07_image g_img[MAXI], g_fut[2];
+static float g_state[2][4096], g_actions[2][8 * 4096];
+static int32_t g_text[2][5];
+static bh07_model_info g_info;
+
+static void make_batch(bh07_train_sample *batch, uint32_t n_images) {
+    uint32_t s, i, j;
+    for (i = 0; i < MAXI + 2; ++i)
+        for (j = 0; j < W * H * 3; ++j) g_rgb[i][j] = (uint8_t)((j * 13 + i * 71 + j / 9) & 0xff);
+    for (i = 0; i < MAXI; ++i) {
+        g_img[i].struct_size = sizeof(bh07_image);
+        g_img[i].view = 0;
+        g_img[i].width = W;
+        g_img[i].height = H;
+        g_img[i].stride_bytes = 0;
+        g_img[i].rgb = g_rgb[i];
+    }
+    for (i = 0; i < 2; ++i) {
+        g_fut[i] = g_img[0];
+        g_fut[i].rgb = g_rgb[MAXI + i];
+    }
+    for (s = 0; s < 2; ++s) {
+        for (i = 0; i < g_info.state_dim; ++i) g_state[s][i] = (float)sin(0.3 * i + s);
+        for (i = 0; i < g_info.chunk_len * g_info.action_dim; ++i)
+            g_actions[s][i] = (float)cos(0.07 * i + s);
+        for (i = 0; i < 5; ++i) g_text[s][i] = (int32_t)((7 * i + 3 * s + 1) % g_info.vocab_size);
+        memset(&batch[s], 0, sizeof(batch[s]));
+        batch[s].struct_size = sizeof(bh07_train_sample);
+        batch[s].text_ids = g_text[s];
+        batch[s].n_text = s ? 5 : 3;
+        batch[s].images = g_img;
+        batch[s].n_images = n_images;
+        batch[s].future_images = g_fut;
+        batch[s].n_future = s ? 2 : 1;
+        batch[s].state = g_state[s];
+        batch[s].actions = g_actions[s];
+        batch[s].action_mask = NULL;
+    }
+}
+
+static bh07_trainer *make(const char *path, int threads) {
+    bh07_train_params p;
+    bh07_trainer *t = NULL;
+    bh07_train_params_init(&p);
+    p.n_threads = threads;
+    p.seed = 42;
+    p.total_steps = 10;
+    p.lr = 1e-3f;
+    if (bh07_trainer_create(path, &p, &t) != BH07_OK) {
+        printf("create: %s\n", bh07_train_last_error());
+        exit(1);
+    }
+    return t;
+}
+
+static int same_param(bh07_trainer *a, bh07_trainer *b, const char *name) {
+    size_t n = 0, i;
+    float *x, *y;
+    int same = 1;
+    if (bh07_trainer_param_size(a, name, &n) != BH07_OK) return 0;
+    x = (float *)malloc(n * sizeof(float));
+    y = (float *)malloc(n * sizeof(float));
+    bh07_trainer_get_param(a, name, x, n);
+    bh07_trainer_get_param(b, name, y, n);
+    for (i = 0; i < n; ++i) same &= memcmp(&x[i], &y[i], sizeof(float)) == 0;
+    free(x);
+    free(y);
+    return same;
+}
+
+int main(int argc, char **argv) {
+    bh07_model *model = NULL;
+    bh07_trainer *t, *t2, *t3, *sentinel = (bh07_trainer *)&g_pass;
+    bh07_train_sample batch[2];
+    bh07_train_losses l, l2;
+    bh07_train_params p;
+    bh07_status st;
+    size_t n = 0;
+    float *grad;
+    char path[1024];
+    uint32_t matched = 0;
+    int i;
+    const char *probe = "language_model.model.layers.0.mlp_mot_gen.down_proj.weight";
+    if (argc < 5) {
+        fprintf(stderr, "usage: %s TINY.gguf TINY_Q8_0.gguf NO_LATENTS.gguf WORK_DIR\n", argv[0]);
+        return 2;
+    }
+    if (bh07_model_load(argv[1], NULL, &model) != BH07_OK) return 1;
+    g_info.struct_size = sizeof(g_info);
+    bh07_model_get_info(model, &g_info);
+    bh07_model_free(model);
+
+    /* --- create: refusals leave the out-parameter alone */
+    bh07_train_params_init(&p);
+    t = sentinel;
+    CHECK(bh07_trainer_create(argv[2], &p, &t) == BH07_ERR_UNSUPPORTED && t == sentinel,
+          "quantised model: %s", bh07_train_last_error());
+    CHECK(bh07_trainer_create(argv[3], &p, &t) == BH07_ERR_INVALID_ARGUMENT && t == sentinel,
+          "model without latents: %s", bh07_train_last_error());
+    CHECK(strstr(bh07_train_last_error(), "latent") != NULL, "message: %s",
+          bh07_train_last_error());
+    CHECK(bh07_trainer_create("/nonexistent.gguf", &p, &t) == BH07_ERR_IO, "missing file");
+    p.beta1 = 1.5f;
+    CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "beta1 1.5");
+    CHECK(bh07_trainer_create(NULL, NULL, &t) == BH07_ERR_INVALID_ARGUMENT, "NULL path");
+
+    /* --- steps */
+    t = make(argv[1], 2);
+    make_batch(batch, g_info.n_views * g_info.n_frames);
+    memset(&l, 0, sizeof(l));
+    l.struct_size = sizeof(l);
+    l2 = l;
+    for (i = 0; i < 3; ++i) {
+        st = bh07_trainer_step(t, batch, 2, &l);
+        CHECK(st == BH07_OK, "step %d: %s", i, bh07_trainer_last_error(t));
+        CHECK(isfinite(l.total) && l.total > 0 && isfinite(l.grad_norm) && l.grad_norm > 0,
+              "losses finite (%g, grad norm %g)", (double)l.total, (double)l.grad_norm);
+        CHECK(l.step == (uint64_t)(i + 1), "step count %llu", (unsigned long long)l.step);
+        printf(
+            "step %d: total %.5f (fm %.5f / %.5f, align %.5f, norm %.5f, rank %.5f), "
+            "grad norm %.4f, lr %.2e\n",
+            i + 1, (double)l.total, (double)l.fm_prior, (double)l.fm_post, (double)l.align,
+            (double)l.norm, (double)l.rank, (double)l.grad_norm, (double)l.lr);
+    }
+    /* gradients by name after a compute */
+    CHECK(bh07_trainer_compute(t, batch, 2, &l2) == BH07_OK && l2.step == 3, "compute");
+    CHECK(bh07_trainer_param_size(t, probe, &n) == BH07_OK && n > 0, "param size");
+    grad = (float *)calloc(n, sizeof(float));
+    CHECK(bh07_trainer_get_grad(t, probe, grad, n) == BH07_OK, "get grad");
+    {
+        double ss = 0;
+        size_t k;
+        for (k = 0; k < n; ++k) ss += (double)grad[k] * grad[k];
+        CHECK(ss > 0, "the probe's gradient is zero");
+    }
+    CHECK(bh07_trainer_get_grad(t, probe, grad, n - 1) == BH07_ERR_INVALID_ARGUMENT, "wrong n");
+    CHECK(bh07_trainer_get_param(t, "no.such.tensor", grad, n) == BH07_ERR_INVALID_ARGUMENT,
+          "unknown name");
+    free(grad);
+
+    /* --- bad input: a status, and the trainer goes on */
+    CHECK(bh07_trainer_step(t, NULL, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "NULL batch");
+    CHECK(bh07_trainer_step(t, batch, 0, &l) == BH07_ERR_INVALID_ARGUMENT, "empty batch");
+    batch[1].n_images = 1;
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "image count");
+    batch[1].n_images = g_info.n_views * g_info.n_frames;
+    g_actions[1][5] = NAN;
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "NaN action: %s",
+          bh07_trainer_last_error(t));
+    g_actions[1][5] = 0.5f;
+    g_text[0][1] = (int32_t)g_info.vocab_size;
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "token id");
+    g_text[0][1] = 1;
+    CHECK(
+        bh07_trainer_set_trainable(t, "no_such_pattern", 0, &matched) == BH07_ERR_INVALID_ARGUMENT,
+        "pattern that matches nothing");
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_OK && l.step == 4, "usable after errors: %s",
+          bh07_trainer_last_error(t));
+    CHECK(bh07_trainer_set_trainable(t, "vit_model.", 0, &matched) == BH07_OK && matched > 0,
+          "freeze the ViT");
+    {
+        const char *vit = "vit_model.encoder.layers.0.mlp.fc1.weight";
+        size_t m = 0;
+        float *before, *after;
+        bh07_trainer_param_size(t, vit, &m);
+        before = (float *)malloc(m * sizeof(float));
+        after = (float *)malloc(m * sizeof(float));
+        bh07_trainer_get_param(t, vit, before, m);
+        CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_OK, "step with a frozen ViT");
+        bh07_trainer_get_param(t, vit, after, m);
+        CHECK(memcmp(before, after, m * sizeof(float)) == 0, "a frozen tensor moved");
+        free(before);
+        free(after);
+    }
+    bh07_trainer_free(t);
+
+    /* --- determinism: 1 vs 3 threads, bitwise */
+    t = make(argv[1], 1);
+    t2 = make(argv[1], 3);
+    for (i = 0; i < 2; ++i) {
+        CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_OK &&
+                  bh07_trainer_step(t2, batch, 2, &l2) == BH07_OK,
+              "steps: %s", bh07_train_last_error());
+        CHECK(memcmp(&l.total, &l2.total, sizeof(float)) == 0, "losses differ across threads");
+    }
+    CHECK(same_param(t, t2, probe) && same_param(t, t2, "posterior.resampler.queries") &&
+              same_param(t, t2, "vit_model.embeddings.patch_embedding.weight"),
+          "parameters differ across threads");
+
+    /* --- save at step 2, resume, step once more == the straight trainer's third step */
+    snprintf(path, sizeof(path), "%s/state.gguf", argv[4]);
+    CHECK(bh07_trainer_save_state(t, path) == BH07_OK, "save: %s", bh07_trainer_last_error(t));
+    bh07_train_params_init(&p);
+    p.n_threads = 2;
+    p.seed = 42;
+    p.total_steps = 10;
+    p.lr = 1e-3f;
+    t3 = NULL;
+    CHECK(bh07_trainer_resume(path, &p, &t3) == BH07_OK, "resume: %s", bh07_train_last_error());
+    if (t3) {
+        CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_OK &&
+                  bh07_trainer_step(t3, batch, 2, &l2) == BH07_OK,
+              "steps after resume: %s", bh07_train_last_error());
+        CHECK(l2.step == 3 && memcmp(&l.total, &l2.total, sizeof(float)) == 0,
+              "resumed loss differs");
+        CHECK(same_param(t, t3, probe) && same_param(t, t3, "posterior.resampler.queries"),
+              "resumed parameters differ");
+        bh07_trainer_free(t3);
+    }
+
+    /* --- export: a model the runtime loads, with the trained latent queries */
+    snprintf(path, sizeof(path), "%s/exported.gguf", argv[4]);
+    CHECK(bh07_trainer_export(t, path) == BH07_OK, "export: %s", bh07_trainer_last_error(t));
+    model = NULL;
+    CHECK(bh07_model_load(path, NULL, &model) == BH07_OK, "runtime load: %s", bh07_last_error());
+    if (model) {
+        bh07_model_info info;
+        info.struct_size = sizeof(info);
+        CHECK(bh07_model_get_info(model, &info) == BH07_OK && info.n_latents == g_info.n_latents,
+              "exported info");
+        bh07_model_free(model);
+    }
+    bh07_trainer_free(t);
+    bh07_trainer_free(t2);
+    bh07_trainer_free(NULL);
+    printf("%d passed, %d failed\n", g_pass, g_fail);
+    return g_fail ? 1 : 0;
+}
