@@ -599,11 +599,13 @@ int main(int argc, char **argv) {
             train::Trainer first(initial, d, c, o);
             for (uint64_t k = 0; k < stop; ++k) first.step(batch, pool);
             const std::string path = g_dir + "/state.gguf";
-            Status st = train::save_state(path, initial, first.steps_done());
+            train::StateInfo info;
+            info.steps_done = first.steps_done();
+            Status st = train::save_state(path, initial, info);
             train::ParamStore resumed;
             train::declare_params(resumed, d);
-            uint64_t done = 0;
-            if (st.ok()) st = train::load_state(path, resumed, &done);
+            if (st.ok()) st = train::load_state(path, resumed, &info);
+            const uint64_t done = info.steps_done;
             if (!st.ok()) {
                 std::fprintf(stderr, "state file: %s\n", st.message);
                 return 1;
