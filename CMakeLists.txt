@@ -162,6 +162,12 @@ target_link_options(bh07_train PRIVATE
 install(TARGETS bh07_train bh07_train_static
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES include/bh07_train.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+if(BH07_BUILD_TOOLS)
+  add_executable(bh07-train src/train/cli_main.cpp)
+  target_link_libraries(bh07-train PRIVATE bh07_train bh07)
+  target_compile_options(bh07-train PRIVATE ${BH07_WARNINGS})
+  install(TARGETS bh07-train RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
 
 # ---------------------------------------------------------------------------------- tools
 # JSON (config.json, safetensors headers, test manifests) through nlohmann/json: the tools' and

@@ -64,6 +64,10 @@ BH07_API bh07_status bh07_trainer_resume(const char *state_path, const bh07_trai
                                          bh07_trainer **out_trainer);
 /* NULL is a no-op. */
 BH07_API void bh07_trainer_free(bh07_trainer *trainer);
+/* Optimiser steps done (a resumed state's count included); 0 for NULL. */
+BH07_API uint64_t bh07_trainer_steps_done(const bh07_trainer *trainer);
+/* The model's sizes, as bh07_model_get_info gives them for the exported model. */
+BH07_API bh07_status bh07_trainer_model_info(bh07_trainer *trainer, bh07_model_info *out_info);
 /* Message of the trainer's last failed call ("" if none; "" for NULL). */
 BH07_API const char *bh07_trainer_last_error(const bh07_trainer *trainer);
 /* Message of this thread's last failed trainer call, with or without a trainer (never NULL). */

@@ -85,6 +85,12 @@ add_test(NAME train_c99_tiny
           ${BH07_TEST_MODELS}/tiny_nolat.gguf ${CMAKE_CURRENT_BINARY_DIR}/train_c99_work)
 set_tests_properties(train_c99_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
 
+add_test(NAME train_cli
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train/cli_test.sh $<TARGET_FILE:bh07-train>
+          ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_nolat.gguf
+          ${CMAKE_CURRENT_BINARY_DIR}/train_cli_work)
+set_tests_properties(train_cli PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
+
 # The same program against the static library.
 add_executable(bh07_api_c99_static_test c/api_c99_test.c)
 target_link_libraries(bh07_api_c99_static_test PRIVATE bh07_static)

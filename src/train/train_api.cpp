@@ -412,6 +412,29 @@ void bh07_trainer_free(bh07_trainer *t) {
     delete t;
 }
 
+uint64_t bh07_trainer_steps_done(const bh07_trainer *t) {
+    return t ? t->trainer->steps_done() : 0;
+}
+
+bh07_status bh07_trainer_model_info(bh07_trainer *t, bh07_model_info *out) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!out) return null_arg("out_info");
+        const HParams &hp = t->hp;
+        bh07_model_info info;
+        std::memset(&info, 0, sizeof(info));
+        info.action_dim = hp.action_dim, info.state_dim = hp.state_dim;
+        info.chunk_len = hp.chunk_len, info.n_latents = hp.n_latents;
+        info.latent_dim = hp.llm.und_dim, info.n_views = hp.n_views, info.n_frames = hp.n_frames;
+        info.image_size = hp.vit.image_size, info.default_steps = hp.default_steps;
+        info.n_layers = hp.llm.n_layers, info.vocab_size = hp.llm.vocab_size;
+        info.max_text_tokens = hp.max_text_tokens;
+        for (const train::Param &p : t->store.all())
+            if (p.name.rfind("posterior.", 0) != 0) info.n_params += p.size();
+        return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out);
+    });
+}
+
 const char *bh07_trainer_last_error(const bh07_trainer *t) {
     return t ? t->last_error : "";
 }

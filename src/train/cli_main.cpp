@@ -1,0 +1,258 @@
+// bh07-train: the trainer's command line, a thin layer over bh07_train.h.
+//
+//   bh07-train --model MODEL.gguf --data synthetic [--steps N] [--batch B] [--lr LR]
+//              [--seed S] [--threads T] [--train PATTERN]... [--freeze PATTERN]...
+//              [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]
+//   bh07-train --resume STATE.gguf --data synthetic ...       (the same options)
+//   bh07-train export STATE.gguf OUT.gguf                     (a runtime model)
+//
+// --data synthetic: a built-in source of random frames, instructions, states and smooth action
+// chunks (for demos, tests and benchmarks; real datasets are the data loader's). Every step
+// prints a progress line (step, loss terms, learning rate, gradient norm, steps/s, ETA) and, with
+// --log, appends one JSON object per step.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "bh07.h"
+#include "bh07_train.h"
+
+namespace {
+
+void usage() {
+    std::fprintf(stderr,
+                 "usage: bh07-train (--model MODEL.gguf | --resume STATE.gguf) --data synthetic\n"
+                 "                  [--steps N] [--batch B] [--lr LR] [--seed S] [--threads T]\n"
+                 "                  [--train PATTERN]... [--freeze PATTERN]...\n"
+                 "                  [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]\n"
+                 "       bh07-train export STATE.gguf OUT.gguf\n");
+}
+
+int fail(const char *what, const char *message) {
+    std::fprintf(stderr, "bh07-train: %s: %s\n", what, message);
+    return 1;
+}
+
+// The synthetic source: deterministic in (seed, step, sample).
+struct Synthetic {
+    bh07_model_info info;
+    uint32_t side = 64;
+    std::vector<std::vector<uint8_t>> rgb;
+    std::vector<bh07_image> images, future;
+    std::vector<std::vector<int32_t>> text;
+    std::vector<std::vector<float>> state, actions;
+    std::vector<bh07_train_sample> batch;
+
+    static uint32_t hash(uint64_t x) {
+        x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+        x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+        return uint32_t(x ^ (x >> 31));
+    }
+    void make(uint64_t seed, uint64_t step, uint32_t B) {
+        const uint32_t n_img = info.n_views * info.n_frames, per = n_img + 1;
+        rgb.assign(size_t(B) * per, std::vector<uint8_t>(size_t(side) * side * 3));
+        images.resize(size_t(B) * n_img), future.resize(B);
+        text.resize(B), state.resize(B), actions.resize(B), batch.resize(B);
+        for (uint32_t b = 0; b < B; ++b) {
+            const uint64_t k = seed * 1000003ull + step * 131ull + b;
+            for (uint32_t i = 0; i < per; ++i) {  // a coloured gradient that moves with the step
+                std::vector<uint8_t> &px = rgb[size_t(b) * per + i];
+                for (uint32_t y = 0; y < side; ++y)
+                    for (uint32_t x = 0; x < side; ++x)
+                        for (uint32_t c = 0; c < 3; ++c)
+                            px[(size_t(y) * side + x) * 3 + c] =
+                                uint8_t((x * (c + 1) + y * 2 + i * 17 + hash(k) % 64) & 0xff);
+                bh07_image im;
+                std::memset(&im, 0, sizeof(im));
+                im.struct_size = sizeof(im);
+                im.width = im.height = side;
+                im.rgb = px.data();
+                if (i < n_img)
+                    images[size_t(b) * n_img + i] = im;
+                else
+                    future[b] = im;
+            }
+            text[b].resize(4 + hash(k + 1) % 4);
+            for (size_t i = 0; i < text[b].size(); ++i)
+                text[b][i] = int32_t(hash(k * 7 + i) % info.vocab_size);
+            state[b].resize(info.state_dim);
+            for (uint32_t i = 0; i < info.state_dim; ++i)
+                state[b][i] = float(std::sin(0.1 * i + double(hash(k) % 100) / 16.0));
+            actions[b].resize(size_t(info.chunk_len) * info.action_dim);
+            for (uint32_t r = 0; r < info.chunk_len; ++r)  // a smooth trajectory from the state
+                for (uint32_t a = 0; a < info.action_dim; ++a)
+                    actions[b][size_t(r) * info.action_dim + a] =
+                        state[b][a % info.state_dim] + 0.05f * float(r) * float(std::cos(0.2 * a));
+            bh07_train_sample &s = batch[b];
+            std::memset(&s, 0, sizeof(s));
+            s.struct_size = sizeof(s);
+            s.text_ids = text[b].data();
+            s.n_text = uint32_t(text[b].size());
+            s.images = &images[size_t(b) * n_img];
+            s.n_images = n_img;
+            s.future_images = &future[b];
+            s.n_future = 1;
+            s.state = state[b].data();
+            s.actions = actions[b].data();
+        }
+    }
+};
+
+}  // namespace
+
+int main(int argc, char **argv) {
+    if (argc >= 2 && std::strcmp(argv[1], "export") == 0) {
+        if (argc != 4) {
+            usage();
+            return 2;
+        }
+        bh07_trainer *t = nullptr;
+        if (bh07_trainer_resume(argv[2], nullptr, &t) != BH07_OK)
+            return fail(argv[2], bh07_train_last_error());
+        const bh07_status st = bh07_trainer_export(t, argv[3]);
+        if (st != BH07_OK) {
+            int rc = fail(argv[3], bh07_trainer_last_error(t));
+            bh07_trainer_free(t);
+            return rc;
+        }
+        bh07_trainer_free(t);
+        std::fprintf(stderr, "bh07-train: wrote %s\n", argv[3]);
+        return 0;
+    }
+    std::string model, resume, data, save, log_path;
+    std::vector<std::pair<std::string, int>> patterns;
+    bh07_train_params p;
+    bh07_train_params_init(&p);
+    uint64_t steps = 100;
+    uint32_t B = 2;
+    bool quiet = false;
+    for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        auto next = [&]() -> const char * {
+            if (i + 1 >= argc) {
+                usage();
+                std::exit(2);
+            }
+            return argv[++i];
+        };
+        auto number = [&](const char *s, double lo, double hi) {
+            char *end = nullptr;
+            const double v = std::strtod(s, &end);
+            if (!end || *end || !(v >= lo && v <= hi)) {
+                std::fprintf(stderr, "bh07-train: %s %s: a number in [%g, %g]\n", a.c_str(), s, lo,
+                             hi);
+                std::exit(2);
+            }
+            return v;
+        };
+        if (a == "--model")
+            model = next();
+        else if (a == "--resume")
+            resume = next();
+        else if (a == "--data")
+            data = next();
+        else if (a == "--steps")
+            steps = uint64_t(number(next(), 1, 4294967295.0));
+        else if (a == "--batch")
+            B = uint32_t(number(next(), 1, 64));
+        else if (a == "--lr")
+            p.lr = float(number(next(), 0, 1));
+        else if (a == "--seed")
+            p.seed = uint64_t(number(next(), 0, 9007199254740992.0));
+        else if (a == "--threads")
+            p.n_threads = int32_t(number(next(), 0, 256));
+        else if (a == "--train")
+            patterns.push_back({next(), 1});
+        else if (a == "--freeze")
+            patterns.push_back({next(), 0});
+        else if (a == "--save")
+            save = next();
+        else if (a == "--log")
+            log_path = next();
+        else if (a == "--quiet")
+            quiet = true;
+        else {
+            usage();
+            return 2;
+        }
+    }
+    if (model.empty() == resume.empty() || data != "synthetic") {
+        std::fprintf(stderr,
+                     "bh07-train: give --model or --resume, and --data synthetic (the one "
+                     "built-in source)\n");
+        usage();
+        return 2;
+    }
+    p.total_steps = steps;
+    bh07_trainer *t = nullptr;
+    const bh07_status created = model.empty() ? bh07_trainer_resume(resume.c_str(), &p, &t)
+                                              : bh07_trainer_create(model.c_str(), &p, &t);
+    if (created != BH07_OK)
+        return fail(model.empty() ? resume.c_str() : model.c_str(), bh07_train_last_error());
+    for (auto &pt : patterns) {
+        uint32_t matched = 0;
+        if (bh07_trainer_set_trainable(t, pt.first.c_str(), pt.second, &matched) != BH07_OK) {
+            int rc = fail(pt.first.c_str(), bh07_trainer_last_error(t));
+            bh07_trainer_free(t);
+            return rc;
+        }
+        if (!quiet)
+            std::fprintf(stderr, "bh07-train: %s %u tensors matching '%s'\n",
+                         pt.second ? "training" : "freezing", matched, pt.first.c_str());
+    }
+    Synthetic src;  // sized by the model
+    src.info.struct_size = sizeof(src.info);
+    if (bh07_trainer_model_info(t, &src.info) != BH07_OK)
+        return fail("model info", bh07_trainer_last_error(t));
+    std::FILE *log = log_path.empty() ? nullptr : std::fopen(log_path.c_str(), "a");
+    if (!log_path.empty() && !log) return fail(log_path.c_str(), "cannot open the log");
+    bh07_train_losses l;
+    std::memset(&l, 0, sizeof(l));
+    l.struct_size = sizeof(l);
+    const auto t0 = std::chrono::steady_clock::now();
+    const uint64_t first = bh07_trainer_steps_done(t);
+    if (first >= steps && !quiet)
+        std::fprintf(stderr, "bh07-train: the state has done %llu of %llu steps already\n",
+                     (unsigned long long)first, (unsigned long long)steps);
+    for (uint64_t k = 0; first + k < steps; ++k) {
+        src.make(p.seed, first + k, B);
+        if (bh07_trainer_step(t, src.batch.data(), B, &l) != BH07_OK) {
+            int rc = fail("step", bh07_trainer_last_error(t));
+            bh07_trainer_free(t);
+            return rc;
+        }
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double rate = double(k + 1) / s, eta = double(steps - l.step) / rate;
+        if (!quiet)
+            std::fprintf(stderr,
+                         "step %llu/%llu  loss %.4f (fm %.4f/%.4f align %.4f norm %.4f rank %.4f)  "
+                         "lr %.2e  |g| %.3f  %.2f steps/s  ETA %.0f s\n",
+                         (unsigned long long)l.step, (unsigned long long)steps, double(l.total),
+                         double(l.fm_prior), double(l.fm_post), double(l.align), double(l.norm),
+                         double(l.rank), double(l.lr), double(l.grad_norm), rate, eta);
+        if (log)
+            std::fprintf(log,
+                         "{\"step\": %llu, \"total\": %.7g, \"fm_prior\": %.7g, \"fm_post\": %.7g, "
+                         "\"align\": %.7g, \"norm\": %.7g, \"rank\": %.7g, \"lr\": %.7g, "
+                         "\"grad_norm\": %.7g, \"seconds\": %.4f}\n",
+                         (unsigned long long)l.step, double(l.total), double(l.fm_prior),
+                         double(l.fm_post), double(l.align), double(l.norm), double(l.rank),
+                         double(l.lr), double(l.grad_norm), s);
+    }
+    if (log) std::fclose(log);
+    if (!save.empty()) {
+        if (bh07_trainer_save_state(t, save.c_str()) != BH07_OK) {
+            int rc = fail(save.c_str(), bh07_trainer_last_error(t));
+            bh07_trainer_free(t);
+            return rc;
+        }
+        if (!quiet) std::fprintf(stderr, "bh07-train: saved %s\n", save.c_str());
+    }
+    bh07_trainer_free(t);
+    return 0;
+}

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# bh07-train end to end on the tiny model: 3 synthetic steps with a JSONL log and a saved state,
+# a resume to 5, an export the runtime's converter-free loader accepts, and clear refusals.
+#   cli_test.sh BH07_TRAIN TINY.gguf NO_LATENTS.gguf WORK_DIR
+set -euo pipefail
+train=$1 model=$2 nolat=$3 work=$4
+mkdir -p "$work"
+rm -f "$work"/log.jsonl "$work"/state.gguf "$work"/out.gguf
+"$train" --model "$model" --data synthetic --steps 3 --batch 2 --lr 1e-3 --threads 2 \
+  --log "$work/log.jsonl" --save "$work/state.gguf" --quiet
+test "$(wc -l < "$work/log.jsonl")" -eq 3 || { echo "expected 3 log lines"; exit 1; }
+grep -q '"step": 3, "total": ' "$work/log.jsonl" || { echo "log lacks step 3"; exit 1; }
+"$train" --resume "$work/state.gguf" --data synthetic --steps 5 --lr 1e-3 --log "$work/log.jsonl" --quiet
+test "$(wc -l < "$work/log.jsonl")" -eq 5 || { echo "the resume did not go on to step 5"; exit 1; }
+grep -q '"step": 5, ' "$work/log.jsonl" || { echo "log lacks step 5"; exit 1; }
+"$train" export "$work/state.gguf" "$work/out.gguf"
+test -s "$work/out.gguf" || { echo "no exported model"; exit 1; }
+# refusals: a status line naming the problem, a non-zero exit
+if "$train" --model "$nolat" --data synthetic --steps 1 2> "$work/err.txt"; then exit 1; fi
+grep -q "no latent queries" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+if "$train" --model "$model" --data synthetic --steps 1 --freeze no_such_tensor 2> "$work/err.txt"; then exit 1; fi
+grep -q "no trainable tensor matches 'no_such_tensor'" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+if "$train" --model "$model" --data folder 2> "$work/err.txt"; then exit 1; fi
+grep -q "data synthetic" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+if "$train" --model "$model" --data synthetic --steps 0 2> "$work/err.txt"; then exit 1; fi
+grep -q "a number in" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+echo "bh07-train CLI: all checks passed"
