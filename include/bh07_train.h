@@ -47,6 +47,10 @@ typedef struct bh07_train_params {
     uint32_t align_layers; /* L_align over the last layers; 0: 9/28 of them, at least 1     */
     uint32_t rank_dim;     /* R_rank's projection width; 0: min(16, latent_dim)             */
     uint32_t resampler_blocks, resampler_heads, resampler_mlp; /* 0: 2, the LLM's heads, 4x */
+    /* Training-time RTC (Being-H0.5's): each sample draws a delay d in 0 .. rtc_max_delay-1
+     * (weights exp(max-1-d), favouring short ones, or uniform when rtc_uniform is 1); its first
+     * min(d, chunk_len) action rows become a known prefix at t = 1 and take no loss. 0: off. */
+    uint32_t rtc_max_delay, rtc_uniform;
 } bh07_train_params;
 #define BH07_TRAIN_PARAMS_MIN_SIZE (offsetof(bh07_train_params, resampler_mlp) + sizeof(uint32_t))
 /* Fills the defaults above (as zeros where "0:" says so). */

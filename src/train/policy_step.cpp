@@ -101,8 +101,15 @@ LossTerms policy_step(const std::vector<TrainSample> &batch, const PolicyParams 
                         sizeof(float) * Hu);
         two_layer_forward(&xa[size_t(row_of[size_t(s.state)]) * Ha], x.state.data(), p.state1,
                           p.state2, 1, d.Sd, Ha, Ha, st_tape[size_t(b)], pool);
-        for (size_t i = 0; i < xt.size(); ++i) xt[i] = (1 - x.t) * x.eps[i] + x.t * x.a[i];
-        buckets[size_t(b)].assign(size_t(T), int32_t(1000.0 * double(x.t)));
+        buckets[size_t(b)].resize(size_t(T));
+        for (int r = 0; r < T; ++r) {  // per row: the RTC prefix at t = 1, the rest at t
+            const float tr = r < x.delay ? 1.0f : x.t;
+            for (int i = 0; i < A; ++i) {
+                const size_t j = size_t(r) * A + size_t(i);
+                xt[j] = (1 - tr) * x.eps[j] + tr * x.a[j];
+            }
+            buckets[size_t(b)][size_t(r)] = int32_t(1000.0 * double(tr));
+        }
         action_encoder_forward(enc.data(), xt.data(), buckets[size_t(b)].data(), p.enc1, p.enc2,
                                p.enc3, T, A, Ha, enc_tape[size_t(b)], pool);
         for (int r = 0; r < T; ++r) {  // both branches see the same noisy actions and time
@@ -148,7 +155,8 @@ LossTerms policy_step(const std::vector<TrainSample> &batch, const PolicyParams 
         for (int i = 0; i < T * A; ++i) {
             u[size_t(b) * T * A + size_t(i)] =
                 batch[size_t(b)].a[size_t(i)] - batch[size_t(b)].eps[size_t(i)];
-            m[size_t(b) * T * A + size_t(i)] = batch[size_t(b)].mask[size_t(i)];
+            m[size_t(b) * T * A + size_t(i)] =
+                i / A < batch[size_t(b)].delay ? 0.0f : batch[size_t(b)].mask[size_t(i)];
         }
     LossTerms lt{};
     for (int br = 0; br < 2; ++br) {

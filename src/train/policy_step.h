@@ -51,6 +51,9 @@ struct TrainSample {
     std::vector<float> state;         // [Sd]
     std::vector<float> a, eps, mask;  // [T, A]
     float t = 0.5f;
+    // Training-time RTC (Being-H0.5's): the first `delay` rows are a known prefix at t = 1
+    // (x_t = a there) and take no loss; the rest sit at t. 0: none.
+    int delay = 0;
 };
 // The prior branch's outputs, as the runtime computes them at inference: its latents after the
 // understanding stream's final RMSNorm, and its velocity at the batch's x_t and bucket.

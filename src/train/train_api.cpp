@@ -33,6 +33,7 @@ struct bh07_trainer {
     train::OptimConfig opt;
     train::StateInfo info;
     uint64_t seed = 0;
+    uint32_t rtc_max_delay = 0, rtc_uniform = 0;
     std::vector<float> projection;
     Arena resize_arena;
     ResizeScratch resize;
@@ -94,6 +95,8 @@ Status resolve(const bh07_train_params *in, const HParams &hp, bh07_train_params
     if (p->beta1 >= 1 || p->beta2 >= 1) return bad("betas must lie below 1");
     if (p->align_layers > hp.llm.n_layers) return bad("align_layers exceeds the model's layers");
     if (p->rank_dim > Hu) return bad("rank_dim exceeds the latent width");
+    if (p->rtc_max_delay > hp.chunk_len || p->rtc_uniform > 1)
+        return bad("rtc_max_delay exceeds the chunk length, or rtc_uniform is not 0 or 1");
     if (p->resampler_blocks > 64 || p->resampler_mlp > BH07_MAX_MLP || p->resampler_heads == 0 ||
         Hu % p->resampler_heads != 0)
         return bad("resampler sizes (blocks <= 64, heads dividing the width, mlp bounded)");
@@ -143,6 +146,7 @@ Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
     int threads = p.n_threads ? p.n_threads : int(std::thread::hardware_concurrency());
     t->pool.reset(new ThreadPool(threads > 0 ? std::min(threads, BH07_MAX_THREADS) : 1));
     t->seed = p.seed;
+    t->rtc_max_delay = p.rtc_max_delay, t->rtc_uniform = p.rtc_uniform;
     t->loss.w_align = p.w_align, t->loss.w_norm = p.w_norm, t->loss.w_rank = p.w_rank;
     t->loss.tau = p.tau, t->loss.align_layers = int(p.align_layers), t->loss.n = int(p.rank_dim);
     t->opt.lr = p.lr, t->opt.beta1 = p.beta1, t->opt.beta2 = p.beta2, t->opt.eps = p.adam_eps;
@@ -264,6 +268,22 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
     const uint64_t h = mix64(step_seed ^ (0xC2B2AE3D27D4EB4Full + index));
     const double u = (double(h >> 11) + 0.5) * 0x1.0p-53;
     s.t = float((0.999 - std::pow(u, 1.0 / 1.5)) / 0.999);
+    if (t->rtc_max_delay) {  // the delay: inverse CDF of its weights at another uniform
+        const uint32_t M = t->rtc_max_delay;
+        const uint64_t h2 = mix64(step_seed ^ (0x165667B19E3779F9ull + index));
+        const double u2 = (double(h2 >> 11) + 0.5) * 0x1.0p-53;
+        double total = 0, acc = 0;
+        for (uint32_t d = 0; d < M; ++d)
+            total += t->rtc_uniform ? 1.0 : std::exp(double(M - 1 - d));
+        s.delay = int(M - 1);
+        for (uint32_t d = 0; d < M; ++d) {
+            acc += (t->rtc_uniform ? 1.0 : std::exp(double(M - 1 - d))) / total;
+            if (u2 < acc) {
+                s.delay = int(d);
+                break;
+            }
+        }
+    }
     return Status::Ok();
 }
 

@@ -9,9 +9,8 @@
 #include <string.h>
 
 #include "bh07.h"
-#include "check.h"
 #include "bh07_train.h"
-
+#include "check.h"
 
 enum { W = 40, H = 30, MAXI = 8 };
 static uint8_t g_rgb[MAXI + 2][W * H * 3];
@@ -240,6 +239,23 @@ int main(int argc, char **argv) {
     bh07_trainer_free(t);
     bh07_trainer_free(t2);
     bh07_trainer_free(NULL);
+
+    /* --- training-time RTC: a delayed prefix changes the flow loss; a bad delay is refused */
+    bh07_train_params_init(&p);
+    p.seed = 42;
+    p.rtc_max_delay = g_info.chunk_len + 1;
+    CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "delay over T");
+    p.rtc_max_delay = 4;
+    CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_OK, "RTC trainer: %s",
+          bh07_train_last_error());
+    t2 = make(argv[1], 2);
+    CHECK(bh07_trainer_compute(t, batch, 2, &l) == BH07_OK &&
+              bh07_trainer_compute(t2, batch, 2, &l2) == BH07_OK,
+          "RTC compute: %s", bh07_train_last_error());
+    CHECK(isfinite(l.fm_prior) && l.fm_prior != l2.fm_prior, "RTC left the flow loss unchanged");
+    CHECK(l.align == l2.align, "RTC touched the latents' terms");
+    bh07_trainer_free(t);
+    bh07_trainer_free(t2);
     printf("%d passed, %d failed\n", g_pass, g_fail);
     return g_fail ? 1 : 0;
 }

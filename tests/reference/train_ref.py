@@ -91,8 +91,12 @@ def train_loss(model, resampler, batch, w):
     lay = packed_layout(shapes)
     und_rows, act_rows = {}, {}
     for b, seg in zip(batch, lay["samples"]):
-        x_t = (1 - b["t"]) * b["eps"] + b["t"] * b["a"]
-        bucket = torch.full((x_t.shape[0],), int(1000 * b["t"]), dtype=torch.long)
+        # Training-time RTC: the first `delay` rows are the known prefix, at t = 1, with no loss.
+        d = b.get("delay", 0)
+        t_rows = torch.full((b["a"].shape[0], 1), float(b["t"]))
+        t_rows[:d] = 1.0
+        x_t = (1 - t_rows) * b["eps"] + t_rows * b["a"]
+        bucket = (t_rows[:, 0].double() * 1000).long()
         enc = model.action_encoder(x_t, bucket)
         Z = resampler(b["future"])
         for s, row in zip(seg["text"], lm.embed_tokens(torch.tensor(b["text"]))):
@@ -117,7 +121,8 @@ def train_loss(model, resampler, batch, w):
         rows = [arow[s] for seg in lay["samples"] for s in seg[key]]
         v[key] = model.action_decoder(ha[rows])
     u = torch.cat([b["a"] - b["eps"] for b in batch])
-    m = torch.cat([b["mask"] for b in batch])
+    m = torch.cat([b["mask"] * (torch.arange(b["a"].shape[0]) >= b.get("delay", 0))[:, None]
+                   for b in batch])
     fm = {k: (m * (v[k] - u) ** 2).sum() / (m.sum() + 1e-8) for k in v}
     qrows = [urow[s] for seg in lay["samples"] for s in seg["q"]]
     zrows = [urow[s] for seg in lay["samples"] for s in seg["z"]]

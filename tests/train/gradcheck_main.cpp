@@ -468,6 +468,7 @@ int main(int argc, char **argv) {
             x.a = load<float>("a" + s), x.eps = load<float>("eps" + s),
             x.mask = load<float>("mask" + s);
             x.t = load<float>("t" + s)[0];
+            if (const json::Value *dl = man.get("delay" + s)) x.delay = int(dl->num);
         }
         auto proj = load<float>("P");
         const train::LossConfig c = loss_config(man, proj.data());

@@ -459,7 +459,8 @@ def random_resampler(res):
         res.ln_out.weight.fill_(1.0)
 
 
-def test_packed_dual_branch_step_against_the_reference():
+@pytest.mark.parametrize("rtc", [False, True])
+def test_packed_dual_branch_step_against_the_reference(rtc):
     """Two packed samples through the whole policy step of tests/reference/train_ref.py (tiny
     model, two MoT layers, a one-block resampler, every loss term on): the loss terms and every
     parameter's gradient, plus the frame tokens' gradients for the vision backward."""
@@ -482,7 +483,8 @@ def test_packed_dual_branch_step_against_the_reference():
     batch = []
     for i, (n_text, n_obs, nf, t) in enumerate(((3, 4, 6, 0.37), (5, 8, 4, 0.81))):
         mask = (rng.random((T, A)) < 0.8).astype(np.float32)
-        batch.append(dict(text=[int(x) for x in rng.integers(0, c["vocab_size"], n_text)],
+        batch.append(dict(delay=(3 if i == 1 else 0) if rtc else 0,
+                          text=[int(x) for x in rng.integers(0, c["vocab_size"], n_text)],
                           frames=torch.tensor(f32(rng, n_obs, Hu), requires_grad=True),
                           future=torch.tensor(f32(rng, nf, Hu)), state=torch.tensor(f32(rng, Sd)),
                           a=torch.tensor(f32(rng, T, A)), eps=torch.tensor(f32(rng, T, A)), t=t,
@@ -508,7 +510,8 @@ def test_packed_dual_branch_step_against_the_reference():
                 L=c["num_hidden_layers"], K=K, T=T, A=A, Sd=Sd, eps=c["rms_norm_eps"],
                 theta=c["rope_theta"], r_heads=4, r_Fr=96, r_blocks=1, B=len(batch),
                 vocab=c["vocab_size"], w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"],
-                tau=w["tau"], align_layers=w["align_layers"], n=n)
+                tau=w["tau"], align_layers=w["align_layers"], n=n,
+                **{f"delay{i}": b["delay"] for i, b in enumerate(batch)})
     # Every parameter the step reaches (the vision and lm_head tensors are not in it, and the
     # understanding stream's final norm feeds no loss term).
     ref = {k: p.grad for k, p in params.items() if p.grad is not None}
