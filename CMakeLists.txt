@@ -136,10 +136,19 @@ set(BH07_TRAIN_SOURCES
   src/train/trainer.cpp
   src/train/state_file.cpp
   src/train/export.cpp
+  src/train/checkpoint_dir.cpp
   src/train/train_api.cpp
+  # official-layout checkpoint directories: the converter's readers (JSON by nlohmann/json)
+  src/tools/checkpoint.cpp
+  src/tools/safetensors.cpp
+  src/tools/json.cpp
 )
+find_package(nlohmann_json 3.10 QUIET)
+if(NOT TARGET nlohmann_json::nlohmann_json)
+  message(FATAL_ERROR "bh07's trainer and tools need nlohmann/json (Debian: apt-get install -y nlohmann-json3-dev)")
+endif()
 add_library(bh07_train_objects OBJECT ${BH07_TRAIN_SOURCES})
-target_link_libraries(bh07_train_objects PUBLIC bh07_objects)
+target_link_libraries(bh07_train_objects PUBLIC bh07_objects PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(bh07_train_objects PRIVATE ${BH07_WARNINGS})
 target_compile_definitions(bh07_train_objects PRIVATE BH07_BUILD)
 set_target_properties(bh07_train_objects PROPERTIES POSITION_INDEPENDENT_CODE ON

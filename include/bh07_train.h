@@ -57,9 +57,12 @@ typedef struct bh07_train_params {
 BH07_API void bh07_train_params_init(bh07_train_params *params);
 
 /* A trainer from a runtime model file (f32, f16 or bf16; the paper's sequence layout with latent
- * queries). Statuses: IO, FORMAT (as bh07_model_load), UNSUPPORTED (quantised weights, a
- * sequence template with fixed runs), INVALID_ARGUMENT (no latent queries: nothing for the
- * posterior to pair with; bad params). The posterior is initialised from params.seed. */
+ * queries), or from an official-layout checkpoint directory (config.json + *.safetensors, as
+ * bh07_trainer_export_checkpoint writes it; its posterior tensors are taken when all are there,
+ * else the posterior is made as for a model file). Statuses: IO, FORMAT (as bh07_model_load),
+ * UNSUPPORTED (quantised weights, a sequence template with fixed runs), INVALID_ARGUMENT (no latent
+ * queries: nothing for the posterior to pair with; bad params). The posterior is initialised from
+ * params.seed. */
 BH07_API bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params *params,
                                          bh07_trainer **out_trainer);
 /* A trainer from a state file of bh07_trainer_save_state: tensors, moments and step count as
@@ -134,6 +137,10 @@ BH07_API bh07_status bh07_trainer_set_trainable(bh07_trainer *trainer, const cha
 BH07_API bh07_status bh07_trainer_save_state(bh07_trainer *trainer, const char *path);
 /* A runtime model (f32 GGUF for bh07_model_load): the posterior is left out. */
 BH07_API bh07_status bh07_trainer_export(bh07_trainer *trainer, const char *path);
+/* An official-layout checkpoint directory (created if absent): config.json and an f32
+ * model.safetensors with every tensor, the posterior's included, under its checkpoint name; for
+ * PyTorch training elsewhere, bh07-convert, or bh07_trainer_create again (bit for bit). */
+BH07_API bh07_status bh07_trainer_export_checkpoint(bh07_trainer *trainer, const char *dir);
 
 #ifdef __cplusplus
 }

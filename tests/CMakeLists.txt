@@ -88,7 +88,7 @@ set_tests_properties(train_c99_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABE
 add_test(NAME train_cli
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train/cli_test.sh $<TARGET_FILE:bh07-train>
           ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_nolat.gguf
-          ${CMAKE_CURRENT_BINARY_DIR}/train_cli_work)
+          ${CMAKE_CURRENT_BINARY_DIR}/train_cli_work $<TARGET_FILE:bh07-convert>)
 set_tests_properties(train_cli PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
 
 # The same program against the static library.
@@ -192,7 +192,7 @@ set_tests_properties(tokenizer_hf PROPERTIES RESOURCE_LOCK npm_dir)
 
 # Trainer layers (src/train/, never in libbh07) against PyTorch autograd.
 add_executable(bh07_train_gradcheck train/gradcheck_main.cpp ../src/tools/presets.cpp)
-target_link_libraries(bh07_train_gradcheck PRIVATE bh07_train_objects bh07_objects bh07_json)
+target_link_libraries(bh07_train_gradcheck PRIVATE bh07_train_objects bh07_objects)
 target_compile_options(bh07_train_gradcheck PRIVATE ${BH07_WARNINGS})
 if(BH07_PYTHON)
   add_test(NAME train_layers_autograd

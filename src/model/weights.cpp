@@ -114,7 +114,8 @@ void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
 }
 
 bool is_unused_tensor(const std::string &name) {
-    return name == "language_model.lm_head.weight" || name.rfind("language_model.lm_head", 0) == 0;
+    // lm_head: the runtime never decodes text; posterior.*: bh07-train's training-only branch.
+    return name.rfind("language_model.lm_head", 0) == 0 || name.rfind("posterior.", 0) == 0;
 }
 
 }  // namespace bh07

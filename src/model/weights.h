@@ -73,7 +73,8 @@ struct TensorVisitor {
 // Walks every tensor the runtime uses, in a fixed order, with its official checkpoint name.
 void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v);
 
-// Official names the runtime knows but does not use (dropped by the converter).
+// Official names the runtime knows but does not use (dropped by the converter): lm_head, and the
+// trainer's posterior branch (posterior.*).
 bool is_unused_tensor(const std::string &name);
 
 }  // namespace bh07

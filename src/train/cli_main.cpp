@@ -5,6 +5,8 @@
 //              [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]
 //   bh07-train --resume STATE.gguf --data synthetic ...       (the same options)
 //   bh07-train export STATE.gguf OUT.gguf                     (a runtime model)
+//   bh07-train export-checkpoint STATE.gguf DIR               (config.json + safetensors)
+// --model also takes such a directory.
 //
 // --data synthetic: a built-in source of random frames, instructions, states and smooth action
 // chunks (for demos, tests and benchmarks; real datasets are the data loader's). Every step
@@ -29,7 +31,8 @@ void usage() {
                  "                  [--steps N] [--batch B] [--lr LR] [--seed S] [--threads T]\n"
                  "                  [--train PATTERN]... [--freeze PATTERN]...\n"
                  "                  [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]\n"
-                 "       bh07-train export STATE.gguf OUT.gguf\n");
+                 "       bh07-train export STATE.gguf OUT.gguf\n"
+                 "       bh07-train export-checkpoint STATE.gguf DIR\n");
 }
 
 int fail(const char *what, const char *message) {
@@ -105,7 +108,8 @@ struct Synthetic {
 }  // namespace
 
 int main(int argc, char **argv) {
-    if (argc >= 2 && std::strcmp(argv[1], "export") == 0) {
+    if (argc >= 2 &&
+        (std::strcmp(argv[1], "export") == 0 || std::strcmp(argv[1], "export-checkpoint") == 0)) {
         if (argc != 4) {
             usage();
             return 2;
@@ -113,7 +117,9 @@ int main(int argc, char **argv) {
         bh07_trainer *t = nullptr;
         if (bh07_trainer_resume(argv[2], nullptr, &t) != BH07_OK)
             return fail(argv[2], bh07_train_last_error());
-        const bh07_status st = bh07_trainer_export(t, argv[3]);
+        const bh07_status st = std::strcmp(argv[1], "export") == 0
+                                   ? bh07_trainer_export(t, argv[3])
+                                   : bh07_trainer_export_checkpoint(t, argv[3]);
         if (st != BH07_OK) {
             int rc = fail(argv[3], bh07_trainer_last_error(t));
             bh07_trainer_free(t);

@@ -1,4 +1,6 @@
 // The extern "C" layer of bh07_train.h over train::Trainer.
+#include <sys/stat.h>
+
 #include <Eigen/Dense>
 #include <cmath>
 #include <cstring>
@@ -16,6 +18,7 @@
 #include "format/gguf.h"
 #include "model/image_preprocess.h"
 #include "model/tensor_names.h"
+#include "train/checkpoint_dir.h"
 #include "train/export.h"
 #include "train/state_file.h"
 #include "train/trainer.h"
@@ -384,22 +387,52 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
         if (!model_path) return null_arg("model_path");
         if (!out) return null_arg("out_trainer");
         std::unique_ptr<bh07_trainer> t(new bh07_trainer());
+        struct stat sb;
+        const bool is_dir = ::stat(model_path, &sb) == 0 && S_ISDIR(sb.st_mode);
         std::unique_ptr<gguf::File> f;
-        BH07_TRY(gguf::File::open(model_path, true, &f));
-        BH07_TRY(with_context(t->hp.read(*f), model_path));
+        train::CheckpointDir ck;
+        if (is_dir) {
+            BH07_TRY(train::read_checkpoint_dir(model_path, &ck));
+            t->hp = ck.hp;
+        } else {
+            BH07_TRY(gguf::File::open(model_path, true, &f));
+            BH07_TRY(with_context(t->hp.read(*f), model_path));
+        }
         BH07_TRY(check_trainable(t->hp));
         bh07_train_params p;
         BH07_TRY(resolve(params, t->hp, &p));
-        const train::TrainDims d = dims_of(t->hp, p);
-        train::declare_params(t->store, d);
-        for (train::Param &prm : t->store.all()) {
-            if (prm.name.rfind("posterior.", 0) == 0) continue;
-            BH07_TRY(read_f32(*f, prm.name, prm));
+        if (is_dir && ck.sizes.resampler_blocks) {  // a directory's posterior keeps its sizes
+            p.resampler_blocks = ck.sizes.resampler_blocks;
+            p.resampler_heads = ck.sizes.resampler_heads;
+            p.resampler_mlp = ck.sizes.resampler_mlp;
         }
-        for (train::Param &prm : t->store.all())  // the future encoder: the context one, copied
-            if (prm.name.rfind("posterior.future_encoder.", 0) == 0)
-                prm.value = t->store.find(prm.name.substr(25))->value;
-        init_resampler(t.get());
+        train::declare_params(t->store, dims_of(t->hp, p));
+        bool posterior_given = true;
+        for (train::Param &prm : t->store.all()) {
+            const bool posterior = prm.name.rfind("posterior.", 0) == 0;
+            if (!is_dir) {
+                if (!posterior) BH07_TRY(read_f32(*f, prm.name, prm));
+                continue;
+            }
+            auto it = ck.tensors.find(prm.name);
+            if (it == ck.tensors.end()) {
+                if (!posterior)
+                    return make_error(BH07_ERR_FORMAT, "%s has no tensor %s", model_path,
+                                      prm.name.c_str());
+                posterior_given = false;
+                continue;
+            }
+            if (it->second.size() != prm.size())
+                return make_error(BH07_ERR_FORMAT, "%s: %s has %zu values, expected %zu",
+                                  model_path, prm.name.c_str(), it->second.size(), prm.size());
+            prm.value = it->second;
+        }
+        if (!is_dir || !posterior_given) {
+            for (train::Param &prm : t->store.all())  // the future encoder: the context one
+                if (prm.name.rfind("posterior.future_encoder.", 0) == 0)
+                    prm.value = t->store.find(prm.name.substr(25))->value;
+            init_resampler(t.get());
+        }
         BH07_TRY(finish_setup(t.get(), p));
         *out = t.release();
         return Status::Ok();
@@ -538,6 +571,14 @@ bh07_status bh07_trainer_save_state(bh07_trainer *t, const char *path) {
         if (!path) return null_arg("path");
         t->info.steps_done = t->trainer->steps_done();
         return train::save_state(path, t->store, t->info, &t->hp);
+    });
+}
+
+bh07_status bh07_trainer_export_checkpoint(bh07_trainer *t, const char *dir) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!dir) return null_arg("dir");
+        return train::write_checkpoint_dir(dir, t->hp, t->info, t->store);
     });
 }
 

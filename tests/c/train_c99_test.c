@@ -224,6 +224,23 @@ int main(int argc, char **argv) {
         bh07_trainer_free(t3);
     }
 
+    /* --- the official-layout checkpoint directory, and back: bit for bit */
+    snprintf(path, sizeof(path), "%s/checkpoint", argv[4]);
+    CHECK(bh07_trainer_export_checkpoint(t, path) == BH07_OK, "export checkpoint: %s",
+          bh07_trainer_last_error(t));
+    t3 = NULL;
+    CHECK(bh07_trainer_create(path, &p, &t3) == BH07_OK, "create from the checkpoint: %s",
+          bh07_train_last_error());
+    if (t3) {
+        CHECK(same_param(t, t3, probe) && same_param(t, t3, "posterior.resampler.queries") &&
+                  same_param(t, t3,
+                             "posterior.future_encoder.vit_model.embeddings.position_embedding") &&
+                  same_param(t, t3, "vit_model.embeddings.patch_embedding.weight") &&
+                  same_param(t, t3, "language_model.model.embed_tokens.weight"),
+              "the checkpoint round trip is not bit-exact");
+        bh07_trainer_free(t3);
+    }
+
     /* --- export: a model the runtime loads, with the trained latent queries */
     snprintf(path, sizeof(path), "%s/exported.gguf", argv[4]);
     CHECK(bh07_trainer_export(t, path) == BH07_OK, "export: %s", bh07_trainer_last_error(t));

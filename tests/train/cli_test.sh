@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # bh07-train end to end on the tiny model: 3 synthetic steps with a JSONL log and a saved state,
 # a resume to 5, an export the runtime's converter-free loader accepts, and clear refusals.
-#   cli_test.sh BH07_TRAIN TINY.gguf NO_LATENTS.gguf WORK_DIR
+#   cli_test.sh BH07_TRAIN TINY.gguf NO_LATENTS.gguf WORK_DIR BH07_CONVERT
 set -euo pipefail
-train=$1 model=$2 nolat=$3 work=$4
+train=$1 model=$2 nolat=$3 work=$4 convert=$5
 mkdir -p "$work"
 rm -f "$work"/log.jsonl "$work"/state.gguf "$work"/out.gguf
 "$train" --model "$model" --data synthetic --steps 3 --batch 2 --lr 1e-3 --threads 2 \
@@ -15,6 +15,14 @@ test "$(wc -l < "$work/log.jsonl")" -eq 5 || { echo "the resume did not go on to
 grep -q '"step": 5, ' "$work/log.jsonl" || { echo "log lacks step 5"; exit 1; }
 "$train" export "$work/state.gguf" "$work/out.gguf"
 test -s "$work/out.gguf" || { echo "no exported model"; exit 1; }
+# the official layout: a checkpoint directory bh07-convert turns into a runtime model (the
+# posterior dropped, said so), and that bh07-train starts from again
+rm -rf "$work/ckpt"
+"$train" export-checkpoint "$work/state.gguf" "$work/ckpt"
+test -s "$work/ckpt/config.json" -a -s "$work/ckpt/model.safetensors" || { echo "no checkpoint"; exit 1; }
+"$convert" "$work/ckpt" "$work/converted.gguf" 2> "$work/conv.txt"
+grep -q "dropping unused tensor 'posterior." "$work/conv.txt" || { cat "$work/conv.txt"; exit 1; }
+"$train" --model "$work/ckpt" --data synthetic --steps 1 --quiet
 # refusals: a status line naming the problem, a non-zero exit
 if "$train" --model "$nolat" --data synthetic --steps 1 2> "$work/err.txt"; then exit 1; fi
 grep -q "no latent queries" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
