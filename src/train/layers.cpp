@@ -1,5 +1,7 @@
 #include "train/layers.h"
 
+#include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -20,57 +22,54 @@ void task_rows(int t, int rows, int *r0, int *r1) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------- linear
+// The products go through Eigen's GEMM (single-threaded inside) on fixed blocks of rows or
+// weight rows, one block per task: a block's result depends only on its inputs, so the pool's
+// size cannot change a bit.
+
+namespace {
+using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using ConstMap = Eigen::Map<const RowMat>;
+using MutMap = Eigen::Map<RowMat>;
+constexpr int kGemmBlock = 32;  // rows per task
+int gemm_tasks(int rows) {
+    return (rows + kGemmBlock - 1) / kGemmBlock;
+}
+}  // namespace
 
 void linear_forward(float *y, const float *x, const float *W, const float *b, int M, int K, int N,
                     ThreadPool &pool) {
-    pool.parallel_for(tasks_for(M), [&](int t, int) {
-        int r0, r1;
-        task_rows(t, M, &r0, &r1);
-        for (int m = r0; m < r1; ++m) {
-            const float *xm = x + size_t(m) * K;
-            for (int n = 0; n < N; ++n) {
-                const float *wn = W + size_t(n) * K;
-                float acc = b ? b[n] : 0.0f;
-                for (int k = 0; k < K; ++k) acc += xm[k] * wn[k];
-                y[size_t(m) * N + n] = acc;
-            }
-        }
+    const ConstMap w(W, N, K);
+    pool.parallel_for(gemm_tasks(M), [&](int t, int) {
+        const int r0 = t * kGemmBlock, rows = std::min(kGemmBlock, M - r0);
+        MutMap out(y + size_t(r0) * N, rows, N);
+        out.noalias() = ConstMap(x + size_t(r0) * K, rows, K) * w.transpose();
+        if (b)
+            for (int r = 0; r < rows; ++r)
+                for (int n = 0; n < N; ++n) out(r, n) += b[n];
     });
 }
 
 void linear_backward(float *dx, float *dW, float *db, const float *dy, const float *x,
                      const float *W, int M, int K, int N, ThreadPool &pool) {
-    if (dx)  // dx[m] = sum_n dy[m, n] W[n]
-        pool.parallel_for(tasks_for(M), [&](int t, int) {
-            int r0, r1;
-            task_rows(t, M, &r0, &r1);
-            for (int m = r0; m < r1; ++m) {
-                float *dxm = dx + size_t(m) * K;
-                std::memset(dxm, 0, sizeof(float) * size_t(K));
-                for (int n = 0; n < N; ++n) {
-                    const float a = dy[size_t(m) * N + n];
-                    const float *wn = W + size_t(n) * K;
-                    for (int k = 0; k < K; ++k) dxm[k] += a * wn[k];
-                }
-            }
+    const ConstMap w(W, N, K), g(dy, M, N), in(x, M, K);
+    if (dx)  // dx = dy W
+        pool.parallel_for(gemm_tasks(M), [&](int t, int) {
+            const int r0 = t * kGemmBlock, rows = std::min(kGemmBlock, M - r0);
+            MutMap(dx + size_t(r0) * K, rows, K).noalias() =
+                ConstMap(dy + size_t(r0) * N, rows, N) * w;
         });
-    if (dW || db)  // dW[n] += sum_m dy[m, n] x[m]; db[n] += sum_m dy[m, n]
-        pool.parallel_for(tasks_for(N), [&](int t, int) {
-            int n0, n1;
-            task_rows(t, N, &n0, &n1);
-            for (int n = n0; n < n1; ++n) {
-                float *dwn = dW ? dW + size_t(n) * K : nullptr;
-                float bsum = 0.0f;
-                for (int m = 0; m < M; ++m) {
-                    const float a = dy[size_t(m) * N + n];
-                    bsum += a;
-                    if (dwn) {
-                        const float *xm = x + size_t(m) * K;
-                        for (int k = 0; k < K; ++k) dwn[k] += a * xm[k];
-                    }
+    if (dW || db)  // dW += dy^T x, db += column sums of dy, by blocks of weight rows
+        pool.parallel_for(gemm_tasks(N), [&](int t, int) {
+            const int n0 = t * kGemmBlock, cols = std::min(kGemmBlock, N - n0);
+            if (dW)
+                MutMap(dW + size_t(n0) * K, cols, K).noalias() +=
+                    g.middleCols(n0, cols).transpose() * in;
+            if (db)
+                for (int n = n0; n < n0 + cols; ++n) {
+                    float sum = 0.0f;
+                    for (int m = 0; m < M; ++m) sum += dy[size_t(m) * N + n];
+                    db[n] += sum;
                 }
-                if (db) db[n] += bsum;
-            }
         });
 }
 

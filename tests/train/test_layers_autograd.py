@@ -459,25 +459,29 @@ def random_resampler(res):
         res.ln_out.weight.fill_(1.0)
 
 
-@pytest.mark.parametrize("rtc", [False, True])
-def test_packed_dual_branch_step_against_the_reference(rtc):
-    """Two packed samples through the whole policy step of tests/reference/train_ref.py (tiny
-    model, two MoT layers, a one-block resampler, every loss term on): the loss terms and every
-    parameter's gradient, plus the frame tokens' gradients for the vision backward."""
+@pytest.mark.parametrize("preset,rtc", [("tiny", False), ("tiny", True), ("wide1", False)])
+def test_packed_dual_branch_step_against_the_reference(preset, rtc):
+    """Two packed samples through the whole policy step of tests/reference/train_ref.py (the
+    tiny model with two MoT layers, or the wide widths with one, a one-block resampler, every
+    loss term on): the loss terms and every parameter's gradient, plus the frame tokens'
+    gradients for the vision backward. Bars: the issue's, 1e-4 on tiny and 1e-3 on wide-1."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
     from model import BeingH07, init_random
     from posterior import Resampler
     from presets import config_for
     from train_ref import train_loss
-    cfg = config_for("tiny")
+    cfg = config_for("tiny" if preset == "tiny" else "wide")
+    if preset == "wide1":
+        cfg["llm_config"]["num_hidden_layers"] = cfg["vit_config"]["num_hidden_layers"] = 1
     model = BeingH07(cfg)
     init_random(model, 6)
     c, e = cfg["llm_config"], cfg["llm_config"]["expert_config"]
     Hu, K, T, A, Sd = c["hidden_size"], cfg["num_latent_queries"], cfg["action_chunk_length"], \
         cfg["max_action_dim"], cfg["max_state_dim"]
     torch.manual_seed(1)
-    res = Resampler(K, Hu, 4, 96, 1)
+    r_heads, r_Fr = (4, 96) if preset == "tiny" else (16, 2 * Hu)
+    res = Resampler(K, Hu, r_heads, r_Fr, 1)
     random_resampler(res)
     rng = np.random.default_rng(14)
     batch = []
@@ -489,9 +493,10 @@ def test_packed_dual_branch_step_against_the_reference(rtc):
                           future=torch.tensor(f32(rng, nf, Hu)), state=torch.tensor(f32(rng, Sd)),
                           a=torch.tensor(f32(rng, T, A)), eps=torch.tensor(f32(rng, T, A)), t=t,
                           mask=torch.tensor(mask)))
-    n = 6  # M = 2 samples x K = 8 rows over 6 dimensions: a rank-deficient Gram
+    n = 6 if preset == "tiny" else 16  # tiny: 8 rows over 6 dimensions, a rank-deficient Gram
     P = torch.tensor(f32(rng, Hu, n) / np.sqrt(n))
-    w = dict(align=0.3, norm=0.2, rank=0.1, tau=9.0, align_layers=2, P=P)
+    tau = 9.0 if preset == "tiny" else 50.0
+    w = dict(align=0.3, norm=0.2, rank=0.1, tau=tau, align_layers=min(2, c["num_hidden_layers"]), P=P)
     terms = train_loss(model, res, batch, w)
     terms["total"].backward()
     assert float(terms["norm"]) > 0, "tau below every latent norm: R_norm would test nothing"
@@ -508,7 +513,7 @@ def test_packed_dual_branch_step_against_the_reference(rtc):
     dims = dict(Hu=Hu, Ha=e["hidden_size"], Fu=c["intermediate_size"], Fa=e["intermediate_size"],
                 H=c["num_attention_heads"], Hk=c["num_key_value_heads"], D=c["head_dim"],
                 L=c["num_hidden_layers"], K=K, T=T, A=A, Sd=Sd, eps=c["rms_norm_eps"],
-                theta=c["rope_theta"], r_heads=4, r_Fr=96, r_blocks=1, B=len(batch),
+                theta=c["rope_theta"], r_heads=r_heads, r_Fr=r_Fr, r_blocks=1, B=len(batch),
                 vocab=c["vocab_size"], w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"],
                 tau=w["tau"], align_layers=w["align_layers"], n=n,
                 **{f"delay{i}": b["delay"] for i, b in enumerate(batch)})
@@ -519,7 +524,7 @@ def test_packed_dual_branch_step_against_the_reference(rtc):
     for i, b in enumerate(batch):
         ref[f"dframes{i}"] = b["frames"].grad
     print("loss terms:", {k: round(float(v), 6) for k, v in terms.items()})
-    check("policy", dims, inputs, ref, bar=1e-4, per_tensor=False)
+    check("policy", dims, inputs, ref, bar=1e-4 if preset == "tiny" else 1e-3, per_tensor=False)
 
 
 def tiny_trainer_setup(seed=8):
