@@ -3,7 +3,7 @@
 # into build-bench), then prints the GEMM table against OpenBLAS (bh07_gemm_bench: the machine's
 # ceilings, every weight type on the `wide` shapes) and the end-to-end table against PyTorch eager
 # (e2e_bench.py: `wide` with --layers per stack, baselines (a) and (b)), each ending with a line of
-# ratios. With --full it also converts the `full` model (--random, ~16 GB of files for f32, q8_0
+# ratios, then the training step against PyTorch autograd (train_bench.py). With --full it also converts the `full` model (--random, ~16 GB of files for f32, q8_0
 # and q4_0 under build-bench/full) and prints its phases, weights, arena and peak RSS per type.
 #   bash tests/bench/run_benchmarks.sh [--full] [--threads N] [--layers L] [--reps R]
 set -euo pipefail
@@ -20,8 +20,8 @@ while [ $# -gt 0 ]; do
   shift
 done
 
-pkgs=(cmake g++ make libeigen3-dev libsuitesparse-dev nlohmann-json3-dev libgtest-dev googletest python3
-      python3-torch python3-numpy libopenblas0-pthread libbenchmark-dev libopenblas-dev)
+pkgs=(cmake g++ make libeigen3-dev libsuitesparse-dev libutf8proc-dev nlohmann-json3-dev libgtest-dev googletest python3
+      python3-torch python3-numpy libopenblas0-pthread libbenchmark-dev libopenblas-dev time)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -31,11 +31,13 @@ fi
 
 cmake -S . -B build-bench -DCMAKE_BUILD_TYPE=Release -DPython3_EXECUTABLE=/usr/bin/python3 \
   -DBH07_BUILD_EXAMPLES=OFF
-cmake --build build-bench -j"$(nproc)" --target bh07_gemm_bench bh07_e2e_bench bh07-convert
+cmake --build build-bench -j"$(nproc)" --target bh07_gemm_bench bh07_e2e_bench bh07-convert bh07-train
 
 build-bench/tests/bench/bh07_gemm_bench --threads "$threads"
 /usr/bin/python3 tests/bench/e2e_bench.py --build build-bench --layers "$layers" --reps "$reps" \
   --threads "$threads"
+# Training: bh07-train against PyTorch autograd eager on `wide` with 2 layers per stack.
+/usr/bin/python3 tests/bench/train_bench.py --build build-bench --layers 2 --threads "$threads"
 
 if [ "$full" = 1 ]; then
   mkdir -p build-bench/full
