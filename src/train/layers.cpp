@@ -236,91 +236,69 @@ void rope_backward(float *dx, const int32_t *pos, const float *cos, const float 
 }
 
 // ---------------------------------------------------------------------------------- attention
+// Per head, as matrices (Eigen's GEMM; a head's columns of the row-major q/k/v are a strided
+// block):  S = q_h k_g^T / sqrt(D) (masked: -inf), P = softmax(S) row-wise, out_h = P v_g.
+// One task per head writes that head's output and probabilities, so threads cannot change a bit.
 
 void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
                        const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D,
                        ThreadPool &pool) {
     const int group = H / Hk;
     const float scale = 1.0f / std::sqrt(float(D));
-    const size_t qs = size_t(H) * D, ks = size_t(Hk) * D;
-    pool.parallel_for(H, [&](int h, int) {  // a head's outputs and probabilities are its own
+    const ConstMap Q(q, Sq, H * D), Kt(k, Sk, Hk * D), V(v, Sk, Hk * D);
+    pool.parallel_for(H, [&](int h, int) {
         const int g = h / group;
+        MutMap P(probs + size_t(h) * Sq * Sk, Sq, Sk);
+        P.noalias() = (Q.middleCols(h * D, D) * Kt.middleCols(g * D, D).transpose()) * scale;
         for (int i = 0; i < Sq; ++i) {
-            float *p = probs + (size_t(h) * Sq + i) * Sk;
-            const float *qi = q + i * qs + size_t(h) * D;
+            float *p = &P(i, 0);
+            const uint8_t *m = mask + size_t(i) * Sk;
             float mx = -INFINITY;
-            for (int j = 0; j < Sk; ++j) {
-                if (!mask[size_t(i) * Sk + j]) {
-                    p[j] = 0.0f;
-                    continue;
-                }
-                const float *kj = k + j * ks + size_t(g) * D;
-                float dot = 0.0f;
-                for (int d = 0; d < D; ++d) dot += qi[d] * kj[d];
-                p[j] = dot * scale;
-                if (p[j] > mx) mx = p[j];
-            }
-            double sum = 0;
             for (int j = 0; j < Sk; ++j)
-                if (mask[size_t(i) * Sk + j]) {
-                    p[j] = std::exp(p[j] - mx);
-                    sum += p[j];
-                }
-            const float inv = float(1.0 / sum);
-            float *oi = out + i * qs + size_t(h) * D;
-            std::memset(oi, 0, sizeof(float) * size_t(D));
+                if (m[j] && p[j] > mx) mx = p[j];
+            double sum = 0;
             for (int j = 0; j < Sk; ++j) {
-                if (!mask[size_t(i) * Sk + j]) continue;
-                p[j] *= inv;
-                const float *vj = v + j * ks + size_t(g) * D;
-                for (int d = 0; d < D; ++d) oi[d] += p[j] * vj[d];
+                p[j] = m[j] ? std::exp(p[j] - mx) : 0.0f;
+                sum += p[j];
             }
+            const float inv = float(1.0 / sum);
+            for (int j = 0; j < Sk; ++j) p[j] *= inv;
         }
+        Eigen::Map<RowMat, 0, Eigen::OuterStride<>> O(out + size_t(h) * D, Sq, D,
+                                                      Eigen::OuterStride<>(H * D));
+        O.noalias() = P * V.middleCols(g * D, D);
     });
 }
 
-// dv_j += p_ij do_i;  dp_ij = do_i . v_j;  ds_ij = p_ij (dp_ij - sum_j' p_ij' dp_ij');
-// dq_i = scale sum_j ds_ij k_j;  dk_j += scale ds_ij q_i. One task per K/V head owns its dk/dv
-// and the dq of its query heads.
+// dP = dout_h v_g^T;  dS = P o (dP - rowsum(P o dP)) / sqrt(D);  dq_h = dS k_g;
+// dk_g += dS^T q_h;  dv_g += P^T dout_h. One task per K/V head (its query heads in order) owns
+// dk_g, dv_g and those heads' dq.
 void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
                         const float *q, const float *k, const float *v, int Sq, int Sk, int H,
                         int Hk, int D, ThreadPool &pool) {
     const int group = H / Hk;
     const float scale = 1.0f / std::sqrt(float(D));
-    const size_t qs = size_t(H) * D, ks = size_t(Hk) * D;
+    const ConstMap Q(q, Sq, H * D), Kt(k, Sk, Hk * D), V(v, Sk, Hk * D), dO(dout, Sq, H * D);
+    using Strided = Eigen::Map<RowMat, 0, Eigen::OuterStride<>>;
     pool.parallel_for(Hk, [&](int g, int) {
-        for (int j = 0; j < Sk; ++j) {
-            std::memset(dk + j * ks + size_t(g) * D, 0, sizeof(float) * size_t(D));
-            std::memset(dv + j * ks + size_t(g) * D, 0, sizeof(float) * size_t(D));
-        }
-        for (int h = g * group; h < (g + 1) * group; ++h)
+        Strided dK(dk + size_t(g) * D, Sk, D, Eigen::OuterStride<>(Hk * D));
+        Strided dV(dv + size_t(g) * D, Sk, D, Eigen::OuterStride<>(Hk * D));
+        dK.setZero();
+        dV.setZero();
+        RowMat dS(Sq, Sk);
+        for (int h = g * group; h < (g + 1) * group; ++h) {
+            const ConstMap P(probs + size_t(h) * Sq * Sk, Sq, Sk);
+            dS.noalias() = dO.middleCols(h * D, D) * V.middleCols(g * D, D).transpose();
             for (int i = 0; i < Sq; ++i) {
-                const float *p = probs + (size_t(h) * Sq + i) * Sk;
-                const float *doi = dout + i * qs + size_t(h) * D;
-                const float *qi = q + i * qs + size_t(h) * D;
-                float *dqi = dq + i * qs + size_t(h) * D;
-                std::memset(dqi, 0, sizeof(float) * size_t(D));
-                auto dp = [&](int j) {
-                    const float *vj = v + j * ks + size_t(g) * D;
-                    float acc = 0.0f;
-                    for (int d = 0; d < D; ++d) acc += doi[d] * vj[d];
-                    return acc;
-                };
                 double pdp = 0;
-                for (int j = 0; j < Sk; ++j)
-                    if (p[j] != 0.0f) pdp += double(p[j]) * dp(j);
-                for (int j = 0; j < Sk; ++j) {
-                    if (p[j] == 0.0f) continue;
-                    const float ds = p[j] * (dp(j) - float(pdp)) * scale;
-                    const float *kj = k + j * ks + size_t(g) * D;
-                    float *dkj = dk + j * ks + size_t(g) * D, *dvj = dv + j * ks + size_t(g) * D;
-                    for (int d = 0; d < D; ++d) {
-                        dqi[d] += ds * kj[d];
-                        dkj[d] += ds * qi[d];
-                        dvj[d] += p[j] * doi[d];
-                    }
-                }
+                for (int j = 0; j < Sk; ++j) pdp += double(P(i, j)) * dS(i, j);
+                for (int j = 0; j < Sk; ++j) dS(i, j) = P(i, j) * (dS(i, j) - float(pdp)) * scale;
             }
+            Strided(dq + size_t(h) * D, Sq, D, Eigen::OuterStride<>(H * D)).noalias() =
+                dS * Kt.middleCols(g * D, D);
+            dK.noalias() += dS.transpose() * Q.middleCols(h * D, D);
+            dV.noalias() += P.transpose() * dO.middleCols(h * D, D);
+        }
     });
 }
 
