@@ -124,6 +124,7 @@ add_library(bh07::bh07_static ALIAS bh07_static)
 # libbh07_train: the trainer (src/train/, include/bh07_train.h), its own shared and static
 # library over the runtime's objects; libbh07 itself does not change.
 set(BH07_TRAIN_SOURCES
+  src/train/gemm.cpp
   src/train/layers.cpp
   src/train/losses.cpp
   src/train/optimizer.cpp
@@ -151,6 +152,11 @@ add_library(bh07_train_objects OBJECT ${BH07_TRAIN_SOURCES})
 target_link_libraries(bh07_train_objects PUBLIC bh07_objects PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(bh07_train_objects PRIVATE ${BH07_WARNINGS})
 target_compile_definitions(bh07_train_objects PRIVATE BH07_BUILD)
+if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
+  target_sources(bh07_train_objects PRIVATE src/train/gemm_avx2.cpp)
+  set_source_files_properties(src/train/gemm_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  target_compile_definitions(bh07_train_objects PRIVATE BH07_HAVE_AVX2_TU)
+endif()
 set_target_properties(bh07_train_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
   CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
 add_library(bh07_train SHARED $<TARGET_OBJECTS:bh07_train_objects> $<TARGET_OBJECTS:bh07_objects>)

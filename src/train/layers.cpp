@@ -1,11 +1,12 @@
 #include "train/layers.h"
 
-#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <vector>
 
 #include "core/thread_pool.h"
+#include "train/gemm.h"
 
 namespace bh07::train {
 
@@ -22,48 +23,41 @@ void task_rows(int t, int rows, int *r0, int *r1) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------- linear
-// The products go through Eigen's GEMM (single-threaded inside) on fixed blocks of rows or
-// weight rows, one block per task: a block's result depends only on its inputs, so the pool's
-// size cannot change a bit.
+// The products go through the trainer's GEMM (train/gemm.h) on fixed blocks of 64 output
+// columns or weight rows, one block per task: a block's result depends only on its inputs, so the
+// pool's size cannot change a bit.
 
 namespace {
-using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using ConstMap = Eigen::Map<const RowMat>;
-using MutMap = Eigen::Map<RowMat>;
-constexpr int kGemmBlock = 32;  // rows per task
-int gemm_tasks(int rows) {
-    return (rows + kGemmBlock - 1) / kGemmBlock;
+constexpr int kGemmBlock = 64;  // columns (or weight rows) per task
+int gemm_tasks(int n) {
+    return (n + kGemmBlock - 1) / kGemmBlock;
 }
 }  // namespace
 
 void linear_forward(float *y, const float *x, const float *W, const float *b, int M, int K, int N,
                     ThreadPool &pool) {
-    const ConstMap w(W, N, K);
-    pool.parallel_for(gemm_tasks(M), [&](int t, int) {
-        const int r0 = t * kGemmBlock, rows = std::min(kGemmBlock, M - r0);
-        MutMap out(y + size_t(r0) * N, rows, N);
-        out.noalias() = ConstMap(x + size_t(r0) * K, rows, K) * w.transpose();
+    pool.parallel_for(gemm_tasks(N), [&](int t, int) {  // y[:, n0..] = x W[n0..]^T
+        const int n0 = t * kGemmBlock, cols = std::min(kGemmBlock, N - n0);
+        gemm({y + n0, N, x, K, false, W + size_t(n0) * K, K, true, M, cols, K, 1.0f, false});
         if (b)
-            for (int r = 0; r < rows; ++r)
-                for (int n = 0; n < N; ++n) out(r, n) += b[n];
+            for (int r = 0; r < M; ++r)
+                for (int n = 0; n < cols; ++n) y[size_t(r) * N + n0 + n] += b[n0 + n];
     });
 }
 
 void linear_backward(float *dx, float *dW, float *db, const float *dy, const float *x,
                      const float *W, int M, int K, int N, ThreadPool &pool) {
-    const ConstMap w(W, N, K), g(dy, M, N), in(x, M, K);
-    if (dx)  // dx = dy W
-        pool.parallel_for(gemm_tasks(M), [&](int t, int) {
-            const int r0 = t * kGemmBlock, rows = std::min(kGemmBlock, M - r0);
-            MutMap(dx + size_t(r0) * K, rows, K).noalias() =
-                ConstMap(dy + size_t(r0) * N, rows, N) * w;
+    if (dx)  // dx[:, k0..] = dy W[:, k0..]
+        pool.parallel_for(gemm_tasks(K), [&](int t, int) {
+            const int k0 = t * kGemmBlock, cols = std::min(kGemmBlock, K - k0);
+            gemm({dx + k0, K, dy, N, false, W + k0, K, false, M, cols, N, 1.0f, false});
         });
-    if (dW || db)  // dW += dy^T x, db += column sums of dy, by blocks of weight rows
+    if (dW || db)  // dW[n0..] += dy[:, n0..]^T x, db += column sums of dy
         pool.parallel_for(gemm_tasks(N), [&](int t, int) {
             const int n0 = t * kGemmBlock, cols = std::min(kGemmBlock, N - n0);
             if (dW)
-                MutMap(dW + size_t(n0) * K, cols, K).noalias() +=
-                    g.middleCols(n0, cols).transpose() * in;
+                gemm({dW + size_t(n0) * K, K, dy + n0, N, true, x, K, false, cols, K, M, 1.0f,
+                      true});
             if (db)
                 for (int n = n0; n < n0 + cols; ++n) {
                     float sum = 0.0f;
@@ -243,15 +237,14 @@ void rope_backward(float *dx, const int32_t *pos, const float *cos, const float 
 void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
                        const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D,
                        ThreadPool &pool) {
-    const int group = H / Hk;
+    const int group = H / Hk, qs = H * D, ks = Hk * D;
     const float scale = 1.0f / std::sqrt(float(D));
-    const ConstMap Q(q, Sq, H * D), Kt(k, Sk, Hk * D), V(v, Sk, Hk * D);
     pool.parallel_for(H, [&](int h, int) {
         const int g = h / group;
-        MutMap P(probs + size_t(h) * Sq * Sk, Sq, Sk);
-        P.noalias() = (Q.middleCols(h * D, D) * Kt.middleCols(g * D, D).transpose()) * scale;
+        float *P = probs + size_t(h) * Sq * Sk;
+        gemm({P, Sk, q + h * D, qs, false, k + g * D, ks, true, Sq, Sk, D, scale, false});
         for (int i = 0; i < Sq; ++i) {
-            float *p = &P(i, 0);
+            float *p = P + size_t(i) * Sk;
             const uint8_t *m = mask + size_t(i) * Sk;
             float mx = -INFINITY;
             for (int j = 0; j < Sk; ++j)
@@ -264,9 +257,7 @@ void attention_forward(float *out, float *probs, const float *q, const float *k,
             const float inv = float(1.0 / sum);
             for (int j = 0; j < Sk; ++j) p[j] *= inv;
         }
-        Eigen::Map<RowMat, 0, Eigen::OuterStride<>> O(out + size_t(h) * D, Sq, D,
-                                                      Eigen::OuterStride<>(H * D));
-        O.noalias() = P * V.middleCols(g * D, D);
+        gemm({out + h * D, qs, P, Sk, false, v + g * D, ks, false, Sq, D, Sk, 1.0f, false});
     });
 }
 
@@ -276,28 +267,30 @@ void attention_forward(float *out, float *probs, const float *q, const float *k,
 void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
                         const float *q, const float *k, const float *v, int Sq, int Sk, int H,
                         int Hk, int D, ThreadPool &pool) {
-    const int group = H / Hk;
+    const int group = H / Hk, qs = H * D, ks = Hk * D;
     const float scale = 1.0f / std::sqrt(float(D));
-    const ConstMap Q(q, Sq, H * D), Kt(k, Sk, Hk * D), V(v, Sk, Hk * D), dO(dout, Sq, H * D);
-    using Strided = Eigen::Map<RowMat, 0, Eigen::OuterStride<>>;
     pool.parallel_for(Hk, [&](int g, int) {
-        Strided dK(dk + size_t(g) * D, Sk, D, Eigen::OuterStride<>(Hk * D));
-        Strided dV(dv + size_t(g) * D, Sk, D, Eigen::OuterStride<>(Hk * D));
-        dK.setZero();
-        dV.setZero();
-        RowMat dS(Sq, Sk);
+        for (int j = 0; j < Sk; ++j) {
+            std::memset(dk + size_t(j) * ks + g * D, 0, sizeof(float) * size_t(D));
+            std::memset(dv + size_t(j) * ks + g * D, 0, sizeof(float) * size_t(D));
+        }
+        std::vector<float> dS(size_t(Sq) * Sk);
         for (int h = g * group; h < (g + 1) * group; ++h) {
-            const ConstMap P(probs + size_t(h) * Sq * Sk, Sq, Sk);
-            dS.noalias() = dO.middleCols(h * D, D) * V.middleCols(g * D, D).transpose();
+            const float *P = probs + size_t(h) * Sq * Sk;
+            gemm({dS.data(), Sk, dout + h * D, qs, false, v + g * D, ks, true, Sq, Sk, D, 1.0f,
+                  false});
             for (int i = 0; i < Sq; ++i) {
+                const float *p = P + size_t(i) * Sk;
+                float *d = dS.data() + size_t(i) * Sk;
                 double pdp = 0;
-                for (int j = 0; j < Sk; ++j) pdp += double(P(i, j)) * dS(i, j);
-                for (int j = 0; j < Sk; ++j) dS(i, j) = P(i, j) * (dS(i, j) - float(pdp)) * scale;
+                for (int j = 0; j < Sk; ++j) pdp += double(p[j]) * d[j];
+                for (int j = 0; j < Sk; ++j) d[j] = p[j] * (d[j] - float(pdp)) * scale;
             }
-            Strided(dq + size_t(h) * D, Sq, D, Eigen::OuterStride<>(H * D)).noalias() =
-                dS * Kt.middleCols(g * D, D);
-            dK.noalias() += dS.transpose() * Q.middleCols(h * D, D);
-            dV.noalias() += P.transpose() * dO.middleCols(h * D, D);
+            gemm({dq + h * D, qs, dS.data(), Sk, false, k + g * D, ks, false, Sq, D, Sk, 1.0f,
+                  false});
+            gemm(
+                {dk + g * D, ks, dS.data(), Sk, true, q + h * D, qs, false, Sk, D, Sq, 1.0f, true});
+            gemm({dv + g * D, ks, P, Sk, true, dout + h * D, qs, false, Sk, D, Sq, 1.0f, true});
         }
     });
 }
