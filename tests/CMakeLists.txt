@@ -199,6 +199,12 @@ if(BH07_PYTHON)
     COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/train/test_layers_autograd.py)
   set_tests_properties(train_layers_autograd PROPERTIES LABELS "parity"
     ENVIRONMENT "BH07_TRAIN_GRADCHECK=$<TARGET_FILE:bh07_train_gradcheck>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/train_layers_work")
+  # The same on the portable GEMM path (the wide case is left to the default path: its time).
+  add_test(NAME train_layers_autograd_generic
+    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider -k "not wide1"
+            ${CMAKE_CURRENT_SOURCE_DIR}/train/test_layers_autograd.py)
+  set_tests_properties(train_layers_autograd_generic PROPERTIES LABELS "parity"
+    ENVIRONMENT "BH07_KERNEL=generic;BH07_TRAIN_GRADCHECK=$<TARGET_FILE:bh07_train_gradcheck>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/train_layers_generic_work")
 endif()
 
 add_executable(bh07_parity parity/parity_main.cpp)
