@@ -50,6 +50,21 @@ const U32Key kU32Keys[] = {
     {"context.max_text_tokens", &HParams::max_text_tokens, nullptr, nullptr},
 };
 
+// An optional key naming one of two values: absent or `first` -> false, `second` -> true,
+// anything else a FORMAT error.
+Status optional_choice(const gguf::File &f, const char *key, const char *first, const char *second,
+                       bool *is_second) {
+    *is_second = false;
+    if (!f.find(P + key)) return Status::Ok();
+    std::string v;
+    BH07_TRY(f.get_string(P + key, &v));
+    if (v == second)
+        *is_second = true;
+    else if (v != first)
+        return make_error(BH07_ERR_FORMAT, "%s '%.40s' (%s or %s)", key, v.c_str(), first, second);
+    return Status::Ok();
+}
+
 uint32_t *u32_field(HParams &h, const U32Key &k) {
     if (k.top) return &(h.*k.top);
     if (k.vit) return &(h.vit.*k.vit);
@@ -164,30 +179,14 @@ Status HParams::read(const gguf::File &f) {
             return make_error(BH07_ERR_FORMAT,
                               "sequence.fixed_lengths do not add up to sequence.fixed_tokens");
     }
-    obs_order = ObsOrder::kFrameMajor;
-    if (f.find(P + "sequence.obs_order")) {
-        std::string order;
-        BH07_TRY(f.get_string(P + "sequence.obs_order", &order));
-        if (order == "view_major")
-            obs_order = ObsOrder::kViewMajor;
-        else if (order != "frame_major")
-            return make_error(BH07_ERR_FORMAT,
-                              "sequence.obs_order '%.40s' (frame_major or view_major)",
-                              order.c_str());
-    }
+    bool second = false;
+    BH07_TRY(optional_choice(f, "sequence.obs_order", "frame_major", "view_major", &second));
+    obs_order = second ? ObsOrder::kViewMajor : ObsOrder::kFrameMajor;
     time_buckets = 1000;
     if (f.find(P + "action.time_buckets"))
         BH07_TRY(f.get_u32(P + "action.time_buckets", &time_buckets));
-    prefix_bucket = PrefixBucket::kExact;
-    if (f.find(P + "action.prefix_time_bucket")) {
-        std::string mode;
-        BH07_TRY(f.get_string(P + "action.prefix_time_bucket", &mode));
-        if (mode == "bf16")
-            prefix_bucket = PrefixBucket::kBf16;
-        else if (mode != "exact")
-            return make_error(BH07_ERR_FORMAT, "action.prefix_time_bucket '%.40s' (exact or bf16)",
-                              mode.c_str());
-    }
+    BH07_TRY(optional_choice(f, "action.prefix_time_bucket", "exact", "bf16", &second));
+    prefix_bucket = second ? PrefixBucket::kBf16 : PrefixBucket::kExact;
     camera_names.clear();
     if (f.find(P + "obs.camera_names"))
         BH07_TRY(f.get_string_array(P + "obs.camera_names", &camera_names));

@@ -93,6 +93,7 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
         int(max_text_) + int(hp.n_frames * hp.n_views) * tpf + int(hp.n_latents) + fixed_tokens;
     max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
     max_text_bytes_ = model_.tokenizer() ? size_t(kTextBytesPerToken) * max_text_ : 0;
+    template_task_at_ = hp.instruction_template.find(kTaskPlaceholder);  // validate(): present
     return Status::Ok();
 }
 
@@ -258,7 +259,7 @@ Status Session::push_text(const char *utf8) {
                           "token; raise max_text_tokens)",
                           max_text_bytes_, kTextBytesPerToken);
     const std::string &t = model_.hp().instruction_template;
-    const size_t at = t.find(kTaskPlaceholder), skip = std::strlen(kTaskPlaceholder);
+    const size_t at = template_task_at_, skip = std::strlen(kTaskPlaceholder);
     char *p = text_bytes_;
     std::memcpy(p, t.data(), at);
     std::memcpy(p + at, utf8, n);

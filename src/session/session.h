@@ -124,6 +124,7 @@ class Session {
     int32_t *text_new_ = nullptr;  // push_text's ids before they replace the instruction
     char *text_bytes_ = nullptr;   // push_text's instruction inside its template
     size_t max_text_bytes_ = 0;
+    size_t template_task_at_ = 0;  // where the instruction template's placeholder starts
     TokenizerScratch tok_;
     float *state_ = nullptr;
     float *latents_ = nullptr;

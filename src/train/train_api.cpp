@@ -196,10 +196,10 @@ void init_resampler(bh07_trainer *t) {
     train::ParamStore &s = t->store;
     uint64_t stream = 0;
     for (train::Param &p : s.all()) {
-        if (p.name.rfind("posterior.resampler.", 0) != 0) continue;
-        const bool norm = p.name.find(".ln_") != std::string::npos ||
-                          p.name.rfind("posterior.resampler.ln_out", 0) == 0;
-        if (p.name == "posterior.resampler.queries") {
+        if (!train::has_prefix(p.name, train::kResamplerPrefix)) continue;
+        const bool norm_weight =
+            p.name.find(".ln_") != std::string::npos && p.name.find(".weight") != std::string::npos;
+        if (p.name == std::string(train::kResamplerPrefix) + "queries") {
             p.value = s.find("latent_queries")->value;
         } else if (p.shape.size() == 2) {
             normal_noise(mix64(t->seed ^ 0x5245534D504C5231ull), p.value.data(), p.size(), stream);
@@ -207,8 +207,7 @@ void init_resampler(bh07_trainer *t) {
             const float scale = 1.0f / std::sqrt(float(p.shape[1]));
             for (float &x : p.value) x *= scale;
         } else {
-            std::fill(p.value.begin(), p.value.end(),
-                      norm && p.name.find(".weight") != std::string::npos ? 1.0f : 0.0f);
+            std::fill(p.value.begin(), p.value.end(), norm_weight ? 1.0f : 0.0f);
         }
     }
 }
@@ -409,7 +408,7 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
         train::declare_params(t->store, dims_of(t->hp, p));
         bool posterior_given = true;
         for (train::Param &prm : t->store.all()) {
-            const bool posterior = prm.name.rfind("posterior.", 0) == 0;
+            const bool posterior = train::has_prefix(prm.name, train::kPosteriorPrefix);
             if (!is_dir) {
                 if (!posterior) BH07_TRY(read_f32(*f, prm.name, prm));
                 continue;
@@ -429,8 +428,10 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
         }
         if (!is_dir || !posterior_given) {
             for (train::Param &prm : t->store.all())  // the future encoder: the context one
-                if (prm.name.rfind("posterior.future_encoder.", 0) == 0)
-                    prm.value = t->store.find(prm.name.substr(25))->value;
+                if (train::has_prefix(prm.name, train::kFutureEncoderPrefix))
+                    prm.value =
+                        t->store.find(prm.name.substr(std::strlen(train::kFutureEncoderPrefix)))
+                            ->value;
             init_resampler(t.get());
         }
         BH07_TRY(finish_setup(t.get(), p));
@@ -483,7 +484,7 @@ bh07_status bh07_trainer_model_info(bh07_trainer *t, bh07_model_info *out) {
         info.n_layers = hp.llm.n_layers, info.vocab_size = hp.llm.vocab_size;
         info.max_text_tokens = hp.max_text_tokens;
         for (const train::Param &p : t->store.all())
-            if (p.name.rfind("posterior.", 0) != 0) info.n_params += p.size();
+            if (!train::has_prefix(p.name, train::kPosteriorPrefix)) info.n_params += p.size();
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out);
     });
 }
@@ -546,19 +547,16 @@ bh07_status bh07_trainer_set_trainable(bh07_trainer *t, const char *pattern, int
     if (!t) return fail(null_arg("trainer"));
     return guarded(t, [&]() -> Status {
         if (!pattern) return null_arg("pattern");
-        uint32_t matched = 0;
-        for (train::Param &p : t->store.all()) {
-            if (p.name.find(pattern) == std::string::npos) continue;
-            if (p.name.rfind("posterior.future_encoder.", 0) == 0) continue;  // always frozen
-            ++matched;
-        }
-        if (matched == 0)
-            return make_error(BH07_ERR_INVALID_ARGUMENT, "no trainable tensor matches '%.120s'",
-                              pattern);
+        std::vector<train::Param *> matches;  // the future encoder stays frozen, always
         for (train::Param &p : t->store.all())
             if (p.name.find(pattern) != std::string::npos &&
-                p.name.rfind("posterior.future_encoder.", 0) != 0)
-                p.trainable = trainable != 0;
+                !train::has_prefix(p.name, train::kFutureEncoderPrefix))
+                matches.push_back(&p);
+        if (matches.empty())
+            return make_error(BH07_ERR_INVALID_ARGUMENT, "no trainable tensor matches '%.120s'",
+                              pattern);
+        for (train::Param *p : matches) p->trainable = trainable != 0;
+        const uint32_t matched = uint32_t(matches.size());
         t->trainer->rebind();  // gradients of frozen tensors are not computed
         if (n_matched) *n_matched = matched;
         return Status::Ok();

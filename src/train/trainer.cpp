@@ -4,6 +4,14 @@
 
 namespace bh07::train {
 
+const char *const kPosteriorPrefix = "posterior.";
+const char *const kFutureEncoderPrefix = "posterior.future_encoder.";
+const char *const kResamplerPrefix = "posterior.resampler.";
+
+bool has_prefix(const std::string &name, const char *prefix) {
+    return name.rfind(prefix, 0) == 0;
+}
+
 namespace {
 
 using Shape = std::vector<uint64_t>;
@@ -78,7 +86,7 @@ const char *const kResamplerBlock[24] = {
     "fc1.weight",     "fc1.bias",       "fc2.weight",   "fc2.bias"};
 
 std::vector<std::pair<std::string, Shape>> resampler_tensors(const ResamplerDims &r) {
-    const std::string p = "posterior.resampler.";
+    const std::string p = kResamplerPrefix;
     const uint64_t H = u(r.Hu), F = u(r.Fr);
     std::vector<std::pair<std::string, Shape>> t = {{p + "queries", {u(r.K), H}}};
     for (int b = 0; b < r.blocks; ++b)
@@ -167,7 +175,7 @@ void declare_policy_params(ParamStore &store, const PolicyDims &d) {
 void declare_params(ParamStore &store, const TrainDims &d) {
     for (auto &x : vision_tensors("", d.vision, d.policy.Hu)) store.add(x.first, x.second);
     declare_policy_params(store, d.policy);
-    for (auto &x : vision_tensors("posterior.future_encoder.", d.vision, d.policy.Hu)) {
+    for (auto &x : vision_tensors(kFutureEncoderPrefix, d.vision, d.policy.Hu)) {
         store.add(x.first, x.second).trainable = false;  // frozen, always
     }
 }
@@ -232,7 +240,7 @@ Trainer::Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss,
 
 void Trainer::rebind() {
     bind_vision_params(store_, "", d_.vision, d_.policy.Hu, &vp_, &vg_);
-    bind_vision_params(store_, "posterior.future_encoder.", d_.vision, d_.policy.Hu, &fp_, &fg_);
+    bind_vision_params(store_, kFutureEncoderPrefix, d_.vision, d_.policy.Hu, &fp_, &fg_);
     bind_policy(store_, d_.policy, &pp_, &pg_);
 }
 

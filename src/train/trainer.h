@@ -10,6 +10,7 @@
 //   posterior.resampler.{queries, blocks.N.*, ln_out.*}   train/resampler.h
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "train/optimizer.h"
@@ -20,6 +21,12 @@
 namespace bh07 {
 class ThreadPool;
 namespace train {
+
+// Name prefixes of the posterior branch's tensors (training only; never in a runtime model).
+extern const char *const kPosteriorPrefix;      // "posterior."
+extern const char *const kFutureEncoderPrefix;  // "posterior.future_encoder." (always frozen)
+extern const char *const kResamplerPrefix;      // "posterior.resampler."
+bool has_prefix(const std::string &name, const char *prefix);
 
 struct TrainDims {
     PolicyDims policy;
