@@ -119,6 +119,17 @@ int main(int argc, char **argv) {
     p.beta1 = 1.5f;
     CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "beta1 1.5");
     CHECK(bh07_trainer_create(NULL, NULL, &t) == BH07_ERR_INVALID_ARGUMENT, "NULL path");
+    bh07_train_params_init(&p);
+    p.lr = NAN;
+    CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT && t == sentinel,
+          "NaN lr");
+    bh07_train_params_init(&p);
+    p.total_steps = 0;
+    CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "0 total steps");
+    bh07_train_params_init(&p);
+    p.resampler_heads = 7; /* does not divide the width */
+    CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "resampler heads");
+    bh07_train_params_init(&p);
 
     /* --- steps */
     t = make(argv[1], 2);
@@ -167,6 +178,29 @@ int main(int argc, char **argv) {
     g_text[0][1] = (int32_t)g_info.vocab_size;
     CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "token id");
     g_text[0][1] = 1;
+    CHECK(bh07_trainer_step(t, batch, 65, &l) == BH07_ERR_INVALID_ARGUMENT, "65 samples");
+    batch[0].n_future = 0;
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "no future frame");
+    batch[0].n_future = 1;
+    g_img[2].width = 0;
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "0-wide image");
+    g_img[2].width = W;
+    {
+        static float mask[8 * 4096];
+        size_t k, na = (size_t)g_info.chunk_len * g_info.action_dim;
+        for (k = 0; k < na; ++k) mask[k] = 1.0f;
+        mask[3] = 0.5f;
+        batch[0].action_mask = mask;
+        CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "mask of 0.5");
+        batch[0].action_mask = NULL;
+    }
+    {
+        float nan_value[1];
+        nan_value[0] = NAN;
+        CHECK(
+            bh07_trainer_set_param(t, "latent_queries", nan_value, 1) == BH07_ERR_INVALID_ARGUMENT,
+            "set_param with the wrong n");
+    }
     CHECK(
         bh07_trainer_set_trainable(t, "no_such_pattern", 0, &matched) == BH07_ERR_INVALID_ARGUMENT,
         "pattern that matches nothing");
