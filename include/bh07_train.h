@@ -13,8 +13,14 @@
  * (bh07_trainer_last_error, or bh07_train_last_error when there is no trainer); out-parameters are
  * untouched on failure; a failed call leaves the trainer usable. One trainer is used by one
  * thread at a time; different trainers are independent. Results are bitwise the same for any
- * thread count. Steps still allocate their working memory (arenas planned up front are the
- * trainer issue's next part).
+ * thread count.
+ *
+ * Memory is planned at create, as a session's is: the tensors' values, gradients and AdamW
+ * moments in one arena each, and one step arena (every activation the backward needs, the
+ * scratch, the batch's converted inputs) sized for the largest batch params allow (max_batch,
+ * max_text, max_future). bh07_trainer_memory reports the sizes; compute and step allocate
+ * nothing (the first call on a thread other than the creating one makes that thread's GEMM
+ * scratch, once). A batch beyond the plan is refused with INVALID_ARGUMENT.
  */
 #ifndef BH07_TRAIN_H
 #define BH07_TRAIN_H
@@ -51,6 +57,11 @@ typedef struct bh07_train_params {
      * (weights exp(max-1-d), favouring short ones, or uniform when rtc_uniform is 1); its first
      * min(d, chunk_len) action rows become a known prefix at t = 1 and take no loss. 0: off. */
     uint32_t rtc_max_delay, rtc_uniform;
+    /* The largest batch the step arena is planned for (larger ones are refused): samples per
+     * call (1 .. 64; 0: 4), instruction ids per sample (0: the model's max_text_tokens), future
+     * frames per sample (1 .. 64; 0: n_views). Memory grows with all three: see
+     * bh07_trainer_memory. */
+    uint32_t max_batch, max_text, max_future;
 } bh07_train_params;
 #define BH07_TRAIN_PARAMS_MIN_SIZE (offsetof(bh07_train_params, resampler_mlp) + sizeof(uint32_t))
 /* Fills the defaults above (as zeros where "0:" says so). */
@@ -75,17 +86,30 @@ BH07_API void bh07_trainer_free(bh07_trainer *trainer);
 BH07_API uint64_t bh07_trainer_steps_done(const bh07_trainer *trainer);
 /* The model's sizes, as bh07_model_get_info gives them for the exported model. */
 BH07_API bh07_status bh07_trainer_model_info(bh07_trainer *trainer, bh07_model_info *out_info);
+/* What a trainer holds, in bytes: planned at create, fixed afterwards. */
+typedef struct bh07_train_memory {
+    uint32_t struct_size;
+    uint64_t values;       /* every tensor's f32 values                                      */
+    uint64_t grads;        /* gradients (not the frozen future encoder's)                     */
+    uint64_t moments;      /* AdamW's two moments (idem)                                      */
+    uint64_t activations;  /* the step arena: tapes, scratch, packed streams                  */
+    uint64_t inputs;       /* the batch's converted inputs (images preprocessed, noise)       */
+    uint64_t gemm_scratch; /* the threads' matrix-product packing buffers                     */
+    uint64_t total;        /* the sum                                                         */
+} bh07_train_memory;
+#define BH07_TRAIN_MEMORY_MIN_SIZE (offsetof(bh07_train_memory, total) + sizeof(uint64_t))
+BH07_API bh07_status bh07_trainer_memory(bh07_trainer *trainer, bh07_train_memory *out_memory);
 /* Message of the trainer's last failed call ("" if none; "" for NULL). */
 BH07_API const char *bh07_trainer_last_error(const bh07_trainer *trainer);
 /* Message of this thread's last failed trainer call, with or without a trainer (never NULL). */
 BH07_API const char *bh07_train_last_error(void);
 
 /* One training sample. Context images: n_views * n_frames of them, oldest frame first, then by
- * view (the model's window); future images: 1 .. 64 frames after the chunk starts. Images are
- * preprocessed as the runtime does (bh07_context_push_image); image.view is not read. */
+ * view (the model's window); future images: 1 .. max_future frames after the chunk starts. Images
+ * are preprocessed as the runtime does (bh07_context_push_image); image.view is not read. */
 typedef struct bh07_train_sample {
     uint32_t struct_size;
-    const int32_t *text_ids; /* the instruction, n_text ids below vocab_size              */
+    const int32_t *text_ids; /* the instruction, n_text (<= max_text) ids below vocab_size  */
     uint32_t n_text;
     const bh07_image *images; /* n_images == n_views * n_frames                           */
     uint32_t n_images;
@@ -106,8 +130,8 @@ typedef struct bh07_train_losses {
 } bh07_train_losses;
 #define BH07_TRAIN_LOSSES_MIN_SIZE (offsetof(bh07_train_losses, step) + sizeof(uint64_t))
 
-/* Loss and gradients of a batch of n samples (1 .. 64), gradients overwritten; no update. The
- * noise and time of sample i at step k, and R_rank's projection, come from params.seed's
+/* Loss and gradients of a batch of n samples (1 .. max_batch), gradients overwritten; no update.
+ * The noise and time of sample i at step k, and R_rank's projection, come from params.seed's
  * counter-based stream: the same (seed, step, batch) gives the same gradients.
  * INVALID_ARGUMENT for NULL or wrong-length arrays, NaN/Inf or values over
  * BH07_MAX_INPUT_MAGNITUDE, token ids outside the vocabulary, a wrong image count or size;

@@ -194,6 +194,7 @@ int main(int argc, char **argv) {
         return 2;
     }
     p.total_steps = steps;
+    p.max_batch = B;  // the step arena is planned for this batch (and the model's text bound)
     bh07_trainer *t = nullptr;
     const bh07_status created = model.empty() ? bh07_trainer_resume(resume.c_str(), &p, &t)
                                               : bh07_trainer_create(model.c_str(), &p, &t);
@@ -209,6 +210,18 @@ int main(int argc, char **argv) {
         if (!quiet)
             std::fprintf(stderr, "bh07-train: %s %u tensors matching '%s'\n",
                          pt.second ? "training" : "freezing", matched, pt.first.c_str());
+    }
+    bh07_train_memory mem;
+    std::memset(&mem, 0, sizeof(mem));
+    mem.struct_size = sizeof(mem);
+    if (bh07_trainer_memory(t, &mem) != BH07_OK) return fail("memory", bh07_trainer_last_error(t));
+    if (!quiet) {
+        auto mib = [](uint64_t b) { return double(b) / (1024.0 * 1024.0); };
+        std::fprintf(stderr,
+                     "bh07-train: memory %.1f MiB planned: values %.1f, gradients %.1f, moments "
+                     "%.1f, step arena %.1f (batch %u), inputs %.1f, GEMM scratch %.1f\n",
+                     mib(mem.total), mib(mem.values), mib(mem.grads), mib(mem.moments),
+                     mib(mem.activations), B, mib(mem.inputs), mib(mem.gemm_scratch));
     }
     Synthetic src;  // sized by the model
     src.info.struct_size = sizeof(src.info);

@@ -6,7 +6,8 @@
 #pragma once
 
 #include <cstdint>
-#include <vector>
+
+#include "train/buffers.h"
 
 namespace bh07 {
 class ThreadPool;
@@ -19,8 +20,10 @@ struct LinearGrads {
     float *w, *b;
 };
 
+// The heads are small (rows of the chunk): each tape carries its backward's scratch too.
 struct TwoLayerTape {
-    std::vector<float> x, h;  // input, hidden after the ReLU
+    Buf x, h, dh;  // input, hidden after the ReLU, its gradient
+    void carve(Arena &a, int M, int I, int Hd);
 };
 void two_layer_forward(float *y, const float *x, LinearParams l1, LinearParams l2, int M, int I,
                        int Hd, int O, TwoLayerTape &t, ThreadPool &pool);
@@ -29,7 +32,9 @@ void two_layer_backward(float *dx, const float *dy, LinearParams l1, LinearParam
                         TwoLayerTape &t, ThreadPool &pool);
 
 struct ActionEncoderTape {
-    std::vector<float> x, cat, z, s;  // input, [W1 x | sinusoid], W2 output, SiLU of it
+    Buf x, cat, z, s;  // input, [W1 x | sinusoid], W2 output, SiLU of it
+    Buf a, ds, dcat;   // W1 x; scratch of the backward
+    void carve(Arena &a, int T, int A, int H);
 };
 void action_encoder_forward(float *y, const float *x, const int32_t *bucket, LinearParams w1,
                             LinearParams w2, LinearParams w3, int T, int A, int H,

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <vector>
 
 #include "core/thread_pool.h"
 #include "train/gemm.h"
@@ -23,12 +22,12 @@ void task_rows(int t, int rows, int *r0, int *r1) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------- linear
-// The products go through the trainer's GEMM (train/gemm.h) on fixed blocks of 64 output
+// The products go through the trainer's GEMM (train/gemm.h) on fixed blocks of 256 output
 // columns or weight rows, one block per task: a block's result depends only on its inputs, so the
 // pool's size cannot change a bit.
 
 namespace {
-constexpr int kGemmBlock = 64;  // columns (or weight rows) per task
+constexpr int kGemmBlock = 256;  // columns (or weight rows) per task
 int gemm_tasks(int n) {
     return (n + kGemmBlock - 1) / kGemmBlock;
 }
@@ -230,67 +229,120 @@ void rope_backward(float *dx, const int32_t *pos, const float *cos, const float 
 }
 
 // ---------------------------------------------------------------------------------- attention
-// Per head, as matrices (Eigen's GEMM; a head's columns of the row-major q/k/v are a strided
-// block):  S = q_h k_g^T / sqrt(D) (masked: -inf), P = softmax(S) row-wise, out_h = P v_g.
-// One task per head writes that head's output and probabilities, so threads cannot change a bit.
+// Per head and block, as matrices (the trainer's GEMM; a head's columns of the row-major q/k/v
+// are a strided block):  S = q_h k_g^T / sqrt(D) (masked: -inf), P = softmax(S) row-wise,
+// out_h = P v_g. One task per head writes that head's output and probabilities, so threads
+// cannot change a bit.
+
+namespace {
+// Block b's query rows [*q0, *q1) and keys [*k0, *k1).
+void block_range(const AttnBlocks &bl, int b, int Sq, int Sk, int *q0, int *q1, int *k0, int *k1) {
+    *q0 = bl.q ? bl.q[b] : 0, *q1 = bl.q ? bl.q[b + 1] : Sq;
+    *k0 = bl.k ? bl.k[b] : 0, *k1 = bl.k ? bl.k[b + 1] : Sk;
+}
+}  // namespace
+
+size_t attention_block_area(const AttnBlocks &bl, int Sq, int Sk) {
+    size_t area = 0;
+    for (int b = 0; b < bl.n; ++b) {
+        int q0, q1, k0, k1;
+        block_range(bl, b, Sq, Sk, &q0, &q1, &k0, &k1);
+        area += size_t(q1 - q0) * size_t(k1 - k0);
+    }
+    return area;
+}
+
+size_t attention_max_block_area(const AttnBlocks &bl, int Sq, int Sk) {
+    size_t area = 0;
+    for (int b = 0; b < bl.n; ++b) {
+        int q0, q1, k0, k1;
+        block_range(bl, b, Sq, Sk, &q0, &q1, &k0, &k1);
+        area = std::max(area, size_t(q1 - q0) * size_t(k1 - k0));
+    }
+    return area;
+}
 
 void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
                        const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D,
-                       ThreadPool &pool) {
+                       const AttnBlocks &bl, ThreadPool &pool) {
     const int group = H / Hk, qs = H * D, ks = Hk * D;
     const float scale = 1.0f / std::sqrt(float(D));
+    const size_t area = attention_block_area(bl, Sq, Sk);
     pool.parallel_for(H, [&](int h, int) {
         const int g = h / group;
-        float *P = probs + size_t(h) * Sq * Sk;
-        gemm({P, Sk, q + h * D, qs, false, k + g * D, ks, true, Sq, Sk, D, scale, false});
-        for (int i = 0; i < Sq; ++i) {
-            float *p = P + size_t(i) * Sk;
-            const uint8_t *m = mask + size_t(i) * Sk;
-            float mx = -INFINITY;
-            for (int j = 0; j < Sk; ++j)
-                if (m[j] && p[j] > mx) mx = p[j];
-            double sum = 0;
-            for (int j = 0; j < Sk; ++j) {
-                p[j] = m[j] ? std::exp(p[j] - mx) : 0.0f;
-                sum += p[j];
+        size_t off = 0;
+        for (int b = 0; b < bl.n; ++b) {
+            int q0, q1, k0, k1;
+            block_range(bl, b, Sq, Sk, &q0, &q1, &k0, &k1);
+            const int nq = q1 - q0, nk = k1 - k0;
+            float *P = probs + size_t(h) * area + off;
+            const uint8_t *bm = mask ? mask + off : nullptr;
+            off += size_t(nq) * nk;
+            gemm({P, nk, q + size_t(q0) * qs + h * D, qs, false, k + size_t(k0) * ks + g * D, ks,
+                  true, nq, nk, D, scale, false});
+            for (int i = 0; i < nq; ++i) {
+                float *p = P + size_t(i) * nk;
+                const uint8_t *m = bm ? bm + size_t(i) * nk : nullptr;
+                float mx = -INFINITY;
+                for (int j = 0; j < nk; ++j)
+                    if ((!m || m[j]) && p[j] > mx) mx = p[j];
+                double sum = 0;
+                for (int j = 0; j < nk; ++j) {
+                    p[j] = !m || m[j] ? std::exp(p[j] - mx) : 0.0f;
+                    sum += p[j];
+                }
+                const float inv = float(1.0 / sum);
+                for (int j = 0; j < nk; ++j) p[j] *= inv;
             }
-            const float inv = float(1.0 / sum);
-            for (int j = 0; j < Sk; ++j) p[j] *= inv;
+            gemm({out + size_t(q0) * qs + h * D, qs, P, nk, false, v + size_t(k0) * ks + g * D, ks,
+                  false, nq, D, nk, 1.0f, false});
         }
-        gemm({out + h * D, qs, P, Sk, false, v + g * D, ks, false, Sq, D, Sk, 1.0f, false});
     });
 }
 
 // dP = dout_h v_g^T;  dS = P o (dP - rowsum(P o dP)) / sqrt(D);  dq_h = dS k_g;
 // dk_g += dS^T q_h;  dv_g += P^T dout_h. One task per K/V head (its query heads in order) owns
-// dk_g, dv_g and those heads' dq.
+// dk_g, dv_g and those heads' dq; dS lives in the task's thread's share of the scratch.
 void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
                         const float *q, const float *k, const float *v, int Sq, int Sk, int H,
-                        int Hk, int D, ThreadPool &pool) {
+                        int Hk, int D, const AttnBlocks &bl, float *scratch, ThreadPool &pool) {
     const int group = H / Hk, qs = H * D, ks = Hk * D;
     const float scale = 1.0f / std::sqrt(float(D));
-    pool.parallel_for(Hk, [&](int g, int) {
+    const size_t area = attention_block_area(bl, Sq, Sk);
+    const size_t share = attention_max_block_area(bl, Sq, Sk);
+    pool.parallel_for(Hk, [&](int g, int thread) {
         for (int j = 0; j < Sk; ++j) {
             std::memset(dk + size_t(j) * ks + g * D, 0, sizeof(float) * size_t(D));
             std::memset(dv + size_t(j) * ks + g * D, 0, sizeof(float) * size_t(D));
         }
-        std::vector<float> dS(size_t(Sq) * Sk);
+        float *dS = scratch + size_t(thread) * share;
         for (int h = g * group; h < (g + 1) * group; ++h) {
-            const float *P = probs + size_t(h) * Sq * Sk;
-            gemm({dS.data(), Sk, dout + h * D, qs, false, v + g * D, ks, true, Sq, Sk, D, 1.0f,
-                  false});
-            for (int i = 0; i < Sq; ++i) {
-                const float *p = P + size_t(i) * Sk;
-                float *d = dS.data() + size_t(i) * Sk;
-                double pdp = 0;
-                for (int j = 0; j < Sk; ++j) pdp += double(p[j]) * d[j];
-                for (int j = 0; j < Sk; ++j) d[j] = p[j] * (d[j] - float(pdp)) * scale;
+            size_t off = 0;
+            for (int b = 0; b < bl.n; ++b) {
+                int q0, q1, k0, k1;
+                block_range(bl, b, Sq, Sk, &q0, &q1, &k0, &k1);
+                const int nq = q1 - q0, nk = k1 - k0;
+                const float *P = probs + size_t(h) * area + off;
+                off += size_t(nq) * nk;
+                const float *dout_b = dout + size_t(q0) * qs + h * D;
+                const float *q_b = q + size_t(q0) * qs + h * D;
+                const float *k_b = k + size_t(k0) * ks + g * D;
+                const float *v_b = v + size_t(k0) * ks + g * D;
+                gemm({dS, nk, dout_b, qs, false, v_b, ks, true, nq, nk, D, 1.0f, false});
+                for (int i = 0; i < nq; ++i) {
+                    const float *p = P + size_t(i) * nk;
+                    float *d = dS + size_t(i) * nk;
+                    double pdp = 0;
+                    for (int j = 0; j < nk; ++j) pdp += double(p[j]) * d[j];
+                    for (int j = 0; j < nk; ++j) d[j] = p[j] * (d[j] - float(pdp)) * scale;
+                }
+                gemm({dq + size_t(q0) * qs + h * D, qs, dS, nk, false, k_b, ks, false, nq, D, nk,
+                      1.0f, false});
+                gemm({dk + size_t(k0) * ks + g * D, ks, dS, nk, true, q_b, qs, false, nk, D, nq,
+                      1.0f, true});
+                gemm({dv + size_t(k0) * ks + g * D, ks, P, nk, true, dout_b, qs, false, nk, D, nq,
+                      1.0f, true});
             }
-            gemm({dq + h * D, qs, dS.data(), Sk, false, k + g * D, ks, false, Sq, D, Sk, 1.0f,
-                  false});
-            gemm(
-                {dk + g * D, ks, dS.data(), Sk, true, q + h * D, qs, false, Sk, D, Sq, 1.0f, true});
-            gemm({dv + g * D, ks, P, Sk, true, dout + h * D, qs, false, Sk, D, Sq, 1.0f, true});
         }
     });
 }

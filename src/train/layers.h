@@ -60,15 +60,28 @@ void rope_backward(float *dx, const int32_t *pos, const float *cos, const float 
                    int heads, int D);
 
 // Masked multi-head attention with grouped K/V, Sq queries over Sk keys (self-attention over a
-// packed sequence: Sq = Sk = S; cross-attention: queries of their own):
-//   q [Sq, H*D], k, v [Sk, Hk*D], mask [Sq, Sk] (1: query i may attend to key j; every row needs
-//   one), out [Sq, H*D], probs [H, Sq, Sk] saved for the backward (softmax of q k^T / sqrt(D)).
+// packed sequence: Sq = Sk = S; cross-attention: queries of their own), in blocks: the query rows
+// [blocks.q[b], blocks.q[b+1]) attend only to the keys [blocks.k[b], blocks.k[b+1]), as the samples
+// of a packed batch (a block-diagonal mask) do, so nothing is computed or stored between samples.
+//   q [Sq, H*D], k, v [Sk, Hk*D], out [Sq, H*D];
+//   mask: nullptr (every key visible) or, per block, [q_b, k_b] bytes (1: query i may attend to
+//   key j; every row needs one), the blocks one after another;
+//   probs [H, P] saved for the backward, P = attention_block_area (head h's block b at
+//   h * P + the areas of the blocks before b): the softmax of q k^T / sqrt(D).
+struct AttnBlocks {
+    int n = 1;
+    const int32_t *q = nullptr, *k = nullptr;  // n + 1 starts each; nullptr: one block of all
+};
+size_t attention_block_area(const AttnBlocks &b, int Sq, int Sk);
+// The largest block's area: attention_backward's scratch is pool.size() times it.
+size_t attention_max_block_area(const AttnBlocks &b, int Sq, int Sk);
 void attention_forward(float *out, float *probs, const float *q, const float *k, const float *v,
-                       const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D, ThreadPool &pool);
-// Writes dq [Sq, H*D], dk, dv [Sk, Hk*D].
+                       const uint8_t *mask, int Sq, int Sk, int H, int Hk, int D,
+                       const AttnBlocks &blocks, ThreadPool &pool);
+// Writes dq [Sq, H*D], dk, dv [Sk, Hk*D]; scratch: pool.size() * attention_max_block_area floats.
 void attention_backward(float *dq, float *dk, float *dv, const float *dout, const float *probs,
                         const float *q, const float *k, const float *v, int Sq, int Sk, int H,
-                        int Hk, int D, ThreadPool &pool);
+                        int Hk, int D, const AttnBlocks &blocks, float *scratch, ThreadPool &pool);
 
 }  // namespace train
 }  // namespace bh07

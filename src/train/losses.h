@@ -22,11 +22,13 @@ float align_loss(const float *p, const float *q, size_t n, float weight, float *
 
 float norm_reg(const float *h, int M, int D, float tau, float weight, float *dh);
 
-// Work space for rank_reg of M rows projected to n dimensions (Eigen matrices sized once, so a
-// step allocates nothing).
+// Work space for rank_reg of up to M rows projected to n dimensions (sized once, so a step
+// allocates nothing); rank_work_bytes: what it holds.
+constexpr int kMaxRankDim = 64;  // R_rank's projection width n: 1 .. this
 struct RankWork;
 RankWork *rank_work_create(int M, int D, int n);
 void rank_work_free(RankWork *w);
+size_t rank_work_bytes(int M, int n);
 float rank_reg(const float *h, const float *P, int M, int D, int n, float weight, float *dh,
                RankWork *w);
 

@@ -12,7 +12,9 @@
 #pragma once
 
 #include <cstdint>
-#include <vector>
+
+#include "train/buffers.h"
+#include "train/layers.h"
 
 namespace bh07 {
 class ThreadPool;
@@ -29,34 +31,42 @@ struct MotDims {
     int S, H, Hk, D;
     int M[2], W[2], F[2];  // per expert: 0 understanding, 1 action
     float eps;
+    AttnBlocks blocks;  // the samples of the packed sequence
+    // attention_block_area / attention_max_block_area of the blocks (when carving: the largest
+    // the trainer accepts)
+    size_t area, max_area;
 };
 
-// Activations one layer's backward needs (sized by MotTape::resize; no allocation after it).
+// Activations one layer's backward needs, carved for the largest dims (buffers.h). Not kept:
+// the layer's input (the caller has it: the previous layer's output), the packed attention
+// output (gathered into a) and the SwiGLU product (recomputed from g and u).
 struct MotTape {
     struct Expert {
-        std::vector<float> x, h1, rstd1, qraw, qrstd, kraw, krstd, a, xmid, h2, rstd2, g, u, act;
+        Buf h1, rstd1, qraw, qrstd, kraw, krstd, a, xmid, h2, rstd2, g, u;
     } e[2];
-    std::vector<float> q, k, v, probs, out;  // the packed sequence
-    void resize(const MotDims &d);
+    Buf q, k, v, probs;  // the packed sequence
+    void carve(Arena &a, const MotDims &d);
 };
 
-// Scratch of the backward (resized once).
+// Scratch of the forward and backward, shared by the layers (carved once; threads: the pool's
+// size).
 struct MotScratch {
-    std::vector<float> dq, dk, dv, dout, t0[2], t1[2], t2[2], dh[2];
-    void resize(const MotDims &d);
+    Buf dq, dk, dv, dout, t0[2], t1[2], t2[2], dh[2], dS;
+    void carve(Arena &a, const MotDims &d, int threads);
 };
 
 // x[e] [M_e, W_e] -> y[e]; slot[e] [M_e]; pos [S] position ids; cos/sin [positions, D/2];
-// mask [S, S].
+// mask in attention_forward's block layout.
 void mot_block_forward(float *const y[2], const float *const x[2], const int32_t *const slot[2],
                        const ExpertParams p[2], const MotDims &d, const int32_t *pos,
                        const float *cos, const float *sin, const uint8_t *mask, MotTape &tape,
-                       ThreadPool &pool);
-// dy[e] -> dx[e] (written); weight gradients accumulated into g[e].
-void mot_block_backward(float *const dx[2], const float *const dy[2], const int32_t *const slot[2],
-                        const ExpertParams p[2], const ExpertGrads g[2], const MotDims &d,
-                        const int32_t *pos, const float *cos, const float *sin, MotTape &tape,
-                        MotScratch &s, ThreadPool &pool);
+                       MotScratch &s, ThreadPool &pool);
+// dy[e] -> dx[e] (written); weight gradients accumulated into g[e]; x[e] the forward's input.
+void mot_block_backward(float *const dx[2], const float *const dy[2], const float *const x[2],
+                        const int32_t *const slot[2], const ExpertParams p[2],
+                        const ExpertGrads g[2], const MotDims &d, const int32_t *pos,
+                        const float *cos, const float *sin, MotTape &tape, MotScratch &s,
+                        ThreadPool &pool);
 
 }  // namespace train
 }  // namespace bh07

@@ -15,6 +15,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "train/buffers.h"
+
 namespace bh07 {
 class ThreadPool;
 namespace train {
@@ -44,25 +46,31 @@ struct ResamplerDims {
     float eps = 1e-5f;
 };
 
+// One sample's activations for the backward, carved for the largest Nf.
 struct ResamplerTape {
     struct Block {
-        std::vector<float> z0, lq, lq_mean, lq_rstd, q, k, v, xprobs, xatt, z1, ls, ls_mean,
-            ls_rstd, sq, sk, sv, sprobs, satt, z2, lm, lm_mean, lm_rstd, f1, f1g;
+        Buf z0, lq, lq_mean, lq_rstd, lkv, lkv_mean, lkv_rstd, q, k, v, xprobs, xatt, z1, ls,
+            ls_mean, ls_rstd, sq, sk, sv, sprobs, satt, z2, lm, lm_mean, lm_rstd, f1, f1g;
     };
-    std::vector<float> f;  // the future tokens; each block normalises them itself (lkv_*)
+    Buf f;  // the future tokens
     std::vector<Block> blocks;
-    std::vector<std::vector<float>> lkv_b, lkv_mean_b, lkv_rstd_b;
-    std::vector<float> z, out_mean, out_rstd;
+    Buf z, out_mean, out_rstd;
+    void carve(Arena &a, const ResamplerDims &d);
+};
+// Transient buffers, shared by the samples (threads: the pool's size).
+struct ResamplerScratch {
+    Buf qkv, dz, tmp, t2, df1g, df1, dqkv, dq, dk, dv, dxk, dxv, dlkv, t3, dS;
+    void carve(Arena &a, const ResamplerDims &d, int threads);
 };
 
-// future [Nf, Hu] -> Z [K, Hu]
 void resampler_forward(float *Z, const float *future, const ResamplerParams &p,
-                       const ResamplerDims &d, ResamplerTape &t, ThreadPool &pool);
+                       const ResamplerDims &d, ResamplerTape &t, ResamplerScratch &s,
+                       ThreadPool &pool);
 // dZ -> gradients; dfuture [Nf, Hu] written when not nullptr (the future encoder is frozen, but
 // a trainable one would take it).
 void resampler_backward(float *dfuture, const float *dZ, const ResamplerParams &p,
                         const ResamplerGrads &g, const ResamplerDims &d, ResamplerTape &t,
-                        ThreadPool &pool);
+                        ResamplerScratch &s, ThreadPool &pool);
 
 }  // namespace train
 }  // namespace bh07

@@ -9,7 +9,9 @@ namespace bh07::train {
 
 namespace {
 const char *const kKind[3] = {"value", "m", "v"};
-std::vector<float> Param::*const kField[3] = {&Param::value, &Param::m, &Param::v};
+// A fixed tensor (the frozen future encoder) has no moments: they are written as zeros and not
+// read.
+Buf Param::*const kField[3] = {&Param::value, &Param::m, &Param::v};
 std::string short_name(size_t i, int k) {
     return "t." + std::to_string(i) + "." + kKind[k];
 }
@@ -45,8 +47,11 @@ Status save_state(const std::string &path, ParamStore &store, const StateInfo &i
             order.push_back({&p, k});
         }
     return w.write(path, [&](size_t i, uint8_t *dst, size_t n) {
-        const std::vector<float> &src = order[i].first->*kField[order[i].second];
-        std::memcpy(dst, src.data(), n);
+        const Buf &src = order[i].first->*kField[order[i].second];
+        if (src.size())
+            std::memcpy(dst, src.data(), n);
+        else
+            std::memset(dst, 0, n);
         return Status::Ok();
     });
 }
@@ -95,9 +100,10 @@ Status load_state(const std::string &path, ParamStore &store, StateInfo *info) {
                                   "training state: tensor %s (%s) is missing or "
                                   "of another size",
                                   names[i].c_str(), kKind[k]);
-            std::memcpy((p->*kField[k]).data(), t->data, p->size() * sizeof(float));
+            if ((p->*kField[k]).size())
+                std::memcpy((p->*kField[k]).data(), t->data, p->size() * sizeof(float));
         }
-        p->trainable = trainable[i] != 0;
+        p->trainable = trainable[i] != 0 && !p->fixed;
         ++matched;
     }
     if (matched != store.all().size())

@@ -1,7 +1,7 @@
 // The extern "C" layer of bh07_train.h over train::Trainer.
 #include <sys/stat.h>
 
-#include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -20,6 +20,7 @@
 #include "model/tensor_names.h"
 #include "train/checkpoint_dir.h"
 #include "train/export.h"
+#include "train/losses.h"
 #include "train/state_file.h"
 #include "train/trainer.h"
 
@@ -37,7 +38,15 @@ struct bh07_trainer {
     train::StateInfo info;
     uint64_t seed = 0;
     uint32_t rtc_max_delay = 0, rtc_uniform = 0;
-    std::vector<float> projection;
+    // The batch's converted inputs, carved for max_batch samples (plan_inputs).
+    struct Inputs {
+        train::Buf images, future, state, actions, eps, mask, projection;
+        train::Span<int32_t> text;
+        train::Span<double> basis;  // the projection's Gram-Schmidt, in double
+        std::vector<train::ImageSample> samples;
+    } in;
+    uint32_t max_batch = 0, max_text = 0, max_future = 0;
+    Arena input_arena;
     Arena resize_arena;
     ResizeScratch resize;
     char last_error[256] = {0};
@@ -103,6 +112,12 @@ Status resolve(const bh07_train_params *in, const HParams &hp, bh07_train_params
     if (p->resampler_blocks > 64 || p->resampler_mlp > BH07_MAX_MLP || p->resampler_heads == 0 ||
         Hu % p->resampler_heads != 0)
         return bad("resampler sizes (blocks <= 64, heads dividing the width, mlp bounded)");
+    if (p->rank_dim > uint32_t(train::kMaxRankDim)) return bad("rank_dim exceeds 64");
+    if (p->max_batch == 0) p->max_batch = 4;
+    if (p->max_text == 0) p->max_text = hp.max_text_tokens;
+    if (p->max_future == 0) p->max_future = std::max(1u, hp.n_views);
+    if (p->max_batch > 64 || p->max_text > BH07_MAX_TEXT_TOKENS || p->max_future > 64)
+        return bad("max_batch 1 .. 64, max_text up to BH07_MAX_TEXT_TOKENS, max_future 1 .. 64");
     return Status::Ok();
 }
 
@@ -144,7 +159,24 @@ train::TrainDims dims_of(const HParams &hp, const bh07_train_params &p) {
     return d;
 }
 
-// Everything but the tensors: pool, losses, optimiser, the preprocessing scratch.
+// The input buffers of max_batch samples.
+void plan_inputs(bh07_trainer *t, Arena &a) {
+    const HParams &hp = t->hp;
+    const size_t B = t->max_batch, img = size_t(3) * hp.vit.image_size * hp.vit.image_size;
+    const size_t n = size_t(hp.chunk_len) * hp.action_dim, Hu = hp.llm.und_dim;
+    bh07_trainer::Inputs &in = t->in;
+    in.images = train::carve_f(a, B * hp.n_views * hp.n_frames * img);
+    in.future = train::carve_f(a, B * t->max_future * img);
+    in.state = train::carve_f(a, B * hp.state_dim);
+    in.actions = train::carve_f(a, B * n), in.eps = train::carve_f(a, B * n);
+    in.mask = train::carve_f(a, B * n);
+    in.text = train::carve<int32_t>(a, B * t->max_text);
+    in.projection = train::carve_f(a, Hu * size_t(t->loss.n));
+    in.basis = train::carve<double>(a, Hu * size_t(t->loss.n));
+    in.samples.resize(B);
+}
+
+// Everything but the tensors: pool, losses, optimiser, the preprocessing scratch, the plans.
 Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
     int threads = p.n_threads ? p.n_threads : int(std::thread::hardware_concurrency());
     t->pool.reset(new ThreadPool(threads > 0 ? std::min(threads, BH07_MAX_THREADS) : 1));
@@ -158,12 +190,21 @@ Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
     t->opt.warmup_steps = p.warmup_steps, t->opt.total_steps = p.total_steps;
     t->info.resampler_blocks = p.resampler_blocks, t->info.resampler_heads = p.resampler_heads;
     t->info.resampler_mlp = p.resampler_mlp;
-    Arena counting;
-    t->resize.plan(counting, t->hp.vit);
-    if (!t->resize_arena.allocate(counting.used()))
+    t->max_batch = p.max_batch, t->max_text = p.max_text, t->max_future = p.max_future;
+    if (!train::plan_arena(t->resize_arena, [&](Arena &a) { t->resize.plan(a, t->hp.vit); }))
         return make_error(BH07_ERR_OUT_OF_MEMORY, "preprocessing scratch");
-    t->resize.plan(t->resize_arena, t->hp.vit);
-    t->trainer.reset(new train::Trainer(t->store, dims_of(t->hp, p), t->loss, t->opt));
+    if (!train::plan_arena(t->input_arena, [&](Arena &a) { plan_inputs(t, a); }))
+        return make_error(BH07_ERR_OUT_OF_MEMORY, "the batch's input buffers");
+    train::TrainLimits lim;
+    lim.batch = int(p.max_batch), lim.text = int(p.max_text);
+    lim.images = int(t->hp.n_views * t->hp.n_frames), lim.future = int(p.max_future);
+    t->trainer.reset(
+        new train::Trainer(t->store, dims_of(t->hp, p), t->loss, t->opt, lim, *t->pool));
+    if (!t->trainer->ok())
+        return make_error(BH07_ERR_OUT_OF_MEMORY,
+                          "the step arena (%zu MiB for max_batch %u, max_text %u, max_future %u)",
+                          t->trainer->memory().activations >> 20, p.max_batch, p.max_text,
+                          p.max_future);
     t->trainer->set_steps_done(t->info.steps_done);
     return Status::Ok();
 }
@@ -200,7 +241,8 @@ void init_resampler(bh07_trainer *t) {
         const bool norm_weight =
             p.name.find(".ln_") != std::string::npos && p.name.find(".weight") != std::string::npos;
         if (p.name == std::string(train::kResamplerPrefix) + "queries") {
-            p.value = s.find("latent_queries")->value;
+            const train::Buf &q = s.find("latent_queries")->value;
+            std::copy(q.begin(), q.end(), p.value.begin());
         } else if (p.shape.size() == 2) {
             normal_noise(mix64(t->seed ^ 0x5245534D504C5231ull), p.value.data(), p.size(), stream);
             stream += p.size();
@@ -221,13 +263,14 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
     auto bad = [index](const char *what) {
         return make_error(BH07_ERR_INVALID_ARGUMENT, "sample %u: %s", index, what);
     };
-    if (x.n_text > BH07_MAX_TEXT_TOKENS) return bad("more than BH07_MAX_TEXT_TOKENS ids");
+    if (x.n_text > t->max_text) return bad("more ids than the trainer's max_text");
     if (x.n_text && !x.text_ids) return bad("text_ids is NULL");
     for (uint32_t i = 0; i < x.n_text; ++i)
         if (x.text_ids[i] < 0 || uint32_t(x.text_ids[i]) >= hp.llm.vocab_size)
             return bad("a token id lies outside the vocabulary");
     if (x.n_images != hp.n_views * hp.n_frames) return bad("n_images must be n_views * n_frames");
-    if (x.n_future < 1 || x.n_future > 64) return bad("n_future must lie in 1 .. 64");
+    if (x.n_future < 1 || x.n_future > t->max_future)
+        return bad("n_future must lie in 1 .. the trainer's max_future");
     if (!x.images || !x.future_images || !x.state || !x.actions)
         return bad("images, future_images, state or actions is NULL");
     const size_t n = size_t(hp.chunk_len) * hp.action_dim;
@@ -238,7 +281,7 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
             if (x.action_mask[i] != 0.0f && x.action_mask[i] != 1.0f)
                 return bad("action_mask holds values other than 0 and 1");
     const size_t side = hp.vit.image_size, img = 3 * side * side;
-    auto image = [&](const bh07_image &im, std::vector<float> *dst) -> Status {
+    auto image = [&](const bh07_image &im, float *dst) -> Status {
         bh07_image m;
         std::memset(&m, 0, sizeof(m));
         BH07_TRY(read_struct(&im, BH07_IMAGE_MIN_SIZE, "bh07_image", &m));
@@ -247,26 +290,38 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
             return bad("an image is NULL or of a size outside 1 .. BH07_MAX_IMAGE_SIDE");
         const uint64_t stride = m.stride_bytes ? m.stride_bytes : uint64_t(m.width) * 3;
         if (stride < uint64_t(m.width) * 3) return bad("an image's stride is below width * 3");
-        dst->resize(img);
-        preprocess_image(m.rgb, m.width, m.height, size_t(stride), hp.vit, t->resize, dst->data());
+        preprocess_image(m.rgb, m.width, m.height, size_t(stride), hp.vit, t->resize, dst);
         return Status::Ok();
     };
-    out->images.resize(x.n_images), out->future_images.resize(x.n_future);
-    for (uint32_t i = 0; i < x.n_images; ++i) BH07_TRY(image(x.images[i], &out->images[i]));
-    for (uint32_t i = 0; i < x.n_future; ++i)
-        BH07_TRY(image(x.future_images[i], &out->future_images[i]));
+    // Into this sample's share of the input buffers.
+    bh07_trainer::Inputs &buf = t->in;
+    const size_t n_img = size_t(hp.n_views) * hp.n_frames;
+    float *images = &buf.images[index * n_img * img],
+          *future = &buf.future[index * t->max_future * img];
+    for (uint32_t i = 0; i < x.n_images; ++i) BH07_TRY(image(x.images[i], images + i * img));
+    for (uint32_t i = 0; i < x.n_future; ++i) BH07_TRY(image(x.future_images[i], future + i * img));
+    out->images = images, out->n_images = int(x.n_images);
+    out->future_images = future, out->n_future = int(x.n_future);
     train::TrainSample &s = out->s;
-    s.text.assign(x.text_ids, x.text_ids + x.n_text);
-    s.state.assign(x.state, x.state + hp.state_dim);
-    s.a.assign(x.actions, x.actions + n);
-    s.mask = x.action_mask ? std::vector<float>(x.action_mask, x.action_mask + n)
-                           : std::vector<float>(n, 1.0f);
+    int32_t *text = &buf.text[size_t(index) * t->max_text];
+    float *state = &buf.state[size_t(index) * hp.state_dim];
+    float *actions = &buf.actions[index * n], *eps = &buf.eps[index * n],
+          *mask = &buf.mask[index * n];
+    std::copy(x.text_ids, x.text_ids + x.n_text, text);
+    std::copy(x.state, x.state + hp.state_dim, state);
+    std::copy(x.actions, x.actions + n, actions);
+    if (x.action_mask)
+        std::copy(x.action_mask, x.action_mask + n, mask);
+    else
+        std::fill(mask, mask + n, 1.0f);
+    s = train::TrainSample();
+    s.text = text, s.n_text = int(x.n_text), s.state = state, s.a = actions, s.mask = mask;
+    s.eps = eps;
     // Noise and time of this sample at this step, from the seed's counter-based stream:
     // t = (0.999 - x) / 0.999 with x ~ Beta(1.5, 1) = u^(1/1.5) (Being-H0.5's sample_time).
     const uint64_t step_seed =
         mix64(t->seed + 0x9E3779B97F4A7C15ull * (t->trainer->steps_done() + 1));
-    s.eps.resize(n);
-    normal_noise(step_seed, s.eps.data(), n, uint64_t(index) * n);
+    normal_noise(step_seed, eps, n, uint64_t(index) * n);
     const uint64_t h = mix64(step_seed ^ (0xC2B2AE3D27D4EB4Full + index));
     const double u = (double(h >> 11) + 0.5) * 0x1.0p-53;
     s.t = float((0.999 - std::pow(u, 1.0 / 1.5)) / 0.999);
@@ -289,22 +344,30 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
     return Status::Ok();
 }
 
-// R_rank's projection of this step: an orthonormal basis of a random rank_dim subspace.
+// R_rank's projection of this step: an orthonormal basis of a random rank_dim subspace, by
+// Gram-Schmidt (twice, for orthogonality to rounding) over Gaussian columns, in double.
 void draw_projection(bh07_trainer *t) {
     const int Hu = int(t->hp.llm.und_dim), n = t->loss.n;
     const uint64_t step_seed =
         mix64(t->seed + 0x9E3779B97F4A7C15ull * (t->trainer->steps_done() + 1));
-    std::vector<float> g(size_t(Hu) * n);
-    normal_noise(mix64(step_seed ^ 0x50524F4A45435431ull), g.data(), g.size());
-    Eigen::MatrixXd M(Hu, n);
-    for (int i = 0; i < Hu; ++i)
-        for (int j = 0; j < n; ++j) M(i, j) = g[size_t(i) * n + j];
-    Eigen::HouseholderQR<Eigen::MatrixXd> qr(M);
-    const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(Hu, n);
-    t->projection.resize(g.size());
-    for (int i = 0; i < Hu; ++i)
-        for (int j = 0; j < n; ++j) t->projection[size_t(i) * n + j] = float(Q(i, j));
-    t->loss.P = t->projection.data();
+    float *P = t->in.projection.data();
+    double *Q = t->in.basis.data();  // [Hu, n], column j = basis vector j
+    normal_noise(mix64(step_seed ^ 0x50524F4A45435431ull), P, size_t(Hu) * n);
+    for (size_t i = 0; i < size_t(Hu) * n; ++i) Q[i] = P[i];
+    for (int j = 0; j < n; ++j) {
+        for (int pass = 0; pass < 2; ++pass)
+            for (int k = 0; k < j; ++k) {
+                double dot = 0;
+                for (int i = 0; i < Hu; ++i) dot += Q[size_t(i) * n + k] * Q[size_t(i) * n + j];
+                for (int i = 0; i < Hu; ++i) Q[size_t(i) * n + j] -= dot * Q[size_t(i) * n + k];
+            }
+        double nn = 0;
+        for (int i = 0; i < Hu; ++i) nn += Q[size_t(i) * n + j] * Q[size_t(i) * n + j];
+        const double inv = nn > 0 ? 1.0 / std::sqrt(nn) : 0.0;
+        for (int i = 0; i < Hu; ++i) Q[size_t(i) * n + j] *= inv;
+    }
+    for (size_t i = 0; i < size_t(Hu) * n; ++i) P[i] = float(Q[i]);
+    t->loss.P = P;
 }
 
 bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
@@ -313,14 +376,20 @@ bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uin
     return guarded(t, [&]() -> Status {
         if (!batch) return null_arg("batch");
         if (!out) return null_arg("out_losses");
-        if (n < 1 || n > 64) return make_error(BH07_ERR_INVALID_ARGUMENT, "n is %u (1 .. 64)", n);
+        if (n < 1 || n > t->max_batch)
+            return make_error(BH07_ERR_INVALID_ARGUMENT,
+                              "n is %u: the trainer is planned for 1 .. %u samples "
+                              "(bh07_train_params.max_batch)",
+                              n, t->max_batch);
         BH07_TRY(api::check_struct_size(out->struct_size, BH07_TRAIN_LOSSES_MIN_SIZE,
                                         "bh07_train_losses"));
-        std::vector<train::ImageSample> samples(n);
+        train::ImageSample *samples = t->in.samples.data();
         for (uint32_t i = 0; i < n; ++i) BH07_TRY(convert_sample(t, &batch[i], i, &samples[i]));
+        if (!t->trainer->fits(samples, int(n)))  // convert_sample checked each bound already
+            return make_error(BH07_ERR_INTERNAL, "the batch does not fit the trainer's plan");
         draw_projection(t);
         t->trainer->set_loss(t->loss);
-        const train::LossTerms lt = t->trainer->compute(samples, *t->pool);
+        const train::LossTerms lt = t->trainer->compute(samples, int(n), *t->pool);
         for (train::Param &p : t->store.all())
             for (float g : p.grad)
                 if (!std::isfinite(g))
@@ -354,7 +423,7 @@ Status find_param(bh07_trainer *t, const char *name, size_t n, train::Param **ou
 
 // A tensor's values or gradient into the caller's n floats.
 bh07_status copy_out(bh07_trainer *t, const char *name, float *out, size_t n,
-                     std::vector<float> train::Param::*field) {
+                     train::Buf train::Param::*field) {
     if (!t) return fail(null_arg("trainer"));
     return guarded(t, [&]() -> Status {
         train::Param *p = nullptr;
@@ -405,7 +474,8 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
             p.resampler_heads = ck.sizes.resampler_heads;
             p.resampler_mlp = ck.sizes.resampler_mlp;
         }
-        train::declare_params(t->store, dims_of(t->hp, p));
+        if (!train::declare_params(t->store, dims_of(t->hp, p)))
+            return make_error(BH07_ERR_OUT_OF_MEMORY, "the model's tensors");
         bool posterior_given = true;
         for (train::Param &prm : t->store.all()) {
             const bool posterior = train::has_prefix(prm.name, train::kPosteriorPrefix);
@@ -424,14 +494,16 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
             if (it->second.size() != prm.size())
                 return make_error(BH07_ERR_FORMAT, "%s: %s has %zu values, expected %zu",
                                   model_path, prm.name.c_str(), it->second.size(), prm.size());
-            prm.value = it->second;
+            std::copy(it->second.begin(), it->second.end(), prm.value.begin());
         }
         if (!is_dir || !posterior_given) {
             for (train::Param &prm : t->store.all())  // the future encoder: the context one
-                if (train::has_prefix(prm.name, train::kFutureEncoderPrefix))
-                    prm.value =
+                if (train::has_prefix(prm.name, train::kFutureEncoderPrefix)) {
+                    const train::Buf &src =
                         t->store.find(prm.name.substr(std::strlen(train::kFutureEncoderPrefix)))
                             ->value;
+                    std::copy(src.begin(), src.end(), prm.value.begin());
+                }
             init_resampler(t.get());
         }
         BH07_TRY(finish_setup(t.get(), p));
@@ -453,7 +525,8 @@ bh07_status bh07_trainer_resume(const char *state_path, const bh07_train_params 
         BH07_TRY(resolve(params, t->hp, &p));
         p.resampler_blocks = info.resampler_blocks, p.resampler_heads = info.resampler_heads;
         p.resampler_mlp = info.resampler_mlp;
-        train::declare_params(t->store, dims_of(t->hp, p));
+        if (!train::declare_params(t->store, dims_of(t->hp, p)))
+            return make_error(BH07_ERR_OUT_OF_MEMORY, "the model's tensors");
         BH07_TRY(train::load_state(state_path, t->store, &info));
         t->info = info;
         BH07_TRY(finish_setup(t.get(), p));
@@ -486,6 +559,21 @@ bh07_status bh07_trainer_model_info(bh07_trainer *t, bh07_model_info *out) {
         for (const train::Param &p : t->store.all())
             if (!train::has_prefix(p.name, train::kPosteriorPrefix)) info.n_params += p.size();
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out);
+    });
+}
+
+bh07_status bh07_trainer_memory(bh07_trainer *t, bh07_train_memory *out) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!out) return null_arg("out_memory");
+        const train::TrainMemory m = t->trainer->memory();
+        bh07_train_memory r;
+        std::memset(&r, 0, sizeof(r));
+        r.values = m.values, r.grads = m.grads, r.moments = m.moments;
+        r.activations = m.activations, r.gemm_scratch = m.gemm_scratch;
+        r.inputs = t->input_arena.capacity() + t->resize_arena.capacity();
+        r.total = m.total() + r.inputs;
+        return write_struct(r, BH07_TRAIN_MEMORY_MIN_SIZE, "bh07_train_memory", out);
     });
 }
 

@@ -1,6 +1,10 @@
 #include "train/trainer.h"
 
+#include <algorithm>
 #include <cstring>
+
+#include "core/thread_pool.h"
+#include "train/gemm.h"
 
 namespace bh07::train {
 
@@ -168,16 +172,19 @@ void bind_vision_params(ParamStore &s, const std::string &prefix, const VisionDi
     next(&p->c1b, &g->c1b), next(&p->c2w, &g->c2w), next(&p->c2b, &g->c2b);
 }
 
-void declare_policy_params(ParamStore &store, const PolicyDims &d) {
+bool declare_policy_params(ParamStore &store, const PolicyDims &d) {
     for (auto &x : policy_tensors(d, uint32_t(d.vocab))) store.add(x.first, x.second);
+    return store.plan();
 }
 
-void declare_params(ParamStore &store, const TrainDims &d) {
+bool declare_params(ParamStore &store, const TrainDims &d) {
     for (auto &x : vision_tensors("", d.vision, d.policy.Hu)) store.add(x.first, x.second);
-    declare_policy_params(store, d.policy);
+    for (auto &x : policy_tensors(d.policy, uint32_t(d.policy.vocab))) store.add(x.first, x.second);
     for (auto &x : vision_tensors(kFutureEncoderPrefix, d.vision, d.policy.Hu)) {
-        store.add(x.first, x.second).trainable = false;  // frozen, always
+        Param &p = store.add(x.first, x.second);
+        p.trainable = false, p.fixed = true;  // frozen, always: no gradient, no moments
     }
+    return store.plan();
 }
 
 void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, PolicyGrads *g) {
@@ -233,66 +240,104 @@ void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, Policy
 }
 
 Trainer::Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss,
-                 const OptimConfig &opt)
-    : store_(store), d_(d), loss_(loss), opt_(opt) {
+                 const OptimConfig &opt, const TrainLimits &limits, ThreadPool &pool)
+    : store_(store), d_(d), loss_(loss), opt_(opt), limits_(limits), threads_(pool.size()) {
     rebind();
+    ok_ = plan_arena(arena_, [&](Arena &a) { carve(a, threads_); });
+    reserve_gemm_scratch(pool);
+}
+
+void Trainer::carve(Arena &a, int threads) {
+    const VisionDims &v = d_.vision;
+    const int B = limits_.batch, T = v.T(), Hu = d_.policy.Hu;
+    vtapes_.resize(size_t(B) * limits_.images);
+    for (VisionTape &t : vtapes_) t.carve(a, v);
+    frozen_.carve(a, v);
+    vscratch_.carve(a, v, threads);
+    frames_ = carve_f(a, size_t(B) * limits_.images * T * Hu);
+    dframes_ = carve_f(a, frames_.size());
+    future_ = carve_f(a, size_t(B) * limits_.future * T * Hu);
+    samples_.resize(size_t(B)), dframe_ptrs_.resize(size_t(B));
+    const PolicyLimits pl{B, limits_.text, limits_.images * T, limits_.future * T};
+    work_.carve(a, d_.policy, loss_, pl, threads);
+}
+
+TrainMemory Trainer::memory() const {
+    TrainMemory m;
+    const ParamMemory p = store_.memory();
+    m.values = p.values, m.grads = p.grads, m.moments = p.moments;
+    m.activations = arena_.capacity();
+    m.gemm_scratch = gemm_scratch_bytes(threads_);
+    return m;
+}
+
+bool Trainer::fits(const ImageSample *batch, int n) const {
+    if (n < 1 || n > limits_.batch) return false;
+    for (int b = 0; b < n; ++b) {
+        const ImageSample &x = batch[b];
+        if (x.n_images < 0 || x.n_images > limits_.images || x.n_future < 1 ||
+            x.n_future > limits_.future || x.s.n_text < 0 || x.s.n_text > limits_.text)
+            return false;
+    }
+    return true;
 }
 
 void Trainer::rebind() {
     bind_vision_params(store_, "", d_.vision, d_.policy.Hu, &vp_, &vg_);
     bind_vision_params(store_, kFutureEncoderPrefix, d_.vision, d_.policy.Hu, &fp_, &fg_);
     bind_policy(store_, d_.policy, &pp_, &pg_);
+    clip_grads_.clear(), clip_sizes_.clear();
+    for (Param &p : store_.all())
+        if (p.trainable && !p.fixed)
+            clip_grads_.push_back(p.grad.data()), clip_sizes_.push_back(p.size());
 }
 
-LossTerms Trainer::step(std::vector<ImageSample> &batch, ThreadPool &pool) {
-    const LossTerms lt = compute(batch, pool);
+LossTerms Trainer::step(ImageSample *batch, int n, ThreadPool &pool) {
+    const LossTerms lt = compute(batch, n, pool);
     apply();
     return lt;
 }
 
-LossTerms Trainer::compute(std::vector<ImageSample> &batch, ThreadPool &pool) {
+LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool) {
     const VisionDims &v = d_.vision;
     const int Hu = d_.policy.Hu, T = v.T();
+    const size_t img = size_t(3) * v.S * v.S, tok = size_t(T) * Hu;
+    gemm_thread_scratch();  // the calling thread's, made once (the pool's were at construction)
     for (Param &p : store_.all()) std::fill(p.grad.begin(), p.grad.end(), 0.0f);
-    std::vector<std::vector<VisionTape>> tapes(batch.size());
-    std::vector<TrainSample> samples;
-    VisionTape frozen;
-    for (size_t b = 0; b < batch.size(); ++b) {
-        ImageSample &x = batch[b];
-        TrainSample s = x.s;
-        s.frames.assign(x.images.size() * size_t(T) * Hu, 0.0f);
-        tapes[b].resize(x.images.size());
-        for (size_t i = 0; i < x.images.size(); ++i)
-            vision_forward(&s.frames[i * size_t(T) * Hu], x.images[i].data(), vp_, v, tapes[b][i],
-                           pool);
-        s.future.assign(x.future_images.size() * size_t(T) * Hu, 0.0f);
-        for (size_t i = 0; i < x.future_images.size(); ++i)
-            vision_forward(&s.future[i * size_t(T) * Hu], x.future_images[i].data(), fp_, v, frozen,
-                           pool);
-        samples.push_back(std::move(s));
+    for (int b = 0; b < n; ++b) {
+        const ImageSample &x = batch[b];
+        TrainSample &s = samples_[size_t(b)];
+        s = x.s;
+        float *frames = &frames_[size_t(b) * limits_.images * tok];
+        float *future = &future_[size_t(b) * limits_.future * tok];
+        for (int i = 0; i < x.n_images; ++i)
+            vision_forward(frames + size_t(i) * tok, x.images + size_t(i) * img, vp_, v,
+                           vtapes_[size_t(b) * limits_.images + size_t(i)], vscratch_, pool);
+        for (int i = 0; i < x.n_future; ++i)
+            vision_forward(future + size_t(i) * tok, x.future_images + size_t(i) * img, fp_, v,
+                           frozen_, vscratch_, pool);
+        s.frames = frames, s.n_obs = x.n_images * T;
+        s.future = future, s.n_future = x.n_future * T;
+        dframe_ptrs_[size_t(b)] = &dframes_[size_t(b) * limits_.images * tok];
     }
-    std::vector<std::vector<float>> dframes;
-    const LossTerms lt = policy_step(samples, pp_, pg_, d_.policy, loss_, &dframes, pool);
-    for (size_t b = 0; b < batch.size(); ++b)
-        for (size_t i = 0; i < batch[b].images.size(); ++i)
-            vision_backward(nullptr, &dframes[b][i * size_t(T) * Hu], vp_, vg_, v, tapes[b][i],
-                            pool);
+    const LossTerms lt = policy_step(samples_.data(), n, pp_, pg_, d_.policy, loss_,
+                                     dframe_ptrs_.data(), work_, pool);
+    for (int b = 0; b < n; ++b)
+        for (int i = 0; i < batch[b].n_images; ++i)
+            vision_backward(nullptr, dframe_ptrs_[size_t(b)] + size_t(i) * tok, vp_, vg_, v,
+                            vtapes_[size_t(b) * limits_.images + size_t(i)], vscratch_, pool);
     return lt;
 }
 
 double Trainer::apply() {
     // Clip over every trainable tensor, then AdamW.
-    std::vector<const float *> grads;
-    std::vector<size_t> sizes;
-    for (Param &p : store_.all())
-        if (p.trainable) grads.push_back(p.grad.data()), sizes.push_back(p.size());
-    last_grad_norm_ = global_norm(grads.data(), sizes.data(), int(grads.size()));
+    last_grad_norm_ = global_norm(clip_grads_.data(), clip_sizes_.data(), int(clip_grads_.size()));
     const float f = clip_factor(last_grad_norm_, opt_.max_grad_norm);
     const double lr = lr_at(opt_, steps_);
     last_lr_ = lr;
     ++steps_;
     for (Param &p : store_.all()) {
-        if (!p.trainable) continue;
+        if (!p.trainable || p.fixed) continue;
         if (f < 1.0f)
             for (float &x : p.grad) x *= f;
         adamw_update(p.value.data(), p.grad.data(), p.m.data(), p.v.data(), p.size(), steps_, lr,

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "core/arena.h"
 #include "train/optimizer.h"
 #include "train/param_store.h"
 #include "train/policy_step.h"
@@ -33,16 +34,33 @@ struct TrainDims {
     VisionDims vision;
 };
 
+// One sample with its images (views of the caller's arrays).
 struct ImageSample {
-    std::vector<std::vector<float>> images;         // context frames, each [3, S, S] preprocessed
-    std::vector<std::vector<float>> future_images;  // future frames for the posterior
+    const float *images = nullptr;  // [n_images, 3, S, S] context frames, preprocessed
+    int n_images = 0;
+    const float *future_images = nullptr;  // [n_future, 3, S, S] future frames for the posterior
+    int n_future = 0;
     TrainSample s;  // text, state, a, eps, mask, t (frames and future are filled by the step)
 };
 
-// Adds every tensor of the architecture to the store (zeros; the caller loads values); the
-// policy's alone (no vision) for callers that encode frames themselves.
-void declare_params(ParamStore &store, const TrainDims &d);
-void declare_policy_params(ParamStore &store, const PolicyDims &d);
+// The largest batch the trainer is planned for.
+struct TrainLimits {
+    int batch = 1, text = 0, images = 0, future = 1;  // samples; per sample: ids, images, future
+};
+
+// What the trainer holds, in bytes (printed before step 1).
+struct TrainMemory {
+    size_t values = 0, grads = 0, moments = 0;  // the parameter arenas (param_store.h)
+    size_t activations = 0;                     // the step arena: tapes, scratch, streams
+    size_t gemm_scratch = 0;                    // the threads' GEMM packing (train/gemm.h)
+    size_t total() const { return values + grads + moments + activations + gemm_scratch; }
+};
+
+// Adds every tensor of the architecture to the store and plans its arenas (zeros; the caller
+// loads values); the policy's alone (no vision) for callers that encode frames themselves.
+// false: out of memory.
+bool declare_params(ParamStore &store, const TrainDims &d);
+bool declare_policy_params(ParamStore &store, const PolicyDims &d);
 // Points p (values) and g (gradients of trainable tensors, else nullptr) into the store.
 void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, PolicyGrads *g);
 // The same for a vision encoder and connector whose names start with prefix ("" or
@@ -52,17 +70,27 @@ void bind_vision_params(ParamStore &store, const std::string &prefix, const Visi
 
 class Trainer {
   public:
-    // The store must hold every tensor (declare_params) and not change its list afterwards.
-    Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss, const OptimConfig &opt);
+    // The store must hold every tensor (declare_params, planned) and not change its list
+    // afterwards. The step arena is planned here for `limits` and pool's thread count; ok()
+    // tells whether it could be allocated.
+    Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss, const OptimConfig &opt,
+            const TrainLimits &limits, ThreadPool &pool);
+    bool ok() const { return ok_; }
+    const TrainLimits &limits() const { return limits_; }
+    TrainMemory memory() const;
+    // Whether a batch fits the limits.
+    bool fits(const ImageSample *batch, int n) const;
     // Forward, backward and one optimiser step; returns the loss terms (before the update).
-    LossTerms step(std::vector<ImageSample> &batch, ThreadPool &pool);
+    // Allocates nothing. The batch must fit().
+    LossTerms step(ImageSample *batch, int n, ThreadPool &pool);
     // The two halves: gradients of the batch (every gradient overwritten), then clipping and the
     // AdamW update (returns the gradient norm before clipping).
-    LossTerms compute(std::vector<ImageSample> &batch, ThreadPool &pool);
+    LossTerms compute(ImageSample *batch, int n, ThreadPool &pool);
     double apply();
     double last_grad_norm() const { return last_grad_norm_; }
     double last_lr() const { return last_lr_; }
     const TrainDims &dims() const { return d_; }
+    // The same align_layers and n as at construction (the plan depends on them); P may change.
     void set_loss(const LossConfig &c) { loss_ = c; }
     // Binds the tensors again (after trainable flags change: frozen ones get no gradient).
     void rebind();
@@ -71,10 +99,25 @@ class Trainer {
     void set_steps_done(uint64_t k) { steps_ = k; }  // a resumed state's count
 
   private:
+    void carve(Arena &a, int threads);
+
     ParamStore &store_;
     TrainDims d_;
     LossConfig loss_;
     OptimConfig opt_;
+    TrainLimits limits_;
+    bool ok_ = false;
+    int threads_ = 1;
+    Arena arena_;                     // the step's memory
+    std::vector<VisionTape> vtapes_;  // [batch * images]
+    VisionTape frozen_;               // the future encoder's (forward only, reused)
+    VisionScratch vscratch_;
+    Buf frames_, future_, dframes_;  // [batch][images * T * Hu], [batch][future * T * Hu]
+    std::vector<TrainSample> samples_;
+    std::vector<float *> dframe_ptrs_;
+    PolicyWork work_;
+    std::vector<const float *> clip_grads_;  // the trainable gradients (rebind)
+    std::vector<size_t> clip_sizes_;
     PolicyParams pp_;
     PolicyGrads pg_;
     VisionParams vp_, fp_;

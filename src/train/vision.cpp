@@ -41,28 +41,50 @@ void add(float *y, const float *x, size_t n) {
 }
 }  // namespace
 
+void VisionTape::carve(Arena &a, const VisionDims &d) {
+    const size_t P = size_t(d.P()), N = size_t(d.N()), D = size_t(d.D), F = size_t(d.F);
+    const size_t T = size_t(d.T()), SD = 4 * D, pp = size_t(3) * d.p * d.p;
+    patches = carve_f(a, P * pp), x = carve_f(a, N * D);
+    layers.resize(size_t(d.layers));  // at plan time: the tapes are made before step 1
+    for (Layer &L : layers) {
+        L.x = carve_f(a, N * D), L.h1 = carve_f(a, N * D), L.mean1 = carve_f(a, N);
+        L.rstd1 = carve_f(a, N), L.q = carve_f(a, N * D), L.k = carve_f(a, N * D);
+        L.v = carve_f(a, N * D), L.probs = carve_f(a, size_t(d.heads) * N * N);
+        L.att = carve_f(a, N * D), L.proj = carve_f(a, N * D), L.x1 = carve_f(a, N * D);
+        L.h2 = carve_f(a, N * D), L.mean2 = carve_f(a, N), L.rstd2 = carve_f(a, N);
+        L.f1 = carve_f(a, N * F), L.f2 = carve_f(a, N * D);
+    }
+    shuffled = carve_f(a, T * SD), sn = carve_f(a, T * SD), smean = carve_f(a, T);
+    srstd = carve_f(a, T), c1 = carve_f(a, T * d.Hu), c1g = carve_f(a, T * d.Hu);
+}
+
+void VisionScratch::carve(Arena &a, const VisionDims &d, int threads) {
+    const size_t P = size_t(d.P()), N = size_t(d.N()), D = size_t(d.D), F = size_t(d.F);
+    const size_t T = size_t(d.T()), SD = 4 * D, pp = size_t(3) * d.p * d.p;
+    qkv = carve_f(a, N * 3 * D), dc1g = carve_f(a, T * d.Hu), dc1 = carve_f(a, T * d.Hu);
+    dsn = carve_f(a, T * SD), dsh = carve_f(a, T * SD);
+    for (Buf *b : {&dx, &dx1, &tmp, &df2, &dpart, &datt, &dq, &dk, &dv}) *b = carve_f(a, N * D);
+    df1g = carve_f(a, N * F), df1 = carve_f(a, N * F), dqkv = carve_f(a, N * 3 * D);
+    dpatch = carve_f(a, P * pp), dS = carve_f(a, size_t(threads) * N * N);
+}
+
 void vision_forward(float *out, const float *image, const VisionParams &w, const VisionDims &d,
-                    VisionTape &t, ThreadPool &pool) {
+                    VisionTape &t, VisionScratch &s, ThreadPool &pool) {
     const int P = d.P(), N = d.N(), D = d.D, F = d.F, pp = 3 * d.p * d.p;
-    t.patches.resize(size_t(P) * pp);
     patch_map(d.S, d.p, [&](size_t r, size_t i) { t.patches[r] = image[i]; });
-    t.x.resize(size_t(N) * D);
     linear_forward(t.x.data() + D, t.patches.data(), w.patch_w, w.patch_b, P, pp, D, pool);
     std::memcpy(t.x.data(), w.cls, sizeof(float) * size_t(D));
     add(t.x.data(), w.pos, size_t(N) * D);
-    t.layers.resize(size_t(d.layers));
     const int hd = D / d.heads;
-    std::vector<uint8_t> all(size_t(N) * N, 1);
-    std::vector<float> qkv(size_t(N) * 3 * D);
+    float *qkv = s.qkv.data();
+    const size_t ND = size_t(N) * D;
     for (int l = 0; l < d.layers; ++l) {
         VisionTape::Layer &L = t.layers[size_t(l)];
         const VitLayerParams &p = w.layers[size_t(l)];
-        L.x = t.x;
-        L.h1.resize(size_t(N) * D), L.mean1.resize(N), L.rstd1.resize(N);
+        std::memcpy(L.x.data(), t.x.data(), sizeof(float) * ND);
         layernorm_forward(L.h1.data(), L.mean1.data(), L.rstd1.data(), L.x.data(), p.n1w, p.n1b, N,
                           D, d.ln_eps, pool);
-        linear_forward(qkv.data(), L.h1.data(), p.qkvw, p.qkvb, N, D, 3 * D, pool);
-        L.q.resize(size_t(N) * D), L.k.resize(size_t(N) * D), L.v.resize(size_t(N) * D);
+        linear_forward(qkv, L.h1.data(), p.qkvw, p.qkvb, N, D, 3 * D, pool);
         for (int r = 0; r < N; ++r)
             for (int j = 0; j < 3; ++j)
                 std::memcpy((j == 0   ? L.q
@@ -70,80 +92,72 @@ void vision_forward(float *out, const float *image, const VisionParams &w, const
                                       : L.v)
                                     .data() +
                                 size_t(r) * D,
-                            qkv.data() + size_t(r) * 3 * D + size_t(j) * D, sizeof(float) * D);
-        L.probs.resize(size_t(d.heads) * N * N), L.att.resize(size_t(N) * D);
-        attention_forward(L.att.data(), L.probs.data(), L.q.data(), L.k.data(), L.v.data(),
-                          all.data(), N, N, d.heads, d.heads, hd, pool);
-        L.proj.resize(size_t(N) * D);
+                            qkv + size_t(r) * 3 * D + size_t(j) * D, sizeof(float) * D);
+        attention_forward(L.att.data(), L.probs.data(), L.q.data(), L.k.data(), L.v.data(), nullptr,
+                          N, N, d.heads, d.heads, hd, AttnBlocks(), pool);
         linear_forward(L.proj.data(), L.att.data(), p.projw, p.projb, N, D, D, pool);
-        L.x1 = L.x;
+        std::memcpy(L.x1.data(), L.x.data(), sizeof(float) * ND);
         for (int r = 0; r < N; ++r)
             for (int c = 0; c < D; ++c)
                 L.x1[size_t(r) * D + c] += p.ls1[c] * L.proj[size_t(r) * D + c];
-        L.h2.resize(size_t(N) * D), L.mean2.resize(N), L.rstd2.resize(N);
         layernorm_forward(L.h2.data(), L.mean2.data(), L.rstd2.data(), L.x1.data(), p.n2w, p.n2b, N,
                           D, d.ln_eps, pool);
-        L.f1.resize(size_t(N) * F), L.f1g.resize(size_t(N) * F), L.f2.resize(size_t(N) * D);
         linear_forward(L.f1.data(), L.h2.data(), p.fc1w, p.fc1b, N, D, F, pool);
-        gelu_forward(L.f1g.data(), L.f1.data(), L.f1.size());
-        linear_forward(L.f2.data(), L.f1g.data(), p.fc2w, p.fc2b, N, F, D, pool);
-        t.x = L.x1;
+        float *f1g = s.df1.data();  // GELU(f1) is recomputed by the backward, not kept
+        gelu_forward(f1g, L.f1.data(), size_t(N) * F);
+        linear_forward(L.f2.data(), f1g, p.fc2w, p.fc2b, N, F, D, pool);
+        std::memcpy(t.x.data(), L.x1.data(), sizeof(float) * ND);
         for (int r = 0; r < N; ++r)
             for (int c = 0; c < D; ++c)
                 t.x[size_t(r) * D + c] += p.ls2[c] * L.f2[size_t(r) * D + c];
     }
     const int T = d.T(), SD = 4 * D;
-    t.shuffled.resize(size_t(T) * SD);
     shuffle(t.shuffled.data(), t.x.data() + D, d.g(), D, false);
-    t.sn.resize(t.shuffled.size()), t.smean.resize(T), t.srstd.resize(T);
     layernorm_forward(t.sn.data(), t.smean.data(), t.srstd.data(), t.shuffled.data(), w.cln_w,
                       w.cln_b, T, SD, d.conn_eps, pool);
-    t.c1.resize(size_t(T) * d.Hu), t.c1g.resize(size_t(T) * d.Hu);
     linear_forward(t.c1.data(), t.sn.data(), w.c1w, w.c1b, T, SD, d.Hu, pool);
-    gelu_forward(t.c1g.data(), t.c1.data(), t.c1.size());
+    gelu_forward(t.c1g.data(), t.c1.data(), size_t(T) * d.Hu);
     linear_forward(out, t.c1g.data(), w.c2w, w.c2b, T, d.Hu, d.Hu, pool);
 }
 
 void vision_backward(float *dimage, const float *dout, const VisionParams &w, const VisionGrads &g,
-                     const VisionDims &d, VisionTape &t, ThreadPool &pool) {
+                     const VisionDims &d, VisionTape &t, VisionScratch &s, ThreadPool &pool) {
     const int P = d.P(), N = d.N(), D = d.D, F = d.F, T = d.T(), SD = 4 * D, pp = 3 * d.p * d.p;
     const int hd = D / d.heads;
-    std::vector<float> dc1g(size_t(T) * d.Hu), dc1(dc1g.size()), dsn(size_t(T) * SD),
-        dsh(dsn.size());
+    const size_t ND = size_t(N) * D, NF = size_t(N) * F;
+    Buf &dc1g = s.dc1g, &dc1 = s.dc1, &dsn = s.dsn, &dsh = s.dsh, &dx = s.dx, &dx1 = s.dx1;
+    Buf &tmp = s.tmp, &df2 = s.df2, &df1g = s.df1g, &df1 = s.df1, &datt = s.datt, &dq = s.dq;
+    Buf &dk = s.dk, &dv = s.dv, &dqkv = s.dqkv, &dpart = s.dpart;
     linear_backward(dc1g.data(), g.c2w, g.c2b, dout, t.c1g.data(), w.c2w, T, d.Hu, d.Hu, pool);
-    gelu_backward(dc1.data(), dc1g.data(), t.c1.data(), dc1.size());
+    gelu_backward(dc1.data(), dc1g.data(), t.c1.data(), size_t(T) * d.Hu);
     linear_backward(dsn.data(), g.c1w, g.c1b, dc1.data(), t.sn.data(), w.c1w, T, SD, d.Hu, pool);
     layernorm_backward(dsh.data(), g.cln_w, g.cln_b, dsn.data(), t.shuffled.data(), w.cln_w,
                        t.smean.data(), t.srstd.data(), T, SD, pool);
-    std::vector<float> dx(size_t(N) * D, 0.0f);  // the CLS row gets no gradient from the output
+    std::fill(dx.data(), dx.data() + ND, 0.0f);  // the CLS row gets no gradient from the output
     shuffle(dsh.data(), dx.data() + D, d.g(), D, true);
 
-    std::vector<float> dx1, tmp(size_t(N) * D), df2(size_t(N) * D), df1g(size_t(N) * F),
-        df1(size_t(N) * F), datt(size_t(N) * D), dq(size_t(N) * D), dk(size_t(N) * D),
-        dv(size_t(N) * D), dqkv(size_t(N) * 3 * D), qkv(size_t(N) * 3 * D);
     for (int l = d.layers - 1; l >= 0; --l) {
         VisionTape::Layer &L = t.layers[size_t(l)];
         const VitLayerParams &p = w.layers[size_t(l)];
         const VitLayerGrads &q = g.layers[size_t(l)];
         // y = x1 + ls2 * f2
-        dx1 = dx;
+        std::memcpy(dx1.data(), dx.data(), sizeof(float) * ND);
         for (int r = 0; r < N; ++r)
             for (int c = 0; c < D; ++c) {
                 const size_t i = size_t(r) * D + c;
                 if (q.ls2) q.ls2[c] += dx[i] * L.f2[i];
                 df2[i] = dx[i] * p.ls2[c];
             }
-        linear_backward(df1g.data(), q.fc2w, q.fc2b, df2.data(), L.f1g.data(), p.fc2w, N, F, D,
-                        pool);
-        gelu_backward(df1.data(), df1g.data(), L.f1.data(), df1.size());
+        gelu_forward(df1.data(), L.f1.data(), NF);  // GELU(f1) again, for fc2's weight gradient
+        linear_backward(df1g.data(), q.fc2w, q.fc2b, df2.data(), df1.data(), p.fc2w, N, F, D, pool);
+        gelu_backward(df1.data(), df1g.data(), L.f1.data(), NF);
         linear_backward(tmp.data(), q.fc1w, q.fc1b, df1.data(), L.h2.data(), p.fc1w, N, D, F, pool);
-        std::vector<float> &dh2 = tmp;
-        std::vector<float> dpart(size_t(N) * D);
+        Buf &dh2 = tmp;
         layernorm_backward(dpart.data(), q.n2w, q.n2b, dh2.data(), L.x1.data(), p.n2w,
                            L.mean2.data(), L.rstd2.data(), N, D, pool);
-        add(dx1.data(), dpart.data(), dx1.size());
+        add(dx1.data(), dpart.data(), ND);
         // x1 = x + ls1 * proj
-        dx = dx1;
+        std::memcpy(dx.data(), dx1.data(), sizeof(float) * ND);
         for (int r = 0; r < N; ++r)
             for (int c = 0; c < D; ++c) {
                 const size_t i = size_t(r) * D + c;
@@ -153,7 +167,8 @@ void vision_backward(float *dimage, const float *dout, const VisionParams &w, co
         linear_backward(datt.data(), q.projw, q.projb, df2.data(), L.att.data(), p.projw, N, D, D,
                         pool);
         attention_backward(dq.data(), dk.data(), dv.data(), datt.data(), L.probs.data(), L.q.data(),
-                           L.k.data(), L.v.data(), N, N, d.heads, d.heads, hd, pool);
+                           L.k.data(), L.v.data(), N, N, d.heads, d.heads, hd, AttnBlocks(),
+                           s.dS.data(), pool);
         for (int r = 0; r < N; ++r)
             for (int j = 0; j < 3; ++j) {
                 std::memcpy(dqkv.data() + size_t(r) * 3 * D + size_t(j) * D,
@@ -168,12 +183,12 @@ void vision_backward(float *dimage, const float *dout, const VisionParams &w, co
                         pool);
         layernorm_backward(dpart.data(), q.n1w, q.n1b, tmp.data(), L.x.data(), p.n1w,
                            L.mean1.data(), L.rstd1.data(), N, D, pool);
-        add(dx.data(), dpart.data(), dx.size());
+        add(dx.data(), dpart.data(), ND);
     }
     // x0 = [cls; patches W^T + b] + pos
-    if (g.pos) add(g.pos, dx.data(), dx.size());
+    if (g.pos) add(g.pos, dx.data(), ND);
     if (g.cls) add(g.cls, dx.data(), size_t(D));
-    std::vector<float> dpatch(size_t(P) * pp);
+    Buf &dpatch = s.dpatch;
     linear_backward(dimage ? dpatch.data() : nullptr, g.patch_w, g.patch_b, dx.data() + D,
                     t.patches.data(), w.patch_w, P, pp, D, pool);
     if (dimage) {

@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "train/buffers.h"
+
 namespace bh07 {
 class ThreadPool;
 namespace train {
@@ -41,22 +43,29 @@ struct VisionDims {
     int T() const { return P() / 4; }
 };
 
+// One image's activations for the backward (carved per context image).
 struct VisionTape {
     struct Layer {
-        std::vector<float> x, h1, mean1, rstd1, q, k, v, probs, att, proj, x1, h2, mean2, rstd2, f1,
-            f1g, f2;
+        Buf x, h1, mean1, rstd1, q, k, v, probs, att, proj, x1, h2, mean2, rstd2, f1,
+            f2;  // f1: pre-GELU
     };
-    std::vector<float> patches, x;  // patch rows; the last layer's output
+    Buf patches, x;  // patch rows; the last layer's output
     std::vector<Layer> layers;
-    std::vector<float> shuffled, sn, smean, srstd, c1, c1g;
+    Buf shuffled, sn, smean, srstd, c1, c1g;
+    void carve(Arena &a, const VisionDims &d);
+};
+// Transient buffers of the forward and backward, shared by every image (threads: the pool's size).
+struct VisionScratch {
+    Buf qkv, dc1g, dc1, dsn, dsh, dx, dx1, tmp, df2, dpart, datt, dq, dk, dv, df1g, df1, dqkv,
+        dpatch, dS;
+    void carve(Arena &a, const VisionDims &d, int threads);
 };
 
-// image [3, S, S] (preprocessed) -> out [T, Hu]
 void vision_forward(float *out, const float *image, const VisionParams &w, const VisionDims &d,
-                    VisionTape &t, ThreadPool &pool);
+                    VisionTape &t, VisionScratch &s, ThreadPool &pool);
 // dout [T, Hu] -> weight gradients; dimage [3, S, S] written when not nullptr.
 void vision_backward(float *dimage, const float *dout, const VisionParams &w, const VisionGrads &g,
-                     const VisionDims &d, VisionTape &t, ThreadPool &pool);
+                     const VisionDims &d, VisionTape &t, VisionScratch &s, ThreadPool &pool);
 
 }  // namespace train
 }  // namespace bh07

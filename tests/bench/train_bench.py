@@ -51,11 +51,12 @@ def main():
         os.remove(log)
     r = subprocess.run(["/usr/bin/time", "-v", os.path.join(args.build, "bh07-train"),
                         "--model", model_path, "--data", "synthetic", "--steps", str(args.steps + 1),
-                        "--batch", "2", "--threads", str(args.threads), "--log", log, "--quiet"],
+                        "--batch", "2", "--threads", str(args.threads), "--log", log],
                        capture_output=True, text=True)
     if r.returncode:
         sys.exit(r.stderr)
     rss_bh07 = [int(l.split()[-1]) for l in r.stderr.splitlines() if "Maximum resident" in l][0] * 1024
+    plan = [l for l in r.stderr.splitlines() if "memory" in l and "planned" in l]
     secs = [json.loads(l)["seconds"] for l in open(log)]
     bh07_step = statistics.median(np.diff(secs))
 
@@ -98,6 +99,8 @@ print(statistics.median(times[1:]), resource.getrusage(resource.RUSAGE_SELF).ru_
     print(f"{'':18s}{'step s':>10s}{'peak RSS MiB':>15s}")
     print(f"{'PyTorch eager':18s}{torch_step:10.2f}{rss_torch / 2**20:15.0f}")
     print(f"{'bh07-train':18s}{bh07_step:10.2f}{rss_bh07 / 2**20:15.0f}")
+    if plan:
+        print(plan[0].replace("bh07-train: ", "bh07-train's plan: "))
     print(f"ratios: step {torch_step / bh07_step:.2f}x faster than PyTorch; "
           f"peak RSS {rss_bh07 / rss_torch:.2f}x PyTorch's")
 

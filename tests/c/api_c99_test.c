@@ -14,65 +14,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "alloc_count.h"
 #include "bh07.h"
 #include "check.h"
-
-/* ------------------------------------------------------------------ allocation counting */
-#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__) && defined(__GLIBC__)
-#define COUNT_ALLOCS 1
-extern void *__libc_malloc(size_t);
-extern void *__libc_calloc(size_t, size_t);
-extern void *__libc_realloc(void *, size_t);
-extern void *__libc_memalign(size_t, size_t);
-extern void __libc_free(void *);
-static int g_counting = 0;
-static long g_allocs = 0;
-static void count(void) {
-    if (__atomic_load_n(&g_counting, __ATOMIC_RELAXED))
-        __atomic_fetch_add(&g_allocs, 1, __ATOMIC_RELAXED);
-}
-void *malloc(size_t n) {
-    count();
-    return __libc_malloc(n);
-}
-void *calloc(size_t a, size_t b) {
-    count();
-    return __libc_calloc(a, b);
-}
-void *realloc(void *p, size_t n) {
-    count();
-    return __libc_realloc(p, n);
-}
-void free(void *p) {
-    __libc_free(p);
-}
-void *aligned_alloc(size_t al, size_t n) {
-    count();
-    return __libc_memalign(al, n);
-}
-int posix_memalign(void **out, size_t al, size_t n) {
-    void *p;
-    count();
-    p = __libc_memalign(al, n);
-    if (!p) return 12; /* ENOMEM */
-    *out = p;
-    return 0;
-}
-static void alloc_count_begin(void) {
-    g_allocs = 0;
-    __atomic_store_n(&g_counting, 1, __ATOMIC_SEQ_CST);
-}
-static long alloc_count_end(void) {
-    __atomic_store_n(&g_counting, 0, __ATOMIC_SEQ_CST);
-    return g_allocs;
-}
-#else
-#define COUNT_ALLOCS 0
-static void alloc_count_begin(void) {}
-static long alloc_count_end(void) {
-    return 0;
-}
-#endif
 
 /* ------------------------------------------------------------------ tiny test harness */
 

@@ -1,6 +1,8 @@
 /* The trainer's C API from C99 (libbh07_train) on the tiny model: create, steps on a synthetic
  * batch, gradients by name, bad input leaving the trainer usable, bitwise determinism across
- * thread counts, save/resume equal to never stopping, and export to a model the runtime loads.
+ * thread counts, save/resume equal to never stopping, export to a model the runtime loads, the
+ * memory plan (its report; no heap allocation in compute and step, malloc interposed; batches
+ * beyond the plan refused).
  *
  *   bh07_train_c99_test TINY.gguf TINY_Q8_0.gguf NO_LATENTS.gguf WORK_DIR */
 #include <math.h>
@@ -8,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "alloc_count.h"
 #include "bh07.h"
 #include "bh07_train.h"
 #include "check.h"
@@ -131,26 +134,66 @@ int main(int argc, char **argv) {
     CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "resampler heads");
     bh07_train_params_init(&p);
 
-    /* --- steps */
+    /* --- steps: from the first, with the heap watched (nothing printed while counting: stdio
+     * allocates its buffer on first use) */
+    printf("steps on the tiny model\n");
+    alloc_count_begin();
+    CHECK(!COUNT_ALLOCS || (free(malloc(16)), alloc_count_end() == 1),
+          "the allocation counter does not see malloc");
     t = make(argv[1], 2);
+    {
+        bh07_train_memory mem;
+        memset(&mem, 0, sizeof(mem));
+        mem.struct_size = sizeof(mem);
+        CHECK(bh07_trainer_memory(t, &mem) == BH07_OK, "memory report");
+        CHECK(mem.values > 0 && mem.grads > 0 && mem.moments == 2 * mem.grads &&
+                  mem.grads < mem.values && mem.activations > 0 && mem.inputs > 0 &&
+                  mem.total == mem.values + mem.grads + mem.moments + mem.activations + mem.inputs +
+                                   mem.gemm_scratch,
+              "memory report: values %llu grads %llu moments %llu activations %llu",
+              (unsigned long long)mem.values, (unsigned long long)mem.grads,
+              (unsigned long long)mem.moments, (unsigned long long)mem.activations);
+        printf(
+            "planned: values %llu, gradients %llu, moments %llu, step arena %llu, inputs %llu, "
+            "GEMM scratch %llu bytes\n",
+            (unsigned long long)mem.values, (unsigned long long)mem.grads,
+            (unsigned long long)mem.moments, (unsigned long long)mem.activations,
+            (unsigned long long)mem.inputs, (unsigned long long)mem.gemm_scratch);
+    }
     make_batch(batch, g_info.n_views * g_info.n_frames);
     memset(&l, 0, sizeof(l));
     l.struct_size = sizeof(l);
     l2 = l;
-    for (i = 0; i < 3; ++i) {
-        st = bh07_trainer_step(t, batch, 2, &l);
-        CHECK(st == BH07_OK, "step %d: %s", i, bh07_trainer_last_error(t));
-        CHECK(isfinite(l.total) && l.total > 0 && isfinite(l.grad_norm) && l.grad_norm > 0,
-              "losses finite (%g, grad norm %g)", (double)l.total, (double)l.grad_norm);
-        CHECK(l.step == (uint64_t)(i + 1), "step count %llu", (unsigned long long)l.step);
-        printf(
-            "step %d: total %.5f (fm %.5f / %.5f, align %.5f, norm %.5f, rank %.5f), "
-            "grad norm %.4f, lr %.2e\n",
-            i + 1, (double)l.total, (double)l.fm_prior, (double)l.fm_post, (double)l.align,
-            (double)l.norm, (double)l.rank, (double)l.grad_norm, (double)l.lr);
+    {
+        bh07_status sts[3];
+        bh07_train_losses ls[3];
+        long allocs;
+        alloc_count_begin();
+        for (i = 0; i < 3; ++i) {
+            ls[i] = l;
+            sts[i] = bh07_trainer_step(t, batch, 2, &ls[i]);
+        }
+        st = bh07_trainer_compute(t, batch, 2, &l2);
+        allocs = alloc_count_end();
+        for (i = 0; i < 3; ++i) {
+            l = ls[i];
+            CHECK(sts[i] == BH07_OK, "step %d: %s", i, bh07_trainer_last_error(t));
+            CHECK(isfinite(l.total) && l.total > 0 && isfinite(l.grad_norm) && l.grad_norm > 0,
+                  "losses finite (%g, grad norm %g)", (double)l.total, (double)l.grad_norm);
+            CHECK(l.step == (uint64_t)(i + 1), "step count %llu", (unsigned long long)l.step);
+            printf(
+                "step %d: total %.5f (fm %.5f / %.5f, align %.5f, norm %.5f, rank %.5f), "
+                "grad norm %.4f, lr %.2e\n",
+                i + 1, (double)l.total, (double)l.fm_prior, (double)l.fm_post, (double)l.align,
+                (double)l.norm, (double)l.rank, (double)l.grad_norm, (double)l.lr);
+        }
+        CHECK(!COUNT_ALLOCS || allocs == 0, "%ld heap allocations in 3 steps and a compute",
+              allocs);
+        printf("heap allocations in 3 steps and a compute: %ld (counting %s)\n", allocs,
+               COUNT_ALLOCS ? "on" : "off (sanitizer build)");
     }
     /* gradients by name after a compute */
-    CHECK(bh07_trainer_compute(t, batch, 2, &l2) == BH07_OK && l2.step == 3, "compute");
+    CHECK(st == BH07_OK && l2.step == 3, "compute");
     CHECK(bh07_trainer_param_size(t, probe, &n) == BH07_OK && n > 0, "param size");
     grad = (float *)calloc(n, sizeof(float));
     CHECK(bh07_trainer_get_grad(t, probe, grad, n) == BH07_OK, "get grad");
@@ -179,6 +222,32 @@ int main(int argc, char **argv) {
     CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "token id");
     g_text[0][1] = 1;
     CHECK(bh07_trainer_step(t, batch, 65, &l) == BH07_ERR_INVALID_ARGUMENT, "65 samples");
+    {
+        /* beyond the plan: max_batch 1, max_text 4, max_future 1 */
+        bh07_train_sample two[2];
+        bh07_train_params_init(&p);
+        p.n_threads = 1, p.max_batch = 1, p.max_text = 4, p.max_future = 1;
+        CHECK(bh07_trainer_create(argv[1], &p, &t2) == BH07_OK, "small plan: %s",
+              bh07_train_last_error());
+        two[0] = batch[0], two[1] = batch[0];
+        CHECK(bh07_trainer_step(t2, two, 2, &l) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_trainer_last_error(t2), "max_batch") != NULL,
+              "2 samples over max_batch 1: %s", bh07_trainer_last_error(t2));
+        CHECK(bh07_trainer_step(t2, &batch[1], 1, &l) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_trainer_last_error(t2), "max_text") != NULL,
+              "5 ids over max_text 4: %s", bh07_trainer_last_error(t2));
+        two[0].n_future = 2;
+        CHECK(bh07_trainer_step(t2, two, 1, &l) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_trainer_last_error(t2), "max_future") != NULL,
+              "2 future frames over max_future 1: %s", bh07_trainer_last_error(t2));
+        CHECK(bh07_trainer_step(t2, batch, 1, &l) == BH07_OK, "a batch inside the plan: %s",
+              bh07_trainer_last_error(t2));
+        bh07_trainer_free(t2);
+        bh07_train_params_init(&p);
+        p.max_batch = 65;
+        CHECK(bh07_trainer_create(argv[1], &p, &t2) == BH07_ERR_INVALID_ARGUMENT, "max_batch 65");
+        bh07_train_params_init(&p);
+    }
     batch[0].n_future = 0;
     CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "no future frame");
     batch[0].n_future = 1;

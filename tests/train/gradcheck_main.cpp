@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <memory>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -109,9 +110,23 @@ bool load_store(train::ParamStore &store) {
                          prm.size());
             return false;
         }
-        prm.value = v;
+        std::copy(v.begin(), v.end(), prm.value.begin());
     }
     return true;
+}
+
+// The arenas the tapes and work spaces below are carved from (kept to the end of main).
+std::vector<std::unique_ptr<Arena>> g_arenas;
+template <class Fn>
+void plan(Fn &&fn) {
+    g_arenas.emplace_back(new Arena());
+    if (!train::plan_arena(*g_arenas.back(), fn)) {
+        std::fprintf(stderr, "out of memory planning an arena\n");
+        std::exit(1);
+    }
+}
+std::vector<float> to_vec(const train::Buf &b) {
+    return std::vector<float>(b.begin(), b.end());
 }
 
 }  // namespace
@@ -186,9 +201,11 @@ int main(int argc, char **argv) {
         std::vector<float> out(q.size()), probs(size_t(H) * Sq * Sk), dq(q.size()), dk(k.size()),
             dv(v.size());
         train::attention_forward(out.data(), probs.data(), q.data(), k.data(), v.data(),
-                                 mask.data(), Sq, Sk, H, Hk, D, pool);
+                                 mask.data(), Sq, Sk, H, Hk, D, train::AttnBlocks(), pool);
+        std::vector<float> scratch(size_t(pool.size()) * Sq * Sk);
         train::attention_backward(dq.data(), dk.data(), dv.data(), dout.data(), probs.data(),
-                                  q.data(), k.data(), v.data(), Sq, Sk, H, Hk, D, pool);
+                                  q.data(), k.data(), v.data(), Sq, Sk, H, Hk, D,
+                                  train::AttnBlocks(), scratch.data(), pool);
         save("y", out), save("dq", dq), save("dk", dk), save("dv", dv);
     } else if (op == "flow_loss" || op == "align") {
         auto a = load<float>("a"), b = load<float>("b");
@@ -252,6 +269,7 @@ int main(int argc, char **argv) {
         train::MotDims d;
         d.S = dim("S"), d.H = dim("H"), d.Hk = dim("Hk"), d.D = dim("D");
         d.eps = float(man.get("eps")->num);
+        d.blocks = train::AttnBlocks(), d.area = d.max_area = size_t(d.S) * d.S;  // one block
         const int L = dim("L");
         const char *names[11] = {"in_norm", "q",         "k",    "v",  "o",   "q_norm",
                                  "k_norm",  "post_norm", "gate", "up", "down"};
@@ -277,9 +295,11 @@ int main(int argc, char **argv) {
         auto cs = load<float>("cos"), sn = load<float>("sin");
         auto mask = load<uint8_t>("mask");
         std::vector<train::MotTape> tapes(static_cast<size_t>(L));
-        for (auto &t : tapes) t.resize(d);
         train::MotScratch scr;
-        scr.resize(d);
+        plan([&](Arena &a) {
+            for (auto &t : tapes) t.carve(a, d);
+            scr.carve(a, d, pool.size());
+        });
         std::vector<float> act[2][2];  // ping-pong activations per expert
         for (int e = 0; e < 2; ++e)
             for (auto &a : act[e]) a.resize(x[e].size());
@@ -297,11 +317,12 @@ int main(int argc, char **argv) {
         std::vector<float> cur[2] = {x[0], x[1]};
         for (int l = 0; l < L; ++l) {
             train::ExpertParams p[2] = {params(l, 0), params(l, 1)};
+            for (int e = 0; e < 2; ++e) inputs[e].push_back(cur[e]);
             const float *xin[2] = {cur[0].data(), cur[1].data()};
             float *yout[2] = {act[0][0].data(), act[1][0].data()};
             const int32_t *sl[2] = {slot[0].data(), slot[1].data()};
             train::mot_block_forward(yout, xin, sl, p, d, pos.data(), cs.data(), sn.data(),
-                                     mask.data(), tapes[size_t(l)], pool);
+                                     mask.data(), tapes[size_t(l)], scr, pool);
             for (int e = 0; e < 2; ++e) cur[e] = act[e][0];
         }
         std::vector<float> y[2], rstd[2], dcur[2];
@@ -319,7 +340,8 @@ int main(int argc, char **argv) {
             float *dxo[2] = {act[0][1].data(), act[1][1].data()};
             const float *dyi[2] = {dcur[0].data(), dcur[1].data()};
             const int32_t *sl[2] = {slot[0].data(), slot[1].data()};
-            train::mot_block_backward(dxo, dyi, sl, p, g, d, pos.data(), cs.data(), sn.data(),
+            const float *xin[2] = {inputs[0][size_t(l)].data(), inputs[1][size_t(l)].data()};
+            train::mot_block_backward(dxo, dyi, xin, sl, p, g, d, pos.data(), cs.data(), sn.data(),
                                       tapes[size_t(l)], scr, pool);
             for (int e = 0; e < 2; ++e) dcur[e] = act[e][1];
         }
@@ -352,6 +374,9 @@ int main(int argc, char **argv) {
             dstate(state.size()), dx(x.size()), dh(h.size());
         train::TwoLayerTape ts, td;
         train::ActionEncoderTape te;
+        plan([&](Arena &a) {
+            ts.carve(a, 1, Sd, Ha), td.carve(a, T, Ha, Ha), te.carve(a, T, A, Ha);
+        });
         train::two_layer_forward(ys.data(), state.data(), P("s1w", "s1b"), P("s2w", "s2b"), 1, Sd,
                                  Ha, Ha, ts, pool);
         train::two_layer_backward(dstate.data(), dys.data(), P("s1w", "s1b"), P("s2w", "s2b"),
@@ -406,8 +431,10 @@ int main(int argc, char **argv) {
         auto image = load<float>("image"), dout = load<float>("dy");
         std::vector<float> out(size_t(d.T()) * d.Hu), dimage(image.size());
         train::VisionTape tape;
-        train::vision_forward(out.data(), image.data(), P, d, tape, pool);
-        train::vision_backward(dimage.data(), dout.data(), P, G, d, tape, pool);
+        train::VisionScratch vs;
+        plan([&](Arena &a) { tape.carve(a, d), vs.carve(a, d, pool.size()); });
+        train::vision_forward(out.data(), image.data(), P, d, tape, vs, pool);
+        train::vision_backward(dimage.data(), dout.data(), P, G, d, tape, vs, pool);
         save("y", out), save("dimage", dimage);
         for (auto &kv : gw) save(kv.first, kv.second);
     } else if (op == "resampler") {
@@ -446,8 +473,10 @@ int main(int argc, char **argv) {
         auto future = load<float>("future"), dZ = load<float>("dy");
         std::vector<float> Z(size_t(d.K) * d.Hu), dfuture(future.size());
         train::ResamplerTape tape;
-        train::resampler_forward(Z.data(), future.data(), P, d, tape, pool);
-        train::resampler_backward(dfuture.data(), dZ.data(), P, G, d, tape, pool);
+        train::ResamplerScratch rs;
+        plan([&](Arena &a) { tape.carve(a, d), rs.carve(a, d, pool.size()); });
+        train::resampler_forward(Z.data(), future.data(), P, d, tape, rs, pool);
+        train::resampler_backward(dfuture.data(), dZ.data(), P, G, d, tape, rs, pool);
         save("y", Z), save("dfuture", dfuture);
         for (auto &kv : gw) save(kv.first, kv.second);
     } else if (op == "policy") {
@@ -459,24 +488,38 @@ int main(int argc, char **argv) {
         train::PolicyParams P;
         train::PolicyGrads G;
         train::bind_policy(store, d, &P, &G);
-        std::vector<train::TrainSample> batch(static_cast<size_t>(dim("B")));
-        for (size_t b = 0; b < batch.size(); ++b) {
+        const size_t B = size_t(dim("B"));
+        std::vector<train::TrainSample> batch(B);
+        std::vector<std::vector<int32_t>> text(B);
+        std::vector<std::vector<float>> fr(B), fu(B), st(B), a(B), eps(B), mk(B), dframes(B);
+        std::vector<float *> dfp(B);
+        train::PolicyLimits lim{int(B), 0, 0, 0};
+        for (size_t b = 0; b < B; ++b) {
             const std::string s = std::to_string(b);
             train::TrainSample &x = batch[b];
-            x.text = load<int32_t>("text" + s), x.frames = load<float>("frames" + s);
-            x.future = load<float>("future" + s), x.state = load<float>("state" + s);
-            x.a = load<float>("a" + s), x.eps = load<float>("eps" + s),
-            x.mask = load<float>("mask" + s);
+            text[b] = load<int32_t>("text" + s), fr[b] = load<float>("frames" + s);
+            fu[b] = load<float>("future" + s), st[b] = load<float>("state" + s);
+            a[b] = load<float>("a" + s), eps[b] = load<float>("eps" + s);
+            mk[b] = load<float>("mask" + s);
+            x.text = text[b].data(), x.n_text = int(text[b].size());
+            x.frames = fr[b].data(), x.n_obs = int(fr[b].size() / size_t(d.Hu));
+            x.future = fu[b].data(), x.n_future = int(fu[b].size() / size_t(d.Hu));
+            x.state = st[b].data(), x.a = a[b].data(), x.eps = eps[b].data(), x.mask = mk[b].data();
             x.t = load<float>("t" + s)[0];
             if (const json::Value *dl = man.get("delay" + s)) x.delay = int(dl->num);
+            dframes[b].resize(fr[b].size()), dfp[b] = dframes[b].data();
+            lim.text = std::max(lim.text, x.n_text), lim.obs = std::max(lim.obs, x.n_obs);
+            lim.future = std::max(lim.future, x.n_future);
         }
         auto proj = load<float>("P");
         const train::LossConfig c = loss_config(man, proj.data());
-        std::vector<std::vector<float>> dframes;
-        const train::LossTerms lt = train::policy_step(batch, P, G, d, c, &dframes, pool);
+        train::PolicyWork work;
+        plan([&](Arena &ar) { work.carve(ar, d, c, lim, pool.size()); });
+        const train::LossTerms lt =
+            train::policy_step(batch.data(), int(B), P, G, d, c, dfp.data(), work, pool);
         save("terms", {lt.fm_prior, lt.fm_post, lt.align, lt.norm, lt.rank, lt.total});
-        for (size_t b = 0; b < dframes.size(); ++b) save("dframes" + std::to_string(b), dframes[b]);
-        for (train::Param &prm : store.all()) save(prm.name, prm.grad);
+        for (size_t b = 0; b < B; ++b) save("dframes" + std::to_string(b), dframes[b]);
+        for (train::Param &prm : store.all()) save(prm.name, to_vec(prm.grad));
     } else if (op == "export") {
         // The trainer's tensors written as a runtime model; the runtime's latents and one-step
         // velocity on it against the trainer's own prior branch on the same inputs.
@@ -537,20 +580,25 @@ int main(int argc, char **argv) {
         train::bind_vision_params(ps, "", d.vision, d.policy.Hu, &vp, &vg);
         const int T = d.vision.T(), Hu = d.policy.Hu;
         train::TrainSample x;
-        x.text = text, x.state = state, x.eps = eps, x.a = eps, x.t = 0.0f;
-        x.mask.assign(eps.size(), 1.0f);
+        std::vector<float> ones(eps.size(), 1.0f), frames(size_t(4) * T * Hu);
+        x.text = text.data(), x.n_text = int(text.size()), x.state = state.data();
+        x.eps = eps.data(), x.a = eps.data(), x.t = 0.0f, x.mask = ones.data();
         const int order[4] = {0, 1, 0, 1};
-        x.frames.resize(size_t(4) * T * Hu);
-        for (int i = 0; i < 4; ++i) {
-            train::VisionTape tape;
-            train::vision_forward(&x.frames[size_t(i) * T * Hu], img[order[i]].data(), vp, d.vision,
-                                  tape, pool);
-        }
-        x.future.assign(x.frames.begin(), x.frames.begin() + long(size_t(T) * Hu));
+        train::VisionTape tape;
+        train::VisionScratch vs;
+        plan([&](Arena &a) { tape.carve(a, d.vision), vs.carve(a, d.vision, pool.size()); });
+        for (int i = 0; i < 4; ++i)
+            train::vision_forward(&frames[size_t(i) * T * Hu], img[order[i]].data(), vp, d.vision,
+                                  tape, vs, pool);
+        x.frames = frames.data(), x.n_obs = 4 * T;
+        x.future = frames.data(), x.n_future = T;
         auto proj = load<float>("P");
         const train::LossConfig c = loss_config(man, proj.data());
         train::PolicyOutputs out;
-        train::policy_step({x}, P, G, d.policy, c, nullptr, pool, &out);
+        train::PolicyWork work;
+        const train::PolicyLimits lim{1, x.n_text, x.n_obs, x.n_future};
+        plan([&](Arena &a) { work.carve(a, d.policy, c, lim, pool.size()); });
+        train::policy_step(&x, 1, P, G, d.policy, c, nullptr, work, pool, &out);
         float dl = 0, dv = 0;
         for (size_t i = 0; i < lat.size(); ++i)
             dl = std::max(dl, std::fabs(lat[i] - out.latents[i]));
@@ -570,35 +618,51 @@ int main(int argc, char **argv) {
         train::OptimConfig o;
         o.total_steps = uint64_t(dim("steps")), o.lr = man.get("lr")->num;
         o.weight_decay = man.get("wd")->num, o.max_grad_norm = man.get("clip")->num;
-        std::vector<train::ImageSample> batch(static_cast<size_t>(dim("B")));
+        const size_t B = size_t(dim("B"));
+        std::vector<train::ImageSample> batch(B);
         const size_t img = size_t(3) * d.vision.S * d.vision.S;
-        for (size_t b = 0; b < batch.size(); ++b) {
+        std::vector<std::vector<int32_t>> text(B);
+        std::vector<std::vector<float>> images(B), future(B), st(B), a(B), eps(B), mk(B);
+        train::TrainLimits lim;
+        lim.batch = int(B);
+        for (size_t b = 0; b < B; ++b) {
             const std::string s = std::to_string(b);
             train::ImageSample &x = batch[b];
-            auto images = load<float>("images" + s), future = load<float>("future_images" + s);
-            for (size_t i = 0; i < images.size() / img; ++i)
-                x.images.emplace_back(images.begin() + long(i * img),
-                                      images.begin() + long((i + 1) * img));
-            for (size_t i = 0; i < future.size() / img; ++i)
-                x.future_images.emplace_back(future.begin() + long(i * img),
-                                             future.begin() + long((i + 1) * img));
-            x.s.text = load<int32_t>("text" + s), x.s.state = load<float>("state" + s);
-            x.s.a = load<float>("a" + s), x.s.eps = load<float>("eps" + s);
-            x.s.mask = load<float>("mask" + s), x.s.t = load<float>("t" + s)[0];
+            images[b] = load<float>("images" + s), future[b] = load<float>("future_images" + s);
+            x.images = images[b].data(), x.n_images = int(images[b].size() / img);
+            x.future_images = future[b].data(), x.n_future = int(future[b].size() / img);
+            text[b] = load<int32_t>("text" + s), st[b] = load<float>("state" + s);
+            a[b] = load<float>("a" + s), eps[b] = load<float>("eps" + s);
+            mk[b] = load<float>("mask" + s);
+            x.s.text = text[b].data(), x.s.n_text = int(text[b].size()), x.s.state = st[b].data();
+            x.s.a = a[b].data(), x.s.eps = eps[b].data(), x.s.mask = mk[b].data();
+            x.s.t = load<float>("t" + s)[0];
+            lim.text = std::max(lim.text, x.s.n_text),
+            lim.images = std::max(lim.images, x.n_images);
+            lim.future = std::max(lim.future, x.n_future);
         }
         // The straight run; with resume_at, also a run stopped there, saved, reloaded into a new
         // store and trainer and continued, which must end bitwise where the straight one did.
-        train::ParamStore initial = store;
-        train::Trainer trainer(store, d, c, o);
+        train::ParamStore initial;
+        train::declare_params(initial, d);
+        for (size_t i = 0; i < store.all().size(); ++i)
+            std::copy(store.all()[i].value.begin(), store.all()[i].value.end(),
+                      initial.all()[i].value.begin());
+        train::Trainer trainer(store, d, c, o, lim, pool);
+        if (!trainer.ok() || !trainer.fits(batch.data(), int(B))) {
+            std::fprintf(stderr, "trainer: %s\n",
+                         trainer.ok() ? "the batch does not fit" : "out of memory");
+            return 1;
+        }
         std::vector<float> totals;
         for (uint64_t k = 0; k < o.total_steps; ++k)
-            totals.push_back(trainer.step(batch, pool).total);
+            totals.push_back(trainer.step(batch.data(), int(B), pool).total);
         save("totals", totals);
-        for (train::Param &prm : store.all()) save(prm.name, prm.value);
+        for (train::Param &prm : store.all()) save(prm.name, to_vec(prm.value));
         if (const json::Value *at = man.get("resume_at")) {
             const uint64_t stop = uint64_t(at->num);
-            train::Trainer first(initial, d, c, o);
-            for (uint64_t k = 0; k < stop; ++k) first.step(batch, pool);
+            train::Trainer first(initial, d, c, o, lim, pool);
+            for (uint64_t k = 0; k < stop; ++k) first.step(batch.data(), int(B), pool);
             const std::string path = g_dir + "/state.gguf";
             train::StateInfo info;
             info.steps_done = first.steps_done();
@@ -611,13 +675,14 @@ int main(int argc, char **argv) {
                 std::fprintf(stderr, "state file: %s\n", st.message);
                 return 1;
             }
-            train::Trainer second(resumed, d, c, o);
+            train::Trainer second(resumed, d, c, o, lim, pool);
             second.set_steps_done(done);
-            for (uint64_t k = done; k < o.total_steps; ++k) second.step(batch, pool);
+            for (uint64_t k = done; k < o.total_steps; ++k) second.step(batch.data(), int(B), pool);
             for (size_t i = 0; i < store.all().size(); ++i) {
-                const train::Param &a = store.all()[i], &b = resumed.all()[i];
-                if (a.value != b.value || a.m != b.m || a.v != b.v) {
-                    std::printf("resume: %s differs from the straight run\n", a.name.c_str());
+                const train::Param &x = store.all()[i], &y = resumed.all()[i];
+                if (to_vec(x.value) != to_vec(y.value) || to_vec(x.m) != to_vec(y.m) ||
+                    to_vec(x.v) != to_vec(y.v)) {
+                    std::printf("resume: %s differs from the straight run\n", x.name.c_str());
                     return 3;
                 }
             }
