@@ -2,7 +2,8 @@
 //
 //   bh07-train --model MODEL.gguf --data synthetic [--steps N] [--batch B] [--lr LR]
 //              [--seed S] [--threads T] [--train PATTERN]... [--freeze PATTERN]...
-//              [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]
+//              [--config FILE] [--set KEY=VALUE]... [--save STATE.gguf] [--log STEPS.jsonl]
+//              [--quiet]
 //   bh07-train --resume STATE.gguf --data synthetic ...       (the same options)
 //   bh07-train export STATE.gguf OUT.gguf                     (a runtime model)
 //   bh07-train export-checkpoint STATE.gguf DIR               (config.json + safetensors)
@@ -12,11 +13,18 @@
 // chunks (for demos, tests and benchmarks; real datasets are the data loader's). Every step
 // prints a progress line (step, loss terms, learning rate, gradient norm, steps/s, ETA) and, with
 // --log, appends one JSON object per step.
+//
+// --set KEY=VALUE sets any field of bh07_train_params by its name (w_align=1e-3,
+// rtc_max_delay=4, ...); --config FILE reads such lines (KEY = VALUE, '#' comments). Options apply
+// in their order, so a --set after --config overrides it. The library checks the values' ranges
+// and says which one is wrong.
 #include <chrono>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -30,6 +38,7 @@ void usage() {
                  "usage: bh07-train (--model MODEL.gguf | --resume STATE.gguf) --data synthetic\n"
                  "                  [--steps N] [--batch B] [--lr LR] [--seed S] [--threads T]\n"
                  "                  [--train PATTERN]... [--freeze PATTERN]...\n"
+                 "                  [--config FILE] [--set KEY=VALUE]...\n"
                  "                  [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]\n"
                  "       bh07-train export STATE.gguf OUT.gguf\n"
                  "       bh07-train export-checkpoint STATE.gguf DIR\n");
@@ -38,6 +47,106 @@ void usage() {
 int fail(const char *what, const char *message) {
     std::fprintf(stderr, "bh07-train: %s: %s\n", what, message);
     return 1;
+}
+
+// Every field of bh07_train_params that --set and --config reach, by its C name.
+enum class Kind { kF32, kU32, kU64, kI32 };
+struct Field {
+    const char *name;
+    Kind kind;
+    size_t offset;
+};
+#define BH07_FIELD(n, k) \
+    { #n, Kind::k, offsetof(bh07_train_params, n) }
+const Field kFields[] = {
+    BH07_FIELD(n_threads, kI32),
+    BH07_FIELD(seed, kU64),
+    BH07_FIELD(total_steps, kU64),
+    BH07_FIELD(lr, kF32),
+    BH07_FIELD(beta1, kF32),
+    BH07_FIELD(beta2, kF32),
+    BH07_FIELD(adam_eps, kF32),
+    BH07_FIELD(weight_decay, kF32),
+    BH07_FIELD(max_grad_norm, kF32),
+    BH07_FIELD(min_lr, kF32),
+    BH07_FIELD(warmup_ratio, kF32),
+    BH07_FIELD(warmup_steps, kU32),
+    BH07_FIELD(w_align, kF32),
+    BH07_FIELD(w_norm, kF32),
+    BH07_FIELD(w_rank, kF32),
+    BH07_FIELD(tau, kF32),
+    BH07_FIELD(align_layers, kU32),
+    BH07_FIELD(rank_dim, kU32),
+    BH07_FIELD(resampler_blocks, kU32),
+    BH07_FIELD(resampler_heads, kU32),
+    BH07_FIELD(resampler_mlp, kU32),
+    BH07_FIELD(rtc_max_delay, kU32),
+    BH07_FIELD(rtc_uniform, kU32),
+    BH07_FIELD(max_batch, kU32),
+    BH07_FIELD(max_text, kU32),
+    BH07_FIELD(max_future, kU32),
+};
+#undef BH07_FIELD
+
+// KEY=VALUE into p; an empty string, or what is wrong.
+std::string set_field(bh07_train_params *p, const std::string &kv) {
+    const size_t eq = kv.find('=');
+    auto trim = [](std::string x) {
+        const size_t a = x.find_first_not_of(" \t"), b = x.find_last_not_of(" \t\r");
+        return a == std::string::npos ? std::string() : x.substr(a, b - a + 1);
+    };
+    if (eq == std::string::npos) return "'" + kv + "' is not KEY=VALUE";
+    const std::string key = trim(kv.substr(0, eq)), value = trim(kv.substr(eq + 1));
+    for (const Field &f : kFields) {
+        if (key != f.name) continue;
+        char *end = nullptr;
+        const double v = std::strtod(value.c_str(), &end);
+        if (value.empty() || !end || *end || !std::isfinite(v))
+            return key + ": '" + value + "' is not a number";
+        const bool integral = f.kind != Kind::kF32;
+        const double lo = f.kind == Kind::kI32 ? -2147483648.0 : integral ? 0.0 : -3.4e38;
+        const double hi = f.kind == Kind::kU64   ? 18446744073709549568.0
+                          : f.kind == Kind::kU32 ? 4294967295.0
+                          : f.kind == Kind::kI32 ? 2147483647.0
+                                                 : 3.4e38;
+        if ((integral && v != std::floor(v)) || v < lo || v > hi)
+            return key + ": " + value + " is out of its type's range" +
+                   (integral ? " (a whole number)" : "");
+        char *base = reinterpret_cast<char *>(p) + f.offset;
+        switch (f.kind) {
+            case Kind::kF32:
+                *reinterpret_cast<float *>(base) = float(v);
+                break;
+            case Kind::kU32:
+                *reinterpret_cast<uint32_t *>(base) = uint32_t(v);
+                break;
+            case Kind::kU64:
+                *reinterpret_cast<uint64_t *>(base) = uint64_t(v);
+                break;
+            case Kind::kI32:
+                *reinterpret_cast<int32_t *>(base) = int32_t(v);
+                break;
+        }
+        return "";
+    }
+    std::string known;
+    for (const Field &f : kFields) known += std::string(known.empty() ? "" : ", ") + f.name;
+    return "unknown key '" + key + "' (keys: " + known + ")";
+}
+
+// A config file of KEY = VALUE lines; an empty string, or FILE:LINE: what is wrong.
+std::string read_config(bh07_train_params *p, const char *path) {
+    std::ifstream in(path);
+    if (!in) return std::string(path) + ": cannot open it";
+    std::string line;
+    for (int n = 1; std::getline(in, line); ++n) {
+        const size_t hash = line.find('#');
+        if (hash != std::string::npos) line.resize(hash);
+        if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+        const std::string err = set_field(p, line);
+        if (!err.empty()) return std::string(path) + ":" + std::to_string(n) + ": " + err;
+    }
+    return "";
 }
 
 // The synthetic source: deterministic in (seed, step, sample).
@@ -133,6 +242,7 @@ int main(int argc, char **argv) {
     std::vector<std::pair<std::string, int>> patterns;
     bh07_train_params p;
     bh07_train_params_init(&p);
+    p.total_steps = 0;  // the schedule's length: --steps unless --set total_steps says otherwise
     uint64_t steps = 100;
     uint32_t B = 2;
     bool quiet = false;
@@ -175,7 +285,14 @@ int main(int argc, char **argv) {
             patterns.push_back({next(), 1});
         else if (a == "--freeze")
             patterns.push_back({next(), 0});
-        else if (a == "--save")
+        else if (a == "--set" || a == "--config") {
+            const char *arg = next();
+            const std::string err = a == "--set" ? set_field(&p, arg) : read_config(&p, arg);
+            if (!err.empty()) {
+                std::fprintf(stderr, "bh07-train: %s %s\n", a.c_str(), err.c_str());
+                return 2;
+            }
+        } else if (a == "--save")
             save = next();
         else if (a == "--log")
             log_path = next();
@@ -193,8 +310,8 @@ int main(int argc, char **argv) {
         usage();
         return 2;
     }
-    p.total_steps = steps;
-    p.max_batch = B;  // the step arena is planned for this batch (and the model's text bound)
+    if (p.total_steps == 0) p.total_steps = steps;
+    if (p.max_batch == 0) p.max_batch = B;  // the step arena is planned for this batch
     bh07_trainer *t = nullptr;
     const bh07_status created = model.empty() ? bh07_trainer_resume(resume.c_str(), &p, &t)
                                               : bh07_trainer_create(model.c_str(), &p, &t);

@@ -32,4 +32,18 @@ if "$train" --model "$model" --data folder 2> "$work/err.txt"; then exit 1; fi
 grep -q "data synthetic" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
 if "$train" --model "$model" --data synthetic --steps 0 2> "$work/err.txt"; then exit 1; fi
 grep -q "a number in" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+# parameters by name: --set and --config (later options override earlier ones)
+printf '# loss weights\nw_align = 0.01\nrtc_max_delay = 2   # training-time RTC\n' > "$work/ok.cfg"
+"$train" --model "$model" --data synthetic --steps 1 --config "$work/ok.cfg" --set w_norm=0 --quiet
+if "$train" --model "$model" --data synthetic --steps 1 --set bogus=1 2> "$work/err.txt"; then exit 1; fi
+grep -q "unknown key 'bogus' (keys: n_threads, seed" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+if "$train" --model "$model" --data synthetic --steps 1 --set max_batch=1.5 2> "$work/err.txt"; then exit 1; fi
+grep -q "max_batch: 1.5 is out of its type's range (a whole number)" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+printf 'lr = 1e-3\nw_rank 0.1\n' > "$work/bad.cfg"
+if "$train" --model "$model" --data synthetic --steps 1 --config "$work/bad.cfg" 2> "$work/err.txt"; then exit 1; fi
+grep -q "bad.cfg:2: 'w_rank 0.1' is not KEY=VALUE" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+if "$train" --model "$model" --data synthetic --steps 1 --set rtc_max_delay=999 2> "$work/err.txt"; then exit 1; fi
+grep -q "rtc_max_delay exceeds the chunk length" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+if "$train" --model "$model" --data synthetic --steps 1 --batch 2 --set max_batch=1 2> "$work/err.txt"; then exit 1; fi
+grep -q "planned for 1 .. 1 samples" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
 echo "bh07-train CLI: all checks passed"
