@@ -155,9 +155,10 @@ target_compile_definitions(bh07_train_objects PRIVATE BH07_BUILD)
 if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
   target_sources(bh07_train_objects PRIVATE src/train/gemm_avx2.cpp src/train/gemm_avx512.cpp)
   set_source_files_properties(src/train/gemm_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
-  # GCC 12 reports a false maybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them
+  # GCC 12 warns inside its own AVX-512 intrinsics as Eigen uses them (_mm512_undefined_ps is
+  # "__m512 __Y = __Y"): a false (maybe-)uninitialized, in the header, not in our code
   set_source_files_properties(src/train/gemm_avx512.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-Wno-maybe-uninitialized")
+    COMPILE_OPTIONS "-mavx2;-mfma;-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>;$<$<CXX_COMPILER_ID:GNU>:-Wno-uninitialized>")
   target_compile_definitions(bh07_train_objects PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_AVX512_TU)
 endif()
 set_target_properties(bh07_train_objects PROPERTIES POSITION_INDEPENDENT_CODE ON

@@ -13,11 +13,10 @@ double lr_at(const OptimConfig &c, uint64_t k) {
     return c.lr * std::fmax(0.0, f * (1.0 - r) + r);
 }
 
-double global_norm(const float *const *grads, const size_t *sizes, int n_tensors) {
+double sum_of_squares(const float *g, size_t n) {
     double ss = 0;
-    for (int t = 0; t < n_tensors; ++t)
-        for (size_t i = 0; i < sizes[t]; ++i) ss += double(grads[t][i]) * grads[t][i];
-    return std::sqrt(ss);
+    for (size_t i = 0; i < n; ++i) ss += double(g[i]) * g[i];
+    return ss;
 }
 
 float clip_factor(double total_norm, double max_norm) {

@@ -26,8 +26,9 @@ struct OptimConfig {
 // The learning rate of optimiser step k (k steps already done).
 double lr_at(const OptimConfig &c, uint64_t k);
 
-// sqrt(sum of squares), accumulated in double over the tensors in order.
-double global_norm(const float *const *grads, const size_t *sizes, int n_tensors);
+// Sum of squares of n values, accumulated in double (the global norm adds these per chunk in a
+// fixed order: train/trainer.cpp).
+double sum_of_squares(const float *g, size_t n);
 // The factor clip_grad_norm_ applies (1 when the norm is within max_norm).
 float clip_factor(double total_norm, double max_norm);
 

@@ -390,13 +390,13 @@ bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uin
         draw_projection(t);
         t->trainer->set_loss(t->loss);
         const train::LossTerms lt = t->trainer->compute(samples, int(n), *t->pool);
-        for (train::Param &p : t->store.all())
-            for (float g : p.grad)
-                if (!std::isfinite(g))
-                    return make_error(BH07_ERR_NUMERIC,
-                                      "the gradient of %s is not finite; "
-                                      "nothing was updated",
-                                      p.name.c_str());
+        if (!std::isfinite(t->trainer->last_grad_norm()))  // some gradient is NaN or Inf: which
+            for (train::Param &p : t->store.all())
+                for (float g : p.grad)
+                    if (!std::isfinite(g))
+                        return make_error(BH07_ERR_NUMERIC,
+                                          "the gradient of %s is not finite; nothing was updated",
+                                          p.name.c_str());
         if (!std::isfinite(lt.total))
             return make_error(BH07_ERR_NUMERIC, "the loss is not finite; nothing was updated");
         bh07_train_losses l;
@@ -404,7 +404,7 @@ bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uin
         l.total = lt.total, l.fm_prior = lt.fm_prior, l.fm_post = lt.fm_post;
         l.align = lt.align, l.norm = lt.norm, l.rank = lt.rank;
         l.lr = float(train::lr_at(t->opt, t->trainer->steps_done()));
-        if (step) l.grad_norm = float(t->trainer->apply());
+        if (step) l.grad_norm = float(t->trainer->apply(*t->pool));
         l.step = t->trainer->steps_done();
         return write_struct(l, BH07_TRAIN_LOSSES_MIN_SIZE, "bh07_train_losses", out);
     });

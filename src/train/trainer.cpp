@@ -1,6 +1,7 @@
 #include "train/trainer.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
 #include "core/thread_pool.h"
@@ -286,15 +287,18 @@ void Trainer::rebind() {
     bind_vision_params(store_, "", d_.vision, d_.policy.Hu, &vp_, &vg_);
     bind_vision_params(store_, kFutureEncoderPrefix, d_.vision, d_.policy.Hu, &fp_, &fg_);
     bind_policy(store_, d_.policy, &pp_, &pg_);
-    clip_grads_.clear(), clip_sizes_.clear();
+    constexpr size_t kChunk = size_t(1) << 16;
+    chunks_.clear();
     for (Param &p : store_.all())
         if (p.trainable && !p.fixed)
-            clip_grads_.push_back(p.grad.data()), clip_sizes_.push_back(p.size());
+            for (size_t i = 0; i < p.size(); i += kChunk)
+                chunks_.push_back({&p, i, std::min(p.size(), i + kChunk)});
+    partial_.assign(chunks_.size(), 0.0);
 }
 
 LossTerms Trainer::step(ImageSample *batch, int n, ThreadPool &pool) {
     const LossTerms lt = compute(batch, n, pool);
-    apply();
+    apply(pool);
     return lt;
 }
 
@@ -326,23 +330,33 @@ LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool) {
         for (int i = 0; i < batch[b].n_images; ++i)
             vision_backward(nullptr, dframe_ptrs_[size_t(b)] + size_t(i) * tok, vp_, vg_, v,
                             vtapes_[size_t(b) * limits_.images + size_t(i)], vscratch_, pool);
+    // The global norm: per-chunk sums in double, added in chunk order.
+    pool.parallel_for(int(chunks_.size()), [&](int c, int) {
+        const Chunk &k = chunks_[size_t(c)];
+        partial_[size_t(c)] = sum_of_squares(k.p->grad.data() + k.begin, k.end - k.begin);
+    });
+    double ss = 0;
+    for (double x : partial_) ss += x;
+    last_grad_norm_ = std::sqrt(ss);
     return lt;
 }
 
-double Trainer::apply() {
-    // Clip over every trainable tensor, then AdamW.
-    last_grad_norm_ = global_norm(clip_grads_.data(), clip_sizes_.data(), int(clip_grads_.size()));
+double Trainer::apply(ThreadPool &pool) {
+    // Clip over every trainable tensor (the norm is compute's), then AdamW, chunk by chunk.
     const float f = clip_factor(last_grad_norm_, opt_.max_grad_norm);
     const double lr = lr_at(opt_, steps_);
     last_lr_ = lr;
     ++steps_;
-    for (Param &p : store_.all()) {
-        if (!p.trainable || p.fixed) continue;
+    pool.parallel_for(int(chunks_.size()), [&](int c, int) {
+        const Chunk &k = chunks_[size_t(c)];
+        Param &p = *k.p;
+        const size_t n = k.end - k.begin;
+        float *g = p.grad.data() + k.begin;
         if (f < 1.0f)
-            for (float &x : p.grad) x *= f;
-        adamw_update(p.value.data(), p.grad.data(), p.m.data(), p.v.data(), p.size(), steps_, lr,
-                     opt_, p.decays());
-    }
+            for (size_t i = 0; i < n; ++i) g[i] *= f;
+        adamw_update(p.value.data() + k.begin, g, p.m.data() + k.begin, p.v.data() + k.begin, n,
+                     steps_, lr, opt_, p.decays());
+    });
     return last_grad_norm_;
 }
 

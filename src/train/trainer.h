@@ -83,10 +83,11 @@ class Trainer {
     // Forward, backward and one optimiser step; returns the loss terms (before the update).
     // Allocates nothing. The batch must fit().
     LossTerms step(ImageSample *batch, int n, ThreadPool &pool);
-    // The two halves: gradients of the batch (every gradient overwritten), then clipping and the
-    // AdamW update (returns the gradient norm before clipping).
+    // The two halves: gradients of the batch (every gradient overwritten) and their global norm
+    // (not finite: some gradient is NaN or Inf), then clipping and the AdamW update (returns the
+    // norm before clipping).
     LossTerms compute(ImageSample *batch, int n, ThreadPool &pool);
-    double apply();
+    double apply(ThreadPool &pool);
     double last_grad_norm() const { return last_grad_norm_; }
     double last_lr() const { return last_lr_; }
     const TrainDims &dims() const { return d_; }
@@ -116,8 +117,14 @@ class Trainer {
     std::vector<TrainSample> samples_;
     std::vector<float *> dframe_ptrs_;
     PolicyWork work_;
-    std::vector<const float *> clip_grads_;  // the trainable gradients (rebind)
-    std::vector<size_t> clip_sizes_;
+    // The trainable tensors cut into fixed chunks (rebind): the norm's partial sums and the
+    // update run one chunk per task, so neither depends on the thread count.
+    struct Chunk {
+        Param *p;
+        size_t begin, end;
+    };
+    std::vector<Chunk> chunks_;
+    std::vector<double> partial_;
     PolicyParams pp_;
     PolicyGrads pg_;
     VisionParams vp_, fp_;

@@ -270,6 +270,28 @@ int main(int argc, char **argv) {
             bh07_trainer_set_param(t, "latent_queries", nan_value, 1) == BH07_ERR_INVALID_ARGUMENT,
             "set_param with the wrong n");
     }
+    {
+        /* finite weights whose products overflow: NUMERIC, nothing updated, the step count kept */
+        const char *bias = "action_decoder.layer2.bias";
+        size_t nb = 0, k;
+        float *saved, *huge;
+        CHECK(bh07_trainer_param_size(t, bias, &nb) == BH07_OK && nb > 0, "bias size");
+        saved = (float *)malloc(nb * sizeof(float));
+        huge = (float *)malloc(nb * sizeof(float));
+        CHECK(bh07_trainer_get_param(t, bias, saved, nb) == BH07_OK, "get bias");
+        for (k = 0; k < nb; ++k) huge[k] = 3e38f;
+        CHECK(bh07_trainer_set_param(t, bias, huge, nb) == BH07_OK, "set a huge bias");
+        st = bh07_trainer_step(t, batch, 2, &l);
+        CHECK(st == BH07_ERR_NUMERIC && strstr(bh07_trainer_last_error(t), "not finite") != NULL,
+              "overflowing weights: %d %s", (int)st, bh07_trainer_last_error(t));
+        CHECK(bh07_trainer_steps_done(t) == 3, "a failed step counted: %llu",
+              (unsigned long long)bh07_trainer_steps_done(t));
+        CHECK(bh07_trainer_get_param(t, bias, huge, nb) == BH07_OK && huge[0] == 3e38f,
+              "a failed step updated the weights");
+        CHECK(bh07_trainer_set_param(t, bias, saved, nb) == BH07_OK, "restore the bias");
+        free(saved);
+        free(huge);
+    }
     CHECK(
         bh07_trainer_set_trainable(t, "no_such_pattern", 0, &matched) == BH07_ERR_INVALID_ARGUMENT,
         "pattern that matches nothing");

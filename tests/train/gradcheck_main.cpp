@@ -249,9 +249,9 @@ int main(int argc, char **argv) {
         for (uint64_t k = 0; k < c.total_steps; ++k) {
             for (size_t i = 0; i < W.size(); ++i) gW[i] = W[i] - tW[i];
             for (size_t i = 0; i < b.size(); ++i) gb[i] = b[i] - tb[i];
-            const float *gs[2] = {gW.data(), gb.data()};
-            const size_t ns[2] = {gW.size(), gb.size()};
-            const float f = train::clip_factor(train::global_norm(gs, ns, 2), c.max_grad_norm);
+            const double norm = std::sqrt(train::sum_of_squares(gW.data(), gW.size()) +
+                                          train::sum_of_squares(gb.data(), gb.size()));
+            const float f = train::clip_factor(norm, c.max_grad_norm);
             if (f < 1.0f) {
                 for (float &x : gW) x *= f;
                 for (float &x : gb) x *= f;
