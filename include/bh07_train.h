@@ -142,6 +142,18 @@ BH07_API bh07_status bh07_trainer_compute(bh07_trainer *trainer, const bh07_trai
 BH07_API bh07_status bh07_trainer_step(bh07_trainer *trainer, const bh07_train_sample *batch,
                                        uint32_t n, bh07_train_losses *out_losses);
 
+/* Gradient accumulation: accumulate adds a batch's gradients to those held since the last
+ * compute (the first accumulate after a step or apply starts afresh, as compute does); apply
+ * then steps once on their mean (each micro-batch's gradients weighted 1 / their count, as
+ * PyTorch's loss / accumulation_steps) with clipping and AdamW. Each micro-batch of a step has
+ * noise and times of its own (seed, step, micro-batch, sample); R_rank's projection is the
+ * step's. A NUMERIC failure drops what was held (other failures keep it). apply's out_losses carry
+ * grad_norm, lr and step (the loss terms are zero); INVALID_ARGUMENT when nothing is held.
+ * step is compute + apply. */
+BH07_API bh07_status bh07_trainer_accumulate(bh07_trainer *trainer, const bh07_train_sample *batch,
+                                             uint32_t n, bh07_train_losses *out_losses);
+BH07_API bh07_status bh07_trainer_apply(bh07_trainer *trainer, bh07_train_losses *out_losses);
+
 /* Tensors by their checkpoint names (the runtime's, plus posterior.future_encoder.* and
  * posterior.resampler.*). size: the element count; get/set copy exactly n floats (n must be
  * the size); the gradient is the last compute's. INVALID_ARGUMENT for an unknown name. */

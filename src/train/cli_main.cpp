@@ -1,6 +1,7 @@
 // bh07-train: the trainer's command line, a thin layer over bh07_train.h.
 //
-//   bh07-train --model MODEL.gguf --data synthetic [--steps N] [--batch B] [--lr LR]
+//   bh07-train --model MODEL.gguf --data synthetic [--steps N] [--batch B] [--accumulate K] [--lr
+//   LR]
 //              [--seed S] [--threads T] [--train PATTERN]... [--freeze PATTERN]...
 //              [--config FILE] [--set KEY=VALUE]... [--save STATE.gguf] [--log STEPS.jsonl]
 //              [--quiet]
@@ -12,7 +13,9 @@
 // --data synthetic: a built-in source of random frames, instructions, states and smooth action
 // chunks (for demos, tests and benchmarks; real datasets are the data loader's). Every step
 // prints a progress line (step, loss terms, learning rate, gradient norm, steps/s, ETA) and, with
-// --log, appends one JSON object per step.
+// --log, appends one JSON object per step. --accumulate K makes each step the mean of K
+// micro-batches of --batch samples (bh07_trainer_accumulate, then bh07_trainer_apply); the loss
+// terms shown are the last micro-batch's.
 //
 // --set KEY=VALUE sets any field of bh07_train_params by its name (w_align=1e-3,
 // rtc_max_delay=4, ...); --config FILE reads such lines (KEY = VALUE, '#' comments). Options apply
@@ -36,7 +39,8 @@ namespace {
 void usage() {
     std::fprintf(stderr,
                  "usage: bh07-train (--model MODEL.gguf | --resume STATE.gguf) --data synthetic\n"
-                 "                  [--steps N] [--batch B] [--lr LR] [--seed S] [--threads T]\n"
+                 "                  [--steps N] [--batch B] [--accumulate K] [--lr LR] [--seed S]\n"
+                 "                  [--threads T]\n"
                  "                  [--train PATTERN]... [--freeze PATTERN]...\n"
                  "                  [--config FILE] [--set KEY=VALUE]...\n"
                  "                  [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]\n"
@@ -244,7 +248,7 @@ int main(int argc, char **argv) {
     bh07_train_params_init(&p);
     p.total_steps = 0;  // the schedule's length: --steps unless --set total_steps says otherwise
     uint64_t steps = 100;
-    uint32_t B = 2;
+    uint32_t B = 2, accumulate = 1;  // samples per micro-batch, micro-batches per step
     bool quiet = false;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
@@ -275,6 +279,8 @@ int main(int argc, char **argv) {
             steps = uint64_t(number(next(), 1, 4294967295.0));
         else if (a == "--batch")
             B = uint32_t(number(next(), 1, 64));
+        else if (a == "--accumulate")
+            accumulate = uint32_t(number(next(), 1, 65536));
         else if (a == "--lr")
             p.lr = float(number(next(), 0, 1));
         else if (a == "--seed")
@@ -355,8 +361,20 @@ int main(int argc, char **argv) {
         std::fprintf(stderr, "bh07-train: the state has done %llu of %llu steps already\n",
                      (unsigned long long)first, (unsigned long long)steps);
     for (uint64_t k = 0; first + k < steps; ++k) {
-        src.make(p.seed, first + k, B);
-        if (bh07_trainer_step(t, src.batch.data(), B, &l) != BH07_OK) {
+        bh07_status st = BH07_OK;
+        if (accumulate == 1) {
+            src.make(p.seed, first + k, B);
+            st = bh07_trainer_step(t, src.batch.data(), B, &l);
+        } else {  // the losses printed: the last micro-batch's
+            for (uint32_t m = 0; st == BH07_OK && m < accumulate; ++m) {
+                src.make(p.seed, (first + k) * accumulate + m, B);
+                st = bh07_trainer_accumulate(t, src.batch.data(), B, &l);
+            }
+            bh07_train_losses a = l;
+            if (st == BH07_OK) st = bh07_trainer_apply(t, &a);
+            l.grad_norm = a.grad_norm, l.lr = a.lr, l.step = a.step;
+        }
+        if (st != BH07_OK) {
             int rc = fail("step", bh07_trainer_last_error(t));
             bh07_trainer_free(t);
             return rc;

@@ -38,6 +38,7 @@ struct bh07_trainer {
     train::StateInfo info;
     uint64_t seed = 0;
     uint32_t rtc_max_delay = 0, rtc_uniform = 0;
+    uint32_t micro = 0;  // micro-batches whose gradients are held (compute: 1; accumulate: +1)
     // The batch's converted inputs, carved for max_batch samples (plan_inputs).
     struct Inputs {
         train::Buf images, future, state, actions, eps, mask, projection;
@@ -321,13 +322,16 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
     // t = (0.999 - x) / 0.999 with x ~ Beta(1.5, 1) = u^(1/1.5) (Being-H0.5's sample_time).
     const uint64_t step_seed =
         mix64(t->seed + 0x9E3779B97F4A7C15ull * (t->trainer->steps_done() + 1));
-    normal_noise(step_seed, eps, n, uint64_t(index) * n);
-    const uint64_t h = mix64(step_seed ^ (0xC2B2AE3D27D4EB4Full + index));
+    // A micro-batch of an accumulated step has streams of its own: sample `index` of the m-th
+    // is stream m * 64 + index (64: the largest batch).
+    const uint64_t stream = uint64_t(t->micro) * 64 + index;
+    normal_noise(step_seed, eps, n, stream * n);
+    const uint64_t h = mix64(step_seed ^ (0xC2B2AE3D27D4EB4Full + stream));
     const double u = (double(h >> 11) + 0.5) * 0x1.0p-53;
     s.t = float((0.999 - std::pow(u, 1.0 / 1.5)) / 0.999);
     if (t->rtc_max_delay) {  // the delay: inverse CDF of its weights at another uniform
         const uint32_t M = t->rtc_max_delay;
-        const uint64_t h2 = mix64(step_seed ^ (0x165667B19E3779F9ull + index));
+        const uint64_t h2 = mix64(step_seed ^ (0x165667B19E3779F9ull + stream));
         const double u2 = (double(h2 >> 11) + 0.5) * 0x1.0p-53;
         double total = 0, acc = 0;
         for (uint32_t d = 0; d < M; ++d)
@@ -370,8 +374,11 @@ void draw_projection(bh07_trainer *t) {
     t->loss.P = P;
 }
 
+enum class Call { kCompute, kAccumulate, kStep };
+
+// compute: gradients of the batch; accumulate: added to those held; step: compute, then apply.
 bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
-                            bh07_train_losses *out, bool step) {
+                            bh07_train_losses *out, Call call) {
     if (!t) return fail(null_arg("trainer"));
     return guarded(t, [&]() -> Status {
         if (!batch) return null_arg("batch");
@@ -383,13 +390,20 @@ bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uin
                               n, t->max_batch);
         BH07_TRY(api::check_struct_size(out->struct_size, BH07_TRAIN_LOSSES_MIN_SIZE,
                                         "bh07_train_losses"));
+        const bool add = call == Call::kAccumulate && t->micro > 0;
+        if (add && t->micro >= 0xffffffffu / 64)
+            return make_error(BH07_ERR_INVALID_ARGUMENT, "too many micro-batches in one step");
+        if (!add) t->micro = 0;  // its sample streams: the step's first micro-batch's
         train::ImageSample *samples = t->in.samples.data();
         for (uint32_t i = 0; i < n; ++i) BH07_TRY(convert_sample(t, &batch[i], i, &samples[i]));
         if (!t->trainer->fits(samples, int(n)))  // convert_sample checked each bound already
             return make_error(BH07_ERR_INTERNAL, "the batch does not fit the trainer's plan");
         draw_projection(t);
         t->trainer->set_loss(t->loss);
-        const train::LossTerms lt = t->trainer->compute(samples, int(n), *t->pool);
+        const train::LossTerms lt = t->trainer->compute(samples, int(n), *t->pool, add);
+        t->micro += 1;
+        const bool finite = std::isfinite(t->trainer->last_grad_norm()) && std::isfinite(lt.total);
+        if (!finite) t->micro = 0;  // what was held is lost: the next call starts afresh
         if (!std::isfinite(t->trainer->last_grad_norm()))  // some gradient is NaN or Inf: which
             for (train::Param &p : t->store.all())
                 for (float g : p.grad)
@@ -404,7 +418,10 @@ bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uin
         l.total = lt.total, l.fm_prior = lt.fm_prior, l.fm_post = lt.fm_post;
         l.align = lt.align, l.norm = lt.norm, l.rank = lt.rank;
         l.lr = float(train::lr_at(t->opt, t->trainer->steps_done()));
-        if (step) l.grad_norm = float(t->trainer->apply(*t->pool));
+        if (call == Call::kStep) {
+            l.grad_norm = float(t->trainer->apply(*t->pool));
+            t->micro = 0;
+        }
         l.step = t->trainer->steps_done();
         return write_struct(l, BH07_TRAIN_LOSSES_MIN_SIZE, "bh07_train_losses", out);
     });
@@ -587,12 +604,37 @@ const char *bh07_train_last_error(void) {
 
 bh07_status bh07_trainer_compute(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
                                  bh07_train_losses *out) {
-    return compute_or_step(t, batch, n, out, false);
+    return compute_or_step(t, batch, n, out, Call::kCompute);
 }
 
 bh07_status bh07_trainer_step(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
                               bh07_train_losses *out) {
-    return compute_or_step(t, batch, n, out, true);
+    return compute_or_step(t, batch, n, out, Call::kStep);
+}
+
+bh07_status bh07_trainer_accumulate(bh07_trainer *t, const bh07_train_sample *batch, uint32_t n,
+                                    bh07_train_losses *out) {
+    return compute_or_step(t, batch, n, out, Call::kAccumulate);
+}
+
+bh07_status bh07_trainer_apply(bh07_trainer *t, bh07_train_losses *out) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!out) return null_arg("out_losses");
+        BH07_TRY(api::check_struct_size(out->struct_size, BH07_TRAIN_LOSSES_MIN_SIZE,
+                                        "bh07_train_losses"));
+        if (t->micro == 0)
+            return make_error(BH07_ERR_INVALID_ARGUMENT,
+                              "no gradients to apply: call bh07_trainer_compute or "
+                              "bh07_trainer_accumulate first");
+        bh07_train_losses l;
+        std::memset(&l, 0, sizeof(l));
+        l.lr = float(train::lr_at(t->opt, t->trainer->steps_done()));
+        l.grad_norm = float(t->trainer->apply(*t->pool, 1.0f / float(t->micro)));
+        t->micro = 0;
+        l.step = t->trainer->steps_done();
+        return write_struct(l, BH07_TRAIN_LOSSES_MIN_SIZE, "bh07_train_losses", out);
+    });
 }
 
 bh07_status bh07_trainer_param_size(bh07_trainer *t, const char *name, size_t *n) {

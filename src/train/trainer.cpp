@@ -302,12 +302,13 @@ LossTerms Trainer::step(ImageSample *batch, int n, ThreadPool &pool) {
     return lt;
 }
 
-LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool) {
+LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool, bool add) {
     const VisionDims &v = d_.vision;
     const int Hu = d_.policy.Hu, T = v.T();
     const size_t img = size_t(3) * v.S * v.S, tok = size_t(T) * Hu;
     gemm_thread_scratch();  // the calling thread's, made once (the pool's were at construction)
-    for (Param &p : store_.all()) std::fill(p.grad.begin(), p.grad.end(), 0.0f);
+    if (!add)
+        for (Param &p : store_.all()) std::fill(p.grad.begin(), p.grad.end(), 0.0f);
     for (int b = 0; b < n; ++b) {
         const ImageSample &x = batch[b];
         TrainSample &s = samples_[size_t(b)];
@@ -330,7 +331,12 @@ LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool) {
         for (int i = 0; i < batch[b].n_images; ++i)
             vision_backward(nullptr, dframe_ptrs_[size_t(b)] + size_t(i) * tok, vp_, vg_, v,
                             vtapes_[size_t(b) * limits_.images + size_t(i)], vscratch_, pool);
-    // The global norm: per-chunk sums in double, added in chunk order.
+    gradient_norm(pool);
+    return lt;
+}
+
+// The global norm: per-chunk sums in double, added in chunk order.
+double Trainer::gradient_norm(ThreadPool &pool) {
     pool.parallel_for(int(chunks_.size()), [&](int c, int) {
         const Chunk &k = chunks_[size_t(c)];
         partial_[size_t(c)] = sum_of_squares(k.p->grad.data() + k.begin, k.end - k.begin);
@@ -338,11 +344,19 @@ LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool) {
     double ss = 0;
     for (double x : partial_) ss += x;
     last_grad_norm_ = std::sqrt(ss);
-    return lt;
+    return last_grad_norm_;
 }
 
-double Trainer::apply(ThreadPool &pool) {
-    // Clip over every trainable tensor (the norm is compute's), then AdamW, chunk by chunk.
+double Trainer::apply(ThreadPool &pool, float scale) {
+    // The mean of accumulated micro-batches, clipping over every trainable tensor (the norm is
+    // compute's when nothing was scaled), then AdamW, chunk by chunk.
+    if (scale != 1.0f) {
+        pool.parallel_for(int(chunks_.size()), [&](int c, int) {
+            const Chunk &k = chunks_[size_t(c)];
+            for (size_t i = k.begin; i < k.end; ++i) k.p->grad[i] *= scale;
+        });
+        gradient_norm(pool);
+    }
     const float f = clip_factor(last_grad_norm_, opt_.max_grad_norm);
     const double lr = lr_at(opt_, steps_);
     last_lr_ = lr;

@@ -83,11 +83,12 @@ class Trainer {
     // Forward, backward and one optimiser step; returns the loss terms (before the update).
     // Allocates nothing. The batch must fit().
     LossTerms step(ImageSample *batch, int n, ThreadPool &pool);
-    // The two halves: gradients of the batch (every gradient overwritten) and their global norm
-    // (not finite: some gradient is NaN or Inf), then clipping and the AdamW update (returns the
-    // norm before clipping).
-    LossTerms compute(ImageSample *batch, int n, ThreadPool &pool);
-    double apply(ThreadPool &pool);
+    // The two halves: gradients of the batch (overwritten, or with add, added to those held:
+    // gradient accumulation) and their global norm (not finite: some gradient is NaN or Inf);
+    // then the gradients scaled by `scale` (1 / the micro-batches accumulated: their mean),
+    // clipping and the AdamW update (returns the norm before clipping, after scaling).
+    LossTerms compute(ImageSample *batch, int n, ThreadPool &pool, bool add = false);
+    double apply(ThreadPool &pool, float scale = 1.0f);
     double last_grad_norm() const { return last_grad_norm_; }
     double last_lr() const { return last_lr_; }
     const TrainDims &dims() const { return d_; }
@@ -125,6 +126,7 @@ class Trainer {
     };
     std::vector<Chunk> chunks_;
     std::vector<double> partial_;
+    double gradient_norm(ThreadPool &pool);
     PolicyParams pp_;
     PolicyGrads pg_;
     VisionParams vp_, fp_;

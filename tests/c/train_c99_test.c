@@ -208,6 +208,65 @@ int main(int argc, char **argv) {
           "unknown name");
     free(grad);
 
+    /* --- gradient accumulation */
+    {
+        bh07_trainer *a = make(argv[1], 2), *b = make(argv[1], 2);
+        bh07_train_losses la, lb;
+        float *g1, *g2;
+        size_t k, ng = 0;
+        la = l, lb = l;
+        CHECK(bh07_trainer_apply(a, &la) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_trainer_last_error(a), "no gradients") != NULL,
+              "apply with nothing held: %s", bh07_trainer_last_error(a));
+        /* one micro-batch: accumulate + apply is step, bit for bit */
+        CHECK(bh07_trainer_accumulate(a, batch, 2, &la) == BH07_OK && la.step == 0, "accumulate");
+        CHECK(bh07_trainer_apply(a, &la) == BH07_OK && la.step == 1 && la.grad_norm > 0,
+              "apply: %s", bh07_trainer_last_error(a));
+        CHECK(bh07_trainer_step(b, batch, 2, &lb) == BH07_OK, "step");
+        CHECK(la.grad_norm == lb.grad_norm && same_param(a, b, probe) &&
+                  same_param(a, b, "posterior.resampler.queries"),
+              "accumulate + apply differs from step");
+        CHECK(bh07_trainer_apply(a, &la) == BH07_ERR_INVALID_ARGUMENT, "apply twice");
+        /* micro-batches add their gradients: the action decoder learns only from the flow
+         * loss, so a micro-batch with every action masked adds exact zeros to it; and each
+         * micro-batch has noise of its own */
+        {
+            static float zeros[8 * 4096];
+            const char *dec = "action_decoder.layer2.weight";
+            bh07_train_losses l3 = l;
+            double n1 = 0;
+            int same = 1;
+            CHECK(bh07_trainer_param_size(a, dec, &ng) == BH07_OK, "decoder size");
+            g1 = (float *)malloc(ng * sizeof(float));
+            g2 = (float *)malloc(ng * sizeof(float));
+            CHECK(bh07_trainer_accumulate(a, batch, 2, &la) == BH07_OK &&
+                      bh07_trainer_get_grad(a, dec, g1, ng) == BH07_OK,
+                  "first micro-batch");
+            batch[0].action_mask = batch[1].action_mask = zeros;
+            CHECK(bh07_trainer_accumulate(a, batch, 2, &lb) == BH07_OK &&
+                      bh07_trainer_get_grad(a, dec, g2, ng) == BH07_OK && lb.fm_prior == 0,
+                  "a masked micro-batch: %s", bh07_trainer_last_error(a));
+            batch[0].action_mask = batch[1].action_mask = NULL;
+            for (k = 0; k < ng; ++k) {
+                n1 += (double)g1[k] * g1[k];
+                same = same && g1[k] == g2[k];
+            }
+            CHECK(n1 > 0 && same, "the masked micro-batch changed the held decoder gradient");
+            CHECK(bh07_trainer_accumulate(a, batch, 2, &l3) == BH07_OK && l3.total != la.total,
+                  "a third micro-batch with the first one's noise (%g)", (double)l3.total);
+            CHECK(bh07_trainer_apply(a, &la) == BH07_OK && la.step == 2, "apply three");
+        }
+        /* compute starts afresh, whatever was held */
+        CHECK(bh07_trainer_accumulate(a, batch, 2, &la) == BH07_OK &&
+                  bh07_trainer_compute(a, batch, 2, &la) == BH07_OK &&
+                  bh07_trainer_compute(b, batch, 2, &lb) == BH07_OK,
+              "compute after accumulate");
+        free(g1);
+        free(g2);
+        bh07_trainer_free(a);
+        bh07_trainer_free(b);
+    }
+
     /* --- bad input: a status, and the trainer goes on */
     CHECK(bh07_trainer_step(t, NULL, 2, &l) == BH07_ERR_INVALID_ARGUMENT, "NULL batch");
     CHECK(bh07_trainer_step(t, batch, 0, &l) == BH07_ERR_INVALID_ARGUMENT, "empty batch");

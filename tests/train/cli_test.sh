@@ -32,6 +32,11 @@ if "$train" --model "$model" --data folder 2> "$work/err.txt"; then exit 1; fi
 grep -q "data synthetic" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
 if "$train" --model "$model" --data synthetic --steps 0 2> "$work/err.txt"; then exit 1; fi
 grep -q "a number in" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+# gradient accumulation: each step the mean of 3 micro-batches
+rm -f "$work/acc.jsonl"
+"$train" --model "$model" --data synthetic --steps 2 --batch 1 --accumulate 3 --log "$work/acc.jsonl" --quiet
+test "$(wc -l < "$work/acc.jsonl")" -eq 2 || { echo "accumulate: expected 2 log lines"; exit 1; }
+grep -q '"step": 2, ' "$work/acc.jsonl" || { echo "accumulate: log lacks step 2"; exit 1; }
 # parameters by name: --set and --config (later options override earlier ones)
 printf '# loss weights\nw_align = 0.01\nrtc_max_delay = 2   # training-time RTC\n' > "$work/ok.cfg"
 "$train" --model "$model" --data synthetic --steps 1 --config "$work/ok.cfg" --set w_norm=0 --quiet
