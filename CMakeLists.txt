@@ -182,10 +182,30 @@ install(TARGETS bh07_train bh07_train_static
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES include/bh07_train.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 if(BH07_BUILD_TOOLS)
-  add_executable(bh07-train src/train/cli_main.cpp)
+  add_executable(bh07-train src/train/cli_main.cpp src/train/kv_file.cpp)
+  target_include_directories(bh07-train PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   target_link_libraries(bh07-train PRIVATE bh07_train bh07)
   target_compile_options(bh07-train PRIVATE ${BH07_WARNINGS})
   install(TARGETS bh07-train RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  # Recorded demonstrations in HDF5 (robomimic / LIBERO layout): bh07-train's reader only; the
+  # libraries never depend on HDF5.
+  option(BH07_HDF5 "bh07-train reads HDF5 datasets (Debian: libhdf5-dev)" ON)
+  if(BH07_HDF5)
+    find_package(HDF5 COMPONENTS C)
+  endif()
+  if(HDF5_FOUND)
+    add_library(bh07_data OBJECT src/train/data/mapping.cpp src/train/data/hdf5_file.cpp
+      src/train/data/dataset.cpp src/train/data/loader.cpp)
+    target_include_directories(bh07_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src
+      ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${HDF5_INCLUDE_DIRS})
+    target_compile_definitions(bh07_data PRIVATE ${HDF5_DEFINITIONS})
+    target_link_libraries(bh07_data PUBLIC ${HDF5_C_LIBRARIES} Threads::Threads)
+    target_compile_options(bh07_data PRIVATE ${BH07_WARNINGS})
+    target_link_libraries(bh07-train PRIVATE bh07_data)
+    target_compile_definitions(bh07-train PRIVATE BH07_HAVE_HDF5)
+  else()
+    message(STATUS "bh07-train without HDF5 datasets (install libhdf5-dev for --data hdf5:FILE)")
+  endif()
 endif()
 
 # ---------------------------------------------------------------------------------- tools

@@ -230,3 +230,16 @@ if(NOT BH07_SANITIZE)
   set_tests_properties(consumers_link PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
     TIMEOUT 600)
 endif()
+
+# The HDF5 dataset reader (when bh07-train has it): h5py-written files, windows, masks,
+# statistics, the loader's order, bad files.
+if(TARGET bh07_data)
+  add_executable(bh07_dataset_dump train/dataset_dump_main.cpp ../src/train/kv_file.cpp)
+  target_link_libraries(bh07_dataset_dump PRIVATE bh07_data)
+  target_compile_options(bh07_dataset_dump PRIVATE ${BH07_WARNINGS})
+  add_test(NAME train_dataset
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/train/test_dataset.py)
+  set_tests_properties(train_dataset PROPERTIES
+    ENVIRONMENT "BH07_DATASET_DUMP=$<TARGET_FILE:bh07_dataset_dump>;BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/train_dataset_work"
+    LABELS "python")
+endif()

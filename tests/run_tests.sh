@@ -8,7 +8,8 @@ cd "$(dirname "$0")/.."
 
 pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libutf8proc-dev nlohmann-json3-dev libgtest-dev googletest
       python3 python3-torch python3-numpy python3-pytest python3-pil libopenblas0-pthread
-      libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config)
+      libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config
+      libhdf5-dev python3-h5py)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 # Node.js and npm only fetch the tokenizer test's reference (Hugging Face's tokenizers binding):
@@ -35,8 +36,8 @@ ASAN_OPTIONS=detect_leaks=1 ctest --test-dir build-asan -L "unit|c99" -LE "slow|
 
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
   -DBH07_SANITIZE=thread -DBH07_BUILD_EXAMPLES=OFF
-cmake --build build-tsan -j"$jobs" --target bh07_api_c99_test bh07_train_c99_test bh07-convert bh07_unit_tests
-TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|train_c99_tiny|Session|ThreadPool|Gemm|ApiLifetime" \
+cmake --build build-tsan -j"$jobs" --target bh07_api_c99_test bh07_train_c99_test bh07-train bh07-convert bh07_unit_tests
+TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|train_c99_tiny|train_cli|Session|ThreadPool|Gemm|ApiLifetime" \
   --output-on-failure
 # libFuzzer harnesses (clang, ASan+UBSan): GGUF from a file and from memory, safetensors,
 # config.json and camera frames, a short fixed budget each (the long runs: see tests/fuzz/).

@@ -5,6 +5,8 @@
 //              [--seed S] [--threads T] [--train PATTERN]... [--freeze PATTERN]...
 //              [--config FILE] [--set KEY=VALUE]... [--save STATE.gguf] [--log STEPS.jsonl]
 //              [--quiet]
+//   bh07-train --model MODEL.gguf --data hdf5:DEMOS.hdf5 --map MAPPING [--map-set KEY=VALUE]...
+//              [--tokenizer MODEL.gguf] ...                   (recorded demonstrations)
 //   bh07-train --resume STATE.gguf --data synthetic ...       (the same options)
 //   bh07-train export STATE.gguf OUT.gguf                     (a runtime model)
 //   bh07-train export-checkpoint STATE.gguf DIR               (config.json + safetensors)
@@ -17,22 +19,33 @@
 // micro-batches of --batch samples (bh07_trainer_accumulate, then bh07_trainer_apply); the loss
 // terms shown are the last micro-batch's.
 //
+// --data hdf5:FILE: demonstrations in the robomimic / LIBERO layout (train/data/dataset.h), cut
+// into windows and shuffled by --seed, read ahead by a loader thread; --map FILE and --map-set
+// KEY=VALUE say which cameras are which views and which keys fill which slots
+// (train/data/mapping.h). Instructions are tokenized by --tokenizer (default: --model's file).
+//
 // --set KEY=VALUE sets any field of bh07_train_params by its name (w_align=1e-3,
 // rtc_max_delay=4, ...); --config FILE reads such lines (KEY = VALUE, '#' comments). Options apply
 // in their order, so a --set after --config overrides it. The library checks the values' ranges
 // and says which one is wrong.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstddef>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "bh07.h"
 #include "bh07_train.h"
+#include "train/kv_file.h"
+#if defined(BH07_HAVE_HDF5)
+#include "train/data/dataset.h"
+#include "train/data/loader.h"
+#endif
 
 namespace {
 
@@ -41,6 +54,8 @@ void usage() {
                  "usage: bh07-train (--model MODEL.gguf | --resume STATE.gguf) --data synthetic\n"
                  "                  [--steps N] [--batch B] [--accumulate K] [--lr LR] [--seed S]\n"
                  "                  [--threads T]\n"
+                 "                  [--data hdf5:FILE --map MAPPING [--map-set KEY=VALUE]...\n"
+                 "                   [--tokenizer MODEL.gguf]]\n"
                  "                  [--train PATTERN]... [--freeze PATTERN]...\n"
                  "                  [--config FILE] [--set KEY=VALUE]...\n"
                  "                  [--save STATE.gguf] [--log STEPS.jsonl] [--quiet]\n"
@@ -93,14 +108,7 @@ const Field kFields[] = {
 #undef BH07_FIELD
 
 // KEY=VALUE into p; an empty string, or what is wrong.
-std::string set_field(bh07_train_params *p, const std::string &kv) {
-    const size_t eq = kv.find('=');
-    auto trim = [](std::string x) {
-        const size_t a = x.find_first_not_of(" \t"), b = x.find_last_not_of(" \t\r");
-        return a == std::string::npos ? std::string() : x.substr(a, b - a + 1);
-    };
-    if (eq == std::string::npos) return "'" + kv + "' is not KEY=VALUE";
-    const std::string key = trim(kv.substr(0, eq)), value = trim(kv.substr(eq + 1));
+std::string set_field(bh07_train_params *p, const std::string &key, const std::string &value) {
     for (const Field &f : kFields) {
         if (key != f.name) continue;
         char *end = nullptr;
@@ -138,23 +146,20 @@ std::string set_field(bh07_train_params *p, const std::string &kv) {
     return "unknown key '" + key + "' (keys: " + known + ")";
 }
 
-// A config file of KEY = VALUE lines; an empty string, or FILE:LINE: what is wrong.
-std::string read_config(bh07_train_params *p, const char *path) {
-    std::ifstream in(path);
-    if (!in) return std::string(path) + ": cannot open it";
-    std::string line;
-    for (int n = 1; std::getline(in, line); ++n) {
-        const size_t hash = line.find('#');
-        if (hash != std::string::npos) line.resize(hash);
-        if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-        const std::string err = set_field(p, line);
-        if (!err.empty()) return std::string(path) + ":" + std::to_string(n) + ": " + err;
-    }
-    return "";
-}
+// Where batches come from: batch `index` (micro-batches counted from 0 over the whole run).
+struct Source {
+    virtual ~Source() = default;
+    virtual std::string next(uint64_t index, uint32_t B, const bh07_train_sample **batch) = 0;
+};
 
 // The synthetic source: deterministic in (seed, step, sample).
-struct Synthetic {
+struct Synthetic : Source {
+    uint64_t seed = 0;
+    std::string next(uint64_t index, uint32_t B, const bh07_train_sample **out) override {
+        make(seed, index, B);
+        *out = batch.data();
+        return "";
+    }
     bh07_model_info info;
     uint32_t side = 64;
     std::vector<std::vector<uint8_t>> rgb;
@@ -218,6 +223,17 @@ struct Synthetic {
     }
 };
 
+#if defined(BH07_HAVE_HDF5)
+// Recorded demonstrations through the loader (its own order: batch k of the run is its k-th).
+struct Recorded : Source {
+    std::unique_ptr<bh07::train::data::Dataset> ds;
+    std::unique_ptr<bh07::train::data::Loader> loader;
+    std::string next(uint64_t, uint32_t, const bh07_train_sample **out) override {
+        return loader->next(out);
+    }
+};
+#endif
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -242,7 +258,8 @@ int main(int argc, char **argv) {
         std::fprintf(stderr, "bh07-train: wrote %s\n", argv[3]);
         return 0;
     }
-    std::string model, resume, data, save, log_path;
+    std::string model, resume, data, save, log_path, map_path, tokenizer;
+    std::vector<std::string> map_sets;
     std::vector<std::pair<std::string, int>> patterns;
     bh07_train_params p;
     bh07_train_params_init(&p);
@@ -293,12 +310,27 @@ int main(int argc, char **argv) {
             patterns.push_back({next(), 0});
         else if (a == "--set" || a == "--config") {
             const char *arg = next();
-            const std::string err = a == "--set" ? set_field(&p, arg) : read_config(&p, arg);
+            std::string key, value, err;
+            if (a == "--set") {
+                err = bh07::train::split_kv(arg, &key, &value);
+                if (err.empty()) err = set_field(&p, key, value);
+            } else {
+                err =
+                    bh07::train::read_kv_file(arg, [&](const std::string &k, const std::string &v) {
+                        return set_field(&p, k, v);
+                    });
+            }
             if (!err.empty()) {
                 std::fprintf(stderr, "bh07-train: %s %s\n", a.c_str(), err.c_str());
                 return 2;
             }
-        } else if (a == "--save")
+        } else if (a == "--map")
+            map_path = next();
+        else if (a == "--map-set")
+            map_sets.push_back(next());
+        else if (a == "--tokenizer")
+            tokenizer = next();
+        else if (a == "--save")
             save = next();
         else if (a == "--log")
             log_path = next();
@@ -309,20 +341,95 @@ int main(int argc, char **argv) {
             return 2;
         }
     }
-    if (model.empty() == resume.empty() || data != "synthetic") {
+    const bool recorded = data.rfind("hdf5:", 0) == 0;
+    if (model.empty() == resume.empty() || (data != "synthetic" && !recorded)) {
         std::fprintf(stderr,
-                     "bh07-train: give --model or --resume, and --data synthetic (the one "
-                     "built-in source)\n");
+                     "bh07-train: give --model or --resume, and --data synthetic or --data "
+                     "hdf5:FILE\n");
         usage();
         return 2;
     }
+#if !defined(BH07_HAVE_HDF5)
+    if (recorded)
+        return fail(data.c_str(),
+                    "this bh07-train was built without HDF5 (install libhdf5-dev, build again)");
+#endif
     if (p.total_steps == 0) p.total_steps = steps;
     if (p.max_batch == 0) p.max_batch = B;  // the step arena is planned for this batch
     bh07_trainer *t = nullptr;
-    const bh07_status created = model.empty() ? bh07_trainer_resume(resume.c_str(), &p, &t)
-                                              : bh07_trainer_create(model.c_str(), &p, &t);
-    if (created != BH07_OK)
+    auto create = [&]() {
+        return model.empty() ? bh07_trainer_resume(resume.c_str(), &p, &t)
+                             : bh07_trainer_create(model.c_str(), &p, &t);
+    };
+    if (create() != BH07_OK)
         return fail(model.empty() ? resume.c_str() : model.c_str(), bh07_train_last_error());
+    bh07_model_info info;
+    std::memset(&info, 0, sizeof(info));
+    info.struct_size = sizeof(info);
+    if (bh07_trainer_model_info(t, &info) != BH07_OK)
+        return fail("model info", bh07_trainer_last_error(t));
+    std::unique_ptr<Source> source;
+    if (!recorded) {
+        std::unique_ptr<Synthetic> syn(new Synthetic());
+        syn->info = info, syn->seed = p.seed;
+        source = std::move(syn);
+    }
+#if defined(BH07_HAVE_HDF5)
+    if (recorded) {
+        namespace td = bh07::train::data;
+        td::Mapping map;
+        auto set = [&](const std::string &k, const std::string &v) { return map.set(k, v); };
+        std::string err = map_path.empty() ? "" : bh07::train::read_kv_file(map_path, set);
+        for (const std::string &kv : map_sets) {
+            std::string k, v;
+            if (err.empty()) err = bh07::train::split_kv(kv, &k, &v);
+            if (err.empty()) err = map.set(k, v);
+            if (!err.empty()) err = "--map-set " + err;
+        }
+        const td::ModelShape shape{info.n_views, info.n_frames, info.chunk_len, info.action_dim,
+                                   info.state_dim};
+        if (err.empty()) err = map.finish(shape);
+        if (!err.empty()) return fail("mapping", err.c_str());
+        // Instructions through the runtime's tokenizer, from a model file that has it.
+        bh07_model *tok = nullptr;
+        const std::string tok_path = !tokenizer.empty() ? tokenizer : model;
+        if (!map.instruction.empty() &&
+            (tok_path.empty() || bh07_model_load(tok_path.c_str(), nullptr, &tok) != BH07_OK))
+            return fail("tokenizer", ("the instructions need a tokenizer: give --tokenizer "
+                                      "MODEL.gguf (" +
+                                      std::string(bh07_last_error()) + ")")
+                                         .c_str());
+        auto tokenize = [&](const std::string &text, std::vector<int32_t> *ids) -> std::string {
+            size_t n = 0;
+            bh07_status st = bh07_tokenize(tok, text.data(), text.size(), nullptr, 0, &n);
+            if (st != BH07_OK && st != BH07_ERR_CAPACITY) return bh07_last_error();
+            ids->resize(n);
+            st = bh07_tokenize(tok, text.data(), text.size(), ids->data(), n, &n);
+            return st == BH07_OK ? std::string() : std::string(bh07_last_error());
+        };
+        std::unique_ptr<Recorded> rec(new Recorded());
+        err = td::Dataset::open(data.substr(5), map, shape, tokenize, &rec->ds);
+        bh07_model_free(tok);
+        if (!err.empty()) return fail("dataset", err.c_str());
+        // The trainer's plan must hold the dataset's longest instruction and its future frames.
+        const uint32_t need_text = rec->ds->max_text(), need_future = map.n_future(shape);
+        if (need_text > info.max_text_tokens || need_future > info.n_views) {
+            bh07_trainer_free(t);
+            p.max_text = std::max(p.max_text, need_text);
+            p.max_future = std::max(p.max_future, need_future);
+            if (create() != BH07_OK)
+                return fail(model.empty() ? resume.c_str() : model.c_str(),
+                            bh07_train_last_error());
+        }
+        if (!quiet)
+            std::fprintf(stderr,
+                         "bh07-train: %s: %zu demos, %zu windows; %u future frames per sample\n",
+                         data.c_str() + 5, rec->ds->demos(), rec->ds->windows(), need_future);
+        rec->loader.reset(
+            new td::Loader(*rec->ds, B, p.seed, bh07_trainer_steps_done(t) * accumulate));
+        source = std::move(rec);
+    }
+#endif
     for (auto &pt : patterns) {
         uint32_t matched = 0;
         if (bh07_trainer_set_trainable(t, pt.first.c_str(), pt.second, &matched) != BH07_OK) {
@@ -346,10 +453,6 @@ int main(int argc, char **argv) {
                      mib(mem.total), mib(mem.values), mib(mem.grads), mib(mem.moments),
                      mib(mem.activations), B, mib(mem.inputs), mib(mem.gemm_scratch));
     }
-    Synthetic src;  // sized by the model
-    src.info.struct_size = sizeof(src.info);
-    if (bh07_trainer_model_info(t, &src.info) != BH07_OK)
-        return fail("model info", bh07_trainer_last_error(t));
     std::FILE *log = log_path.empty() ? nullptr : std::fopen(log_path.c_str(), "a");
     if (!log_path.empty() && !log) return fail(log_path.c_str(), "cannot open the log");
     bh07_train_losses l;
@@ -362,13 +465,19 @@ int main(int argc, char **argv) {
                      (unsigned long long)first, (unsigned long long)steps);
     for (uint64_t k = 0; first + k < steps; ++k) {
         bh07_status st = BH07_OK;
+        const bh07_train_sample *batch = nullptr;
+        auto fetch = [&](uint64_t index) {
+            const std::string err = source->next(index, B, &batch);
+            if (!err.empty()) std::fprintf(stderr, "bh07-train: data: %s\n", err.c_str());
+            return err.empty();
+        };
         if (accumulate == 1) {
-            src.make(p.seed, first + k, B);
-            st = bh07_trainer_step(t, src.batch.data(), B, &l);
+            if (!fetch(first + k)) return 1;
+            st = bh07_trainer_step(t, batch, B, &l);
         } else {  // the losses printed: the last micro-batch's
             for (uint32_t m = 0; st == BH07_OK && m < accumulate; ++m) {
-                src.make(p.seed, (first + k) * accumulate + m, B);
-                st = bh07_trainer_accumulate(t, src.batch.data(), B, &l);
+                if (!fetch((first + k) * accumulate + m)) return 1;
+                st = bh07_trainer_accumulate(t, batch, B, &l);
             }
             bh07_train_losses a = l;
             if (st == BH07_OK) st = bh07_trainer_apply(t, &a);

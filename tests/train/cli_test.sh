@@ -51,4 +51,42 @@ if "$train" --model "$model" --data synthetic --steps 1 --set rtc_max_delay=999 
 grep -q "rtc_max_delay exceeds the chunk length" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
 if "$train" --model "$model" --data synthetic --steps 1 --batch 2 --set max_batch=1 2> "$work/err.txt"; then exit 1; fi
 grep -q "planned for 1 .. 1 samples" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+# recorded demonstrations (HDF5): two demos for the tiny model (2 views, 2 frames, chunk 8),
+# instructions through tiny_tok's tokenizer, read ahead by the loader
+cat > "$work/map.txt" <<'MAP'
+view.0 = agentview_rgb
+view.1 = wrist_rgb
+state.eef_pos = 0
+actions = 0
+MAP
+/usr/bin/python3 - "$work/demos.hdf5" <<'PY'
+import sys, h5py, numpy as np
+rng = np.random.default_rng(1)
+with h5py.File(sys.argv[1], "w") as f:
+    for d, L in enumerate([6, 4]):
+        g = f.create_group(f"data/demo_{d}")
+        g.attrs["instruction"] = "push the block to the left" if d else "lift the cup"
+        for cam in ("agentview_rgb", "wrist_rgb"):
+            g.create_dataset(f"obs/{cam}", data=rng.integers(0, 255, (L, 30, 40, 3), dtype=np.uint8))
+        g.create_dataset("obs/eef_pos", data=rng.standard_normal((L, 3)).astype(np.float32))
+        g.create_dataset("actions", data=rng.standard_normal((L, 7)).astype(np.float32))
+PY
+tok="$(dirname "$model")/tiny_tok.gguf"
+if "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --steps 1 --quiet 2> "$work/err.txt" ||
+   ! grep -q "built without HDF5" "$work/err.txt"; then
+  rm -f "$work/rec.jsonl"
+  "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --steps 3 --batch 2 \
+    --log "$work/rec.jsonl" 2> "$work/rec.txt" || { cat "$work/rec.txt"; exit 1; }
+  grep -q "2 demos, 10 windows; 2 future frames per sample" "$work/rec.txt" || { cat "$work/rec.txt"; exit 1; }
+  test "$(wc -l < "$work/rec.jsonl")" -eq 3 || { echo "recorded: expected 3 log lines"; exit 1; }
+  if "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" \
+       --map-set view.1=front_rgb --steps 1 2> "$work/err.txt"; then exit 1; fi
+  grep -q "demo_0: obs/front_rgb: no dataset" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+  if "$train" --model "$model" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --steps 1 2> "$work/err.txt"; then exit 1; fi
+  grep -q "demo_0: instruction: this model has no tokenizer" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+  "$train" --model "$model" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --map-set instruction=none \
+    --steps 1 --quiet
+else
+  echo "SKIP: recorded demonstrations (this bh07-train has no HDF5)"
+fi
 echo "bh07-train CLI: all checks passed"
