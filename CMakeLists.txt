@@ -139,6 +139,7 @@ set(BH07_TRAIN_SOURCES
   src/train/export.cpp
   src/train/checkpoint_dir.cpp
   src/train/train_api.cpp
+  src/train/norm_stats.cpp
   # official-layout checkpoint directories: the converter's readers (JSON by nlohmann/json)
   src/tools/checkpoint.cpp
   src/tools/safetensors.cpp

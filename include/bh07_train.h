@@ -169,9 +169,28 @@ BH07_API bh07_status bh07_trainer_get_grad(bh07_trainer *trainer, const char *na
 BH07_API bh07_status bh07_trainer_set_trainable(bh07_trainer *trainer, const char *pattern,
                                                 int trainable, uint32_t *n_matched);
 
+/* The training data's normalisation statistics per unified slot (what LeRobot and openpi keep):
+ * mean, std, 1st and 99th percentiles, and which slots the data fills (used: 0 or 1), state_dim
+ * values each for the state, action_dim for the actions. Kept in state files and written into
+ * exported models as beingh07.norm.{state,action}.{mean,std,p01,p99,used}. bh07-train sets them
+ * from an HDF5 dataset. INVALID_ARGUMENT for a NULL array, a value that is not finite, a negative
+ * std, p01 above p99 or a used flag other than 0 and 1. */
+typedef struct bh07_train_norm_stats {
+    uint32_t struct_size;
+    const float *state_mean, *state_std, *state_p01, *state_p99;
+    const uint8_t *state_used;
+    const float *action_mean, *action_std, *action_p01, *action_p99;
+    const uint8_t *action_used;
+} bh07_train_norm_stats;
+#define BH07_TRAIN_NORM_STATS_MIN_SIZE \
+    (offsetof(bh07_train_norm_stats, action_used) + sizeof(void *))
+BH07_API bh07_status bh07_trainer_set_norm_stats(bh07_trainer *trainer,
+                                                 const bh07_train_norm_stats *stats);
+
 /* The whole state (tensors, moments, trainable flags, step count) in one file. */
 BH07_API bh07_status bh07_trainer_save_state(bh07_trainer *trainer, const char *path);
-/* A runtime model (f32 GGUF for bh07_model_load): the posterior is left out. */
+/* A runtime model (f32 GGUF for bh07_model_load): the posterior is left out; the normalisation
+ * statistics, when set, are in its metadata. */
 BH07_API bh07_status bh07_trainer_export(bh07_trainer *trainer, const char *path);
 /* An official-layout checkpoint directory (created if absent): config.json and an f32
  * model.safetensors with every tensor, the posterior's included, under its checkpoint name; for

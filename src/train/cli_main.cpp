@@ -421,6 +421,18 @@ int main(int argc, char **argv) {
                 return fail(model.empty() ? resume.c_str() : model.c_str(),
                             bh07_train_last_error());
         }
+        // The data's statistics go with the model (its exports' metadata).
+        const td::SlotStats &ss = rec->ds->state_stats(), &as = rec->ds->action_stats();
+        bh07_train_norm_stats ns;
+        std::memset(&ns, 0, sizeof(ns));
+        ns.struct_size = sizeof(ns);
+        ns.state_mean = ss.mean.data(), ns.state_std = ss.std.data();
+        ns.state_p01 = ss.p01.data(), ns.state_p99 = ss.p99.data(), ns.state_used = ss.used.data();
+        ns.action_mean = as.mean.data(), ns.action_std = as.std.data();
+        ns.action_p01 = as.p01.data(), ns.action_p99 = as.p99.data();
+        ns.action_used = as.used.data();
+        if (bh07_trainer_set_norm_stats(t, &ns) != BH07_OK)
+            return fail("statistics", bh07_trainer_last_error(t));
         if (!quiet)
             std::fprintf(stderr,
                          "bh07-train: %s: %zu demos, %zu windows; %u future frames per sample\n",

@@ -7,10 +7,13 @@
 
 #include "base/status.h"
 #include "model/hparams.h"
+#include "train/norm_stats.h"
 #include "train/param_store.h"
 
 namespace bh07::train {
 
-Status export_model(const std::string &path, const HParams &hp, ParamStore &store);
+// norm: the training data's statistics, written into the model's metadata (nullptr: none).
+Status export_model(const std::string &path, const HParams &hp, ParamStore &store,
+                    const NormStats *norm = nullptr);
 
 }  // namespace bh07::train

@@ -9,6 +9,7 @@
 
 #include "base/status.h"
 #include "model/hparams.h"
+#include "train/norm_stats.h"
 #include "train/param_store.h"
 
 namespace bh07::train {
@@ -18,6 +19,7 @@ namespace bh07::train {
 struct StateInfo {
     uint64_t steps_done = 0;
     uint32_t resampler_blocks = 0, resampler_heads = 0, resampler_mlp = 0;
+    NormStats norm;  // the training data's, when a caller set them
 };
 Status save_state(const std::string &path, ParamStore &store, const StateInfo &info,
                   const HParams *hp = nullptr);

@@ -693,6 +693,42 @@ bh07_status bh07_trainer_set_trainable(bh07_trainer *t, const char *pattern, int
     });
 }
 
+bh07_status bh07_trainer_set_norm_stats(bh07_trainer *t, const bh07_train_norm_stats *in) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!in) return null_arg("stats");
+        bh07_train_norm_stats x;
+        std::memset(&x, 0, sizeof(x));
+        BH07_TRY(read_struct(in, BH07_TRAIN_NORM_STATS_MIN_SIZE, "bh07_train_norm_stats", &x));
+        train::NormStats n;
+        for (int part = 0; part < 2; ++part) {
+            const size_t dim = part ? t->hp.action_dim : t->hp.state_dim;
+            const char *name = part ? "action" : "state";
+            const float *v[4] = {
+                part ? x.action_mean : x.state_mean, part ? x.action_std : x.state_std,
+                part ? x.action_p01 : x.state_p01, part ? x.action_p99 : x.state_p99};
+            const uint8_t *used = part ? x.action_used : x.state_used;
+            if (!v[0] || !v[1] || !v[2] || !v[3] || !used)
+                return make_error(BH07_ERR_INVALID_ARGUMENT, "the %s statistics have a NULL array",
+                                  name);
+            for (size_t i = 0; i < dim; ++i) {
+                for (int k = 0; k < 4; ++k)
+                    if (!std::isfinite(v[k][i]))
+                        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                                          "%s slot %zu: a statistic is not finite", name, i);
+                if (v[1][i] < 0 || v[2][i] > v[3][i] || used[i] > 1)
+                    return make_error(BH07_ERR_INVALID_ARGUMENT,
+                                      "%s slot %zu: std below 0, p01 above p99 or used not 0/1",
+                                      name, i);
+            }
+            for (int k = 0; k < 4; ++k) (part ? n.action[k] : n.state[k]).assign(v[k], v[k] + dim);
+            (part ? n.action_used : n.state_used).assign(used, used + dim);
+        }
+        t->info.norm = std::move(n);
+        return Status::Ok();
+    });
+}
+
 bh07_status bh07_trainer_save_state(bh07_trainer *t, const char *path) {
     if (!t) return fail(null_arg("trainer"));
     return guarded(t, [&]() -> Status {
@@ -714,7 +750,7 @@ bh07_status bh07_trainer_export(bh07_trainer *t, const char *path) {
     if (!t) return fail(null_arg("trainer"));
     return guarded(t, [&]() -> Status {
         if (!path) return null_arg("path");
-        return train::export_model(path, t->hp, t->store);
+        return train::export_model(path, t->hp, t->store, &t->info.norm);
     });
 }
 

@@ -208,6 +208,34 @@ int main(int argc, char **argv) {
           "unknown name");
     free(grad);
 
+    /* --- normalisation statistics: checked, then kept for exports */
+    {
+        static float zero[4096], one[4096], bad[4096];
+        static uint8_t used[4096];
+        bh07_train_norm_stats ns;
+        size_t k;
+        for (k = 0; k < 4096; ++k) one[k] = 1.0f, bad[k] = 1.0f, used[k] = (uint8_t)(k < 3);
+        memset(&ns, 0, sizeof(ns));
+        ns.struct_size = sizeof(ns);
+        ns.state_mean = zero, ns.state_std = one, ns.state_p01 = zero, ns.state_p99 = one;
+        ns.state_used = used;
+        ns.action_mean = zero, ns.action_std = bad, ns.action_p01 = zero, ns.action_p99 = one;
+        ns.action_used = used;
+        CHECK(bh07_trainer_set_norm_stats(t, &ns) == BH07_OK, "stats: %s",
+              bh07_trainer_last_error(t));
+        bad[2] = NAN;
+        CHECK(bh07_trainer_set_norm_stats(t, &ns) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_trainer_last_error(t), "action slot 2") != NULL,
+              "NaN std: %s", bh07_trainer_last_error(t));
+        bad[2] = -1.0f;
+        CHECK(bh07_trainer_set_norm_stats(t, &ns) == BH07_ERR_INVALID_ARGUMENT, "negative std");
+        bad[2] = 1.0f;
+        ns.state_p01 = one, ns.state_p99 = zero;
+        CHECK(bh07_trainer_set_norm_stats(t, &ns) == BH07_ERR_INVALID_ARGUMENT, "p01 above p99");
+        ns.state_p01 = zero, ns.state_p99 = one, ns.action_used = NULL;
+        CHECK(bh07_trainer_set_norm_stats(t, &ns) == BH07_ERR_INVALID_ARGUMENT, "NULL used");
+    }
+
     /* --- gradient accumulation */
     {
         bh07_trainer *a = make(argv[1], 2), *b = make(argv[1], 2);

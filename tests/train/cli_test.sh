@@ -79,6 +79,27 @@ if "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" 
     --log "$work/rec.jsonl" 2> "$work/rec.txt" || { cat "$work/rec.txt"; exit 1; }
   grep -q "2 demos, 10 windows; 2 future frames per sample" "$work/rec.txt" || { cat "$work/rec.txt"; exit 1; }
   test "$(wc -l < "$work/rec.jsonl")" -eq 3 || { echo "recorded: expected 3 log lines"; exit 1; }
+  # the data's normalisation statistics travel with the state into the exported model
+  "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --steps 1 \
+    --save "$work/rec_state.gguf" --quiet
+  "$train" export "$work/rec_state.gguf" "$work/rec_model.gguf"
+  PYTHONPATH="$(dirname "$0")" /usr/bin/python3 - "$work/demos.hdf5" "$work/rec_model.gguf" <<'PY' || exit 1
+import sys, h5py, numpy as np
+from gguf_meta import gguf_meta
+m = gguf_meta(sys.argv[2])
+with h5py.File(sys.argv[1]) as f:
+    act = np.concatenate([f[f"data/demo_{d}/actions"][:] for d in (0, 1)]).astype(np.float64)
+    eef = np.concatenate([f[f"data/demo_{d}/obs/eef_pos"][:] for d in (0, 1)]).astype(np.float64)
+for part, x, n in (("action", act, 7), ("state", eef, 3)):
+    used = m[f"beingh07.norm.{part}.used"]
+    assert len(used) == 200 and used[:n] == [1] * n and not any(used[n:]), used[:12]
+    for stat, want in (("mean", x.mean(0)), ("std", x.std(0)), ("p01", np.percentile(x, 1, axis=0)),
+                       ("p99", np.percentile(x, 99, axis=0))):
+        got = np.array(m[f"beingh07.norm.{part}.{stat}"][:n])
+        assert np.allclose(got, want, rtol=1e-4, atol=1e-5), (part, stat, got, want)
+print("exported model: normalisation statistics as numpy computes them")
+PY
+
   if "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" \
        --map-set view.1=front_rgb --steps 1 2> "$work/err.txt"; then exit 1; fi
   grep -q "demo_0: obs/front_rgb: no dataset" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
