@@ -9,7 +9,7 @@
 namespace bh07::train {
 
 Status export_model(const std::string &path, const HParams &hp, ParamStore &store,
-                    const NormStats *norm) {
+                    const StateInfo *extra) {
     BH07_TRY(hp.validate());
     struct Collect : TensorVisitor {
         std::vector<std::pair<std::string, std::vector<uint64_t>>> list;
@@ -23,7 +23,10 @@ Status export_model(const std::string &path, const HParams &hp, ParamStore &stor
     gguf::Writer w;
     hp.write(w);
     w.add_string("general.source", "bh07-train");
-    if (norm) norm->write(w);
+    if (extra) {
+        extra->norm.write(w);
+        if (extra->has_tokenizer) extra->tokenizer.write(w);
+    }
     std::vector<const Param *> params;
     for (const auto &t : c.list) {
         const Param *p = store.find(t.first);

@@ -7,13 +7,14 @@
 
 #include "base/status.h"
 #include "model/hparams.h"
-#include "train/norm_stats.h"
 #include "train/param_store.h"
+#include "train/state_file.h"
 
 namespace bh07::train {
 
-// norm: the training data's statistics, written into the model's metadata (nullptr: none).
+// extra: the training data's statistics and the model's tokenizer, written into the model's
+// metadata when present (nullptr: neither).
 Status export_model(const std::string &path, const HParams &hp, ParamStore &store,
-                    const NormStats *norm = nullptr);
+                    const StateInfo *extra = nullptr);
 
 }  // namespace bh07::train

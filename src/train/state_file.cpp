@@ -32,6 +32,7 @@ Status save_state(const std::string &path, ParamStore &store, const StateInfo &i
     w.add_u32("bh07train.resampler_heads", info.resampler_heads);
     w.add_u32("bh07train.resampler_mlp", info.resampler_mlp);
     info.norm.write(w);
+    if (info.has_tokenizer) info.tokenizer.write(w);
     std::vector<std::string> names;
     std::vector<int32_t> trainable;
     for (const Param &p : store.all()) {
@@ -76,7 +77,8 @@ Status read_state_info(const std::string &path, HParams *hp, StateInfo *info) {
     BH07_TRY(gguf::File::open(path.c_str(), true, &f));
     BH07_TRY(read_info(*f, path, info));
     BH07_TRY(with_context(hp->read(*f), path.c_str()));
-    return with_context(info->norm.read(*f, hp->state_dim, hp->action_dim), path.c_str());
+    BH07_TRY(with_context(info->norm.read(*f, hp->state_dim, hp->action_dim), path.c_str()));
+    return with_context(info->tokenizer.read(*f, &info->has_tokenizer), path.c_str());
 }
 
 Status load_state(const std::string &path, ParamStore &store, StateInfo *info) {
@@ -112,6 +114,7 @@ Status load_state(const std::string &path, ParamStore &store, StateInfo *info) {
         return make_error(BH07_ERR_FORMAT, "training state: %zu of the model's %zu tensors in %s",
                           matched, store.all().size(), path.c_str());
     got.norm = std::move(info->norm);  // read_state_info's (it checks their sizes)
+    got.tokenizer = std::move(info->tokenizer), got.has_tokenizer = info->has_tokenizer;
     *info = std::move(got);
     return Status::Ok();
 }

@@ -9,6 +9,7 @@
 
 #include "base/status.h"
 #include "model/hparams.h"
+#include "text/tokenizer.h"
 #include "train/norm_stats.h"
 #include "train/param_store.h"
 
@@ -20,6 +21,9 @@ struct StateInfo {
     uint64_t steps_done = 0;
     uint32_t resampler_blocks = 0, resampler_heads = 0, resampler_mlp = 0;
     NormStats norm;  // the training data's, when a caller set them
+    // The model's tokenizer (from the file it was created from), carried to states and exports.
+    TokenizerData tokenizer;
+    bool has_tokenizer = false;
 };
 Status save_state(const std::string &path, ParamStore &store, const StateInfo &info,
                   const HParams *hp = nullptr);

@@ -482,6 +482,7 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
         } else {
             BH07_TRY(gguf::File::open(model_path, true, &f));
             BH07_TRY(with_context(t->hp.read(*f), model_path));
+            BH07_TRY(with_context(t->info.tokenizer.read(*f, &t->info.has_tokenizer), model_path));
         }
         BH07_TRY(check_trainable(t->hp));
         bh07_train_params p;
@@ -750,7 +751,7 @@ bh07_status bh07_trainer_export(bh07_trainer *t, const char *path) {
     if (!t) return fail(null_arg("trainer"));
     return guarded(t, [&]() -> Status {
         if (!path) return null_arg("path");
-        return train::export_model(path, t->hp, t->store, &t->info.norm);
+        return train::export_model(path, t->hp, t->store, &t->info);
     });
 }
 
