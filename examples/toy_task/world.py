@@ -14,9 +14,9 @@ SIDE = 64            # rendered frame, pixels
 AGENT_SPEED = 0.035  # per step, per unit of action
 BALL_SPEED = (0.045, 0.06)  # faster than the agent: chasing loses
 CATCH = 0.035        # success distance
-BUDGET = 30          # steps per episode
-# With these, over 400 episodes: the expert 100 %, chasing the ball's current position 28 %,
-# random actions 9 % (python3 evaluate.py --baselines prints them).
+BUDGET = 26          # steps per episode
+# With these, over 1000 episodes (seeds 10^6 ..): the expert 99.7 %, chasing the ball's current
+# position 27.8 %, random actions 9.4 % (python3 evaluate.py --baselines --episodes 1000).
 COLORS = {"red": (230, 40, 40), "blue": (40, 90, 240)}
 INSTRUCTIONS = {c: f"catch the {c} ball" for c in COLORS}
 

@@ -48,7 +48,21 @@ bool natural_less(const std::string &a, const std::string &b) {
 }  // namespace
 
 Hdf5File::~Hdf5File() {
+    for (auto &d : open_) H5Dclose(hid_t(d.second));
     if (file_ >= 0) H5Fclose(hid_t(file_));
+}
+
+int64_t Hdf5File::dataset(const std::string &path) {
+    constexpr size_t kMaxOpen = 4096;
+    auto it = open_.find(path);
+    if (it != open_.end()) return it->second;
+    if (open_.size() >= kMaxOpen) {
+        for (auto &d : open_) H5Dclose(hid_t(d.second));
+        open_.clear();
+    }
+    const hid_t d = H5Dopen2(hid_t(file_), path.c_str(), H5P_DEFAULT);
+    if (d >= 0) open_[path] = d;
+    return d;
 }
 
 std::string Hdf5File::open(const std::string &path, std::unique_ptr<Hdf5File> *out) {
@@ -105,7 +119,9 @@ std::string Hdf5File::shape(const std::string &path, std::vector<uint64_t> *dims
 }
 
 std::string Hdf5File::read(const std::string &path, uint64_t row, uint64_t n, bool u8, void *out) {
-    Handle d{H5Dopen2(hid_t(file_), path.c_str(), H5P_DEFAULT), H5Dclose};
+    struct {
+        hid_t id;
+    } d{hid_t(dataset(path))};  // kept open for the next window
     if (d.id < 0) return "no dataset " + path;
     Handle sp{H5Dget_space(d.id), H5Sclose};
     Handle ty{H5Dget_type(d.id), H5Tclose};

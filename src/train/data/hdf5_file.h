@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 namespace bh07::train::data {
@@ -32,7 +33,9 @@ class Hdf5File {
   private:
     Hdf5File() = default;
     std::string read(const std::string &path, uint64_t row, uint64_t n, bool bytes, void *out);
+    int64_t dataset(const std::string &path);  // opened once, kept (at most kMaxOpen)
     int64_t file_ = -1;
+    std::unordered_map<std::string, int64_t> open_;  // per-window reads reuse their datasets
 };
 
 }  // namespace bh07::train::data
