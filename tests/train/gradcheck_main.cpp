@@ -550,9 +550,14 @@ int main(int argc, char **argv) {
         if (st.ok()) st = sess->push_state(state.data(), state.size());
         if (st.ok()) st = sess->forward_latents();
         std::vector<float> lat(size_t(hp.n_latents) * hp.llm.und_dim), act(eps.size());
+        std::vector<float> chunk(eps.size());  // a whole sampled chunk: 4 Euler steps
+        const uint32_t kSteps = 4;
         if (st.ok()) st = sess->get_latents(lat.data(), lat.size());
         if (st.ok())
             st = sess->sample_actions(1, 0, eps.data(), nullptr, 0, act.data(), act.size());
+        if (st.ok())
+            st =
+                sess->sample_actions(kSteps, 0, eps.data(), nullptr, 0, chunk.data(), chunk.size());
         if (!st.ok()) {
             std::fprintf(stderr, "runtime: %s\n", st.message);
             return 1;
@@ -604,9 +609,22 @@ int main(int argc, char **argv) {
             dl = std::max(dl, std::fabs(lat[i] - out.latents[i]));
         for (size_t i = 0; i < act.size(); ++i)
             dv = std::max(dv, std::fabs(act[i] - out.velocity[i]));
-        std::printf("exported model: runtime vs trainer max |diff| latents %.3g, velocity %.3g\n",
-                    double(dl), double(dv));
-        return dl <= 1e-5f && dv <= 1e-5f ? 0 : 3;
+        // The trainer's own sampler: Euler from the noise over t = i / 4, its prior velocity at
+        // (x, t) being policy_step's with a = eps = x (so x_t = x whatever t).
+        std::vector<float> xs = eps;
+        for (uint32_t i = 0; i < kSteps; ++i) {
+            x.eps = xs.data(), x.a = xs.data(), x.t = float(i) / float(kSteps);
+            train::PolicyOutputs o;
+            train::policy_step(&x, 1, P, G, d.policy, c, nullptr, work, pool, &o);
+            for (size_t j = 0; j < xs.size(); ++j) xs[j] += (1.0f / float(kSteps)) * o.velocity[j];
+        }
+        float da = 0;
+        for (size_t i = 0; i < xs.size(); ++i) da = std::max(da, std::fabs(xs[i] - chunk[i]));
+        std::printf(
+            "exported model: runtime vs trainer max |diff| latents %.3g, velocity %.3g, "
+            "sampled chunk (%u steps) %.3g\n",
+            double(dl), double(dv), kSteps, double(da));
+        return dl <= 1e-5f && dv <= 1e-5f && da <= 1e-5f ? 0 : 3;
     } else if (op == "train") {
         // Steps of the whole trainer on one batch of images: the final value of every tensor.
         const train::TrainDims d = train_dims(man);
