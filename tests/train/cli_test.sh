@@ -99,8 +99,13 @@ for part, x, n in (("action", act, 7), ("state", eef, 3)):
         assert np.allclose(got, want, rtol=1e-4, atol=1e-5), (part, stat, got, want)
 print("exported model: normalisation statistics as numpy computes them")
 PY
-  # ... and its tokenizer: the runtime takes the instruction as text
-  BH07_LIBRARY="$(cd "$(dirname "$train")" && pwd)/libbh07.so.1" PYTHONPATH="$(dirname "$0")/../../bindings/python" \
+  # ... and its tokenizer: the runtime takes the instruction as text (through the Python binding,
+  # which cannot load a sanitizer build's library into an uninstrumented python)
+  lib="$(cd "$(dirname "$train")" && pwd)/libbh07.so.1"
+  if ldd "$lib" | grep -q -E "libasan|libtsan"; then
+    echo "SKIP: the exported model's tokenizer through the Python binding (sanitizer build)"
+  else
+  BH07_LIBRARY="$lib" PYTHONPATH="$(dirname "$0")/../../bindings/python" \
     /usr/bin/python3 - "$work/rec_model.gguf" "$tok" <<'PY' || exit 1
 import sys, bh07
 trained, source = bh07.Model(sys.argv[1]), bh07.Model(sys.argv[2])
@@ -109,6 +114,7 @@ with trained.session(n_threads=1) as s:
     s.push_text("lift the cup")
 print("exported model: the source's tokenizer")
 PY
+  fi
 
   if "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" \
        --map-set view.1=front_rgb --steps 1 2> "$work/err.txt"; then exit 1; fi
