@@ -2,6 +2,7 @@
 #include "format/gguf.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -9,6 +10,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <string>
 #include <vector>
 
 #include "base/half.h"
@@ -23,7 +25,8 @@ std::vector<uint8_t> read_all(const std::string &path) {
 }
 
 std::string tmp_path(const char *name) {
-    return std::string("/tmp/bh07_gguf_test_") + name;
+    // per process: ctest runs the cases of this file side by side
+    return "/tmp/bh07_gguf_test_" + std::to_string(getpid()) + "_" + name;
 }
 
 std::vector<uint8_t> small_file() {

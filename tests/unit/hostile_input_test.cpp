@@ -14,6 +14,7 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <string>
 
 #include "model/model.h"
 #include "session/session.h"
@@ -175,7 +176,7 @@ TEST(Hostile, AlignmentMustBeAMultipleOfEight) {
     }
     // A whole, consistent file written with alignment 1 and a header of odd length: every tensor
     // at an odd address (it loaded before; q8_0 blocks there were undefined behaviour).
-    const std::string path = "/tmp/bh07_hostile_align1.gguf";
+    const std::string path = "/tmp/bh07_hostile_align1_" + std::to_string(getpid()) + ".gguf";
     ASSERT_TRUE(write_random_model(path, tiny_hparams(), {}, [](gguf::Writer &w) {
                     w.set_alignment(1);
                     w.add_string("x.odd", "abc");

@@ -1,11 +1,13 @@
 // Hostile and broken model files: every one must give a status and a message, never a crash.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iterator>
 #include <random>
+#include <string>
 
 #include "model/model.h"
 #include "test_util.h"
@@ -22,7 +24,7 @@ Status load_bytes(const std::vector<uint8_t> &b) {
 Status load_written(const HParams &hp,
                     const std::function<void(std::vector<PlannedTensor> &)> &edit,
                     const std::function<void(gguf::Writer &)> &kv = {}) {
-    std::string p = "/tmp/bh07_model_file_test.gguf";
+    std::string p = "/tmp/bh07_model_file_test_" + std::to_string(getpid()) + ".gguf";
     Status st = write_random_model(p, hp, edit, kv);
     if (!st.ok()) return st;
     std::unique_ptr<Model> m;
@@ -155,7 +157,7 @@ TEST(ModelFile, ArchitectureNameIsChecked) {
     // Write a file whose only metadata is a foreign architecture.
     gguf::Writer w;
     w.add_string("general.architecture", "llama");
-    std::string p = "/tmp/bh07_arch_test.gguf";
+    std::string p = "/tmp/bh07_arch_test_" + std::to_string(getpid()) + ".gguf";
     ASSERT_TRUE(w.write(p, [](size_t, uint8_t *, size_t) { return Status::Ok(); }).ok());
     std::unique_ptr<Model> m;
     Status st = Model::load(p.c_str(), true, &m);

@@ -3,9 +3,11 @@
 #include "session/session.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
+#include <string>
 #include <vector>
 
 #include "model/model.h"
@@ -118,10 +120,10 @@ TEST(Session, BeingH05TemplateOrderAndBidirectionalActions) {
     HParams hp = tiny_hparams();
     hp.n_latents = 0;
     hp.sequence = {Segment::kObs, Segment::kState, Segment::kText, Segment::kActions};
-    std::string p = "/tmp/bh07_h05_template.gguf";
+    std::string p = "/tmp/bh07_h05_template_" + std::to_string(getpid()) + ".gguf";
     ASSERT_TRUE(write_random_model(p, hp).ok());
     hp.action_bidirectional = true;
-    std::string pb = "/tmp/bh07_h05_bidir.gguf";
+    std::string pb = "/tmp/bh07_h05_bidir_" + std::to_string(getpid()) + ".gguf";
     ASSERT_TRUE(write_random_model(pb, hp).ok());
     auto causal = load(p), bidir = load(pb);
     std::remove(p.c_str());

@@ -5,9 +5,11 @@
 #include "model/tensor_names.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstring>
 #include <set>
+#include <string>
 
 #include "model/model.h"
 #include "session/session.h"
@@ -49,7 +51,9 @@ TEST(TensorNames, TrailingDimensionsOfSizeOneMayBeDropped) {
     // (1, 1, D) and (1, N, D) stored as (D) and (N, D), as another GGUF writer may store them:
     // the same values, the same model, the same actions.
     const HParams hp = tiny_hparams();
-    const std::string a = "/tmp/bh07_names_full.gguf", b = "/tmp/bh07_names_dropped.gguf";
+    const std::string id = std::to_string(getpid());
+    const std::string a = "/tmp/bh07_names_full_" + id + ".gguf",
+                      b = "/tmp/bh07_names_dropped_" + id + ".gguf";
     ASSERT_TRUE(write_random_model(a, hp).ok());
     ASSERT_TRUE(write_random_model(b, hp, [](std::vector<PlannedTensor> &list) {
                     for (PlannedTensor &t : list)
