@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <utility>
 
 #include "core/thread_pool.h"
 #include "train/gemm.h"
@@ -10,6 +11,19 @@
 namespace bh07::train {
 
 namespace {
+// Runs f(task, thread) for every task: on the pool, or on the calling thread when the whole job
+// is too small to pay for waking the workers (a small model's layers). Every task owns its
+// outputs either way, so the bits are the same.
+constexpr double kInlineFlops = 2e5;
+template <class F>
+void run_tasks(ThreadPool &pool, int n, double flops, F &&f) {
+    if (flops < kInlineFlops) {
+        for (int t = 0; t < n; ++t) f(t, 0);
+        return;
+    }
+    pool.parallel_for(n, std::forward<F>(f));
+}
+
 constexpr int kRowsPerTask = 4;
 int tasks_for(int rows) {
     return (rows + kRowsPerTask - 1) / kRowsPerTask;
@@ -35,7 +49,8 @@ int gemm_tasks(int n) {
 
 void linear_forward(float *y, const float *x, const float *W, const float *b, int M, int K, int N,
                     ThreadPool &pool) {
-    pool.parallel_for(gemm_tasks(N), [&](int t, int) {  // y[:, n0..] = x W[n0..]^T
+    const double flops = 2.0 * M * K * N;
+    run_tasks(pool, gemm_tasks(N), flops, [&](int t, int) {  // y[:, n0..] = x W[n0..]^T
         const int n0 = t * kGemmBlock, cols = std::min(kGemmBlock, N - n0);
         gemm({y + n0, N, x, K, false, W + size_t(n0) * K, K, true, M, cols, K, 1.0f, false});
         if (b)
@@ -47,12 +62,12 @@ void linear_forward(float *y, const float *x, const float *W, const float *b, in
 void linear_backward(float *dx, float *dW, float *db, const float *dy, const float *x,
                      const float *W, int M, int K, int N, ThreadPool &pool) {
     if (dx)  // dx[:, k0..] = dy W[:, k0..]
-        pool.parallel_for(gemm_tasks(K), [&](int t, int) {
+        run_tasks(pool, gemm_tasks(K), 2.0 * M * K * N, [&](int t, int) {
             const int k0 = t * kGemmBlock, cols = std::min(kGemmBlock, K - k0);
             gemm({dx + k0, K, dy, N, false, W + k0, K, false, M, cols, N, 1.0f, false});
         });
     if (dW || db)  // dW[n0..] += dy[:, n0..]^T x, db += column sums of dy
-        pool.parallel_for(gemm_tasks(N), [&](int t, int) {
+        run_tasks(pool, gemm_tasks(N), 2.0 * M * K * N, [&](int t, int) {
             const int n0 = t * kGemmBlock, cols = std::min(kGemmBlock, N - n0);
             if (dW)
                 gemm({dW + size_t(n0) * K, K, dy + n0, N, true, x, K, false, cols, K, M, 1.0f,
@@ -70,7 +85,7 @@ void linear_backward(float *dx, float *dW, float *db, const float *dy, const flo
 
 void rmsnorm_forward(float *y, float *rstd, const float *x, const float *w, int M, int K, float eps,
                      ThreadPool &pool) {
-    pool.parallel_for(tasks_for(M), [&](int t, int) {
+    run_tasks(pool, tasks_for(M), 8.0 * M * K, [&](int t, int) {
         int r0, r1;
         task_rows(t, M, &r0, &r1);
         for (int m = r0; m < r1; ++m) {
@@ -88,7 +103,7 @@ void rmsnorm_forward(float *y, float *rstd, const float *x, const float *w, int 
 // With g = dy * w and xhat = x * r:  dx = r * (g - xhat * mean(g * xhat));  dw += dy * xhat.
 void rmsnorm_backward(float *dx, float *dw, const float *dy, const float *x, const float *w,
                       const float *rstd, int M, int K, ThreadPool &pool) {
-    pool.parallel_for(tasks_for(M), [&](int t, int) {
+    run_tasks(pool, tasks_for(M), 8.0 * M * K, [&](int t, int) {
         int r0, r1;
         task_rows(t, M, &r0, &r1);
         for (int m = r0; m < r1; ++m) {
@@ -111,7 +126,7 @@ void rmsnorm_backward(float *dx, float *dw, const float *dy, const float *x, con
 
 void layernorm_forward(float *y, float *mean, float *rstd, const float *x, const float *w,
                        const float *b, int M, int K, float eps, ThreadPool &pool) {
-    pool.parallel_for(tasks_for(M), [&](int t, int) {
+    run_tasks(pool, tasks_for(M), 8.0 * M * K, [&](int t, int) {
         int r0, r1;
         task_rows(t, M, &r0, &r1);
         for (int m = r0; m < r1; ++m) {
@@ -137,7 +152,7 @@ void layernorm_forward(float *y, float *mean, float *rstd, const float *x, const
 void layernorm_backward(float *dx, float *dw, float *db, const float *dy, const float *x,
                         const float *w, const float *mean, const float *rstd, int M, int K,
                         ThreadPool &pool) {
-    pool.parallel_for(tasks_for(M), [&](int t, int) {
+    run_tasks(pool, tasks_for(M), 8.0 * M * K, [&](int t, int) {
         int r0, r1;
         task_rows(t, M, &r0, &r1);
         for (int m = r0; m < r1; ++m) {
@@ -268,7 +283,7 @@ void attention_forward(float *out, float *probs, const float *q, const float *k,
     const int group = H / Hk, qs = H * D, ks = Hk * D;
     const float scale = 1.0f / std::sqrt(float(D));
     const size_t area = attention_block_area(bl, Sq, Sk);
-    pool.parallel_for(H, [&](int h, int) {
+    run_tasks(pool, H, 4.0 * H * double(area) * D, [&](int h, int) {
         const int g = h / group;
         size_t off = 0;
         for (int b = 0; b < bl.n; ++b) {
@@ -310,7 +325,7 @@ void attention_backward(float *dq, float *dk, float *dv, const float *dout, cons
     const float scale = 1.0f / std::sqrt(float(D));
     const size_t area = attention_block_area(bl, Sq, Sk);
     const size_t share = attention_max_block_area(bl, Sq, Sk);
-    pool.parallel_for(Hk, [&](int g, int thread) {
+    run_tasks(pool, Hk, 8.0 * H * double(area) * D, [&](int g, int thread) {
         for (int j = 0; j < Sk; ++j) {
             std::memset(dk + size_t(j) * ks + g * D, 0, sizeof(float) * size_t(D));
             std::memset(dv + size_t(j) * ks + g * D, 0, sizeof(float) * size_t(D));
