@@ -398,7 +398,7 @@ bh07_status compute_or_step(bh07_trainer *t, const bh07_train_sample *batch, uin
         for (uint32_t i = 0; i < n; ++i) BH07_TRY(convert_sample(t, &batch[i], i, &samples[i]));
         if (!t->trainer->fits(samples, int(n)))  // convert_sample checked each bound already
             return make_error(BH07_ERR_INTERNAL, "the batch does not fit the trainer's plan");
-        draw_projection(t);
+        if (!add) draw_projection(t);  // the step's; its micro-batches share it
         t->trainer->set_loss(t->loss);
         const train::LossTerms lt = t->trainer->compute(samples, int(n), *t->pool, add);
         t->micro += 1;

@@ -84,8 +84,8 @@ int main(int argc, char **argv) {
         save(p + "text.i32", b.text.data(), b.text.size());
     }
     f.reset();  // from here only the loader's thread reads the file
-    // The loader: 3 batches of 2 from a start of 1 hold exactly what fill() gives for the
-    // windows batch_windows() names.
+    // The loader: 6 batches of 2 from a start of 1 (into a second epoch for small files) hold
+    // exactly what fill() gives for the windows batch_windows() names.
     std::vector<std::vector<uint8_t>> got;
     auto flat = [&](const bh07_train_sample &s) {
         std::vector<uint8_t> v;
@@ -104,7 +104,7 @@ int main(int argc, char **argv) {
     };
     {
         data::Loader loader(*ds, 2, 7, 1);
-        for (int k = 0; k < 3; ++k) {
+        for (int k = 0; k < 6; ++k) {
             const bh07_train_sample *batch = nullptr;
             err = loader.next(&batch);
             if (!err.empty()) {
@@ -117,7 +117,7 @@ int main(int argc, char **argv) {
     data::Hdf5File::open(argv[1], &f);
     std::printf("loader windows:");
     size_t at = 0;
-    for (uint64_t k = 1; k <= 3; ++k)
+    for (uint64_t k = 1; k <= 6; ++k)
         for (size_t w : data::Loader::batch_windows(ds->windows(), 2, 7, k)) {
             std::printf(" %zu", w);
             ds->fill(w, *f, &b);

@@ -119,12 +119,10 @@ std::string Hdf5File::shape(const std::string &path, std::vector<uint64_t> *dims
 }
 
 std::string Hdf5File::read(const std::string &path, uint64_t row, uint64_t n, bool u8, void *out) {
-    struct {
-        hid_t id;
-    } d{hid_t(dataset(path))};  // kept open for the next window
-    if (d.id < 0) return "no dataset " + path;
-    Handle sp{H5Dget_space(d.id), H5Sclose};
-    Handle ty{H5Dget_type(d.id), H5Tclose};
+    const hid_t d = hid_t(dataset(path));  // kept open for the next window
+    if (d < 0) return "no dataset " + path;
+    Handle sp{H5Dget_space(d), H5Sclose};
+    Handle ty{H5Dget_type(d), H5Tclose};
     const int rank = sp.id >= 0 ? H5Sget_simple_extent_ndims(sp.id) : -1;
     if (rank < 1 || rank > kMaxRank) return path + ": unreadable";
     hsize_t dims[kMaxRank], start[kMaxRank] = {0}, count[kMaxRank];
@@ -141,8 +139,7 @@ std::string Hdf5File::read(const std::string &path, uint64_t row, uint64_t n, bo
         return path + ": cannot select rows";
     Handle mem{H5Screate_simple(rank, count, nullptr), H5Sclose};
     if (mem.id < 0) return path + ": cannot select rows";
-    if (H5Dread(d.id, u8 ? H5T_NATIVE_UINT8 : H5T_NATIVE_FLOAT, mem.id, sp.id, H5P_DEFAULT, out) <
-        0)
+    if (H5Dread(d, u8 ? H5T_NATIVE_UINT8 : H5T_NATIVE_FLOAT, mem.id, sp.id, H5P_DEFAULT, out) < 0)
         return path + ": the read failed (truncated or damaged data)";
     return "";
 }

@@ -57,10 +57,12 @@ std::vector<size_t> Loader::batch_windows(size_t n, uint32_t batch, uint64_t see
 }
 
 void Loader::fill(Slot &s, uint64_t k, Hdf5File &f) {
-    const std::vector<size_t> w = batch_windows(ds_.windows(), batch_, seed_, k);
+    const size_t n = ds_.windows();
     for (uint32_t b = 0; b < batch_ && s.error.empty(); ++b) {
+        const uint64_t p = k * batch_ + b, e = p / n;  // batch_windows' order, one epoch kept
+        if (e != perm_epoch_) permutation(seed_, e, n, &perm_), perm_epoch_ = e;
         SampleBuffers &x = s.buffers[b];
-        s.error = ds_.fill(w[b], f, &x);
+        s.error = ds_.fill(perm_[size_t(p % n)], f, &x);
         auto views = [](std::vector<std::vector<uint8_t>> &rgb, std::vector<uint32_t> &wd,
                         std::vector<uint32_t> &ht, std::vector<bh07_image> *out) {
             out->resize(rgb.size());

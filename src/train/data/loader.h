@@ -51,6 +51,8 @@ class Loader {
     uint64_t next_batch_;  // the consumer's
     bool started_ = false;
     std::string failed_;
+    std::vector<size_t> perm_;  // the loader thread's: the epoch it is reading
+    uint64_t perm_epoch_ = ~uint64_t(0);
     std::mutex mu_;
     std::condition_variable cv_;
     bool stop_ = false;
