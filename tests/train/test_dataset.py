@@ -142,6 +142,12 @@ def test_windows_masks_and_statistics():
     ("unknown_key", "unknown mapping key 'camera.0'"),
     ("too_many_views", "the mapping names 3 views; the model has 2"),
     ("action_slots", "actions: 7 columns from slot 5 pass the model's 10 action slots"),
+    ("stride_0", "frame_stride: '0' is not 1 .. 1000"),
+    ("future_65", "future: offsets 1 .. 100000, at most 64 of them"),
+    ("future_nan", "future: offsets 1 .. 100000"),
+    ("slot_max", "state.gripper: the slot is not 0 .. 4096"),
+    ("slot_past_model", "state.gripper: slot 12 is past the model's 12 state slots"),
+    ("overlap", "obs/gripper: state slot 5 is another key's too"),
 ])
 def test_bad_input_is_refused_by_name(case, expect):
     os.makedirs(WORK, exist_ok=True)
@@ -172,6 +178,24 @@ def test_bad_input_is_refused_by_name(case, expect):
     elif case == "action_slots":
         write(h5, [5, 3])
         mapping = mapping.replace("actions = 2", "actions = 5")
+    elif case == "stride_0":
+        write(h5, [5, 3])
+        mapping = mapping.replace("frame_stride = 2", "frame_stride = 0")
+    elif case == "future_65":
+        write(h5, [5, 3])
+        mapping = mapping.replace("future = 1, 3", "future = " + ", ".join(["1"] * 65))
+    elif case == "future_nan":
+        write(h5, [5, 3])
+        mapping = mapping.replace("future = 1, 3", "future = nan")
+    elif case == "slot_max":
+        write(h5, [5, 3])
+        mapping = mapping.replace("state.gripper = 9", "state.gripper = 4294967295")
+    elif case == "slot_past_model":
+        write(h5, [5, 3])
+        mapping = mapping.replace("state.gripper = 9", "state.gripper = 12")
+    elif case == "overlap":
+        write(h5, [5, 3])
+        mapping = mapping.replace("state.gripper = 9", "state.gripper = 5")
     r = run(h5, mapping, windows=[0], expect_ok=(expect == "OK"))
     if expect == "OK":
         text = load("w0_text.i32", np.int32)
