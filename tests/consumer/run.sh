@@ -15,7 +15,7 @@ cmake -S "$src" -B "$work/cmake" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUIL
 cmake --build "$work/cmake" >/dev/null
 LD_LIBRARY_PATH="$work/prefix/lib" "$work/cmake/consumer_shared" "$model"
 "$work/cmake/consumer_static" "$model"
-if readelf -d "$work/cmake/consumer_static" | grep -q 'libbh07'; then
+if readelf -d "$work/cmake/consumer_static" | grep 'libbh07' > /dev/null; then
   echo "consumer_static needs libbh07.so"; exit 1
 fi
 
@@ -27,7 +27,7 @@ rm -f "$work/static_prefix"/lib/libbh07.so*
 cc -std=c99 "$src/consumer.c" -o "$work/pc_static" \
   $(PKG_CONFIG_PATH="$work/static_prefix/lib/pkgconfig" pkg-config --static --cflags --libs bh07)
 "$work/pc_static" "$model"
-if readelf -d "$work/pc_static" | grep -q 'libbh07'; then
+if readelf -d "$work/pc_static" | grep 'libbh07' > /dev/null; then
   echo "pc_static needs libbh07.so"; exit 1
 fi
 echo "consumers: 4 passed, 0 failed"

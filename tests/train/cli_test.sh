@@ -102,7 +102,10 @@ PY
   # ... and its tokenizer: the runtime takes the instruction as text (through the Python binding,
   # which cannot load a sanitizer build's library into an uninstrumented python)
   lib="$(cd "$(dirname "$train")" && pwd)/libbh07.so.1"
-  if ldd "$lib" | grep -q -E "libasan|libtsan"; then
+  # (the list is read whole first: with pipefail, grep -q exiting early can SIGPIPE ldd and turn a
+  # match into a failed pipeline)
+  deps="$(ldd "$lib")"
+  if [[ $deps == *libasan* || $deps == *libtsan* ]]; then
     echo "SKIP: the exported model's tokenizer through the Python binding (sanitizer build)"
   else
   BH07_LIBRARY="$lib" PYTHONPATH="$(dirname "$0")/../../bindings/python" \
