@@ -8,6 +8,10 @@
  *     L = L_FM(prior) + L_FM(post) + w_align L_align + w_norm R_norm + w_rank R_rank
  * and its gradients by hand-written backward passes, clips, and steps AdamW.
  *
+ * A model without latent queries (n_latents 0) trains as a plain VLA of the same backbone: no
+ * posterior branch, no future encoder or resampler, L = L_FM alone (the other terms report 0),
+ * and future frames are not used.
+ *
  * Rules as in bh07.h: opaque handles; structs carry struct_size (set it to sizeof, or use the
  * *_init functions); every call returns a bh07_status with a message
  * (bh07_trainer_last_error, or bh07_train_last_error when there is no trainer); out-parameters are
@@ -59,21 +63,20 @@ typedef struct bh07_train_params {
     uint32_t rtc_max_delay, rtc_uniform;
     /* The largest batch the step arena is planned for (larger ones are refused): samples per
      * call (1 .. 64; 0: 4), instruction ids per sample (0: the model's max_text_tokens), future
-     * frames per sample (1 .. 64; 0: n_views). Memory grows with all three: see
-     * bh07_trainer_memory. */
+     * frames per sample (1 .. 64; 0: n_views; a plain VLA's is always 0). Memory grows with all
+     * three: see bh07_trainer_memory. */
     uint32_t max_batch, max_text, max_future;
 } bh07_train_params;
 #define BH07_TRAIN_PARAMS_MIN_SIZE (offsetof(bh07_train_params, resampler_mlp) + sizeof(uint32_t))
 /* Fills the defaults above (as zeros where "0:" says so). */
 BH07_API void bh07_train_params_init(bh07_train_params *params);
 
-/* A trainer from a runtime model file (f32, f16 or bf16; the paper's sequence layout with latent
- * queries), or from an official-layout checkpoint directory (config.json + *.safetensors, as
- * bh07_trainer_export_checkpoint writes it; its posterior tensors are taken when all are there,
- * else the posterior is made as for a model file). Statuses: IO, FORMAT (as bh07_model_load),
- * UNSUPPORTED (quantised weights, a sequence template with fixed runs), INVALID_ARGUMENT (no latent
- * queries: nothing for the posterior to pair with; bad params). The posterior is initialised from
- * params.seed. */
+/* A trainer from a runtime model file (f32, f16 or bf16; the paper's sequence layout, with latent
+ * queries or, for a plain VLA, without), or from an official-layout checkpoint directory
+ * (config.json + *.safetensors, as bh07_trainer_export_checkpoint writes it; its posterior tensors
+ * are taken when all are there, else the posterior is made as for a model file). Statuses: IO,
+ * FORMAT (as bh07_model_load), UNSUPPORTED (quantised weights, a sequence template with fixed
+ * runs), INVALID_ARGUMENT (bad params). The posterior is initialised from params.seed. */
 BH07_API bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params *params,
                                          bh07_trainer **out_trainer);
 /* A trainer from a state file of bh07_trainer_save_state: tensors, moments and step count as
@@ -105,8 +108,9 @@ BH07_API const char *bh07_trainer_last_error(const bh07_trainer *trainer);
 BH07_API const char *bh07_train_last_error(void);
 
 /* One training sample. Context images: n_views * n_frames of them, oldest frame first, then by
- * view (the model's window); future images: 1 .. max_future frames after the chunk starts. Images
- * are preprocessed as the runtime does (bh07_context_push_image); image.view is not read. */
+ * view (the model's window); future images: 1 .. max_future frames after the chunk starts (a
+ * plain VLA reads neither future_images nor n_future). Images are preprocessed as the runtime
+ * does (bh07_context_push_image); image.view is not read. */
 typedef struct bh07_train_sample {
     uint32_t struct_size;
     const int32_t *text_ids; /* the instruction, n_text (<= max_text) ids below vocab_size  */

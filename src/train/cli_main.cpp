@@ -390,6 +390,7 @@ int main(int argc, char **argv) {
                                    info.state_dim};
         if (err.empty()) err = map.finish(shape);
         if (!err.empty()) return fail("mapping", err.c_str());
+        if (info.n_latents == 0) map.future.clear();  // a plain VLA has no posterior to feed
         // Instructions through the runtime's tokenizer, from a model file that has it.
         bh07_model *tok = nullptr;
         const std::string tok_path = !tokenizer.empty() ? tokenizer : model;
@@ -464,6 +465,10 @@ int main(int argc, char **argv) {
                      "%.1f, step arena %.1f (batch %u), inputs %.1f, GEMM scratch %.1f\n",
                      mib(mem.total), mib(mem.values), mib(mem.grads), mib(mem.moments),
                      mib(mem.activations), B, mib(mem.inputs), mib(mem.gemm_scratch));
+        if (info.n_latents == 0)
+            std::fprintf(stderr,
+                         "bh07-train: the model has no latent queries: a plain VLA (flow "
+                         "matching alone, no posterior branch, no future frames)\n");
     }
     std::FILE *log = log_path.empty() ? nullptr : std::fopen(log_path.c_str(), "a");
     if (!log_path.empty() && !log) return fail(log_path.c_str(), "cannot open the log");

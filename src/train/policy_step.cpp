@@ -19,9 +19,10 @@ void copy_rows(float *dst, const float *src, size_t n) {
     std::memcpy(dst, src, sizeof(float) * n);
 }
 
-// A sample's slot count: text, context, state, prior [Q; a], posterior [Z; a].
+// A sample's slot count: text, context, state, prior [Q; a], posterior [Z; a] (a plain VLA:
+// [a] only).
 int sample_length(int n_text, int n_obs, const PolicyDims &d) {
-    return n_text + n_obs + 1 + 2 * d.K + 2 * d.T;
+    return n_text + n_obs + 1 + d.branches() * (d.K + d.T);
 }
 
 // The align layers (the last La) and which of them a layer is (-1: none).
@@ -37,10 +38,10 @@ PolicyWork::~PolicyWork() {
 
 void PolicyWork::carve(Arena &a, const PolicyDims &d, const LossConfig &c, const PolicyLimits &lim,
                        int threads) {
-    const int B = lim.batch, K = d.K, T = d.T, Hu = d.Hu, Ha = d.Ha, A = d.A;
+    const int B = lim.batch, K = d.K, T = d.T, Hu = d.Hu, Ha = d.Ha, A = d.A, nb = d.branches();
     const size_t Lmax = size_t(sample_length(lim.text, lim.obs, d));
-    const size_t S = size_t(B) * Lmax, Mu = size_t(B) * (lim.text + lim.obs + 2 * K);
-    const size_t Ma = size_t(B) * (1 + 2 * T), R = size_t(B) * T, MK = size_t(B) * K;
+    const size_t S = size_t(B) * Lmax, Mu = size_t(B) * (lim.text + lim.obs + nb * K);
+    const size_t Ma = size_t(B) * (1 + nb * T), R = size_t(B) * T, MK = size_t(B) * K;
     MotDims md{int(S),     d.H,          d.Hk,  d.D,          {int(Mu), int(Ma)},
                {Hu, Ha},   {d.Fu, d.Fa}, d.eps, AttnBlocks(), size_t(B) * Lmax * Lmax,
                Lmax * Lmax};
@@ -67,11 +68,11 @@ void PolicyWork::carve(Arena &a, const PolicyDims &d, const LossConfig &c, const
     for (int b = 0; b < B; ++b) {
         st_tape[size_t(b)].carve(a, 1, d.Sd, Ha);
         enc_tape[size_t(b)].carve(a, T, A, Ha);
-        rs_tape[size_t(b)].carve(a, rd);
+        if (d.posterior()) rs_tape[size_t(b)].carve(a, rd);
     }
-    rs.carve(a, rd, threads);
+    if (d.posterior()) rs.carve(a, rd, threads);
     ha = carve_f(a, Ma * Ha), rstd_a = carve_f(a, Ma), h_rows = carve_f(a, R * Ha);
-    for (int br = 0; br < 2; ++br) {
+    for (int br = 0; br < nb; ++br) {
         v[br] = carve_f(a, R * A), dv[br] = carve_f(a, R * A);
         dec_tape[br].carve(a, int(R), Ha, Ha);
     }
@@ -84,7 +85,7 @@ void PolicyWork::carve(Arena &a, const PolicyDims &d, const LossConfig &c, const
     dcur_a = carve_f(a, Ma * Ha), du = carve_f(a, Mu * Hu), da = carve_f(a, Ma * Ha);
     denc = carve_f(a, size_t(T) * Ha), dZ = carve_f(a, size_t(K) * Hu);
     dst = carve_f(a, size_t(d.Sd)), dxt = carve_f(a, size_t(T) * A);
-    if (!a.counting() && !rank && c.n > 0) rank = rank_work_create(int(MK), Hu, c.n);
+    if (!a.counting() && !rank && c.n > 0 && MK > 0) rank = rank_work_create(int(MK), Hu, c.n);
 }
 
 bool policy_fits(const TrainSample *batch, int B, const PolicyLimits &lim) {
@@ -92,7 +93,7 @@ bool policy_fits(const TrainSample *batch, int B, const PolicyLimits &lim) {
     for (int b = 0; b < B; ++b) {
         const TrainSample &x = batch[b];
         if (x.n_text < 0 || x.n_text > lim.text || x.n_obs < 0 || x.n_obs > lim.obs ||
-            x.n_future < 1 || x.n_future > lim.future)
+            x.n_future < (lim.future > 0 ? 1 : 0) || x.n_future > lim.future)
             return false;
     }
     return true;
@@ -101,7 +102,8 @@ bool policy_fits(const TrainSample *batch, int B, const PolicyLimits &lim) {
 LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, const PolicyGrads &g,
                       const PolicyDims &d, const LossConfig &c, float *const *dframes,
                       PolicyWork &w, ThreadPool &pool, PolicyOutputs *outputs) {
-    const int Hu = d.Hu, Ha = d.Ha, K = d.K, T = d.T, A = d.A;
+    const int Hu = d.Hu, Ha = d.Ha, K = d.K, T = d.T, A = d.A, nb = d.branches();
+    const bool post = d.posterior();
     // ---- layout: slots, positions (restarting per sample), branch of each slot, one block of
     // the attention per sample
     int S = 0;
@@ -122,8 +124,8 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
         s.state = seg(1, c0, 0);
         s.q = seg(K, c0 + 1, 1);
         s.ap = seg(T, c0 + 1 + K, 1);
-        s.z = seg(K, c0 + 1, 2);
-        s.apost = seg(T, c0 + 1 + K, 2);
+        s.z = post ? seg(K, c0 + 1, 2) : -1;
+        s.apost = post ? seg(T, c0 + 1 + K, 2) : -1;
     }
     w.block[size_t(B)] = S;
     // Causal within a sample; the prior and posterior branches never see each other.
@@ -146,6 +148,7 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
         w.act_slot[size_t(Ma++)] = s.state;
         for (int i = s.q; i < s.q + K; ++i) w.und_slot[size_t(Mu++)] = i;
         for (int i = s.ap; i < s.ap + T; ++i) w.act_slot[size_t(Ma++)] = i;
+        if (!post) continue;
         for (int i = s.z; i < s.z + K; ++i) w.und_slot[size_t(Mu++)] = i;
         for (int i = s.apost; i < s.apost + T; ++i) w.act_slot[size_t(Ma++)] = i;
     }
@@ -164,10 +167,13 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
             copy_rows(urow(s.obs + i), x.frames + size_t(i) * Hu, size_t(Hu));
         for (int k = 0; k < K; ++k)
             copy_rows(urow(s.q + k), p.latents + size_t(k) * Hu, size_t(Hu));
-        ResamplerDims rd = d.resampler;
-        rd.Nf = x.n_future;
-        resampler_forward(w.Z.data(), x.future, p.resampler, rd, w.rs_tape[size_t(b)], w.rs, pool);
-        for (int k = 0; k < K; ++k) copy_rows(urow(s.z + k), &w.Z[size_t(k) * Hu], size_t(Hu));
+        if (post) {
+            ResamplerDims rd = d.resampler;
+            rd.Nf = x.n_future;
+            resampler_forward(w.Z.data(), x.future, p.resampler, rd, w.rs_tape[size_t(b)], w.rs,
+                              pool);
+            for (int k = 0; k < K; ++k) copy_rows(urow(s.z + k), &w.Z[size_t(k) * Hu], size_t(Hu));
+        }
         two_layer_forward(arow(s.state), x.state, p.state1, p.state2, 1, d.Sd, Ha, Ha,
                           w.st_tape[size_t(b)], pool);
         int32_t *bucket = &w.buckets[size_t(b) * T];
@@ -183,7 +189,7 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
                                w.enc_tape[size_t(b)], pool);
         for (int r = 0; r < T; ++r) {  // both branches see the same noisy actions and time
             copy_rows(arow(s.ap + r), &w.enc[size_t(r) * Ha], size_t(Ha));
-            copy_rows(arow(s.apost + r), &w.enc[size_t(r) * Ha], size_t(Ha));
+            if (post) copy_rows(arow(s.apost + r), &w.enc[size_t(r) * Ha], size_t(Ha));
         }
     }
 
@@ -233,7 +239,7 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
         return (br == 0 ? w.slots[size_t(b)].ap : w.slots[size_t(b)].apost) + r;
     };
     LossTerms lt{};
-    for (int br = 0; br < 2; ++br) {
+    for (int br = 0; br < nb; ++br) {
         for (int b = 0; b < B; ++b)
             for (int r = 0; r < T; ++r)
                 copy_rows(&w.h_rows[(size_t(b) * T + r) * Ha],
@@ -261,7 +267,8 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
             add(dst + size_t(rows[size_t(i)]) * Hu, src + size_t(i) * Hu, size_t(Hu));
     };
     // Gradients of the und stream's layer outputs from align / regularisers: the last Lb layers.
-    const int La = std::min(c.align_layers, d.L), Lb = int(w.dlayer.size());
+    // (A plain VLA has no latent rows: nothing to align or regularise.)
+    const int La = post ? std::min(c.align_layers, d.L) : 0, Lb = int(w.dlayer.size());
     for (Buf &x : w.dlayer) std::fill(x.data(), x.data() + MuH, 0.0f);
     for (int l = d.L - La; l < d.L; ++l) {
         float *dl = w.dlayer[size_t(l - (d.L - Lb))].data();
@@ -275,6 +282,7 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
         scatter_add(dl, w.gdq.data(), w.qrows), scatter_add(dl, w.gdz.data(), w.zrows);
     }
     for (const Span<int32_t> *rows : {&w.qrows, &w.zrows}) {
+        if (!post) break;
         float *dl = w.dlayer[size_t(Lb - 1)].data();
         gather(w.gq.data(), last_u, *rows);
         std::fill(w.gdq.data(), w.gdq.data() + MKH, 0.0f);
@@ -297,7 +305,7 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
 
     // ---- backward: decoder, final norm, MoT stack
     std::fill(w.dha.data(), w.dha.data() + size_t(Ma) * Ha, 0.0f);
-    for (int br = 0; br < 2; ++br) {
+    for (int br = 0; br < nb; ++br) {
         two_layer_backward(w.dh_rows.data(), w.dv[br].data(), p.dec1, p.dec2, g.dec1, g.dec2, R, Ha,
                            Ha, A, w.dec_tape[br], pool);
         for (int b = 0; b < B; ++b)
@@ -334,19 +342,21 @@ LossTerms policy_step(const TrainSample *batch, int B, const PolicyParams &p, co
         if (dframes)
             for (int i = 0; i < s.n_obs; ++i)
                 copy_rows(dframes[b] + size_t(i) * Hu, durow(s.obs + i), size_t(Hu));
-        for (int k = 0; k < K; ++k) {
-            if (g.latents) add(g.latents + size_t(k) * Hu, durow(s.q + k), size_t(Hu));
-            copy_rows(&w.dZ[size_t(k) * Hu], durow(s.z + k), size_t(Hu));
+        if (post) {
+            for (int k = 0; k < K; ++k) {
+                if (g.latents) add(g.latents + size_t(k) * Hu, durow(s.q + k), size_t(Hu));
+                copy_rows(&w.dZ[size_t(k) * Hu], durow(s.z + k), size_t(Hu));
+            }
+            ResamplerDims rd = d.resampler;
+            rd.Nf = x.n_future;
+            resampler_backward(nullptr, w.dZ.data(), p.resampler, g.resampler, rd,
+                               w.rs_tape[size_t(b)], w.rs, pool);
         }
-        ResamplerDims rd = d.resampler;
-        rd.Nf = x.n_future;
-        resampler_backward(nullptr, w.dZ.data(), p.resampler, g.resampler, rd, w.rs_tape[size_t(b)],
-                           w.rs, pool);
         two_layer_backward(w.dst.data(), darow(s.state), p.state1, p.state2, g.state1, g.state2, 1,
                            d.Sd, Ha, Ha, w.st_tape[size_t(b)], pool);
         for (int r = 0; r < T; ++r) {  // the encoder output fed both branches: gradients add
             copy_rows(&w.denc[size_t(r) * Ha], darow(s.ap + r), size_t(Ha));
-            add(&w.denc[size_t(r) * Ha], darow(s.apost + r), size_t(Ha));
+            if (post) add(&w.denc[size_t(r) * Ha], darow(s.apost + r), size_t(Ha));
         }
         action_encoder_backward(w.dxt.data(), w.denc.data(), p.enc1, p.enc2, p.enc3, g.enc1, g.enc2,
                                 g.enc3, T, A, Ha, w.enc_tape[size_t(b)], pool);

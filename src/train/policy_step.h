@@ -37,6 +37,10 @@ struct PolicyDims {
     int vocab = 0;  // token embedding rows
     float eps, theta;
     ResamplerDims resampler;  // K, Hu as above; Nf per sample below
+    // K = 0: a plain VLA (no latent queries, so no posterior branch to pair with them): one
+    // branch [a], the flow-matching loss alone, no resampler or future tokens.
+    bool posterior() const { return K > 0; }
+    int branches() const { return posterior() ? 2 : 1; }
 };
 struct LossConfig {
     float w_align = 1e-3f, w_norm = 1e-4f, w_rank = 1e-4f, tau = 1.0f;
@@ -70,7 +74,7 @@ struct LossTerms {
 };
 
 // The largest batch a PolicyWork is carved for: samples, and per sample text ids, context tokens
-// (n_obs) and future tokens (n_future).
+// (n_obs) and future tokens (n_future; 0 for a plain VLA, whose samples then carry none).
 struct PolicyLimits {
     int batch, text, obs, future;
 };

@@ -117,21 +117,21 @@ Status resolve(const bh07_train_params *in, const HParams &hp, bh07_train_params
     if (p->max_batch == 0) p->max_batch = 4;
     if (p->max_text == 0) p->max_text = hp.max_text_tokens;
     if (p->max_future == 0) p->max_future = std::max(1u, hp.n_views);
+    if (hp.n_latents == 0) p->max_future = 0, p->rank_dim = 0;  // a plain VLA: no posterior
     if (p->max_batch > 64 || p->max_text > BH07_MAX_TEXT_TOKENS || p->max_future > 64)
         return bad("max_batch 1 .. 64, max_text up to BH07_MAX_TEXT_TOKENS, max_future 1 .. 64");
     return Status::Ok();
 }
 
-// What the trainer computes: the paper's layout, latent queries, CLS and layer scale, pixel
-// shuffle 2; anything else is refused by name.
+// What the trainer computes: the paper's layout (a model without latent queries: the same
+// without them, a plain VLA), CLS and layer scale, pixel shuffle 2; anything else is refused by
+// name.
 Status check_trainable(const HParams &hp) {
     const std::vector<Segment> paper = {Segment::kText, Segment::kObs, Segment::kState,
                                         Segment::kLatents, Segment::kActions};
-    if (hp.n_latents == 0)
-        return make_error(BH07_ERR_INVALID_ARGUMENT,
-                          "the model has no latent queries: the posterior has nothing to pair "
-                          "with (train a Being-H0.7 model)");
-    if (hp.sequence != paper)
+    const std::vector<Segment> plain = {Segment::kText, Segment::kObs, Segment::kState,
+                                        Segment::kActions};
+    if (hp.sequence != paper && !(hp.n_latents == 0 && hp.sequence == plain))
         return make_error(BH07_ERR_UNSUPPORTED,
                           "the trainer runs the paper's sequence (text, "
                           "obs, state, latents, actions); this model has another template");
@@ -270,10 +270,14 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
         if (x.text_ids[i] < 0 || uint32_t(x.text_ids[i]) >= hp.llm.vocab_size)
             return bad("a token id lies outside the vocabulary");
     if (x.n_images != hp.n_views * hp.n_frames) return bad("n_images must be n_views * n_frames");
-    if (x.n_future < 1 || x.n_future > t->max_future)
-        return bad("n_future must lie in 1 .. the trainer's max_future");
-    if (!x.images || !x.future_images || !x.state || !x.actions)
-        return bad("images, future_images, state or actions is NULL");
+    if (t->max_future == 0) {  // a plain VLA: the future frames have no branch to go to
+        x.n_future = 0;
+    } else {
+        if (x.n_future < 1 || x.n_future > t->max_future)
+            return bad("n_future must lie in 1 .. the trainer's max_future");
+        if (!x.future_images) return bad("future_images is NULL");
+    }
+    if (!x.images || !x.state || !x.actions) return bad("images, state or actions is NULL");
     const size_t n = size_t(hp.chunk_len) * hp.action_dim;
     if (!finite_bounded(x.state, hp.state_dim) || !finite_bounded(x.actions, n))
         return bad("state or actions hold NaN/Inf or values over BH07_MAX_INPUT_MAGNITUDE");

@@ -119,8 +119,8 @@ std::vector<std::pair<std::string, Shape>> resampler_tensors(const ResamplerDims
 
 std::vector<std::pair<std::string, Shape>> policy_tensors(const PolicyDims &d, uint32_t vocab) {
     std::vector<std::pair<std::string, Shape>> t = {
-        {"language_model.model.embed_tokens.weight", {vocab, u(d.Hu)}},
-        {"latent_queries", {u(d.K), u(d.Hu)}}};
+        {"language_model.model.embed_tokens.weight", {vocab, u(d.Hu)}}};
+    if (d.posterior()) t.push_back({"latent_queries", {u(d.K), u(d.Hu)}});
     for (int l = 0; l < d.L; ++l)
         for (int e = 0; e < 2; ++e)
             for (auto &x : expert_tensors(l, e, d)) t.push_back(x);
@@ -143,7 +143,8 @@ std::vector<std::pair<std::string, Shape>> policy_tensors(const PolicyDims &d, u
              {"action_decoder.layer2.weight", {u(d.A), u(Ha)}},
              {"action_decoder.layer2.bias", {u(d.A)}}})
         t.push_back(x);
-    for (auto &x : resampler_tensors(d.resampler)) t.push_back(x);
+    if (d.posterior())
+        for (auto &x : resampler_tensors(d.resampler)) t.push_back(x);
     return t;
 }
 
@@ -181,6 +182,7 @@ bool declare_policy_params(ParamStore &store, const PolicyDims &d) {
 bool declare_params(ParamStore &store, const TrainDims &d) {
     for (auto &x : vision_tensors("", d.vision, d.policy.Hu)) store.add(x.first, x.second);
     for (auto &x : policy_tensors(d.policy, uint32_t(d.policy.vocab))) store.add(x.first, x.second);
+    if (!d.policy.posterior()) return store.plan();
     for (auto &x : vision_tensors(kFutureEncoderPrefix, d.vision, d.policy.Hu)) {
         Param &p = store.add(x.first, x.second);
         p.trainable = false, p.fixed = true;  // frozen, always: no gradient, no moments
@@ -196,7 +198,9 @@ void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, Policy
         *pgr = store.grad(t[i].first);
         ++i;
     };
-    next(&(*p).embed, &(*g).embed), next(&(*p).latents, &(*g).latents);
+    next(&(*p).embed, &(*g).embed);
+    (*p).latents = nullptr, (*g).latents = nullptr;
+    if (d.posterior()) next(&(*p).latents, &(*g).latents);
     for (int e = 0; e < 2; ++e) (*p).layers[e].clear(), (*g).layers[e].clear();
     for (int l = 0; l < d.L; ++l)
         for (int e = 0; e < 2; ++e) {
@@ -217,6 +221,7 @@ void bind_policy(ParamStore &store, const PolicyDims &d, PolicyParams *p, Policy
         next(&pr.first->w, &pr.second->w);
         next(&pr.first->b, &pr.second->b);
     }
+    if (!d.posterior()) return;
     next(&(*p).resampler.queries, &(*g).resampler.queries);
     (*p).resampler.blocks.resize(size_t(d.resampler.blocks));
     (*g).resampler.blocks.resize(size_t(d.resampler.blocks));
@@ -253,7 +258,7 @@ void Trainer::carve(Arena &a, int threads) {
     const int B = limits_.batch, T = v.T(), Hu = d_.policy.Hu;
     vtapes_.resize(size_t(B) * limits_.images);
     for (VisionTape &t : vtapes_) t.carve(a, v);
-    frozen_.carve(a, v);
+    if (d_.policy.posterior()) frozen_.carve(a, v);
     vscratch_.carve(a, v, threads);
     frames_ = carve_f(a, size_t(B) * limits_.images * T * Hu);
     dframes_ = carve_f(a, frames_.size());
@@ -276,8 +281,9 @@ bool Trainer::fits(const ImageSample *batch, int n) const {
     if (n < 1 || n > limits_.batch) return false;
     for (int b = 0; b < n; ++b) {
         const ImageSample &x = batch[b];
-        if (x.n_images < 0 || x.n_images > limits_.images || x.n_future < 1 ||
-            x.n_future > limits_.future || x.s.n_text < 0 || x.s.n_text > limits_.text)
+        if (x.n_images < 0 || x.n_images > limits_.images ||
+            x.n_future < (limits_.future > 0 ? 1 : 0) || x.n_future > limits_.future ||
+            x.s.n_text < 0 || x.s.n_text > limits_.text)
             return false;
     }
     return true;
@@ -285,7 +291,8 @@ bool Trainer::fits(const ImageSample *batch, int n) const {
 
 void Trainer::rebind() {
     bind_vision_params(store_, "", d_.vision, d_.policy.Hu, &vp_, &vg_);
-    bind_vision_params(store_, kFutureEncoderPrefix, d_.vision, d_.policy.Hu, &fp_, &fg_);
+    if (d_.policy.posterior())
+        bind_vision_params(store_, kFutureEncoderPrefix, d_.vision, d_.policy.Hu, &fp_, &fg_);
     bind_policy(store_, d_.policy, &pp_, &pg_);
     constexpr size_t kChunk = size_t(1) << 16;
     chunks_.clear();

@@ -8,6 +8,8 @@
 //   action_encoder.*, action_decoder.*, latent_queries     as the runtime's model/weights.cpp
 //   posterior.future_encoder.{vit_model,connector}.*      the frozen future encoder
 //   posterior.resampler.{queries, blocks.N.*, ln_out.*}   train/resampler.h
+// A model without latent queries trains as a plain VLA: no latent_queries, no posterior.*
+// tensors, no future frames (PolicyDims::posterior()).
 #pragma once
 
 #include <string>
@@ -46,6 +48,7 @@ struct ImageSample {
 // The largest batch the trainer is planned for.
 struct TrainLimits {
     int batch = 1, text = 0, images = 0, future = 1;  // samples; per sample: ids, images, future
+                                                      // (future 0: a plain VLA's)
 };
 
 // What the trainer holds, in bytes (printed before step 1).

@@ -114,10 +114,6 @@ int main(int argc, char **argv) {
     t = sentinel;
     CHECK(bh07_trainer_create(argv[2], &p, &t) == BH07_ERR_UNSUPPORTED && t == sentinel,
           "quantised model: %s", bh07_train_last_error());
-    CHECK(bh07_trainer_create(argv[3], &p, &t) == BH07_ERR_INVALID_ARGUMENT && t == sentinel,
-          "model without latents: %s", bh07_train_last_error());
-    CHECK(strstr(bh07_train_last_error(), "latent") != NULL, "message: %s",
-          bh07_train_last_error());
     CHECK(bh07_trainer_create("/nonexistent.gguf", &p, &t) == BH07_ERR_IO, "missing file");
     p.beta1 = 1.5f;
     CHECK(bh07_trainer_create(argv[1], &p, &t) == BH07_ERR_INVALID_ARGUMENT, "beta1 1.5");
@@ -468,6 +464,37 @@ int main(int argc, char **argv) {
     bh07_trainer_free(t);
     bh07_trainer_free(t2);
     bh07_trainer_free(NULL);
+
+    /* --- a model without latent queries trains as a plain VLA: the flow loss alone, no
+     * posterior tensors, future frames not read; its export has no latents either */
+    t = make(argv[3], 1);
+    make_batch(batch, g_info.n_views * g_info.n_frames);
+    batch[0].future_images = NULL, batch[0].n_future = 0;
+    batch[1].future_images = NULL, batch[1].n_future = 1000; /* not read */
+    CHECK(bh07_trainer_step(t, batch, 2, &l) == BH07_OK &&
+              bh07_trainer_step(t, batch, 2, &l2) == BH07_OK,
+          "plain VLA step: %s", bh07_trainer_last_error(t));
+    CHECK(isfinite(l.fm_prior) && l.fm_prior > 0 && l.total == l.fm_prior && l.fm_post == 0 &&
+              l.align == 0 && l.norm == 0 && l.rank == 0 && l2.fm_prior != l.fm_prior,
+          "plain VLA losses: total %g fm %g/%g align %g norm %g rank %g", l.total, l.fm_prior,
+          l.fm_post, l.align, l.norm, l.rank);
+    CHECK(bh07_trainer_param_size(t, "latent_queries", &n) == BH07_ERR_INVALID_ARGUMENT &&
+              bh07_trainer_param_size(t, "posterior.resampler.queries", &n) ==
+                  BH07_ERR_INVALID_ARGUMENT,
+          "a plain VLA holds latent or posterior tensors");
+    snprintf(path, sizeof(path), "%s/plain.gguf", argv[4]);
+    CHECK(bh07_trainer_export(t, path) == BH07_OK, "plain export: %s", bh07_trainer_last_error(t));
+    model = NULL;
+    CHECK(bh07_model_load(path, NULL, &model) == BH07_OK, "plain load: %s", bh07_last_error());
+    if (model) {
+        bh07_model_info info;
+        info.struct_size = sizeof(info);
+        CHECK(bh07_model_get_info(model, &info) == BH07_OK && info.n_latents == 0,
+              "plain export has latents");
+        bh07_model_free(model);
+    }
+    bh07_trainer_free(t);
+    make_batch(batch, g_info.n_views * g_info.n_frames);
 
     /* --- training-time RTC: a delayed prefix changes the flow loss; a bad delay is refused */
     bh07_train_params_init(&p);

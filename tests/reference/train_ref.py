@@ -13,15 +13,19 @@ x_t = (1 - t) eps + t a and bucket int(1000 t); the target is a - eps.
            (layer outputs, before the final norm)
   R_norm, R_rank: each the mean over the two branches of the last layer's latent states
            (all samples' K rows together; R_rank with the projection P [Hu, n])
+
+A model without latent queries is a plain VLA: one branch [a_prior] after the context, L = L_FM
+(prior) alone, no resampler (train_loss's resampler None), the other terms 0.
 """
 import math
 
 import torch
 
 
-def packed_layout(samples):
+def packed_layout(samples, posterior=True):
     """samples: list of dict(text=n, obs=n, K=n, T=n). Returns dict with per-sample slot lists,
-    positions, mask [S, S] (bool), und/act slot lists in row order."""
+    positions, mask [S, S] (bool), und/act slot lists in row order. posterior False: the plain
+    VLA's layout (no [Z; a_post])."""
     slots, pos, owner, branch = [], [], [], []  # branch: 0 context, 1 prior, 2 posterior
     out = []
     at = 0
@@ -36,7 +40,7 @@ def packed_layout(samples):
             at += n
             p += n
         c = p
-        for lat, act, br in (("q", "a_prior", 1), ("z", "a_post", 2)):
+        for lat, act, br in (("q", "a_prior", 1), ("z", "a_post", 2))[:2 if posterior else 1]:
             seg[lat] = list(range(at, at + s["K"]))
             pos += list(range(c, c + s["K"]))
             at += s["K"]
@@ -54,8 +58,8 @@ def packed_layout(samples):
     mask &= ~cross
     und, act = [], []
     for seg in out:
-        und += seg["text"] + seg["obs"] + seg["q"] + seg["z"]
-        act += seg["state"] + seg["a_prior"] + seg["a_post"]
+        und += seg["text"] + seg["obs"] + seg["q"] + seg.get("z", [])
+        act += seg["state"] + seg["a_prior"] + seg.get("a_post", [])
     und_order = sorted(und)
     act_order = sorted(act)
     return dict(samples=out, pos=torch.tensor(pos), mask=mask, S=S, und=und_order, act=act_order)
@@ -86,9 +90,11 @@ def train_loss(model, resampler, batch, w):
     eps [T, A], t (float), mask [T, A]); w: dict(align, norm, rank, tau, align_layers, P).
     Returns dict of loss terms and the total."""
     lm = model.language_model.model
-    shapes = [dict(text=len(b["text"]), obs=b["frames"].shape[0], K=model.latent_queries.shape[0],
-                   T=b["a"].shape[0]) for b in batch]
-    lay = packed_layout(shapes)
+    post = resampler is not None
+    K = model.latent_queries.shape[0] if post else 0
+    shapes = [dict(text=len(b["text"]), obs=b["frames"].shape[0], K=K, T=b["a"].shape[0])
+              for b in batch]
+    lay = packed_layout(shapes, post)
     und_rows, act_rows = {}, {}
     for b, seg in zip(batch, lay["samples"]):
         # Training-time RTC: the first `delay` rows are the known prefix, at t = 1, with no loss.
@@ -98,17 +104,17 @@ def train_loss(model, resampler, batch, w):
         x_t = (1 - t_rows) * b["eps"] + t_rows * b["a"]
         bucket = (t_rows[:, 0].double() * 1000).long()
         enc = model.action_encoder(x_t, bucket)
-        Z = resampler(b["future"])
         for s, row in zip(seg["text"], lm.embed_tokens(torch.tensor(b["text"]))):
             und_rows[s] = row
         for s, row in zip(seg["obs"], b["frames"]):
             und_rows[s] = row
-        for s, row in zip(seg["q"], model.latent_queries):
-            und_rows[s] = row
-        for s, row in zip(seg["z"], Z):
-            und_rows[s] = row
+        if post:
+            for s, row in zip(seg["q"], model.latent_queries):
+                und_rows[s] = row
+            for s, row in zip(seg["z"], resampler(b["future"])):
+                und_rows[s] = row
         act_rows[seg["state"][0]] = model.proprio_encoder_robot(b["state"][None])[0]
-        for key in ("a_prior", "a_post"):
+        for key in ("a_prior", "a_post")[:2 if post else 1]:
             for s, row in zip(seg[key], enc):
                 act_rows[s] = row
     xu = torch.stack([und_rows[s] for s in lay["und"]])
@@ -117,13 +123,17 @@ def train_loss(model, resampler, batch, w):
     urow = {s: r for r, s in enumerate(lay["und"])}
     arow = {s: r for r, s in enumerate(lay["act"])}
     v = {}
-    for key in ("a_prior", "a_post"):
+    for key in ("a_prior", "a_post")[:2 if post else 1]:
         rows = [arow[s] for seg in lay["samples"] for s in seg[key]]
         v[key] = model.action_decoder(ha[rows])
     u = torch.cat([b["a"] - b["eps"] for b in batch])
     m = torch.cat([b["mask"] * (torch.arange(b["a"].shape[0]) >= b.get("delay", 0))[:, None]
                    for b in batch])
     fm = {k: (m * (v[k] - u) ** 2).sum() / (m.sum() + 1e-8) for k in v}
+    if not post:
+        zero = torch.zeros(())
+        return dict(fm_prior=fm["a_prior"], fm_post=zero, align=zero, norm=zero, rank=zero,
+                    total=fm["a_prior"])
     qrows = [urow[s] for seg in lay["samples"] for s in seg["q"]]
     zrows = [urow[s] for seg in lay["samples"] for s in seg["z"]]
     L = w["align_layers"]

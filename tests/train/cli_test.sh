@@ -24,8 +24,6 @@ test -s "$work/ckpt/config.json" -a -s "$work/ckpt/model.safetensors" || { echo 
 grep -q "dropping unused tensor 'posterior." "$work/conv.txt" || { cat "$work/conv.txt"; exit 1; }
 "$train" --model "$work/ckpt" --data synthetic --steps 1 --quiet
 # refusals: a status line naming the problem, a non-zero exit
-if "$train" --model "$nolat" --data synthetic --steps 1 2> "$work/err.txt"; then exit 1; fi
-grep -q "no latent queries" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
 if "$train" --model "$model" --data synthetic --steps 1 --freeze no_such_tensor 2> "$work/err.txt"; then exit 1; fi
 grep -q "no trainable tensor matches 'no_such_tensor'" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
 if "$train" --model "$model" --data folder 2> "$work/err.txt"; then exit 1; fi
@@ -126,6 +124,21 @@ PY
   grep -q "demo_0: instruction: this model has no tokenizer" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
   "$train" --model "$model" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --map-set instruction=none \
     --steps 1 --quiet
+  # a model without latent queries: a plain VLA on the same demos, said so, exported without latents
+  "$train" --model "$nolat" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --map-set instruction=none \
+    --steps 2 --batch 2 --log "$work/plain.jsonl" --save "$work/plain_state.gguf" 2> "$work/plain.txt"
+  grep -q "no latent queries: a plain VLA" "$work/plain.txt" || { cat "$work/plain.txt"; exit 1; }
+  grep -q '"step": 2, .*"fm_post": 0, "align": 0, "norm": 0, "rank": 0,' "$work/plain.jsonl" ||
+    { cat "$work/plain.jsonl"; exit 1; }
+  "$train" export "$work/plain_state.gguf" "$work/plain.gguf"
+  PYTHONPATH="$(dirname "$0")" /usr/bin/python3 - "$work/plain.gguf" <<'PY' || exit 1
+import sys
+from gguf_meta import gguf_meta
+m = gguf_meta(sys.argv[1])
+k = [v for key, v in m.items() if key.endswith("latent.count")]
+assert k == [0], k
+print("plain VLA export: no latent queries")
+PY
 else
   echo "SKIP: recorded demonstrations (this bh07-train has no HDF5)"
 fi

@@ -459,19 +459,24 @@ def random_resampler(res):
         res.ln_out.weight.fill_(1.0)
 
 
-@pytest.mark.parametrize("preset,rtc", [("tiny", False), ("tiny", True), ("wide1", False)])
+@pytest.mark.parametrize("preset,rtc", [("tiny", False), ("tiny", True), ("wide1", False),
+                                        ("tiny-plain", False)])
 def test_packed_dual_branch_step_against_the_reference(preset, rtc):
     """Two packed samples through the whole policy step of tests/reference/train_ref.py (the
     tiny model with two MoT layers, or the wide widths with one, a one-block resampler, every
-    loss term on): the loss terms and every parameter's gradient, plus the frame tokens'
-    gradients for the vision backward. Bars: the issue's, 1e-4 on tiny and 1e-3 on wide-1."""
+    loss term on; or tiny without latent queries, the plain VLA's single branch): the loss terms
+    and every parameter's gradient, plus the frame tokens' gradients for the vision backward.
+    Bars: the issue's, 1e-4 on tiny and 1e-3 on wide-1."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
     from model import BeingH07, init_random
     from posterior import Resampler
     from presets import config_for
     from train_ref import train_loss
-    cfg = config_for("tiny" if preset == "tiny" else "wide")
+    plain = preset == "tiny-plain"
+    cfg = config_for("wide" if preset == "wide1" else "tiny")
+    if plain:
+        cfg["num_latent_queries"] = 0
     if preset == "wide1":
         cfg["llm_config"]["num_hidden_layers"] = cfg["vit_config"]["num_hidden_layers"] = 1
     model = BeingH07(cfg)
@@ -480,9 +485,10 @@ def test_packed_dual_branch_step_against_the_reference(preset, rtc):
     Hu, K, T, A, Sd = c["hidden_size"], cfg["num_latent_queries"], cfg["action_chunk_length"], \
         cfg["max_action_dim"], cfg["max_state_dim"]
     torch.manual_seed(1)
-    r_heads, r_Fr = (4, 96) if preset == "tiny" else (16, 2 * Hu)
-    res = Resampler(K, Hu, r_heads, r_Fr, 1)
-    random_resampler(res)
+    r_heads, r_Fr = (16, 2 * Hu) if preset == "wide1" else (4, 96)
+    res = None if plain else Resampler(K, Hu, r_heads, r_Fr, 1)
+    if res is not None:
+        random_resampler(res)
     rng = np.random.default_rng(14)
     batch = []
     for i, (n_text, n_obs, nf, t) in enumerate(((3, 4, 6, 0.37), (5, 8, 4, 0.81))):
@@ -499,10 +505,11 @@ def test_packed_dual_branch_step_against_the_reference(preset, rtc):
     w = dict(align=0.3, norm=0.2, rank=0.1, tau=tau, align_layers=min(2, c["num_hidden_layers"]), P=P)
     terms = train_loss(model, res, batch, w)
     terms["total"].backward()
-    assert float(terms["norm"]) > 0, "tau below every latent norm: R_norm would test nothing"
+    assert plain or float(terms["norm"]) > 0, "tau below every latent norm: R_norm would test nothing"
 
     params = {k: p for k, p in model.named_parameters()}
-    params.update({"posterior.resampler." + k: p for k, p in res.named_parameters()})
+    if res is not None:
+        params.update({"posterior.resampler." + k: p for k, p in res.named_parameters()})
     inputs = {k: p.detach().numpy() for k, p in params.items()}
     for i, b in enumerate(batch):
         inputs.update({f"text{i}": np.array(b["text"], np.int32), f"frames{i}": b["frames"].detach().numpy(),
@@ -524,7 +531,7 @@ def test_packed_dual_branch_step_against_the_reference(preset, rtc):
     for i, b in enumerate(batch):
         ref[f"dframes{i}"] = b["frames"].grad
     print("loss terms:", {k: round(float(v), 6) for k, v in terms.items()})
-    check("policy", dims, inputs, ref, bar=1e-4 if preset == "tiny" else 1e-3, per_tensor=False)
+    check("policy", dims, inputs, ref, bar=1e-3 if preset == "wide1" else 1e-4, per_tensor=False)
 
 
 def tiny_trainer_setup(seed=8):
