@@ -1,7 +1,7 @@
 // bh07-convert: official Being-H checkpoint (or a random preset) -> bh07 GGUF model file.
 //
 //   bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]
-//   bh07-convert --random micro|tiny|wide|full OUT.gguf [--seed N] [--type ...] [--layers N]
+//   bh07-convert --random micro|tiny|toy|wide|full OUT.gguf [--seed N] [--type ...] [--layers N]
 //   [--quiet]
 //
 // Type policy: tensors of one dimension (norm weights, biases, layer scales) always stay f32.
@@ -62,7 +62,7 @@ void usage() {
     std::fprintf(
         stderr,
         "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
-        "       bh07-convert --random micro|tiny|wide|full OUT.gguf [--seed N] [--type T]\n"
+        "       bh07-convert --random micro|tiny|toy|wide|full OUT.gguf [--seed N] [--type T]\n"
         "                    [--layers N] [--latents K] [--keep-f32 PATTERN]... [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
@@ -167,7 +167,8 @@ int main(int argc, char **argv) {
     Checkpoint ckpt;
     if (!preset.empty()) {
         if (!preset_hparams(preset, &hp)) {
-            std::fprintf(stderr, "bh07-convert: unknown preset '%s' (micro, tiny, wide, full)\n",
+            std::fprintf(stderr,
+                         "bh07-convert: unknown preset '%s' (micro, tiny, toy, wide, full)\n",
                          preset.c_str());
             return 2;
         }

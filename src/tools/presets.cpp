@@ -13,7 +13,7 @@ bool preset_hparams(const std::string &name, HParams *out) {
     hp.default_steps = 4;
     hp.vit.patch_size = 14;
     hp.llm.rope_theta = 1e6f;
-    if (name == "tiny") {
+    if (name == "tiny" || name == "toy") {
         hp.vit.image_size = 56;  // 4x4 patches -> 2x2 = 4 tokens per frame
         hp.vit.dim = 32;
         hp.vit.n_layers = 2;
@@ -33,6 +33,10 @@ bool preset_hparams(const std::string &name, HParams *out) {
         hp.n_views = 2;
         hp.n_frames = 2;
         hp.max_text_tokens = 16;
+        if (name == "toy") {  // examples/toy_task's policy: tiny with one camera and 8x8 patches
+            hp.vit.patch_size = 7;  // of 7 px -> 4x4 = 16 tokens per frame (a 4-token frame
+            hp.n_views = 1;         // hides the small moving balls from a tiny ViT)
+        }
     } else if (name == "micro") {  // the smallest whole model: seeds for the fuzzers
         hp.action_dim = hp.state_dim = 8;
         hp.vit.image_size = 28;  // 2x2 patches -> 1 token per frame

@@ -527,8 +527,9 @@ int main(int argc, char **argv) {
         train::ParamStore store;
         train::declare_params(store, d);
         if (!load_store(store)) return 1;
-        HParams hp;
-        preset_hparams("tiny", &hp);
+        HParams hp;  // the manifest's preset (tiny, or toy: one view, 7-pixel patches)
+        const json::Value *preset = man.get("preset");
+        preset_hparams(preset ? preset->str : "tiny", &hp);
         const std::string path = g_dir + "/exported.gguf";
         Status st = train::export_model(path, hp, store);
         std::unique_ptr<Model> model;
@@ -541,11 +542,11 @@ int main(int argc, char **argv) {
         }
         auto text = load<int32_t>("text0");
         auto state = load<float>("state0"), eps = load<float>("eps0");
-        auto rgb = load<uint8_t>("rgb");  // two W x H images, one per view
-        const uint32_t W = uint32_t(dim("imgW")), H = uint32_t(dim("imgH"));
+        auto rgb = load<uint8_t>("rgb");  // W x H images, one per view
+        const uint32_t W = uint32_t(dim("imgW")), H = uint32_t(dim("imgH")), V = hp.n_views;
         const size_t one = size_t(W) * H * 3;
         st = sess->push_tokens(text.data(), text.size());
-        for (uint32_t v = 0; st.ok() && v < 2; ++v)
+        for (uint32_t v = 0; st.ok() && v < V; ++v)
             st = sess->push_image(v, W, H, 0, rgb.data() + v * one);
         if (st.ok()) st = sess->push_state(state.data(), state.size());
         if (st.ok()) st = sess->forward_latents();
@@ -563,15 +564,15 @@ int main(int argc, char **argv) {
             return 1;
         }
         for (size_t i = 0; i < act.size(); ++i) act[i] -= eps[i];  // x1 - x0 = v at t = 0
-        // The trainer's prior branch: the runtime's preprocessing, its window (two frames per
-        // view, the oldest repeated, frame-major), t = 0 so x_t is the noise and the bucket 0.
+        // The trainer's prior branch: the runtime's preprocessing, its window (n_frames frames
+        // per view, the oldest repeated, frame-major), t = 0 so x_t is the noise and the bucket 0.
         Arena counting, arena;
         ResizeScratch rs;
         rs.plan(counting, hp.vit);
         arena.allocate(counting.used());
         rs.plan(arena, hp.vit);
-        std::vector<float> img[2];
-        for (int v = 0; v < 2; ++v) {
+        std::vector<std::vector<float>> img(V);
+        for (uint32_t v = 0; v < V; ++v) {
             img[v].resize(size_t(3) * hp.vit.image_size * hp.vit.image_size);
             preprocess_image(rgb.data() + size_t(v) * one, W, H, size_t(W) * 3, hp.vit, rs,
                              img[v].data());
@@ -585,17 +586,17 @@ int main(int argc, char **argv) {
         train::bind_vision_params(ps, "", d.vision, d.policy.Hu, &vp, &vg);
         const int T = d.vision.T(), Hu = d.policy.Hu;
         train::TrainSample x;
-        std::vector<float> ones(eps.size(), 1.0f), frames(size_t(4) * T * Hu);
+        const int n_img = int(V * hp.n_frames);
+        std::vector<float> ones(eps.size(), 1.0f), frames(size_t(n_img) * T * Hu);
         x.text = text.data(), x.n_text = int(text.size()), x.state = state.data();
         x.eps = eps.data(), x.a = eps.data(), x.t = 0.0f, x.mask = ones.data();
-        const int order[4] = {0, 1, 0, 1};
         train::VisionTape tape;
         train::VisionScratch vs;
         plan([&](Arena &a) { tape.carve(a, d.vision), vs.carve(a, d.vision, pool.size()); });
-        for (int i = 0; i < 4; ++i)
-            train::vision_forward(&frames[size_t(i) * T * Hu], img[order[i]].data(), vp, d.vision,
-                                  tape, vs, pool);
-        x.frames = frames.data(), x.n_obs = 4 * T;
+        for (int i = 0; i < n_img; ++i)  // frame-major: frame f of view v is image f * V + v
+            train::vision_forward(&frames[size_t(i) * T * Hu], img[size_t(i) % V].data(), vp,
+                                  d.vision, tape, vs, pool);
+        x.frames = frames.data(), x.n_obs = n_img * T;
         x.future = frames.data(), x.n_future = T;
         auto proj = load<float>("P");
         const train::LossConfig c = loss_config(man, proj.data());

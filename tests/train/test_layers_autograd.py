@@ -534,10 +534,10 @@ def test_packed_dual_branch_step_against_the_reference(preset, rtc):
     check("policy", dims, inputs, ref, bar=1e-3 if preset == "wide1" else 1e-4, per_tensor=False)
 
 
-def tiny_trainer_setup(seed=8):
-    """The tiny reference model, a one-block resampler and a frozen future encoder with random
-    weights, one batch of two samples with images, and the trainer's manifest: what the trainer
-    tests share."""
+def tiny_trainer_setup(seed=8, preset="tiny"):
+    """The tiny reference model (or toy: tiny with one view and 7-pixel patches), a one-block
+    resampler and a frozen future encoder with random weights, one batch of two samples with
+    images, and the trainer's manifest: what the trainer tests share."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
     from model import BeingH07, init_random
@@ -545,6 +545,8 @@ def tiny_trainer_setup(seed=8):
     from presets import config_for
     from train_ref import future_encoder
     cfg = config_for("tiny")
+    if preset == "toy":  # tools/presets.cpp's toy
+        cfg["vit_config"]["patch_size"], cfg["num_views"] = 7, 1
     model = BeingH07(cfg)
     # Seed 8: worst 3.4e-6. (Seed 7 ends at 8.6e-5 in the patch embedding, whose gradient
     # entries near zero Adam's normalisation turns into lr-sized steps either way: still within
@@ -638,16 +640,18 @@ def test_twenty_trainer_steps_follow_the_pytorch_reference():
         assert np.abs(got[sl] - want[sl]).max() <= lr * steps, k
 
 
-def test_an_exported_model_gives_the_runtime_the_trainers_answers():
+@pytest.mark.parametrize("preset", ["tiny", "toy"])
+def test_an_exported_model_gives_the_runtime_the_trainers_answers(preset):
     """bh07-train's export path: the trainer's tensors as a runtime GGUF (posterior dropped);
     bh07's session on it (its own preprocessing, window and sampler) against the trainer's prior
-    branch on the same inputs: latents and one velocity within 1e-5."""
-    model, res, fut, names, inputs, batch, dims, w = tiny_trainer_setup()
+    branch on the same inputs: latents, one velocity and a sampled chunk within 1e-5. On tiny
+    (two views) and on toy (one view, 7-pixel patches: the toy task's policy)."""
+    model, res, fut, names, inputs, batch, dims, w = tiny_trainer_setup(preset=preset)
     rng = np.random.default_rng(16)
     W, H = 61, 47
-    inputs["rgb"] = rng.integers(0, 256, size=(2, H, W, 3), dtype=np.uint8)
-    dims = dict(dims, imgW=W, imgH=H)
-    d = WORK / "export"
+    inputs["rgb"] = rng.integers(0, 256, size=(1 if preset == "toy" else 2, H, W, 3), dtype=np.uint8)
+    dims = dict(dims, imgW=W, imgH=H, preset=preset)
+    d = WORK / f"export_{preset}"
     d.mkdir(parents=True, exist_ok=True)
     for name, a in inputs.items():
         a.tofile(d / f"{name}.bin")
