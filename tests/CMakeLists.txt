@@ -244,7 +244,7 @@ if(TARGET bh07_data)
     LABELS "python")
 endif()
 
-# The intercept toy task: its baselines and its recorded demonstrations.
+# The intercept toy task: its baselines, its recorded demonstrations, the study at a toy size.
 set(BH07_TOY_DUMP "")
 if(TARGET bh07_dataset_dump)
   set(BH07_TOY_DUMP "$<TARGET_FILE:bh07_dataset_dump>")
@@ -252,5 +252,5 @@ endif()
 add_test(NAME toy_task
   COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/toy/test_toy_task.py)
 set_tests_properties(toy_task PROPERTIES
-  ENVIRONMENT "BH07_DATASET_DUMP=${BH07_TOY_DUMP};BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/toy_work;MPLBACKEND=Agg"
+  ENVIRONMENT "BH07_DATASET_DUMP=${BH07_TOY_DUMP};BH07_BUILD_DIR=${CMAKE_BINARY_DIR};BH07_WORKDIR=${CMAKE_CURRENT_BINARY_DIR}/toy_work;MPLBACKEND=Agg"
   LABELS "python")

@@ -1,9 +1,12 @@
 """Closed-loop episodes of the intercept task, the policy run by libbh07 through the Python
-binding (bindings/python/bh07.py): every step the frame (into every view) and the agent's
-position go in; every EXECUTE steps an action chunk comes out and its first rows are executed.
+binding (bindings/python/bh07.py): every step the frame window (into every view) and the
+agent's position go in; every EXECUTE steps an action chunk comes out and its first rows are
+executed. The window is the model's n_frames frames STRIDE steps apart, ending now (before the
+start: the first frame), as bh07-train's frame_stride cut them from the demos.
 Also the floor and ceiling: random actions and the scripted expert.
 
-  python3 evaluate.py MODEL.gguf [--episodes N] [--seed S] [--execute K] [--filmstrip OUT.png]
+  python3 evaluate.py MODEL.gguf [--episodes N] [--seed S] [--execute K] [--stride S]
+                     [--filmstrip OUT.png]
   python3 evaluate.py --baselines [--episodes N]"""
 import argparse
 import os
@@ -16,19 +19,21 @@ sys.path.insert(0, os.path.join(HERE, "..", "..", "bindings", "python"))
 import world as W  # noqa: E402
 
 
-def policy_episode(session, info, seed, execute, frames=None):
-    import bh07  # noqa: F401  (the session's module)
+def policy_episode(session, info, seed, execute, stride, frames=None):
     w = W.World(seed)
     session.reset()
     session.push_text(w.instruction)
     chunk, at = None, 0
     state = np.zeros(info.state_dim, np.float32)
+    seen = []
     while not w.done:
-        img = w.render()
+        seen.append(w.render())
         if frames is not None:
-            frames.append(img)
-        for v in range(info.n_views):
-            session.push_image(v, img)
+            frames.append(seen[-1])
+        for k in range(info.n_frames - 1, -1, -1):  # oldest first
+            img = seen[max(0, len(seen) - 1 - k * stride)]
+            for v in range(info.n_views):
+                session.push_image(v, img)
         state[:2] = w.state()
         session.push_state(state)
         if chunk is None or at >= execute:
@@ -39,7 +44,7 @@ def policy_episode(session, info, seed, execute, frames=None):
     return w.success
 
 
-def evaluate(model_path, episodes, seed, execute, filmstrip=None):
+def evaluate(model_path, episodes, seed, execute, filmstrip=None, stride=1):
     import bh07
     model = bh07.Model(model_path)
     info = model.info
@@ -47,7 +52,7 @@ def evaluate(model_path, episodes, seed, execute, filmstrip=None):
     with model.session(n_threads=1) as s:
         for i in range(episodes):
             frames = [] if (filmstrip and i == 0) else None
-            wins.append(policy_episode(s, info, seed + i, execute, frames))
+            wins.append(policy_episode(s, info, seed + i, execute, stride, frames))
             if frames is not None:
                 save_filmstrip(filmstrip, frames, f"{os.path.basename(model_path)}: "
                                f"{W.World(seed + i).instruction}, {'caught' if wins[-1] else 'missed'}")
@@ -83,6 +88,7 @@ def main():
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=10 ** 6)  # away from the demos' seeds
     ap.add_argument("--execute", type=int, default=4)
+    ap.add_argument("--stride", type=int, default=1, help="the mapping's frame_stride")
     ap.add_argument("--filmstrip")
     ap.add_argument("--baselines", action="store_true")
     args = ap.parse_args()
@@ -90,7 +96,7 @@ def main():
         for k, v in baselines(args.episodes, args.seed).items():
             print(f"{k:8s} {100 * v:5.1f} % of {args.episodes} episodes")
         return
-    rate = evaluate(args.model, args.episodes, args.seed, args.execute, args.filmstrip)
+    rate = evaluate(args.model, args.episodes, args.seed, args.execute, args.filmstrip, args.stride)
     print(f"{os.path.basename(args.model)}: {100 * rate:.1f} % of {args.episodes} episodes")
 
 

@@ -45,12 +45,12 @@ def expert_episode(seed):
                 success=w.success)
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("out")
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     eps = [expert_episode(args.seed * 100003 + i) for i in range(args.episodes)]
     write_demos(args.out, eps)
     steps = sum(len(e["actions"]) for e in eps)

@@ -1,13 +1,16 @@
 """The intercept toy task (examples/toy_task/): its floor and ceiling hold (the scripted expert
 nearly always catches the ball, chasing its current position mostly fails, random actions
 almost never succeed), the expert's demonstrations are valid episodes in the HDF5 layout, and
-bh07-train's reader takes them with the task's mapping (its dump tool: windows, statistics)."""
+bh07-train's reader takes them with the task's mapping (its dump tool: windows, statistics), and
+the study script runs end to end at a toy size."""
+import json
 import os
 import subprocess
 import sys
 
 import h5py
 import numpy as np
+import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "..", "examples", "toy_task"))
@@ -23,8 +26,8 @@ def test_floor_and_ceiling():
     b = evaluate.baselines(300, 10 ** 6)
     print({k: round(float(v), 3) for k, v in b.items()})
     assert b["expert"] >= 0.97, b
-    assert b["chase"] <= 0.45, b  # anticipation is what wins
-    assert b["random"] <= 0.13, b
+    assert b["chase"] <= 0.05, b  # anticipation is what wins
+    assert b["random"] <= 0.10, b
 
 
 def test_world_rules():
@@ -34,10 +37,15 @@ def test_world_rules():
     assert img.shape == (W.SIDE, W.SIDE, 3) and img.dtype == np.uint8
     for c, rgb in W.COLORS.items():
         assert (img.reshape(-1, 3) == rgb).all(1).any(), f"no {c} pixels"
-    for _ in range(200):  # balls stay inside the square
-        for c in w.balls:
-            w.balls[c] = list(W.bounce(*w.balls[c]))
-            assert (0 <= w.balls[c][0]).all() and (w.balls[c][0] <= 1).all()
+    for _ in range(200):  # balls keep their orbits, inside the square, at BALL_SPEED a step
+        before = {c: w.position(c) for c in W.COLORS}
+        w.step([0, 0])
+        w.done = False
+        for c in W.COLORS:
+            p = w.position(c)
+            assert (0 <= p).all() and (p <= 1).all()
+            assert abs(np.linalg.norm(p - W.CENTER) - w.orbits[c][0]) < 1e-9
+            assert abs(np.linalg.norm(p - before[c]) - W.BALL_SPEED) < 2e-3  # a chord of the arc
 
 
 def test_recorded_demos_are_readable():
@@ -56,12 +64,42 @@ def test_recorded_demos_are_readable():
     if not DUMP:
         print("SKIP: the reader check (BH07_DATASET_DUMP unset: no HDF5 in this build)")
         return
-    # the tiny model's shape: 2 views, 2 frames, chunk 8, 200 action and state slots
+    # the toy model's shape: 1 view, 2 frames, chunk 8, 200 action and state slots
     r = subprocess.run([DUMP, path, os.path.join(HERE, "..", "..", "examples", "toy_task", "mapping.txt"),
-                        "2", "2", "8", "200", "200", WORK, "0"], capture_output=True, text=True)
+                        "1", "2", "8", "200", "200", WORK, "0"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     stats = open(os.path.join(WORK, "stats.txt")).read().split("\n")
     steps = sum(len(e["actions"]) for e in eps)
     assert stats[0] == f"windows {steps} demos 12"
     assert sum(1 for l in stats if l.startswith("action ")) == 2
     assert sum(1 for l in stats if l.startswith("state ")) == 2
+
+
+def test_the_study_runs_end_to_end():
+    """examples/toy_task/study.py at a toy size: demos recorded, the three variants converted,
+    trained, exported and run in closed loop through libbh07, the table and figures written,
+    each variant's log with its own terms (the plain VLA's posterior terms zero, H0.7's not, and
+    no_align's alignment untrained)."""
+    build = os.environ.get("BH07_BUILD_DIR", "")
+    if not DUMP or not build:
+        pytest.skip("the study needs bh07-train with HDF5 (BH07_DATASET_DUMP, BH07_BUILD_DIR unset)")
+    pytest.importorskip("matplotlib", reason="python3-matplotlib draws the study's figures")
+    out = os.path.join(WORK, "study")
+    r = subprocess.run([sys.executable, os.path.join(HERE, "..", "..", "examples", "toy_task", "study.py"),
+                        "--build", build, "--out", out, "--seeds", "1", "--steps", "20",
+                        "--episodes", "3", "--demos", "12", "--retrain"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    table = open(os.path.join(out, "study.md")).read()
+    for row in ("| h07 |", "| plain |", "| no_align |", "| random actions |", "| scripted expert |"):
+        assert row in table, table
+    for png in ("losses.png", "filmstrip_h07.png", "filmstrip_plain.png", "filmstrip_no_align.png"):
+        with open(os.path.join(out, png), "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n", png
+    logs = {v: [json.loads(l) for l in open(os.path.join(out, f"{v}_s1.jsonl"))]
+            for v in ("h07", "plain", "no_align")}
+    assert all(len(x) == 20 for x in logs.values())
+    assert all(l["fm_post"] == 0 and l["align"] == 0 for l in logs["plain"])
+    assert all(l["fm_post"] > 0 and l["align"] > 0 for l in logs["h07"])
+    # w_align 0: the alignment term is still measured but trains nothing, so it differs from h07's
+    assert logs["no_align"][-1]["align"] != logs["h07"][-1]["align"]
