@@ -40,8 +40,10 @@ if [ ! -f "$policy" ]; then
   ./build-demo/bh07-convert --random toy "$out/init.gguf" --seed 1 --quiet \
     --tokenizer tests/fixtures/qwen3_296.tokenizer.json
   rm -f "$out/steps.jsonl"
+  # One compute thread: this model is too small to gain from a second one (on a 2-core Xeon,
+  # 15.2 steps/s with 1 against 10.3 with 2), and the data loader's thread takes the other core.
   ./build-demo/bh07-train --model "$out/init.gguf" --data "hdf5:$out/demos.hdf5" \
-    --map $toy/mapping.txt --steps "$steps" --batch 16 --lr 1e-3 --threads "$(nproc)" \
+    --map $toy/mapping.txt --steps "$steps" --batch 16 --lr 1e-3 --threads 1 \
     --log "$out/steps.jsonl" --save "$out/state.gguf" 2>&1 | awk 'NR <= 4 || /step [0-9]*000\// || /saved/'
   ./build-demo/bh07-train export "$out/state.gguf" "$policy"
 fi
