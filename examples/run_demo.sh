@@ -49,5 +49,5 @@ if [ ! -f "$policy" ]; then
 fi
 BH07_LIBRARY=build-demo/libbh07.so.1 /usr/bin/python3 $toy/evaluate.py "$policy" --episodes 100 \
   --filmstrip "$out/rollout.png"
-/usr/bin/python3 $toy/evaluate.py --baselines --episodes 100
+/usr/bin/python3 $toy/evaluate.py --baselines --episodes 1000  # cheap: a tighter floor and ceiling
 echo "filmstrip of the first episode: $out/rollout.png"
