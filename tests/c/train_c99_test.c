@@ -87,6 +87,24 @@ static int same_param(bh07_trainer *a, bh07_trainer *b, const char *name) {
     return same;
 }
 
+/* Exports t to DIR/NAME, loads it in the runtime and checks its latent count. */
+static void check_export(bh07_trainer *t, const char *dir, const char *name, uint32_t n_latents) {
+    char path[1024];
+    bh07_model *model = NULL;
+    snprintf(path, sizeof(path), "%s/%s", dir, name);
+    CHECK(bh07_trainer_export(t, path) == BH07_OK, "export %s: %s", name,
+          bh07_trainer_last_error(t));
+    CHECK(bh07_model_load(path, NULL, &model) == BH07_OK, "runtime load of %s: %s", name,
+          bh07_last_error());
+    if (model) {
+        bh07_model_info info;
+        info.struct_size = sizeof(info);
+        CHECK(bh07_model_get_info(model, &info) == BH07_OK && info.n_latents == n_latents,
+              "%s: %u latents, expected %u", name, info.n_latents, n_latents);
+        bh07_model_free(model);
+    }
+}
+
 int main(int argc, char **argv) {
     bh07_model *model = NULL;
     bh07_trainer *t, *t2, *t3, *sentinel = (bh07_trainer *)&g_pass;
@@ -450,17 +468,7 @@ int main(int argc, char **argv) {
     }
 
     /* --- export: a model the runtime loads, with the trained latent queries */
-    snprintf(path, sizeof(path), "%s/exported.gguf", argv[4]);
-    CHECK(bh07_trainer_export(t, path) == BH07_OK, "export: %s", bh07_trainer_last_error(t));
-    model = NULL;
-    CHECK(bh07_model_load(path, NULL, &model) == BH07_OK, "runtime load: %s", bh07_last_error());
-    if (model) {
-        bh07_model_info info;
-        info.struct_size = sizeof(info);
-        CHECK(bh07_model_get_info(model, &info) == BH07_OK && info.n_latents == g_info.n_latents,
-              "exported info");
-        bh07_model_free(model);
-    }
+    check_export(t, argv[4], "exported.gguf", g_info.n_latents);
     bh07_trainer_free(t);
     bh07_trainer_free(t2);
     bh07_trainer_free(NULL);
@@ -482,17 +490,7 @@ int main(int argc, char **argv) {
               bh07_trainer_param_size(t, "posterior.resampler.queries", &n) ==
                   BH07_ERR_INVALID_ARGUMENT,
           "a plain VLA holds latent or posterior tensors");
-    snprintf(path, sizeof(path), "%s/plain.gguf", argv[4]);
-    CHECK(bh07_trainer_export(t, path) == BH07_OK, "plain export: %s", bh07_trainer_last_error(t));
-    model = NULL;
-    CHECK(bh07_model_load(path, NULL, &model) == BH07_OK, "plain load: %s", bh07_last_error());
-    if (model) {
-        bh07_model_info info;
-        info.struct_size = sizeof(info);
-        CHECK(bh07_model_get_info(model, &info) == BH07_OK && info.n_latents == 0,
-              "plain export has latents");
-        bh07_model_free(model);
-    }
+    check_export(t, argv[4], "plain.gguf", 0);
     bh07_trainer_free(t);
     make_batch(batch, g_info.n_views * g_info.n_frames);
 
