@@ -92,6 +92,8 @@ def main():
     ap.add_argument("--filmstrip")
     ap.add_argument("--baselines", action="store_true")
     args = ap.parse_args()
+    if args.stride < 1 or args.execute < 1 or args.episodes < 1:
+        ap.error("--stride, --execute and --episodes must be at least 1")
     if args.baselines or not args.model:
         for k, v in baselines(args.episodes, args.seed).items():
             print(f"{k:8s} {100 * v:5.1f} % of {args.episodes} episodes")

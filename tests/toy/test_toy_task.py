@@ -103,3 +103,10 @@ def test_the_study_runs_end_to_end():
     assert all(l["fm_post"] > 0 and l["align"] > 0 for l in logs["h07"])
     # w_align 0: the alignment term is still measured but trains nothing, so it differs from h07's
     assert logs["no_align"][-1]["align"] != logs["h07"][-1]["align"]
+
+
+@pytest.mark.parametrize("flag", ["--stride", "--execute", "--episodes"])
+def test_evaluate_refuses_counts_below_one(flag):
+    r = subprocess.run([sys.executable, os.path.join(HERE, "..", "..", "examples", "toy_task", "evaluate.py"),
+                        "--baselines", flag, "0"], capture_output=True, text=True)
+    assert r.returncode == 2 and "must be at least 1" in r.stderr, r.stderr
