@@ -130,6 +130,9 @@ PY
   grep -q "no latent queries: a plain VLA" "$work/plain.txt" || { cat "$work/plain.txt"; exit 1; }
   grep -q '"step": 2, .*"fm_post": 0, "align": 0, "norm": 0, "rank": 0,' "$work/plain.jsonl" ||
     { cat "$work/plain.jsonl"; exit 1; }
+  "$train" --resume "$work/plain_state.gguf" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" \
+    --map-set instruction=none --steps 3 --batch 2 --log "$work/plain.jsonl" --quiet
+  grep -q '"step": 3, .*"fm_post": 0,' "$work/plain.jsonl" || { cat "$work/plain.jsonl"; exit 1; }
   "$train" export "$work/plain_state.gguf" "$work/plain.gguf"
   PYTHONPATH="$(dirname "$0")" /usr/bin/python3 - "$work/plain.gguf" <<'PY' || exit 1
 import sys
