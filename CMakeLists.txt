@@ -60,14 +60,18 @@ set(BH07_SOURCES
   src/model/weights.cpp
   src/model/tensor_names.cpp
   src/model/model.cpp
+  src/model/embodiment.cpp
   src/model/image_preprocess.cpp
   src/model/vision.cpp
   src/model/heads.cpp
   src/model/mpg.cpp
   src/model/mot.cpp
   src/session/session.cpp
+  src/session/chunker.cpp
   src/session/work_estimate.cpp
   src/api/bh07_api.cpp
+  src/api/bh07_embodiment_api.cpp
+  src/api/bh07_chunker_api.cpp
 )
 
 # One object library feeds both the shared and the static library.
@@ -230,7 +234,8 @@ if(BH07_BUILD_TOOLS)
     src/tools/checkpoint.cpp
     src/tools/presets.cpp
     src/tools/tokenizer_json.cpp
-    src/tools/official_prompt.cpp)
+    src/tools/official_prompt.cpp
+    src/tools/embodiment_json.cpp)
   target_link_libraries(bh07-convert PRIVATE bh07_objects bh07_json)
   target_compile_options(bh07-convert PRIVATE ${BH07_WARNINGS})
   add_executable(bh07-eval-quant src/tools/eval_quant_main.cpp)

@@ -84,8 +84,9 @@ typedef enum bh07_status {
     BH07_ERR_CAPACITY = 6, /* exceeds a session maximum (tokens, frames)                    */
     BH07_ERR_STATE = 7,    /* call out of order, e.g. sampling before a latent forward      */
     BH07_ERR_INTERNAL = 8,
-    BH07_ERR_NUMERIC = 9 /* appended in ABI 1: a frame encoding, hidden state, velocity or
-                          * action came out NaN/Inf (nothing non-finite is ever returned) */
+    BH07_ERR_NUMERIC = 9,   /* appended in ABI 1: a frame encoding, hidden state, velocity or
+                             * action came out NaN/Inf (nothing non-finite is ever returned) */
+    BH07_ERR_NOT_FOUND = 10 /* appended in ABI 1: no embodiment of that name in the model */
 } bh07_status;
 
 /* Sizes this build accepts. A model file beyond any of them fails bh07_model_load with
@@ -94,13 +95,13 @@ typedef enum bh07_status {
  * 2 views x 4 frames x 64 tokens, T = 20, K = 16, 28 layers, widths 2048 / 1024) and keep every
  * size product inside 64 bits with room to spare. bh07_session_plan tells what a model within
  * them costs, so a caller can refuse it before paying. */
-#define BH07_MAX_VIEWS 16           /* cameras                                                */
-#define BH07_MAX_FRAMES 32          /* H: frames per view in the window                        */
-#define BH07_MAX_IMAGE_SIZE 1024    /* model input side in pixels                              */
-#define BH07_MAX_FRAME_PATCHES 4096 /* vision patches per frame ((image_size / patch)^2)        */
-#define BH07_MAX_OBS_TOKENS 16384   /* tokens of the whole observation window                  */
-#define BH07_MAX_TEXT_TOKENS 8192   /* instruction capacity of a session                        */
-#define BH07_TEXT_BYTES_PER_TOKEN 16 /* push_text takes 16 bytes of text per instruction token   */
+#define BH07_MAX_VIEWS 16            /* cameras                                                */
+#define BH07_MAX_FRAMES 32           /* H: frames per view in the window                        */
+#define BH07_MAX_IMAGE_SIZE 1024     /* model input side in pixels                              */
+#define BH07_MAX_FRAME_PATCHES 4096  /* vision patches per frame ((image_size / patch)^2)        */
+#define BH07_MAX_OBS_TOKENS 16384    /* tokens of the whole observation window                  */
+#define BH07_MAX_TEXT_TOKENS 8192    /* instruction capacity of a session                        */
+#define BH07_TEXT_BYTES_PER_TOKEN 16 /* push_text takes 16 bytes of text per instruction token */
 #define BH07_MAX_TOKENIZE_BYTES 131072 /* bh07_tokenize input (BH07_MAX_TEXT_TOKENS * 16)       */
 #define BH07_MAX_SEQUENCE 32768     /* every slot of the planned sequence together              */
 #define BH07_MAX_CHUNK 1024         /* T: actions per chunk                                     */
@@ -115,6 +116,8 @@ typedef enum bh07_status {
 #define BH07_MAX_STEPS 1000         /* denoising steps of one bh07_sample_actions               */
 #define BH07_MAX_THREADS 256        /* threads of one session                                   */
 #define BH07_MAX_IMAGE_SIDE 16384   /* a camera frame's width and height, in pixels             */
+#define BH07_MAX_EMBODIMENTS 64     /* embodiments in one model file                            */
+#define BH07_MAX_EMBODIMENT_NAME 64 /* bytes of an embodiment's name                            */
 /* Largest magnitude accepted in a state, noise or prefix value (inputs are normalised). */
 #define BH07_MAX_INPUT_MAGNITUDE 1e6f
 
@@ -400,6 +403,207 @@ BH07_API void bh07_sample_params_init(bh07_sample_params *params);
  * then untouched, and the cached context stays usable). Actions returned with OK are finite. */
 BH07_API bh07_status bh07_sample_actions(bh07_session *session, const bh07_sample_params *params,
                                          float *out_actions, size_t n);
+
+/* ---------------------------------------------------------------------------------------------
+ * Embodiments: a robot's native state and action vectors, mapped and normalised inside the
+ * library (appended in ABI 1).
+ *
+ * A model file may carry up to BH07_MAX_EMBODIMENTS embodiments (bh07-convert --embodiment, or
+ * bh07-train from its dataset). Each maps native state dimension i to unified slot
+ * state_slots[i] after normalising it, and native action dimension j from unified slot
+ * action_slots[j] after denormalising it; the mapped action slots are its action mask. The
+ * normalisation modes are Being-H0.5's (the README has the formulas):
+ *   IDENTITY  x                           lo, hi unused
+ *   MIN_MAX   2 (x - min) / (max - min) - 1, 0 where min == max     lo = min, hi = max
+ *   Q99       the same with q01/q99, clamped to [-1, 1]              lo = q01, hi = q99
+ *   MEAN_STD  (x - mean) / std, x where std == 0                      lo = mean, hi = std
+ *   BINARY    x > 0.5 ? 1 : 0 (both ways)                             lo, hi unused
+ * Unified slots no native dimension maps to are zero in the state the model sees.
+ * ------------------------------------------------------------------------------------------- */
+
+typedef enum bh07_norm_mode {
+    BH07_NORM_IDENTITY = 0,
+    BH07_NORM_MIN_MAX = 1,
+    BH07_NORM_Q99 = 2,
+    BH07_NORM_MEAN_STD = 3,
+    BH07_NORM_BINARY = 4
+} bh07_norm_mode;
+
+typedef struct bh07_embodiment_info {
+    uint32_t struct_size;         /* caller sets sizeof(bh07_embodiment_info)               */
+    const char *name;             /* lives as long as the model                              */
+    uint32_t state_dim;           /* native state values (bh07_context_push_native_state)    */
+    uint32_t action_dim;          /* native action values per row (bh07_sample_native_actions) */
+    const uint32_t *state_slots;  /* [state_dim]: the unified slot of each native state value */
+    const uint32_t *action_slots; /* [action_dim]: the unified slot of each native action value */
+    const uint8_t *state_modes;   /* [state_dim]: bh07_norm_mode of each                     */
+    const uint8_t *action_modes;  /* [action_dim]                                            */
+    const float *state_lo, *state_hi;   /* [state_dim]: the two statistics (see above)      */
+    const float *action_lo, *action_hi; /* [action_dim]                                     */
+} bh07_embodiment_info;
+#define BH07_EMBODIMENT_INFO_MIN_SIZE \
+    (offsetof(bh07_embodiment_info, action_hi) + sizeof(const float *))
+
+/* Embodiments in the model (0 when it has none, or for NULL). */
+BH07_API uint32_t bh07_model_n_embodiments(const bh07_model *model);
+/* Fills *out_info for embodiment `index`; its arrays live as long as the model. INVALID_ARGUMENT
+ * for NULL or index >= bh07_model_n_embodiments. */
+BH07_API bh07_status bh07_model_get_embodiment(const bh07_model *model, uint32_t index,
+                                               bh07_embodiment_info *out_info);
+/* The index of the embodiment called name. NOT_FOUND (the message lists the model's names). */
+BH07_API bh07_status bh07_model_find_embodiment(const bh07_model *model, const char *name,
+                                                uint32_t *out_index);
+/* The mapping alone, for callers that keep to the unified calls and for tests: any thread, no
+ * allocation. state: n_native == state_dim of the embodiment, n_unified == the model's state_dim;
+ * actions: rows of the embodiment's action_dim in, rows of the model's action_dim out (or back),
+ * the row counts equal. Unmapped unified slots are written as zero. INVALID_ARGUMENT for NULL, a
+ * wrong length or a NaN/Inf value; NUMERIC if a result is not finite (out then untouched). */
+BH07_API bh07_status bh07_embodiment_state_to_unified(const bh07_model *model, uint32_t index,
+                                                      const float *native, size_t n_native,
+                                                      float *unified, size_t n_unified);
+BH07_API bh07_status bh07_embodiment_actions_to_unified(const bh07_model *model, uint32_t index,
+                                                        const float *native, size_t n_native,
+                                                        float *unified, size_t n_unified);
+BH07_API bh07_status bh07_embodiment_actions_to_native(const bh07_model *model, uint32_t index,
+                                                       const float *unified, size_t n_unified,
+                                                       float *native, size_t n_native);
+
+/* Chooses the embodiment the native calls below use (NULL or "": none, the default). NOT_FOUND
+ * for a name the model lacks (the message lists its names); the previous choice then stays.
+ * Changing it does not touch the context: push a native state again before the next forward. */
+BH07_API bh07_status bh07_session_set_embodiment(bh07_session *session, const char *name);
+/* bh07_context_push_state from the embodiment's native state (n == its state_dim): normalised
+ * into its slots, zeros elsewhere. STATE without an embodiment; INVALID_ARGUMENT for a wrong n, a
+ * NaN/Inf value, or one that normalises beyond BH07_MAX_INPUT_MAGNITUDE. No allocation. */
+BH07_API bh07_status bh07_context_push_native_state(bh07_session *session, const float *state,
+                                                    size_t n);
+/* bh07_sample_actions in native units: n == chunk_len * the embodiment's action_dim, one row per
+ * step, each value denormalised from its slot. params->noise stays unified (chunk_len *
+ * action_dim of the model); params->prefix is native (prefix_len rows of the embodiment's
+ * action_dim), normalised into its slots (zeros elsewhere) and inpainted as in
+ * bh07_sample_actions. STATE without an embodiment or a forward; NUMERIC if a denormalised value
+ * overflows. Otherwise as bh07_sample_actions; no allocation. */
+BH07_API bh07_status bh07_sample_native_actions(bh07_session *session,
+                                                const bh07_sample_params *params,
+                                                float *out_actions, size_t n);
+
+/* ---------------------------------------------------------------------------------------------
+ * Asynchronous chunking (appended in ABI 1): universal asynchronous chunking (UAC) over a
+ * session. A control thread pops one action per robot tick; an inference thread (the caller's,
+ * through bh07_chunker_step, or the chunker's own, bh07_chunker_start) refills the buffer when
+ * it runs low, each new chunk inpainted over the actions the robot executes meanwhile.
+ *
+ * One cycle: the chunker notes the tick c0 (pops so far) and estimates the delay d in ticks (the
+ * 90th percentile of the last latency_window cycle latencies over control_period_ns, rounded up;
+ * the first cycle's latency is not trusted and only stands in until a second exists); it takes
+ * the next min(d, buffered, max_delay, chunk_len - 1) committed actions as the prefix, calls
+ * observe (push the newest images and state), runs bh07_forward_latents and
+ * bh07_sample_actions with that prefix and the seed `seed + chunk index`, and publishes the
+ * chunk. Row j of a chunk is for tick c0 + j: the control thread switches to it at its next pop
+ * and skips the rows of ticks already executed. Committed actions are never rewritten (the
+ * sampler returns inpainted rows exactly; the chunker checks and counts any that are not).
+ *
+ * Threading: bh07_chunker_pop is wait-free (no lock, no system call, no allocation) and may run
+ * on its own thread concurrently with the inference side. Everything else is for one thread (the
+ * inference side's), except bh07_chunker_get_stats (any thread). The session belongs to the
+ * chunker while it lives: touch it only inside observe. Free the chunker before its session.
+ * ------------------------------------------------------------------------------------------- */
+
+typedef struct bh07_chunker bh07_chunker;
+
+/* Pushes the newest observation into the session (images, state or native state, the
+ * instruction when it changed), on the inference thread, at the start of each cycle. Any status
+ * other than BH07_OK abandons the cycle (counted in failed_cycles). */
+typedef bh07_status (*bh07_chunker_observe_fn)(bh07_session *session, void *user_data);
+/* A monotonic time in nanoseconds. The chunker reads it exactly twice per cycle, at its start
+ * and at its end (after sampling, before publishing); a simulation may advance its time there. */
+typedef uint64_t (*bh07_chunker_clock_fn)(void *user_data);
+
+typedef struct bh07_chunk_telemetry {
+    uint32_t struct_size;
+    uint32_t delay_estimate; /* d before clamping, in ticks                                    */
+    uint64_t chunk;          /* this chunk's index, from 0                                      */
+    uint64_t start_tick;     /* c0: the tick of row 0 (the observation's tick)                  */
+    uint32_t buffered;       /* committed rows left at c0                                       */
+    uint32_t prefix_len;     /* rows inpainted                                                  */
+    uint32_t consumed;       /* ticks popped while the cycle ran (its rows are skipped)         */
+    uint32_t rewrites;       /* prefix rows that came out different (0: inpainting is exact)    */
+    uint64_t latency_ns;     /* the cycle, observe to publish                                    */
+    uint64_t underruns;      /* pops that held the last action, all so far                       */
+    const float *rows;       /* chunk_len rows of the width bh07_chunker_pop returns, valid
+                              * during the callback only                                          */
+} bh07_chunk_telemetry;
+/* After each published chunk, on the inference thread. */
+typedef void (*bh07_chunker_chunk_fn)(const bh07_chunk_telemetry *telemetry, void *user_data);
+
+typedef struct bh07_chunker_params {
+    uint32_t struct_size;
+    uint32_t refill_threshold;  /* start a cycle when at most this many rows remain; 0: the larger
+                                 * of chunk_len / 2 and 2 * delay estimate + 2, at most
+                                 * chunk_len - 1  */
+    uint64_t control_period_ns; /* the robot's tick, e.g. 20000000 for 50 Hz (required)         */
+    uint32_t max_delay;         /* largest prefix (the delay the model was trained for);
+                                 * 0: chunk_len / 2                                               */
+    uint32_t latency_window;    /* latencies the estimate looks at; 0: 16 (at most 1024)         */
+    uint32_t num_steps;         /* denoising steps; 0: the model's default                       */
+    uint32_t native;            /* 1: pop the session embodiment's native actions; 0: unified   */
+    uint64_t seed;              /* chunk i samples with seed + i                                 */
+    bh07_chunker_observe_fn observe; /* required                                                */
+    void *observe_user_data;
+    bh07_chunker_clock_fn clock; /* NULL: CLOCK_MONOTONIC                                    */
+    void *clock_user_data;
+    bh07_chunker_chunk_fn on_chunk; /* optional                                                */
+    void *on_chunk_user_data;
+} bh07_chunker_params;
+#define BH07_CHUNKER_PARAMS_MIN_SIZE \
+    (offsetof(bh07_chunker_params, on_chunk_user_data) + sizeof(void *))
+/* Fills defaults: every field 0 / NULL (control_period_ns and observe must then be set). */
+BH07_API void bh07_chunker_params_init(bh07_chunker_params *params);
+
+/* Takes all the memory the chunker will use. INVALID_ARGUMENT for NULL, a zero period, no
+ * observe, max_delay >= chunk_len, refill_threshold >= chunk_len, latency_window over 1024;
+ * STATE for native = 1 without an embodiment set on the session. */
+BH07_API bh07_status bh07_chunker_create(bh07_session *session, const bh07_chunker_params *params,
+                                         bh07_chunker **out_chunker);
+/* Stops its thread if started, frees it. NULL is a no-op. */
+BH07_API void bh07_chunker_free(bh07_chunker *chunker);
+
+/* Bits of bh07_chunker_pop's *out_flags. */
+#define BH07_POP_HELD 1u      /* starved: the last action again (an underrun)            */
+#define BH07_POP_NEW_CHUNK 2u /* the first action taken from a newly published chunk     */
+/* The action for this tick: n == the chunker's width (the model's action_dim, or the
+ * embodiment's native action_dim with native = 1). Wait-free. STATE before the first chunk
+ * (nothing written; counted as a startup pop); INVALID_ARGUMENT for NULL or a wrong n.
+ * out_flags may be NULL. */
+BH07_API bh07_status bh07_chunker_pop(bh07_chunker *chunker, float *action, size_t n,
+                                      uint32_t *out_flags);
+/* Inference side on the caller's thread: runs one cycle when the buffer holds at most the
+ * refill threshold (or nothing yet), else returns at once; *out_ran (may be NULL) says which.
+ * Returns the cycle's status (observe's, or the session call's that failed). STATE while the
+ * chunker's own thread runs. */
+BH07_API bh07_status bh07_chunker_step(bh07_chunker *chunker, int *out_ran);
+/* Starts the chunker's own inference thread, which polls every control_period_ns / 4 and runs
+ * cycles as bh07_chunker_step does (failures are counted; the last status is in the stats).
+ * STATE if already started. bh07_chunker_stop joins it (no-op when not started). */
+BH07_API bh07_status bh07_chunker_start(bh07_chunker *chunker);
+BH07_API void bh07_chunker_stop(bh07_chunker *chunker);
+
+typedef struct bh07_chunker_stats {
+    uint32_t struct_size;
+    uint32_t delay_estimate; /* ticks, as the next cycle would use                        */
+    uint64_t ticks;          /* pops so far                                               */
+    uint64_t chunks;         /* chunks published                                           */
+    uint64_t underruns;      /* pops that held the last action                             */
+    uint64_t startup_pops;   /* pops before the first chunk                                */
+    uint64_t failed_cycles;  /* cycles abandoned (observe or a session call failed)        */
+    uint64_t rewrites;       /* committed rows a new chunk changed (0 unless broken)       */
+    uint32_t last_failure;   /* bh07_status of the last failed cycle (0: none)             */
+    uint32_t width;          /* values per popped action                                  */
+} bh07_chunker_stats;
+#define BH07_CHUNKER_STATS_MIN_SIZE (offsetof(bh07_chunker_stats, width) + sizeof(uint32_t))
+/* Any thread, at any time. */
+BH07_API bh07_status bh07_chunker_get_stats(const bh07_chunker *chunker,
+                                            bh07_chunker_stats *out_stats);
 
 #ifdef __cplusplus
 }

@@ -110,6 +110,8 @@ add_executable(bh07_unit_tests
   unit/tensor_names_test.cpp
   unit/json_test.cpp
   unit/template_test.cpp
+  unit/embodiment_test.cpp
+  unit/chunker_test.cpp
   ../src/tools/presets.cpp)
 target_link_libraries(bh07_unit_tests PRIVATE bh07_objects bh07_json GTest::gtest_main)
 target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})
@@ -214,7 +216,7 @@ target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})
 # The Python binding (ctypes) against the tiny model.
 if(BH07_PYTHON)
   add_test(NAME python_binding
-    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/bindings/python/test_bh07.py)
+    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/bindings/python/tests/test_bh07.py)
   set_tests_properties(python_binding PROPERTIES LABELS "python" FIXTURES_REQUIRED tiny_model
     ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};PYTHONPATH=${PROJECT_SOURCE_DIR}/bindings/python")
 endif()

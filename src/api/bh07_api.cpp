@@ -4,6 +4,7 @@
 #include <cstring>
 #include <new>
 
+#include "api/handles.h"
 #include "api/struct_io.h"
 #include "base/status.h"
 #include "bh07.h"
@@ -15,67 +16,15 @@
 #define BH07_VERSION_STRING "0.0.0"
 #endif
 
-// The model lives while its handle or any session made from it does: bh07_model_free drops the
-// caller's reference and the last bh07_session_free drops the last one.
-struct bh07_model {
-    std::unique_ptr<bh07::Model> impl;
-    bh07_log_fn log = nullptr;
-    void *log_user_data = nullptr;
-    std::atomic<uint32_t> refs{1};
-};
-
-namespace {
-void release(bh07_model *m) {
-    if (m && m->refs.fetch_sub(1, std::memory_order_acq_rel) == 1) delete m;
-}
-}  // namespace
-
-struct bh07_session {
-    bh07_model *owner = nullptr;  // holds one reference
-    std::unique_ptr<bh07::Session> impl;
-    char last_error[256] = {0};
-    ~bh07_session() {
-        impl.reset();  // uses the model: gone before the model may be
-        release(owner);
-    }
-};
-
 using bh07::api::check_struct_size;
+using bh07::api::fail;
+using bh07::api::guarded;
+using bh07::api::null_arg;
 using bh07::api::read_struct;
+using bh07::api::t_last_error;
 using bh07::api::write_struct;
 
 namespace {
-
-thread_local char t_last_error[256] = {0};
-
-bh07_status fail(const bh07::Status &st, bh07_session *s = nullptr) {
-    std::memcpy(t_last_error, st.message, sizeof(t_last_error));
-    t_last_error[sizeof(t_last_error) - 1] = 0;
-    if (s) std::memcpy(s->last_error, t_last_error, sizeof(s->last_error));
-    return st.code;
-}
-
-bh07_status finish(const bh07::Status &st, bh07_session *s) {
-    return st.ok() ? BH07_OK : fail(st, s);
-}
-
-// Runs f, turning any escaping exception into a status.
-template <class F>
-bh07_status guarded(bh07_session *s, F &&f) {
-    try {
-        return finish(f(), s);
-    } catch (const std::bad_alloc &) {
-        return fail(bh07::make_error(BH07_ERR_OUT_OF_MEMORY, "out of memory"), s);
-    } catch (const std::exception &e) {
-        return fail(bh07::make_error(BH07_ERR_INTERNAL, "internal error: %s", e.what()), s);
-    } catch (...) {
-        return fail(bh07::make_error(BH07_ERR_INTERNAL, "internal error"), s);
-    }
-}
-
-bh07::Status null_arg(const char *what) {
-    return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "%s is NULL", what);
-}
 
 bh07::Status session_params(const bh07_session_params *params, bh07_session_params *p) {
     bh07_session_params_init(p);
@@ -175,6 +124,8 @@ const char *bh07_status_string(bh07_status status) {
             return "internal error";
         case BH07_ERR_NUMERIC:
             return "non-finite result";
+        case BH07_ERR_NOT_FOUND:
+            return "not found";
     }
     return "unknown status";
 }
@@ -214,7 +165,7 @@ bh07_status bh07_model_load_from_memory(const void *data, size_t size,
 }
 
 void bh07_model_free(bh07_model *model) {
-    release(model);
+    bh07::api::release(model);
 }
 
 bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_info) {
@@ -327,13 +278,6 @@ bh07_status bh07_session_get_memory(const bh07_session *session, bh07_memory_inf
         return write_struct(info, BH07_MEMORY_INFO_MIN_SIZE, "bh07_memory_info", out_info);
     });
 }
-
-#define BH07_SESSION_CALL(session, expr)                              \
-    do {                                                              \
-        if (!(session)) return fail(null_arg("session"));             \
-        bh07_session *s_ = (session);                                 \
-        return guarded(s_, [&]() -> bh07::Status { return (expr); }); \
-    } while (0)
 
 bh07_status bh07_context_reset(bh07_session *session) {
     BH07_SESSION_CALL(session, s_->impl->reset());

@@ -578,6 +578,28 @@ void Writer::add_string_array(const std::string &key, const std::vector<std::str
     ++n_kv_;
 }
 
+void Writer::add_value(const std::string &key, const Value &v) {
+    put_key(kv_bytes_, key, v.type);
+    if (v.type == ValueType::STRING) {
+        put_str(kv_bytes_, std::string(v.str));
+    } else if (v.type == ValueType::ARRAY) {
+        put_u32(kv_bytes_, uint32_t(v.elem_type));
+        put_u64(kv_bytes_, v.count);
+        if (v.elem_type == ValueType::STRING)
+            for (std::string_view s : v.strings) put_str(kv_bytes_, std::string(s));
+        else
+            put(kv_bytes_, v.elems, size_t(v.count) * scalar_size(v.elem_type));
+    } else if (v.type == ValueType::FLOAT32) {
+        const float f = float(v.f);
+        put(kv_bytes_, &f, 4);
+    } else if (v.type == ValueType::FLOAT64) {
+        put(kv_bytes_, &v.f, 8);
+    } else {  // integers and bool: u holds the value's bits (little endian: its low bytes first)
+        put(kv_bytes_, &v.u, scalar_size(v.type));
+    }
+    ++n_kv_;
+}
+
 Status Writer::add_tensor(const std::string &name, uint32_t ggml_type,
                           const std::vector<uint64_t> &shape) {
     const TypeTraits *tt = type_traits(ggml_type);

@@ -16,6 +16,7 @@
 #include <string>
 #include <string_view>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "base/status.h"
@@ -100,6 +101,8 @@ class File {
     const Value *find(std::string_view key) const;
     const TensorInfo *tensor(std::string_view name) const;
     const std::vector<TensorInfo> &tensors() const { return tensors_; }
+    // Every metadata pair in file order (general.alignment included).
+    const std::vector<std::pair<std::string, Value>> &metadata() const { return kv_; }
     size_t file_size() const { return size_; }
     uint32_t alignment() const { return alignment_; }
     bool is_mapped() const { return mapped_; }
@@ -143,6 +146,8 @@ class Writer {
     void add_f32_array(const std::string &key, const std::vector<float> &v);
     void add_i32_array(const std::string &key, const std::vector<int32_t> &v);
     void add_string_array(const std::string &key, const std::vector<std::string> &v);
+    // A value read by File, written again as it was (a file rewritten with some keys changed).
+    void add_value(const std::string &key, const Value &v);
 
     // general.alignment of the file (default 32); set before the first add_tensor. Any value is
     // written as given, so tests can make files the reader must refuse.

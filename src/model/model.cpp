@@ -210,6 +210,7 @@ struct LoadVisitor : TensorVisitor {
 
 Status Model::bind() {
     BH07_TRY(hp_.read(*file_));
+    BH07_TRY(read_embodiments(*file_, hp_.state_dim, hp_.action_dim, &embodiments_));
     TokenizerData tokens;
     bool has_tokenizer = false;
     BH07_TRY(with_context(tokens.read(*file_, &has_tokenizer), "tokenizer"));
@@ -224,6 +225,12 @@ Status Model::bind() {
     LoadVisitor lv(*this);
     visit_tensors(hp_, &w_, lv);
     return lv.status;
+}
+
+int Model::find_embodiment(const char *name) const {
+    for (size_t i = 0; i < embodiments_.size(); ++i)
+        if (embodiments_[i].name == name) return int(i);
+    return -1;
 }
 
 Status Model::load(const char *path, bool use_mmap, std::unique_ptr<Model> *out) {

@@ -9,6 +9,7 @@
 
 #include "base/status.h"
 #include "format/gguf.h"
+#include "model/embodiment.h"
 #include "model/hparams.h"
 #include "model/weights.h"
 #include "text/tokenizer.h"
@@ -33,6 +34,10 @@ class Model {
     // build does not run (the reason says which).
     const Tokenizer *tokenizer() const { return tokenizer_.get(); }
     const char *tokenizer_absent_reason() const { return tokenizer_reason_; }
+    // The embodiments the file carries (model/embodiment.h), validated; may be empty.
+    const std::vector<Embodiment> &embodiments() const { return embodiments_; }
+    // Index of the embodiment called name, or -1.
+    int find_embodiment(const char *name) const;
 
   private:
     friend struct LoadVisitor;
@@ -40,6 +45,7 @@ class Model {
     HParams hp_;
     ModelWeights w_;
     std::unique_ptr<Tokenizer> tokenizer_;
+    std::vector<Embodiment> embodiments_;
     char tokenizer_reason_[256] = "the file has no tokenizer.ggml.* keys";
     std::unique_ptr<gguf::File> file_;
     struct FreeDeleter {

@@ -180,6 +180,11 @@ void Session::plan(Arena &a) {
         tok_.plan(a, bytes);
     }
     state_ = a.take<float>(hp.state_dim);
+    if (!model_.embodiments().empty()) {
+        native_state_ = a.take<float>(hp.state_dim);
+        native_chunk_ = a.take<float>(T * A);
+        native_prefix_ = a.take<float>(T * A);
+    }
     latents_ = a.take<float>(size_t(hp.n_latents ? hp.n_latents : 1) * Hu);
     x_t_ = a.take<float>(T * A);
     velocity_ = a.take<float>(T * A);
@@ -322,6 +327,94 @@ Status Session::push_state(const float *state, size_t n) {
     std::memcpy(state_, state, n * sizeof(float));
     has_state_ = true;
     forward_valid_ = false;
+    return Status::Ok();
+}
+
+Status Session::set_embodiment(const char *name) {
+    if (name == nullptr || name[0] == 0) {
+        emb_ = nullptr;
+        return Status::Ok();
+    }
+    const int i = model_.find_embodiment(name);
+    if (i < 0) {
+        char known[160] = "";
+        size_t at = 0;
+        for (const Embodiment &e : model_.embodiments())
+            at += size_t(std::snprintf(known + at, at < sizeof(known) ? sizeof(known) - at : 0,
+                                       "%s\"%s\"", at ? ", " : "", e.name.c_str()));
+        return make_error(BH07_ERR_NOT_FOUND, "the model has no embodiment \"%.64s\" (it has %s)",
+                          name, model_.embodiments().empty() ? "none" : known);
+    }
+    emb_ = &model_.embodiments()[size_t(i)];
+    return Status::Ok();
+}
+
+namespace {
+// The first native value that is not finite, or n.
+size_t first_non_finite(const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(x[i])) return i;
+    return n;
+}
+}  // namespace
+
+Status Session::push_native_state(const float *state, size_t n) {
+    if (emb_ == nullptr)
+        return make_error(BH07_ERR_STATE, "no embodiment is set (bh07_session_set_embodiment)");
+    if (state == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "state is NULL");
+    if (n != emb_->state.dim())
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "native state has %zu values, embodiment \"%s\" takes %u", n,
+                          emb_->name.c_str(), emb_->state.dim());
+    const size_t bad = first_non_finite(state, n);
+    if (bad < n)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "native state[%zu] = %g is not finite", bad,
+                          double(state[bad]));
+    const uint32_t S = model_.hp().state_dim;
+    emb_->state_to_unified(state, native_state_, S);
+    for (uint32_t i = 0; i < n; ++i) {
+        const float u = native_state_[emb_->state.slot[i]];
+        if (!(std::fabs(u) <= BH07_MAX_INPUT_MAGNITUDE))
+            return make_error(BH07_ERR_INVALID_ARGUMENT,
+                              "native state[%u] = %g normalises to %g (%s), over %g in magnitude",
+                              i, double(state[i]), double(u),
+                              norm_mode_name(NormMode(emb_->state.mode[i])),
+                              double(BH07_MAX_INPUT_MAGNITUDE));
+    }
+    return push_state(native_state_, S);
+}
+
+Status Session::sample_native_actions(uint32_t num_steps, uint64_t seed, const float *noise,
+                                      const float *prefix, uint32_t prefix_len, float *out,
+                                      size_t n) {
+    if (emb_ == nullptr)
+        return make_error(BH07_ERR_STATE, "no embodiment is set (bh07_session_set_embodiment)");
+    const HParams &hp = model_.hp();
+    const uint32_t T = hp.chunk_len, A = hp.action_dim, N = emb_->action.dim();
+    if (out == nullptr) return make_error(BH07_ERR_INVALID_ARGUMENT, "out_actions is NULL");
+    if (n != size_t(T) * N)
+        return make_error(BH07_ERR_INVALID_ARGUMENT,
+                          "n is %zu, expected chunk_len * native action dim = %u * %u", n, T, N);
+    if (prefix_len > T)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %u",
+                          prefix_len, T);
+    if (prefix_len > 0 && prefix == nullptr)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u",
+                          prefix_len);
+    const size_t np = size_t(prefix_len) * N;
+    const size_t bad = prefix_len ? first_non_finite(prefix, np) : np;
+    if (bad < np)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "native prefix[%zu] is not finite", bad);
+    if (prefix_len) emb_->actions_to_unified(prefix, prefix_len, native_prefix_, A);
+    BH07_TRY(sample_actions(num_steps, seed, noise, prefix_len ? native_prefix_ : nullptr,
+                            prefix_len, native_chunk_, size_t(T) * A));
+    // Denormalised into the caller's buffer only once every value is known finite.
+    emb_->actions_to_native(native_chunk_, T, A, native_prefix_);
+    if (!all_finite(native_prefix_, size_t(T) * N))
+        return make_error(BH07_ERR_NUMERIC,
+                          "an action overflowed when denormalised (embodiment \"%s\")",
+                          emb_->name.c_str());
+    std::memcpy(out, native_prefix_, size_t(T) * N * sizeof(float));
     return Status::Ok();
 }
 

@@ -62,6 +62,17 @@ class Session {
     Status push_image(uint32_t view, uint32_t width, uint32_t height, uint32_t stride,
                       const uint8_t *rgb);
     Status push_state(const float *state, size_t n);
+    // The embodiment the native calls use (name == nullptr or "": none). NOT_FOUND names the
+    // model's embodiments.
+    Status set_embodiment(const char *name);
+    const Embodiment *embodiment() const { return emb_; }
+    // The embodiment's native state, normalised into the unified slots (others zero).
+    Status push_native_state(const float *state, size_t n);
+    // sample_actions, then the mapped slots denormalised: out is chunk_len x native action dim.
+    // A prefix is native too (prefix_len x native action dim), normalised into the unified slots
+    // (others zero) before it is inpainted.
+    Status sample_native_actions(uint32_t num_steps, uint64_t seed, const float *noise,
+                                 const float *prefix, uint32_t prefix_len, float *out, size_t n);
     Status forward_latents();
     Status get_latents(float *out, size_t n) const;
     Status sample_actions(uint32_t num_steps, uint64_t seed, const float *noise,
@@ -127,6 +138,10 @@ class Session {
     size_t template_task_at_ = 0;  // where the instruction template's placeholder starts
     TokenizerScratch tok_;
     float *state_ = nullptr;
+    float *native_state_ = nullptr;   // push_native_state's unified vector [state_dim]
+    float *native_chunk_ = nullptr;   // sample_native_actions' unified chunk [T * action_dim]
+    float *native_prefix_ = nullptr;  // ... and its unified prefix [T * action_dim]
+    const Embodiment *emb_ = nullptr;
     float *latents_ = nullptr;
     float *x_t_ = nullptr, *velocity_ = nullptr;
     int32_t *bucket_ = nullptr;

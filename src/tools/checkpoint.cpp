@@ -64,14 +64,6 @@ struct Reader {
     }
 };
 
-Status read_file(const std::string &path, std::string *out) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) return make_error(BH07_ERR_IO, "cannot open '%s'", path.c_str());
-    std::stringstream ss;
-    ss << in.rdbuf();
-    *out = ss.str();
-    return Status::Ok();
-}
 
 }  // namespace
 
@@ -253,7 +245,7 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
 
 Status Checkpoint::open(const std::string &dir) {
     std::string text;
-    BH07_TRY(read_file(dir + "/config.json", &text));
+    BH07_TRY(json::read_file(dir + "/config.json", size_t(16) << 20, &text));
     BH07_TRY(with_context(json::parse(text.data(), text.size(), &config_), "config.json"));
     BH07_TRY(hparams_from_config(config_, &hp_));
     if (hp_.name.empty()) hp_.name = dir.substr(dir.find_last_of('/') + 1);

@@ -3,6 +3,12 @@
 //   bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]
 //   bh07-convert --random micro|tiny|toy|wide|full OUT.gguf [--seed N] [--type ...] [--layers N]
 //   [--quiet]
+//   bh07-convert --embodiment FILE [--embodiment FILE]... MODEL.gguf OUT.gguf
+//
+// Embodiments (tools/embodiment_json.h): each --embodiment FILE adds its entries to the model
+// written, replacing any of the same name. Given a bh07 model file instead of a checkpoint, the
+// converter rewrites it with the new table and every other key and tensor byte for byte (OUT may
+// be MODEL itself: the new file replaces it by rename).
 //
 // Type policy: tensors of one dimension (norm weights, biases, layer scales) always stay f32.
 // f16/bf16 apply to every other tensor. q8_0/q4_0 apply only to Linear weight matrices whose rows
@@ -17,6 +23,8 @@
 // tokenizer.ggml.* keys. An official checkpoint (config.json without sequence_template) gets the
 // official policy's prompt, built with that tokenizer (tools/official_prompt.h), and so needs
 // one; --prompt-template long|short overrides config.json's prompt_template.
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -33,6 +41,7 @@
 #include "model/weights.h"
 #include "text/tokenizer.h"
 #include "tools/checkpoint.h"
+#include "tools/embodiment_json.h"
 #include "tools/official_prompt.h"
 #include "tools/presets.h"
 #include "tools/tokenizer_json.h"
@@ -72,7 +81,10 @@ void usage() {
         "  --tokenizer PATH: tokenizer.json (default: CHECKPOINT_DIR/tokenizer.json if present;\n"
         "                 a random preset's vocabulary grows to the tokenizer's size)\n"
         "  --prompt-template long|short: the official instruction template (default: config's)\n"
-        "  --cameras NAME,NAME,...: the views' camera names, in view order (stored for callers)\n");
+        "  --cameras NAME,NAME,...: the views' camera names, in view order (stored for callers)\n"
+        "  --embodiment FILE: add (or replace) the embodiments FILE describes (repeatable)\n"
+        "       bh07-convert --embodiment FILE... MODEL.gguf OUT.gguf: the same for a model "
+        "file\n");
 }
 
 int fail(const Status &st) {
@@ -86,6 +98,56 @@ std::string shape_str(const std::vector<uint64_t> &s) {
     return o + "]";
 }
 
+// Every embodiment FILEs describe, over `list` (the model's own, if it has some).
+Status add_embodiments(const std::vector<std::string> &files, uint32_t state_dim,
+                       uint32_t action_dim, bool quiet, std::vector<Embodiment> *list) {
+    for (const std::string &file : files) {
+        std::vector<Embodiment> add;
+        std::vector<std::string> notes;
+        BH07_TRY(tools::read_embodiment_file(file, state_dim, action_dim, &add, &notes));
+        BH07_TRY(tools::merge_embodiments(list, add));
+        if (!quiet)
+            for (const std::string &n : notes)
+                std::fprintf(stderr, "bh07-convert: embodiment %s\n", n.c_str());
+    }
+    return Status::Ok();
+}
+
+// A bh07 model file written again with its embodiment table changed; nothing else changes.
+int rewrite_model(const std::string &in, const std::string &out,
+                  const std::vector<std::string> &files, bool quiet) {
+    std::unique_ptr<gguf::File> f;
+    Status st = gguf::File::open(in.c_str(), true, &f);
+    HParams hp;
+    std::vector<Embodiment> list;
+    if (st.ok()) st = hp.read(*f);
+    if (st.ok()) st = read_embodiments(*f, hp.state_dim, hp.action_dim, &list);
+    if (!st.ok()) return fail(with_context(st, in.c_str()));
+    st = add_embodiments(files, hp.state_dim, hp.action_dim, quiet, &list);
+    if (!st.ok()) return fail(st);
+    gguf::Writer w;
+    for (const auto &kv : f->metadata())
+        if (!is_embodiment_key(kv.first) && kv.first != "general.alignment")
+            w.add_value(kv.first, kv.second);
+    write_embodiments(w, list);
+    w.set_alignment(f->alignment());
+    for (const gguf::TensorInfo &t : f->tensors()) {
+        std::vector<uint64_t> shape(t.ne, t.ne + t.n_dims);
+        std::reverse(shape.begin(), shape.end());
+        st = w.add_tensor(t.name, t.type, shape);
+        if (!st.ok()) return fail(st);
+    }
+    st = w.write(out, [&](size_t i, uint8_t *dst, size_t n_bytes) -> Status {
+        std::memcpy(dst, f->tensors()[i].data, n_bytes);
+        return Status::Ok();
+    });
+    if (!st.ok()) return fail(st);
+    if (!quiet)
+        std::fprintf(stderr, "bh07-convert: wrote %s: %zu embodiments, %zu tensors unchanged\n",
+                     out.c_str(), list.size(), f->tensors().size());
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -93,7 +155,7 @@ int main(int argc, char **argv) {
     uint64_t seed = 0;
     long layers = -1, views = -1, frames = -1, latents = -1;
     bool quiet = false;
-    std::vector<std::string> pos;
+    std::vector<std::string> pos, embodiment_files;
     std::vector<std::string> keep_f32 = {"proprio_encoder_robot.", "action_encoder.",
                                          "action_decoder."};
     for (int i = 1; i < argc; ++i) {
@@ -131,6 +193,8 @@ int main(int argc, char **argv) {
             cameras = next();
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
+        else if (a == "--embodiment")
+            embodiment_files.push_back(next());
         else if (a == "-h" || a == "--help") {
             usage();
             return 0;
@@ -146,6 +210,11 @@ int main(int argc, char **argv) {
     }
     if (preset.empty()) src = pos[0];
     out = pos.back();
+    if (preset.empty() && !embodiment_files.empty()) {  // a model file, not a checkpoint folder
+        struct stat sb;
+        if (::stat(src.c_str(), &sb) == 0 && S_ISREG(sb.st_mode))
+            return rewrite_model(src, out, embodiment_files, quiet);
+    }
     uint32_t gtype;
     if (type == "f32")
         gtype = gguf::GGML_F32;
@@ -240,6 +309,9 @@ int main(int argc, char **argv) {
     }
     Status vst = hp.validate();
     if (!vst.ok()) return fail(vst);
+    std::vector<Embodiment> embodiments;
+    vst = add_embodiments(embodiment_files, hp.state_dim, hp.action_dim, quiet, &embodiments);
+    if (!vst.ok()) return fail(vst);
 
     ModelWeights dummy;
     Collect plan;
@@ -284,6 +356,7 @@ int main(int argc, char **argv) {
     gguf::Writer w;
     hp.write(w);
     if (has_tokenizer) tokens.write(w);
+    write_embodiments(w, embodiments);
     w.add_string("general.source", preset.empty() ? src : "random:" + preset);
     uint64_t total = 0;
     const bool quantising = gtype == gguf::GGML_Q8_0 || gtype == gguf::GGML_Q4_0;

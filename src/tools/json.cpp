@@ -5,6 +5,7 @@
 // FORMAT statuses with the byte offset, never exceptions.
 #include "tools/json.h"
 
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <unordered_set>
 
@@ -144,6 +145,33 @@ Status parse(const char *text, size_t size, Value *out) {
     if (!ok) return make_error(BH07_ERR_FORMAT, "%s", builder.error.c_str());
     *out = std::move(v);
     return Status::Ok();
+}
+
+Status read_file(const std::string &path, size_t max_bytes, std::string *out) {
+    std::FILE *f = std::fopen(path.c_str(), "rb");
+    if (!f) return make_error(BH07_ERR_IO, "cannot open '%s'", path.c_str());
+    std::string text;
+    char buf[65536];
+    size_t n = 0;
+    while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) {
+        if (text.size() + n > max_bytes) {
+            std::fclose(f);
+            return make_error(BH07_ERR_FORMAT, "'%s' is over %zu bytes", path.c_str(), max_bytes);
+        }
+        text.append(buf, n);
+    }
+    const bool failed = std::ferror(f) != 0;
+    std::fclose(f);
+    if (failed) return make_error(BH07_ERR_IO, "cannot read '%s'", path.c_str());
+    *out = std::move(text);
+    return Status::Ok();
+}
+
+Status parse_file(const std::string &path, size_t max_bytes, Value *out) {
+    std::string text;
+    BH07_TRY(read_file(path, max_bytes, &text));
+    Status st = parse(text.data(), text.size(), out);
+    return st.ok() ? st : with_context(st, path.c_str());
 }
 
 }  // namespace bh07::json

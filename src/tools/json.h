@@ -22,5 +22,9 @@ struct Value {
 };
 
 Status parse(const char *text, size_t size, Value *out);
+// A whole file as text (IO naming the path; FORMAT when it is over max_bytes).
+Status read_file(const std::string &path, size_t max_bytes, std::string *out);
+// read_file, then parse.
+Status parse_file(const std::string &path, size_t max_bytes, Value *out);
 
 }  // namespace bh07::json
