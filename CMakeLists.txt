@@ -276,3 +276,14 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bh07Config.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bh07)
 configure_file(cmake/bh07.pc.in ${CMAKE_CURRENT_BINARY_DIR}/bh07.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bh07.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+# The Python package (bindings/python/bh07), beside Debian's own: <prefix>/lib/python3/dist-packages
+# is on python3's path for /usr/local. _install.py tells it where the library went.
+set(BH07_PYTHON_INSTALL_DIR "lib/python3/dist-packages" CACHE STRING
+  "Where cmake --install puts the bh07 Python package (relative to the prefix)")
+install(DIRECTORY bindings/python/bh07 DESTINATION ${BH07_PYTHON_INSTALL_DIR}
+  PATTERN "__pycache__" EXCLUDE PATTERN "_install.py" EXCLUDE)
+install(CODE "
+  set(dir \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${BH07_PYTHON_INSTALL_DIR}/bh07\")
+  file(WRITE \"\${dir}/_install.py\"
+    \"# Written by cmake --install: where it put libbh07.\\nLIBDIR = \\\"\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR}\\\"\\n\")
+  message(STATUS \"Installing: \${dir}/_install.py\")")

@@ -213,12 +213,12 @@ add_executable(bh07_parity parity/parity_main.cpp)
 target_link_libraries(bh07_parity PRIVATE bh07_objects bh07_json)
 target_compile_options(bh07_parity PRIVATE ${BH07_WARNINGS})
 
-# The Python binding (ctypes) against the tiny model.
+# The Python package (pip-installed into a venv) and its tests against the tiny model.
 if(BH07_PYTHON)
   add_test(NAME python_binding
-    COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/bindings/python/tests/test_bh07.py)
+    COMMAND bash ${PROJECT_SOURCE_DIR}/bindings/python/tests/run.sh ${CMAKE_CURRENT_BINARY_DIR}/python_pkg)
   set_tests_properties(python_binding PROPERTIES LABELS "python" FIXTURES_REQUIRED tiny_model
-    ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};PYTHONPATH=${PROJECT_SOURCE_DIR}/bindings/python")
+    ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};BH07_CONVERT=$<TARGET_FILE:bh07-convert>")
 endif()
 add_subdirectory(bench)
 

@@ -9,7 +9,8 @@ cd "$(dirname "$0")/.."
 pkgs=(cmake g++ make binutils libeigen3-dev libsuitesparse-dev libutf8proc-dev nlohmann-json3-dev libgtest-dev googletest
       python3 python3-torch python3-numpy python3-pytest python3-pil libopenblas0-pthread
       libbenchmark-dev libopenblas-dev g++-aarch64-linux-gnu qemu-user clang pkg-config
-      libhdf5-dev python3-h5py python3-matplotlib)
+      libhdf5-dev python3-h5py python3-matplotlib python3-venv python3-pip python3-setuptools
+      python3-wheel cargo)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 # Node.js and npm only fetch the tokenizer test's reference (Hugging Face's tokenizers binding):
