@@ -504,8 +504,9 @@ BH07_API bh07_status bh07_sample_native_actions(bh07_session *session,
  * sampler returns inpainted rows exactly; the chunker checks and counts any that are not).
  *
  * Threading: bh07_chunker_pop is wait-free (no lock, no system call, no allocation) and may run
- * on its own thread concurrently with the inference side. Everything else is for one thread (the
- * inference side's), except bh07_chunker_get_stats (any thread). The session belongs to the
+ * on its own thread concurrently with the inference side; it is for one control thread at a time
+ * (a single consumer). Everything else is for one thread (the inference side's), except
+ * bh07_chunker_get_stats (any thread). The session belongs to the
  * chunker while it lives: touch it only inside observe. Free the chunker before its session.
  * ------------------------------------------------------------------------------------------- */
 

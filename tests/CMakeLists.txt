@@ -27,6 +27,12 @@ add_test(NAME make_tiny_tok_model
   COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_tok.gguf --seed 7 --quiet
           --tokenizer ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/qwen3_296.tokenizer.json)
 set_tests_properties(make_tiny_tok_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+# The tiny model with an embodiment table (the native calls), rewritten by the converter.
+add_test(NAME make_tiny_emb_model
+  COMMAND bh07-convert --embodiment ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/embodiment_arm.json
+          ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_emb.gguf --quiet)
+set_tests_properties(make_tiny_emb_model PROPERTIES FIXTURES_SETUP tiny_model
+  DEPENDS make_tiny_model LABELS "unit;c99")
 add_test(NAME make_wide_model
   COMMAND bh07-convert --random wide ${BH07_TEST_MODELS}/wide.gguf --seed 7 --type bf16 --quiet)
 set_tests_properties(make_wide_model PROPERTIES FIXTURES_SETUP wide_model LABELS "slow;c99")
@@ -41,13 +47,16 @@ target_link_libraries(bh07_header_cxx_check PRIVATE bh07)
 target_compile_options(bh07_header_cxx_check PRIVATE -Wall -Wextra -pedantic -Werror)
 add_test(NAME header_cxx17 COMMAND bh07_header_cxx_check)
 set_tests_properties(header_cxx17 PROPERTIES LABELS "unit")
-foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 tiny_tok wide)
+foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 tiny_tok tiny_emb wide)
   add_test(NAME api_c99_${m} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
   if(m STREQUAL "wide")
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED wide_model LABELS "c99;slow")
   elseif(m STREQUAL "tiny_tok")
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
       ENVIRONMENT "BH07_EXPECT_TOKENIZER=1")
+  elseif(m STREQUAL "tiny_emb")
+    set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99"
+      ENVIRONMENT "BH07_EXPECT_EMBODIMENT=1")
   else()
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
   endif()
@@ -219,6 +228,40 @@ if(BH07_PYTHON)
     COMMAND bash ${PROJECT_SOURCE_DIR}/bindings/python/tests/run.sh ${CMAKE_CURRENT_BINARY_DIR}/python_pkg)
   set_tests_properties(python_binding PROPERTIES LABELS "python" FIXTURES_REQUIRED tiny_model
     ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};BH07_CONVERT=$<TARGET_FILE:bh07-convert>")
+endif()
+
+# The Rust crates (bh07-sys and the safe bh07), with Debian's cargo, offline (no outside crate);
+# `cargo test` also builds the 50 Hz example. Without cargo the test says so and is skipped.
+find_program(BH07_CARGO NAMES cargo PATHS /usr/bin NO_DEFAULT_PATH)
+set(BH07_RUST_ENV "BH07_LIB_DIR=$<TARGET_FILE_DIR:bh07>;LD_LIBRARY_PATH=$<TARGET_FILE_DIR:bh07>;BH07_TEST_MODELS=${BH07_TEST_MODELS};BH07_CONVERT=$<TARGET_FILE:bh07-convert>;CARGO_TARGET_DIR=${CMAKE_CURRENT_BINARY_DIR}/rust-target")
+if(BH07_CARGO)
+  add_test(NAME rust_crate COMMAND ${BH07_CARGO} test --offline -q
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/bindings/rust)
+  add_test(NAME example_robot_50hz_rust
+    COMMAND ${BH07_CARGO} run --offline -q --example robot_50hz -- ${BH07_TEST_MODELS}/tiny.gguf 1 20
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/bindings/rust)
+  set_tests_properties(rust_crate example_robot_50hz_rust PROPERTIES LABELS "rust"
+    FIXTURES_REQUIRED tiny_model ENVIRONMENT "${BH07_RUST_ENV}" RUN_SERIAL ON)
+else()
+  add_test(NAME rust_crate COMMAND ${CMAKE_COMMAND} -E echo
+    "SKIPPED: no cargo (apt-get install -y cargo); the Rust crates are not tested")
+  set_tests_properties(rust_crate PROPERTIES LABELS "rust" SKIP_REGULAR_EXPRESSION "SKIPPED")
+endif()
+
+# The 50 Hz examples, one second each in real time: they exit 1 if a held action went uncounted
+# or a committed action was rewritten.
+if(BH07_BUILD_EXAMPLES)
+  add_test(NAME example_robot_50hz_c
+    COMMAND bh07_robot_50hz ${BH07_TEST_MODELS}/tiny.gguf --seconds 1 --delay-ms 20)
+  set_tests_properties(example_robot_50hz_c PROPERTIES LABELS "c99" FIXTURES_REQUIRED tiny_model)
+endif()
+if(BH07_PYTHON)
+  add_test(NAME example_robot_50hz_python
+    COMMAND ${BH07_PYTHON} ${PROJECT_SOURCE_DIR}/examples/python/robot_50hz.py
+            ${BH07_TEST_MODELS}/tiny.gguf --seconds 1 --delay-ms 20)
+  set_tests_properties(example_robot_50hz_python PROPERTIES LABELS "python"
+    FIXTURES_REQUIRED tiny_model
+    ENVIRONMENT "BH07_LIBRARY=$<TARGET_FILE:bh07>;PYTHONPATH=${PROJECT_SOURCE_DIR}/bindings/python")
 endif()
 add_subdirectory(bench)
 

@@ -32,13 +32,14 @@ ctest --test-dir build --output-on-failure -j2 --timeout 1800
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
   -DBH07_SANITIZE=address,undefined -DBH07_BUILD_EXAMPLES=OFF
 cmake --build build-asan -j"$jobs"
-ASAN_OPTIONS=detect_leaks=1 ctest --test-dir build-asan -L "unit|c99" -LE "slow|parity|python" \
+# (the chunker's soak: 10^5 of its 10^6 ticks under the sanitizers, which run it ~5x slower)
+BH07_CHUNKER_SOAK_TICKS=100000 ASAN_OPTIONS=detect_leaks=1 ctest --test-dir build-asan -L "unit|c99" -LE "slow|parity|python" \
   --output-on-failure -j2
 
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_WERROR=ON \
   -DBH07_SANITIZE=thread -DBH07_BUILD_EXAMPLES=OFF
 cmake --build build-tsan -j"$jobs" --target bh07_api_c99_test bh07_train_c99_test bh07-train bh07-convert bh07_unit_tests
-TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|train_c99_tiny|train_cli|Session|ThreadPool|Gemm|ApiLifetime" \
+BH07_CHUNKER_SOAK_TICKS=20000 TSAN_OPTIONS=halt_on_error=1 ctest --test-dir build-tsan -R "make_tiny|api_c99_tiny$|train_c99_tiny|train_cli|Session|ThreadPool|Gemm|ApiLifetime|Chunker" \
   --output-on-failure
 # libFuzzer harnesses (clang, ASan+UBSan): GGUF from a file and from memory, safetensors,
 # config.json and camera frames, a short fixed budget each (the long runs: see tests/fuzz/).

@@ -112,6 +112,129 @@ static int gives_reference(bh07_session *s, const float *ref, float *act, size_t
            sample(s, 1234, NULL, 0, act) == BH07_OK && memcmp(ref, act, n_act * sizeof(float)) == 0;
 }
 
+/* The chunker's observe: the frames and state of observe() without its forward. */
+static bh07_status chunker_observe(bh07_session *s, void *user) {
+    uint32_t v;
+    bh07_status st;
+    float state[4096];
+    uint32_t i;
+    const float *native = (const float *)user;
+    for (v = 0; v < g_info.n_views; ++v) {
+        bh07_image img;
+        img.struct_size = sizeof(img);
+        img.view = v;
+        img.width = IMG_W;
+        img.height = IMG_H;
+        img.stride_bytes = 0;
+        img.rgb = g_pixels;
+        if ((st = bh07_context_push_image(s, &img)) != BH07_OK) return st;
+    }
+    if (native) return bh07_context_push_native_state(s, native, 8);
+    for (i = 0; i < g_info.state_dim; ++i) state[i] = 0.01f * (float)i;
+    return bh07_context_push_state(s, state, g_info.state_dim);
+}
+
+/* The chunker's control side and inference cycles allocate nothing once created. */
+static void test_chunker(int native, const float *native_state) {
+    bh07_session *s = new_session(1);
+    bh07_chunker *c = NULL;
+    bh07_chunker_params p;
+    bh07_chunker_stats st;
+    float action[4096];
+    int32_t ids[2] = {1, 2};
+    int ran = 0, k;
+    long n;
+    uint32_t width = native ? 8 : g_info.action_dim, flags = 0;
+    CHECK(bh07_context_push_tokens(s, ids, 2) == BH07_OK, "tokens");
+    if (native) CHECK(bh07_session_set_embodiment(s, "arm") == BH07_OK, "set arm");
+    bh07_chunker_params_init(&p);
+    p.control_period_ns = 20000000;
+    p.native = (uint32_t)native;
+    p.observe = chunker_observe;
+    p.observe_user_data = (void *)native_state;
+    CHECK(bh07_chunker_create(s, &p, &c) == BH07_OK, "chunker: %s", bh07_last_error());
+    if (!c) {
+        bh07_session_free(s);
+        return;
+    }
+    CHECK(bh07_chunker_step(c, &ran) == BH07_OK && ran == 1, "first cycle");
+    CHECK(bh07_chunker_pop(c, action, width, &flags) == BH07_OK && (flags & BH07_POP_NEW_CHUNK),
+          "first pop");
+    alloc_count_begin();
+    for (k = 0; k < 40; ++k) {
+        CHECK(bh07_chunker_pop(c, action, width, &flags) == BH07_OK, "pop %d", k);
+        CHECK(bh07_chunker_step(c, &ran) == BH07_OK, "step %d", k);
+    }
+    CHECK(bh07_chunker_pop(c, action, width + 1, &flags) == BH07_ERR_INVALID_ARGUMENT,
+          "pop, wrong n");
+    n = alloc_count_end();
+    CHECK(n == 0, "the chunker made %ld heap allocations in 40 pops and steps", n);
+    st.struct_size = sizeof(st);
+    CHECK(bh07_chunker_get_stats(c, &st) == BH07_OK && st.chunks > 3 && st.rewrites == 0 &&
+              st.width == width && st.ticks == 41,
+          "chunker stats: %llu chunks, %llu rewrites, width %u, %llu ticks",
+          (unsigned long long)st.chunks, (unsigned long long)st.rewrites, st.width,
+          (unsigned long long)st.ticks);
+    CHECK(all_finite(action, width), "popped actions finite");
+    bh07_chunker_free(c);
+    bh07_session_free(s);
+}
+
+/* A model with the fixture's "arm" (tests/fixtures/embodiment_arm.json): 7 joints and a gripper
+ * each way. The native calls: bad inputs, the unified equivalence, no allocation. */
+static void test_native(void) {
+    bh07_session *s = new_session(1);
+    bh07_embodiment_info e;
+    uint32_t idx = 0;
+    float native[8] = {0.5f, -1.0f, 2.0f, 0.0f, 2.9f, -2.9f, 1.0f, 1.0f}, bad[8];
+    float *out = (float *)malloc((size_t)g_info.chunk_len * 8 * sizeof(float));
+    float *uni = (float *)malloc((size_t)g_info.chunk_len * g_info.action_dim * sizeof(float));
+    float *want = (float *)malloc((size_t)g_info.chunk_len * 8 * sizeof(float));
+    bh07_sample_params p;
+    long n;
+    CHECK(bh07_model_n_embodiments(g_model) == 1, "one embodiment");
+    e.struct_size = sizeof(e);
+    CHECK(bh07_model_find_embodiment(g_model, "arm", &idx) == BH07_OK &&
+              bh07_model_get_embodiment(g_model, idx, &e) == BH07_OK,
+          "arm: %s", bh07_last_error());
+    CHECK(e.state_dim == 8 && e.action_dim == 8 && e.action_slots[7] == 18 &&
+              e.action_modes[0] == BH07_NORM_Q99 && e.state_lo[0] == -3.0f,
+          "the fixture's arm");
+    EXPECT_STATUS(bh07_model_find_embodiment(g_model, "leg", &idx), BH07_ERR_NOT_FOUND, NULL);
+    EXPECT_STATUS(bh07_model_find_embodiment(g_model, NULL, &idx), BH07_ERR_INVALID_ARGUMENT, NULL);
+    EXPECT_STATUS(bh07_context_push_native_state(s, native, 8), BH07_ERR_STATE, s);
+    EXPECT_STATUS(bh07_session_set_embodiment(s, "leg"), BH07_ERR_NOT_FOUND, s);
+    EXPECT_STATUS(bh07_session_set_embodiment(NULL, "arm"), BH07_ERR_INVALID_ARGUMENT, NULL);
+    CHECK(bh07_session_set_embodiment(s, "arm") == BH07_OK, "set arm");
+    EXPECT_STATUS(bh07_context_push_native_state(s, native, 7), BH07_ERR_INVALID_ARGUMENT, s);
+    EXPECT_STATUS(bh07_context_push_native_state(s, NULL, 8), BH07_ERR_INVALID_ARGUMENT, s);
+    memcpy(bad, native, sizeof(bad));
+    bad[3] = (float)NAN;
+    EXPECT_STATUS(bh07_context_push_native_state(s, bad, 8), BH07_ERR_INVALID_ARGUMENT, s);
+    CHECK(observe(s, 0) == BH07_OK, "observe");
+    bh07_sample_params_init(&p);
+    p.seed = 5;
+    alloc_count_begin();
+    CHECK(bh07_context_push_native_state(s, native, 8) == BH07_OK, "native state");
+    CHECK(bh07_forward_latents(s) == BH07_OK, "forward");
+    CHECK(bh07_sample_native_actions(s, &p, out, (size_t)g_info.chunk_len * 8) == BH07_OK,
+          "native sample: %s", bh07_last_error());
+    CHECK(bh07_sample_native_actions(s, &p, out, 3) == BH07_ERR_INVALID_ARGUMENT, "wrong n");
+    n = alloc_count_end();
+    CHECK(n == 0, "the native calls made %ld heap allocations", n);
+    CHECK(sample(s, 5, NULL, 0, uni) == BH07_OK &&
+              bh07_embodiment_actions_to_native(g_model, idx, uni,
+                                                (size_t)g_info.chunk_len * g_info.action_dim, want,
+                                                (size_t)g_info.chunk_len * 8) == BH07_OK &&
+              memcmp(out, want, (size_t)g_info.chunk_len * 8 * sizeof(float)) == 0,
+          "native = unified, denormalised");
+    bh07_session_free(s);
+    test_chunker(1, native);
+    free(out);
+    free(uni);
+    free(want);
+}
+
 /* The model's tokenizer from C: bh07_tokenize's contract, push_text == push_tokens of the same
  * ids (the random presets' instruction template is the text alone), its errors leaving the old
  * instruction in place, and no heap allocation in push_text. */
@@ -722,6 +845,11 @@ int main(int argc, char **argv) {
     test_model_from_memory(argv[1], ref_actions, act, n_act);
     if (g_info.has_tokenizer) test_text(ref_actions, act, n_act);
     test_struct_size_rule(argv[1]);
+    test_chunker(0, NULL);
+    if (getenv("BH07_EXPECT_EMBODIMENT"))
+        test_native();
+    else
+        CHECK(bh07_model_n_embodiments(g_model) == 0, "an embodiment nobody asked for");
     CHECK(strcmp(bh07_status_string(BH07_ERR_NUMERIC), "non-finite result") == 0, "NUMERIC string");
     bh07_model_free(g_model);
     free(ref_actions);
