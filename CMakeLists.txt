@@ -61,6 +61,7 @@ set(BH07_SOURCES
   src/model/tensor_names.cpp
   src/model/model.cpp
   src/model/embodiment.cpp
+  src/model/embodiment_file.cpp
   src/model/image_preprocess.cpp
   src/model/vision.cpp
   src/model/heads.cpp
@@ -199,8 +200,10 @@ if(BH07_BUILD_TOOLS)
     find_package(HDF5 COMPONENTS C)
   endif()
   if(HDF5_FOUND)
+    # (with the embodiment mapping it normalises by: bh07-train links the trainer library, whose
+    # copy of it is hidden)
     add_library(bh07_data OBJECT src/train/data/mapping.cpp src/train/data/hdf5_file.cpp
-      src/train/data/dataset.cpp src/train/data/loader.cpp)
+      src/train/data/dataset.cpp src/train/data/loader.cpp src/model/embodiment.cpp)
     target_include_directories(bh07_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src
       ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${HDF5_INCLUDE_DIRS})
     target_compile_definitions(bh07_data PRIVATE ${HDF5_DEFINITIONS})

@@ -191,6 +191,18 @@ typedef struct bh07_train_norm_stats {
 BH07_API bh07_status bh07_trainer_set_norm_stats(bh07_trainer *trainer,
                                                  const bh07_train_norm_stats *stats);
 
+/* An embodiment for the exported model (bh07.h, "Embodiments"): how the training data's native
+ * state and actions map into the unified slots and how they were normalised, so the runtime's
+ * native calls undo it. The same struct bh07_model_get_embodiment fills; its arrays are copied.
+ * One of the same name is replaced. The trainer starts with the embodiments of the model file it
+ * was created from; states keep them; bh07_trainer_export writes them. bh07-train sets one from
+ * its mapping (embodiment, normalize*). INVALID_ARGUMENT for NULL, a bad name, dims outside
+ * 1 .. the model's widths, a slot past them or twice, a mode over BH07_NORM_BINARY, a statistic
+ * that is not finite, lo > hi (min_max, q99) or a negative std; CAPACITY past
+ * BH07_MAX_EMBODIMENTS. */
+BH07_API bh07_status bh07_trainer_set_embodiment(bh07_trainer *trainer,
+                                                 const bh07_embodiment_info *embodiment);
+
 /* The whole state (tensors, moments, trainable flags, step count) in one file. */
 BH07_API bh07_status bh07_trainer_save_state(bh07_trainer *trainer, const char *path);
 /* A runtime model (f32 GGUF for bh07_model_load): the posterior is left out; the normalisation

@@ -434,6 +434,20 @@ int main(int argc, char **argv) {
         ns.action_used = as.used.data();
         if (bh07_trainer_set_norm_stats(t, &ns) != BH07_OK)
             return fail("statistics", bh07_trainer_last_error(t));
+        // ... and the embodiment that maps the data's native vectors, and undoes its
+        // normalisation, at run time.
+        const bh07::Embodiment &e = rec->ds->embodiment();
+        bh07_embodiment_info ei;
+        std::memset(&ei, 0, sizeof(ei));
+        ei.struct_size = sizeof(ei);
+        ei.name = e.name.c_str();
+        ei.state_dim = e.state.dim(), ei.action_dim = e.action.dim();
+        ei.state_slots = e.state.slot.data(), ei.action_slots = e.action.slot.data();
+        ei.state_modes = e.state.mode.data(), ei.action_modes = e.action.mode.data();
+        ei.state_lo = e.state.lo.data(), ei.state_hi = e.state.hi.data();
+        ei.action_lo = e.action.lo.data(), ei.action_hi = e.action.hi.data();
+        if (e.state.dim() > 0 && bh07_trainer_set_embodiment(t, &ei) != BH07_OK)
+            return fail("embodiment", bh07_trainer_last_error(t));
         if (!quiet)
             std::fprintf(stderr,
                          "bh07-train: %s: %zu demos, %zu windows; %u future frames per sample\n",

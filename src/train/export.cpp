@@ -3,6 +3,7 @@
 #include <cstring>
 
 #include "format/gguf.h"
+#include "model/embodiment.h"
 #include "model/tensor_names.h"
 #include "model/weights.h"
 
@@ -25,6 +26,7 @@ Status export_model(const std::string &path, const HParams &hp, ParamStore &stor
     w.add_string("general.source", "bh07-train");
     if (extra) {
         extra->norm.write(w);
+        write_embodiments(w, extra->embodiments);
         if (extra->has_tokenizer) extra->tokenizer.write(w);
     }
     std::vector<const Param *> params;

@@ -12,8 +12,8 @@
 
 namespace bh07::train {
 
-// extra: the training data's statistics and the model's tokenizer, written into the model's
-// metadata when present (nullptr: neither).
+// extra: the training data's statistics, the embodiments and the model's tokenizer, written into
+// the model's metadata when present (nullptr: none of them).
 Status export_model(const std::string &path, const HParams &hp, ParamStore &store,
                     const StateInfo *extra = nullptr);
 

@@ -32,6 +32,7 @@ Status save_state(const std::string &path, ParamStore &store, const StateInfo &i
     w.add_u32("bh07train.resampler_heads", info.resampler_heads);
     w.add_u32("bh07train.resampler_mlp", info.resampler_mlp);
     info.norm.write(w);
+    write_embodiments(w, info.embodiments);
     if (info.has_tokenizer) info.tokenizer.write(w);
     std::vector<std::string> names;
     std::vector<int32_t> trainable;
@@ -78,6 +79,8 @@ Status read_state_info(const std::string &path, HParams *hp, StateInfo *info) {
     BH07_TRY(read_info(*f, path, info));
     BH07_TRY(with_context(hp->read(*f), path.c_str()));
     BH07_TRY(with_context(info->norm.read(*f, hp->state_dim, hp->action_dim), path.c_str()));
+    BH07_TRY(with_context(read_embodiments(*f, hp->state_dim, hp->action_dim, &info->embodiments),
+                          path.c_str()));
     return with_context(info->tokenizer.read(*f, &info->has_tokenizer), path.c_str());
 }
 
@@ -115,6 +118,7 @@ Status load_state(const std::string &path, ParamStore &store, StateInfo *info) {
                           matched, store.all().size(), path.c_str());
     got.norm = std::move(info->norm);  // read_state_info's (it checks their sizes)
     got.tokenizer = std::move(info->tokenizer), got.has_tokenizer = info->has_tokenizer;
+    got.embodiments = std::move(info->embodiments);
     *info = std::move(got);
     return Status::Ok();
 }

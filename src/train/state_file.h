@@ -8,6 +8,7 @@
 #include <string>
 
 #include "base/status.h"
+#include "model/embodiment.h"
 #include "model/hparams.h"
 #include "text/tokenizer.h"
 #include "train/norm_stats.h"
@@ -21,6 +22,9 @@ struct StateInfo {
     uint64_t steps_done = 0;
     uint32_t resampler_blocks = 0, resampler_heads = 0, resampler_mlp = 0;
     NormStats norm;  // the training data's, when a caller set them
+    // Embodiments for the exported model: the starting model's, and the training data's
+    // (bh07_trainer_set_embodiment replaces by name).
+    std::vector<Embodiment> embodiments;
     // The model's tokenizer (from the file it was created from), carried to states and exports.
     TokenizerData tokenizer;
     bool has_tokenizer = false;

@@ -487,6 +487,9 @@ bh07_status bh07_trainer_create(const char *model_path, const bh07_train_params 
             BH07_TRY(gguf::File::open(model_path, true, &f));
             BH07_TRY(with_context(t->hp.read(*f), model_path));
             BH07_TRY(with_context(t->info.tokenizer.read(*f, &t->info.has_tokenizer), model_path));
+            BH07_TRY(with_context(
+                read_embodiments(*f, t->hp.state_dim, t->hp.action_dim, &t->info.embodiments),
+                model_path));
         }
         BH07_TRY(check_trainable(t->hp));
         bh07_train_params p;
@@ -730,6 +733,56 @@ bh07_status bh07_trainer_set_norm_stats(bh07_trainer *t, const bh07_train_norm_s
             (part ? n.action_used : n.state_used).assign(used, used + dim);
         }
         t->info.norm = std::move(n);
+        return Status::Ok();
+    });
+}
+
+bh07_status bh07_trainer_set_embodiment(bh07_trainer *t, const bh07_embodiment_info *in) {
+    if (!t) return fail(null_arg("trainer"));
+    return guarded(t, [&]() -> Status {
+        if (!in) return null_arg("embodiment");
+        bh07_embodiment_info x;
+        std::memset(&x, 0, sizeof(x));
+        BH07_TRY(read_struct(in, BH07_EMBODIMENT_INFO_MIN_SIZE, "bh07_embodiment_info", &x));
+        if (!x.name) return null_arg("name");
+        Embodiment e;
+        e.name.assign(x.name, strnlen(x.name, kMaxEmbodimentName + 1));
+        if (!valid_embodiment_name(e.name))
+            return make_error(BH07_ERR_INVALID_ARGUMENT,
+                              "the name must be 1 .. 64 printable ASCII bytes without spaces");
+        for (int side = 0; side < 2; ++side) {
+            NativeMap &m = side ? e.action : e.state;
+            const uint32_t n = side ? x.action_dim : x.state_dim;
+            const uint32_t unified = side ? t->hp.action_dim : t->hp.state_dim;
+            const uint32_t *slots = side ? x.action_slots : x.state_slots;
+            const uint8_t *modes = side ? x.action_modes : x.state_modes;
+            const float *lo = side ? x.action_lo : x.state_lo,
+                        *hi = side ? x.action_hi : x.state_hi;
+            if (n == 0 || n > unified)
+                return make_error(BH07_ERR_INVALID_ARGUMENT, "%s_dim %u (1 .. %u)",
+                                  side ? "action" : "state", n, unified);
+            if (!slots || !modes || !lo || !hi)
+                return make_error(BH07_ERR_INVALID_ARGUMENT, "a %s array is NULL",
+                                  side ? "action" : "state");
+            m.slot.assign(slots, slots + n);
+            m.mode.assign(modes, modes + n);
+            m.lo.assign(lo, lo + n);
+            m.hi.assign(hi, hi + n);
+            Status st = m.validate(unified, side ? "action" : "state");
+            if (!st.ok()) {
+                st.code = BH07_ERR_INVALID_ARGUMENT;
+                return st;
+            }
+        }
+        std::vector<Embodiment> list = t->info.embodiments;
+        bool replaced = false;
+        for (Embodiment &o : list)
+            if (o.name == e.name) o = e, replaced = true;
+        if (!replaced) list.push_back(e);
+        if (list.size() > kMaxEmbodiments)
+            return make_error(BH07_ERR_CAPACITY, "a model holds at most %u embodiments",
+                              kMaxEmbodiments);
+        t->info.embodiments = std::move(list);
         return Status::Ok();
     });
 }

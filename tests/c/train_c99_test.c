@@ -88,7 +88,9 @@ static int same_param(bh07_trainer *a, bh07_trainer *b, const char *name) {
 }
 
 /* Exports t to DIR/NAME, loads it in the runtime and checks its latent count. */
-static void check_export(bh07_trainer *t, const char *dir, const char *name, uint32_t n_latents) {
+/* embodied: the trainer was given the "c99arm" embodiment. */
+static void check_export(bh07_trainer *t, const char *dir, const char *name, uint32_t n_latents,
+                         int embodied) {
     char path[1024];
     bh07_model *model = NULL;
     snprintf(path, sizeof(path), "%s/%s", dir, name);
@@ -101,6 +103,18 @@ static void check_export(bh07_trainer *t, const char *dir, const char *name, uin
         info.struct_size = sizeof(info);
         CHECK(bh07_model_get_info(model, &info) == BH07_OK && info.n_latents == n_latents,
               "%s: %u latents, expected %u", name, info.n_latents, n_latents);
+        {
+            bh07_embodiment_info e;
+            uint32_t i = 0;
+            e.struct_size = sizeof(e);
+            CHECK(!embodied
+                      ? bh07_model_n_embodiments(model) == 0
+                      : bh07_model_n_embodiments(model) == 1 &&
+                            bh07_model_find_embodiment(model, "c99arm", &i) == BH07_OK &&
+                            bh07_model_get_embodiment(model, i, &e) == BH07_OK &&
+                            e.action_dim == 3 && e.action_slots[2] == 18 && e.action_hi[1] == 3.0f,
+                  "%s: the trainer's embodiment", name);
+        }
         bh07_model_free(model);
     }
 }
@@ -468,7 +482,46 @@ int main(int argc, char **argv) {
     }
 
     /* --- export: a model the runtime loads, with the trained latent queries */
-    check_export(t, argv[4], "exported.gguf", g_info.n_latents);
+    /* --- an embodiment for the export: checked, then written (check_export loads it) */
+    {
+        uint32_t ss[2] = {0, 1}, as[3] = {0, 1, 18};
+        uint8_t sm[2] = {BH07_NORM_MIN_MAX, BH07_NORM_IDENTITY},
+                am[3] = {BH07_NORM_Q99, BH07_NORM_MEAN_STD, BH07_NORM_BINARY};
+        float slo[2] = {-1, 0}, shi[2] = {1, 0}, alo[3] = {-2, 0, 0}, ahi[3] = {2, 3, 0};
+        bh07_embodiment_info e;
+        memset(&e, 0, sizeof(e));
+        e.struct_size = sizeof(e);
+        e.name = "c99arm";
+        e.state_dim = 2, e.action_dim = 3;
+        e.state_slots = ss, e.action_slots = as, e.state_modes = sm, e.action_modes = am;
+        e.state_lo = slo, e.state_hi = shi, e.action_lo = alo, e.action_hi = ahi;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_OK, "embodiment: %s",
+              bh07_trainer_last_error(t));
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_OK, "the same name again (replaced)");
+        CHECK(bh07_trainer_set_embodiment(t, NULL) == BH07_ERR_INVALID_ARGUMENT, "NULL");
+        e.name = "two words";
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "bad name");
+        e.name = "c99arm";
+        as[2] = 0; /* slot 0 twice */
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "slot twice");
+        as[2] = 4096;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "slot past");
+        as[2] = 18;
+        alo[0] = 5; /* q01 over q99 */
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "lo > hi");
+        alo[0] = -2;
+        am[1] = 9;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "mode 9");
+        am[1] = BH07_NORM_MEAN_STD;
+        ahi[1] = NAN;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "NaN std");
+        ahi[1] = 3;
+        e.action_dim = 0;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "no action dims");
+        e.action_dim = 3, e.state_slots = NULL;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "NULL slots");
+    }
+    check_export(t, argv[4], "exported.gguf", g_info.n_latents, 1);
     bh07_trainer_free(t);
     bh07_trainer_free(t2);
     bh07_trainer_free(NULL);
@@ -490,7 +543,7 @@ int main(int argc, char **argv) {
               bh07_trainer_param_size(t, "posterior.resampler.queries", &n) ==
                   BH07_ERR_INVALID_ARGUMENT,
           "a plain VLA holds latent or posterior tensors");
-    check_export(t, argv[4], "plain.gguf", 0);
+    check_export(t, argv[4], "plain.gguf", 0, 0);
     bh07_trainer_free(t);
     make_batch(batch, g_info.n_views * g_info.n_frames);
 

@@ -115,6 +115,47 @@ with trained.session(n_threads=1) as s:
     s.push_text("lift the cup")
 print("exported model: the source's tokenizer")
 PY
+  # normalised training data: the exported model's embodiment carries the data's statistics and
+  # maps native units both ways (numpy's min/max and percentiles, the runtime's denormalisation)
+  "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" --steps 1 \
+    --map-set embodiment=arm7 --map-set normalize=min_max --map-set normalize.actions=q99 \
+    --save "$work/emb_state.gguf" --quiet
+  "$train" export "$work/emb_state.gguf" "$work/emb_model.gguf"
+  BH07_LIBRARY="$lib" PYTHONPATH="$(dirname "$0")/../../bindings/python" \
+    /usr/bin/python3 - "$work/demos.hdf5" "$work/emb_model.gguf" <<'PY' || exit 1
+import sys, h5py, numpy as np, bh07
+with h5py.File(sys.argv[1]) as f:
+    act = np.concatenate([f[f"data/demo_{d}/actions"][:] for d in (0, 1)]).astype(np.float64)
+    eef = np.concatenate([f[f"data/demo_{d}/obs/eef_pos"][:] for d in (0, 1)]).astype(np.float32)
+m = bh07.Model(sys.argv[2])
+(e,) = m.embodiments()
+assert e.name == "arm7" and e.state_dim == 3 and e.action_dim == 7, e
+assert e.state_modes == ["min_max"] * 3 and e.action_modes == ["q99"] * 7
+assert e.state_slots.tolist() == [0, 1, 2] and e.action_slots.tolist() == list(range(7))
+np.testing.assert_array_equal(e.state_lo, eef.min(0))
+np.testing.assert_array_equal(e.state_hi, eef.max(0))
+np.testing.assert_allclose(e.action_lo, np.percentile(act, 1, axis=0), rtol=1e-5, atol=1e-6)
+np.testing.assert_allclose(e.action_hi, np.percentile(act, 99, axis=0), rtol=1e-5, atol=1e-6)
+s = m.session(n_threads=1)
+s.set_embodiment("arm7")
+s.push_tokens([1, 2])
+for v in range(m.info.n_views):
+    s.push_image(v, np.zeros((30, 40, 3), np.uint8))
+s.push_native_state(eef[0])
+s.forward_latents()
+nat, uni = s.sample_native(seed=2), s.sample(seed=2)
+want = (uni[:, :7] + np.float32(1)) / np.float32(2) * (e.action_hi - e.action_lo) + e.action_lo
+np.testing.assert_array_equal(nat, want.astype(np.float32))
+print("exported model: the data's embodiment, statistics and native units")
+PY
+  # resuming keeps it
+  "$train" --resume "$work/emb_state.gguf" --tokenizer "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" \
+    --map-set embodiment=arm7 --map-set normalize=min_max --map-set normalize.actions=q99 \
+    --steps 2 --save "$work/emb_state2.gguf" --quiet
+  "$train" export "$work/emb_state2.gguf" "$work/emb_model2.gguf"
+  BH07_LIBRARY="$lib" PYTHONPATH="$(dirname "$0")/../../bindings/python" \
+    /usr/bin/python3 -c "import bh07, sys; assert [e.name for e in bh07.Model(sys.argv[1]).embodiments()] == ['arm7']" \
+    "$work/emb_model2.gguf" || exit 1
   fi
 
   if "$train" --model "$tok" --data "hdf5:$work/demos.hdf5" --map "$work/map.txt" \

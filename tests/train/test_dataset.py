@@ -132,6 +132,46 @@ def test_windows_masks_and_statistics():
     assert order[:n] != order[n:], "two epochs in the same order"
 
 
+
+def test_normalisation_with_the_data_statistics():
+    """normalize* in the mapping: windows carry the normalised values (numpy's formulas over the
+    whole dataset's min/max and percentiles), masked rows stay 0."""
+    os.makedirs(WORK, exist_ok=True)
+    h5 = os.path.join(WORK, "norm.hdf5")
+    truth = write(h5, [5, 3])
+    mapping = MAPPING + "normalize = min_max\nnormalize.state.gripper = binary\n" \
+                        "normalize.actions = q99\nembodiment = arm\n"
+    run(h5, mapping, windows=range(8))
+    eef = np.concatenate([x["eef"] for x in truth]).astype(np.float32)
+    act = np.concatenate([x["act"] for x in truth]).astype(np.float32)
+    lo, hi = eef.min(0), eef.max(0)
+    q01 = np.percentile(act.astype(np.float64), 1, axis=0).astype(np.float32)
+    q99 = np.percentile(act.astype(np.float64), 99, axis=0).astype(np.float32)
+    f = np.float32
+    w = 0
+    for d, x in enumerate(truth):
+        for t in range(x["L"]):
+            state = load(f"w{w}_state.f32", np.float32)
+            want = f(2) * ((x["eef"][t] - lo) / (hi - lo)) - f(1)
+            np.testing.assert_allclose(state[4:7], want, rtol=0, atol=2e-7)
+            assert state[9] == (1.0 if np.float32(x["grip"][t]) > 0.5 else 0.0)
+            actions = load(f"w{w}_actions.f32", np.float32).reshape(T, A)
+            for r_ in range(T):
+                if t + r_ < x["L"]:
+                    y = np.clip(f(2) * ((x["act"][t + r_] - q01) / (q99 - q01)) - f(1), -1, 1)
+                    np.testing.assert_allclose(actions[r_, 2:9], y, rtol=0, atol=2e-6)
+                else:
+                    assert (actions[r_] == 0).all()
+            w += 1
+    # what is wrong is refused by name
+    r = run(h5, MAPPING + "normalize = scale\n", expect_ok=False)
+    assert r.returncode != 0 and "normalize" in r.stdout + r.stderr
+    r = run(h5, MAPPING + "normalize.state.nothing = q99\n", expect_ok=False)
+    assert r.returncode != 0 and "state.nothing" in r.stdout + r.stderr
+    r = run(h5, MAPPING + "embodiment = two words\n", expect_ok=False)
+    assert r.returncode != 0 and "embodiment" in r.stdout + r.stderr
+
+
 @pytest.mark.parametrize("case,expect", [
     ("missing_camera", "demo_0: obs/front_rgb: no dataset data/demo_0/obs/front_rgb"),
     ("short_state", "demo_1: obs/eef_pos: not [3, D] like the actions"),

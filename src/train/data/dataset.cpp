@@ -29,7 +29,8 @@ SlotStats slot_stats(uint32_t slots, const std::vector<uint8_t> &used,
                      const std::function<void(uint32_t, std::vector<float> *)> &column) {
     SlotStats s;
     s.mean.assign(slots, 0.0f), s.std.assign(slots, 1.0f), s.p01.assign(slots, 0.0f);
-    s.p99.assign(slots, 0.0f), s.used = used;
+    s.p99.assign(slots, 0.0f), s.min.assign(slots, 0.0f), s.max.assign(slots, 0.0f);
+    s.used = used;
     std::vector<float> v;
     for (uint32_t c = 0; c < slots; ++c) {
         if (!used[c]) continue;
@@ -41,8 +42,22 @@ SlotStats slot_stats(uint32_t slots, const std::vector<uint8_t> &used,
         for (float x : v) sq += (double(x) - mean) * (double(x) - mean);
         s.mean[c] = float(mean), s.std[c] = float(std::sqrt(sq / double(v.size())));
         s.p01[c] = percentile(v, 1.0), s.p99[c] = percentile(v, 99.0);
+        s.min[c] = *std::min_element(v.begin(), v.end());
+        s.max[c] = *std::max_element(v.begin(), v.end());
     }
     return s;
+}
+
+// Native dimension i of `side` in unified slot `slot`, normalised with mode and the slot's stats.
+void add_dim(NativeMap *side, uint32_t slot, NormMode mode, const SlotStats &st) {
+    float lo = 0, hi = 0;
+    if (mode == NormMode::kMinMax) lo = st.min[slot], hi = st.max[slot];
+    if (mode == NormMode::kQ99) lo = st.p01[slot], hi = st.p99[slot];
+    if (mode == NormMode::kMeanStd) lo = st.mean[slot], hi = st.std[slot];
+    side->slot.push_back(slot);
+    side->mode.push_back(uint8_t(mode));
+    side->lo.push_back(lo);
+    side->hi.push_back(hi);
 }
 
 }  // namespace
@@ -184,6 +199,38 @@ std::string Dataset::open(const std::string &path, const Mapping &map, const Mod
                 for (uint32_t r = 0; r < d.length; ++r)
                     v->push_back(d.actions[size_t(r) * d.action_cols + col]);
         });
+    // The embodiment, then the values normalised with it (statistics of the raw values above).
+    Embodiment &e = ds->embodiment_;
+    e.name = map.embodiment;
+    for (size_t k = 0; k < map.state.size(); ++k)
+        for (uint64_t c = 0; c < key_cols[k]; ++c)
+            add_dim(&e.state, map.state[k].second + uint32_t(c), map.state_mode(map.state[k].first),
+                    ds->state_stats_);
+    const uint32_t A = ds->demos_.front().action_cols;
+    for (uint32_t c = 0; c < A; ++c)
+        add_dim(&e.action, map.action_slot + c, map.actions_mode(), ds->action_stats_);
+    for (const NativeMap *m : {&e.state, &e.action}) {
+        if (m->dim() == 0) continue;  // no state keys: nothing to map
+        const Status vs = m->validate(m == &e.state ? Sd : shape.action_dim, "statistics");
+        if (!vs.ok()) return path + ": " + vs.message;
+    }
+    for (Demo &d : ds->demos_) {
+        for (uint32_t r = 0; r < d.length; ++r) {
+            float *st = d.state.data() + size_t(r) * Sd;
+            for (uint32_t i = 0; i < e.state.dim(); ++i)
+                st[e.state.slot[i]] = e.state.forward(i, st[e.state.slot[i]]);
+            float *ac = d.actions.data() + size_t(r) * A;
+            for (uint32_t i = 0; i < A; ++i) ac[i] = e.action.forward(i, ac[i]);
+            for (uint32_t i = 0; i < Sd; ++i)
+                if (!(std::fabs(st[i]) <= BH07_MAX_INPUT_MAGNITUDE))
+                    return path + ": demo " + d.name + ": state slot " + std::to_string(i) +
+                           " normalises past 1e6 (a std or range near 0?)";
+            for (uint32_t i = 0; i < A; ++i)
+                if (!(std::fabs(ac[i]) <= BH07_MAX_INPUT_MAGNITUDE))
+                    return path + ": demo " + d.name + ": action column " + std::to_string(i) +
+                           " normalises past 1e6 (a std or range near 0?)";
+        }
+    }
     *out = std::move(ds);
     return "";
 }

@@ -5,6 +5,9 @@
 //   data/<demo>/actions        numbers [L, A]
 //   instruction: a string attribute of the demo, else of the data group
 //
+// States and actions are normalised as the mapping says (normalize*), with the statistics of the
+// whole dataset's raw values; the embodiment that undoes it goes with the exported model.
+//
 // Window (demo, t), for every step t of every demo: the model's H frames per view ending at t,
 // `frame_stride` apart (steps before the demo's start repeat its first frame), oldest first; the
 // future frames at t + each mapped offset (past the end: the last frame); the state at t; the
@@ -28,8 +31,8 @@ namespace bh07::train::data {
 
 // Per unified slot, over every step of every demo (as LeRobot and openpi compute them).
 struct SlotStats {
-    std::vector<float> mean, std, p01, p99;  // [slots]
-    std::vector<uint8_t> used;               // 1 where the data fills the slot
+    std::vector<float> mean, std, p01, p99, min, max;  // [slots]
+    std::vector<uint8_t> used;                         // 1 where the data fills the slot
 };
 
 // One sample's memory: images as the trainer's C API takes them (views of `rgb`).
@@ -54,6 +57,9 @@ class Dataset {
     uint32_t max_text() const { return max_text_; }
     const SlotStats &state_stats() const { return state_stats_; }
     const SlotStats &action_stats() const { return action_stats_; }
+    // The mapping's embodiment with the data's statistics (of the raw values). States and actions
+    // are served normalised with it (identity: as recorded).
+    const Embodiment &embodiment() const { return embodiment_; }
     // Sizes the buffers for any window (once).
     void shape_buffers(SampleBuffers *b) const;
     // Window i into b (shaped), images read through f: "" or what is wrong.
@@ -78,6 +84,7 @@ class Dataset {
     std::vector<std::pair<uint32_t, uint32_t>> windows_;
     uint32_t max_text_ = 0;
     SlotStats state_stats_, action_stats_;
+    Embodiment embodiment_;
 };
 
 }  // namespace bh07::train::data

@@ -86,8 +86,38 @@ std::string Mapping::set(const std::string &key, const std::string &value) {
         }
         return "";
     }
+    if (key == "embodiment") {
+        if (!valid_embodiment_name(value))
+            return key + ": 1 .. 64 printable ASCII bytes without spaces";
+        embodiment = value;
+        return "";
+    }
+    if (key == "normalize" || key == "normalize.actions" || key.rfind("normalize.state.", 0) == 0) {
+        NormMode m;
+        if (!parse_norm_mode(value, &m))
+            return key + ": '" + value + "' is not identity, min_max, q99, mean_std or binary";
+        if (key == "normalize") {
+            normalize = m;
+        } else if (key == "normalize.actions") {
+            has_action_norm = true, action_norm = m;
+        } else {
+            const std::string name = key.substr(16);
+            if (!good_name(name)) return key + ": '" + name + "' is not a dataset name";
+            for (auto &s : state_norm)
+                if (s.first == name) return key + ": given twice";
+            state_norm.push_back({name, m});
+        }
+        return "";
+    }
     return "unknown mapping key '" + key +
-           "' (keys: view.N, state.KEY, actions, actions_key, instruction, frame_stride, future)";
+           "' (keys: view.N, state.KEY, actions, actions_key, instruction, frame_stride, future, "
+           "embodiment, normalize, normalize.state.KEY, normalize.actions)";
+}
+
+NormMode Mapping::state_mode(const std::string &key) const {
+    for (const auto &s : state_norm)
+        if (s.first == key) return s.second;
+    return normalize;
 }
 
 std::string Mapping::finish(const ModelShape &m) {
@@ -104,6 +134,11 @@ std::string Mapping::finish(const ModelShape &m) {
         if (s.second >= m.state_dim)
             return "state." + s.first + ": slot " + std::to_string(s.second) +
                    " is past the model's " + std::to_string(m.state_dim) + " state slots";
+    for (const auto &n : state_norm) {
+        bool known = false;
+        for (const auto &s : state) known |= s.first == n.first;
+        if (!known) return "normalize.state." + n.first + ": no state." + n.first + " is mapped";
+    }
     if (future.empty()) future.push_back(m.chunk_len);
     if (n_future(m) > kMaxFuture)
         return "future: views x offsets = " + std::to_string(n_future(m)) + " frames (at most 64)";

@@ -13,6 +13,14 @@
 //   frame_stride = S          steps between the frames of the window (default 1)
 //   future = O1, O2, ...      the posterior's future frames: steps after the window's last frame,
 //                             every view at each (default the chunk length T)
+//   embodiment = NAME         the embodiment the exported model gets for this data (default
+//                             "default"): its native state is the state keys' columns in the
+//                             order given, its native actions the action columns
+//   normalize = MODE          every state key's and the actions' normalisation: identity (the
+//                             default: raw values train), min_max, q99, mean_std or binary, with
+//                             the data's statistics (model/embodiment.h); the model then trains
+//                             on normalised values and the embodiment undoes it at run time
+//   normalize.state.KEY = MODE, normalize.actions = MODE: one key's, the actions'
 //
 // Every integer is bounded here; the dataset checks the keys against the file.
 #pragma once
@@ -21,6 +29,8 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "model/embodiment.h"
 
 namespace bh07::train::data {
 
@@ -36,6 +46,13 @@ struct Mapping {
     std::string instruction = "instruction";  // "" : none
     uint32_t frame_stride = 1;
     std::vector<uint32_t> future;  // offsets; empty until finish(): then {chunk_len}
+    std::string embodiment = "default";
+    NormMode normalize = NormMode::kIdentity;  // keys without a mode of their own
+    std::vector<std::pair<std::string, NormMode>> state_norm;
+    bool has_action_norm = false;
+    NormMode action_norm = NormMode::kIdentity;
+    NormMode state_mode(const std::string &key) const;  // its own, else `normalize`
+    NormMode actions_mode() const { return has_action_norm ? action_norm : normalize; }
 
     // One KEY = VALUE pair: "" or what is wrong.
     std::string set(const std::string &key, const std::string &value);
