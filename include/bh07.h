@@ -221,6 +221,8 @@ typedef struct bh07_model_info {
     uint64_t n_params;        /* parameters held by the runtime (dropped tensors not counted) */
     uint32_t vocab_size;      /* appended in ABI 1: valid token ids are 0 .. vocab_size-1 */
     uint32_t max_text_tokens; /* appended in ABI 1: the model's default instruction capacity */
+    uint32_t rtc_max_delay;   /* appended in ABI 1: trained with training-time RTC for prefixes of
+                               * 0 .. rtc_max_delay-1 rows (0: not trained to be inpainted) */
 } bh07_model_info;
 #define BH07_MODEL_INFO_MIN_SIZE (offsetof(bh07_model_info, n_params) + sizeof(uint64_t))
 /* Fills *out_info (set out_info->struct_size first; the struct_size rule above). */
@@ -499,9 +501,11 @@ BH07_API bh07_status bh07_sample_native_actions(bh07_session *session,
  * the next min(d, buffered, max_delay, chunk_len - 1) committed actions as the prefix, calls
  * observe (push the newest images and state), runs bh07_forward_latents and
  * bh07_sample_actions with that prefix and the seed `seed + chunk index`, and publishes the
- * chunk. Row j of a chunk is for tick c0 + j: the control thread switches to it at its next pop
- * and skips the rows of ticks already executed. Committed actions are never rewritten (the
- * sampler returns inpainted rows exactly; the chunker checks and counts any that are not).
+ * chunk (when stitching, see prefix_mode, the sampler does not see the prefix: the committed
+ * rows are copied in front of the new suffix instead). Row j of a chunk is for tick c0 + j: the
+ * control thread switches to it at its next pop and skips the rows of ticks already executed.
+ * Committed actions are never rewritten (the sampler returns inpainted rows exactly; the chunker
+ * checks and counts any that are not).
  *
  * Threading: bh07_chunker_pop is wait-free (no lock, no system call, no allocation) and may run
  * on its own thread concurrently with the inference side; it is for one control thread at a time
@@ -543,8 +547,8 @@ typedef struct bh07_chunker_params {
                                  * of chunk_len / 2 and 2 * delay estimate + 2, at most
                                  * chunk_len - 1  */
     uint64_t control_period_ns; /* the robot's tick, e.g. 20000000 for 50 Hz (required)         */
-    uint32_t max_delay;         /* largest prefix (the delay the model was trained for);
-                                 * 0: chunk_len / 2                                               */
+    uint32_t max_delay;         /* largest prefix; 0: the largest the model was trained with
+                                 * (rtc_max_delay - 1) if it was, else chunk_len / 2          */
     uint32_t latency_window;    /* latencies the estimate looks at; 0: 16 (at most 1024)         */
     uint32_t num_steps;         /* denoising steps; 0: the model's default                       */
     uint32_t native;            /* 1: pop the session embodiment's native actions; 0: unified   */
@@ -555,9 +559,17 @@ typedef struct bh07_chunker_params {
     void *clock_user_data;
     bh07_chunker_chunk_fn on_chunk; /* optional                                                */
     void *on_chunk_user_data;
+    uint32_t prefix_mode; /* BH07_PREFIX_*: how a new chunk meets the committed prefix        */
 } bh07_chunker_params;
 #define BH07_CHUNKER_PARAMS_MIN_SIZE \
     (offsetof(bh07_chunker_params, on_chunk_user_data) + sizeof(void *))
+/* prefix_mode. Inpainting conditions the sampler on the prefix, which only a model trained with
+ * training-time RTC has learnt (the official policy inpaints no other); stitching keeps the
+ * committed rows and appends the new chunk's rows after them. Either way they are never
+ * rewritten. */
+#define BH07_PREFIX_AUTO 0    /* inpaint when the model's rtc_max_delay > 0, else stitch      */
+#define BH07_PREFIX_INPAINT 1 /* always inpaint                                                */
+#define BH07_PREFIX_STITCH 2  /* never inpaint                                                 */
 /* Fills defaults: every field 0 / NULL (control_period_ns and observe must then be set). */
 BH07_API void bh07_chunker_params_init(bh07_chunker_params *params);
 

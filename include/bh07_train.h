@@ -59,7 +59,9 @@ typedef struct bh07_train_params {
     uint32_t resampler_blocks, resampler_heads, resampler_mlp; /* 0: 2, the LLM's heads, 4x */
     /* Training-time RTC (Being-H0.5's): each sample draws a delay d in 0 .. rtc_max_delay-1
      * (weights exp(max-1-d), favouring short ones, or uniform when rtc_uniform is 1); its first
-     * min(d, chunk_len) action rows become a known prefix at t = 1 and take no loss. 0: off. */
+     * min(d, chunk_len) action rows become a known prefix at t = 1 and take no loss. 0: off.
+     * The model records it (bh07_model_info.rtc_max_delay of its exports), so the chunker
+     * inpaints its prefixes. */
     uint32_t rtc_max_delay, rtc_uniform;
     /* The largest batch the step arena is planned for (larger ones are refused): samples per
      * call (1 .. 64; 0: 4), instruction ids per sample (0: the model's max_text_tokens), future

@@ -188,6 +188,7 @@ bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_in
         info.has_tokenizer = model->impl->tokenizer() ? 1 : 0;
         info.n_params = model->impl->n_params();
         info.vocab_size = hp.llm.vocab_size;
+        info.rtc_max_delay = hp.rtc_max_delay;
         info.max_text_tokens = hp.max_text_tokens;
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out_info);
     });

@@ -29,17 +29,22 @@ bh07_status bh07_chunker_create(bh07_session *session, const bh07_chunker_params
         bh07_chunker_params_init(&p);
         BH07_TRY(bh07::api::read_struct(params, BH07_CHUNKER_PARAMS_MIN_SIZE, "bh07_chunker_params",
                                         &p));
-        if (p.native > 1)
-            return bh07::make_error(BH07_ERR_INVALID_ARGUMENT, "native is %u (0 or 1)", p.native);
+        if (p.native > 1 || p.prefix_mode > BH07_PREFIX_STITCH)
+            return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
+                                    "native %u (0 or 1), prefix_mode %u (0 .. 2)", p.native,
+                                    p.prefix_mode);
+        const uint32_t trained = session->impl->model().hp().rtc_max_delay;
         bh07::ChunkerConfig c;
         c.handle = session;
         c.period_ns = p.control_period_ns;
         c.threshold = p.refill_threshold;
-        c.max_delay = p.max_delay;
+        c.max_delay = p.max_delay ? p.max_delay : (trained > 1 ? trained - 1 : 0);
         c.window = p.latency_window;
         c.num_steps = p.num_steps;
         c.seed = p.seed;
         c.native = p.native == 1;
+        c.inpaint = p.prefix_mode == BH07_PREFIX_INPAINT ||
+                    (p.prefix_mode == BH07_PREFIX_AUTO && trained > 0);
         c.observe = p.observe;
         c.observe_user = p.observe_user_data;
         c.clock = p.clock;

@@ -182,6 +182,9 @@ Status HParams::read(const gguf::File &f) {
     bool second = false;
     BH07_TRY(optional_choice(f, "sequence.obs_order", "frame_major", "view_major", &second));
     obs_order = second ? ObsOrder::kViewMajor : ObsOrder::kFrameMajor;
+    rtc_max_delay = 0;
+    if (f.find(P + "action.rtc_max_delay"))
+        BH07_TRY(f.get_u32(P + "action.rtc_max_delay", &rtc_max_delay));
     time_buckets = 1000;
     if (f.find(P + "action.time_buckets"))
         BH07_TRY(f.get_u32(P + "action.time_buckets", &time_buckets));
@@ -235,6 +238,7 @@ void HParams::write(gguf::Writer &w) const {
                  obs_order == ObsOrder::kViewMajor ? "view_major" : "frame_major");
     w.add_string(P + "sequence.instruction_template", instruction_template);
     w.add_u32(P + "action.time_buckets", time_buckets);
+    if (rtc_max_delay) w.add_u32(P + "action.rtc_max_delay", rtc_max_delay);
     w.add_string(P + "action.prefix_time_bucket",
                  prefix_bucket == PrefixBucket::kBf16 ? "bf16" : "exact");
     if (!camera_names.empty()) w.add_string_array(P + "obs.camera_names", camera_names);
@@ -317,6 +321,7 @@ Status HParams::validate() const {
         {"action.chunk_length", chunk_len, 1, BH07_MAX_CHUNK},
         {"action.default_steps", default_steps, 1, BH07_MAX_STEPS},
         {"action.time_buckets", time_buckets, 1, 1000000},
+        {"action.rtc_max_delay", rtc_max_delay, 0, chunk_len},
         {"latent.count", n_latents, 0, BH07_MAX_LATENTS},
         {"obs.view_count", n_views, 1, BH07_MAX_VIEWS},
         {"obs.frame_count", n_frames, 1, BH07_MAX_FRAMES},

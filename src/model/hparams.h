@@ -104,6 +104,9 @@ struct HParams {
     uint32_t default_steps = 4;    // Euler steps when a call asks for 0
     uint32_t time_buckets = 1000;  // num_timestep_buckets: the bucket of t = 1
     PrefixBucket prefix_bucket = PrefixBucket::kExact;
+    // Training-time RTC: the largest prefix (delay) the model was trained to be inpainted with
+    // (the official simulated_delay; bh07-train's rtc_max_delay); 0: not trained with it.
+    uint32_t rtc_max_delay = 0;
     std::vector<std::string> camera_names;  // one per view, or empty (names are for the caller)
     uint32_t n_latents = 0;                 // K
     uint32_t n_views = 1, n_frames = 1;

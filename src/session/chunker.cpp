@@ -149,9 +149,11 @@ Status Chunker::cycle() {
     Status st = session_.forward_latents();
     if (st.ok())
         st = session_.sample_actions(cfg_.num_steps, cfg_.seed + cycles_, nullptr,
-                                     d ? prefix_.data() : nullptr, d, chunk_.data(),
-                                     size_t(T_) * A_);
+                                     d && cfg_.inpaint ? prefix_.data() : nullptr,
+                                     cfg_.inpaint ? d : 0, chunk_.data(), size_t(T_) * A_);
     if (!st.ok()) return failed(st);
+    if (!cfg_.inpaint)  // the committed rows stay as they are; the new content follows them
+        std::memcpy(chunk_.data(), prefix_.data(), size_t(d) * A_ * sizeof(float));
     uint32_t rewrites = 0;
     for (uint32_t j = 0; j < d; ++j)
         rewrites += std::memcmp(chunk_.data() + size_t(j) * A_, prefix_.data() + size_t(j) * A_,

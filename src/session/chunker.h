@@ -51,6 +51,7 @@ struct ChunkerConfig {
     uint32_t num_steps = 0;
     uint64_t seed = 0;
     bool native = false;  // pop the session's embodiment's native actions
+    bool inpaint = true;  // false: stitch the new suffix after the committed prefix
     bh07_chunker_observe_fn observe = nullptr;
     void *observe_user = nullptr;
     bh07_chunker_clock_fn clock = nullptr;  // nullptr: CLOCK_MONOTONIC

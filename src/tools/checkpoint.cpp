@@ -64,7 +64,6 @@ struct Reader {
     }
 };
 
-
 }  // namespace
 
 namespace {
@@ -215,9 +214,13 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     // with training-time RTC (and prefix overwrite at inference) is run by the official policy in
     // bf16 on its prefix path: its buckets there are bf16 arithmetic (HParams::time_bucket).
     hp.time_buckets = 1000;
-    if (r.boolean(&cfg, "use_training_time_rtc", false) &&
-        r.boolean(&cfg, "use_inference_prefix_overwrite", false))
+    const bool rtc = r.boolean(&cfg, "use_training_time_rtc", false);
+    if (rtc && r.boolean(&cfg, "use_inference_prefix_overwrite", false))
         hp.prefix_bucket = PrefixBucket::kBf16;
+    // The official model trains with RTC only when simulated_delay is set too.
+    const json::Value *delay = cfg.get("simulated_delay");
+    hp.rtc_max_delay =
+        rtc && delay && delay->is_number() ? r.u32(&cfg, "simulated_delay", "config", 0) : 0;
     // MPG (BeingHConfig's defaults): its tensors are then required; it runs when lambda > 0.
     hp.mpg.present = r.boolean(&cfg, "use_mpg", false);
     hp.mpg.lambda = r.f32(&cfg, "mpg_lambda", 0.0f);

@@ -26,13 +26,15 @@ namespace bh07 {
 //   mpg_gate_temperature [2] (model/mpg.h; mpg_use_stop_gradient is training-only);
 //   use_training_time_rtc and use_inference_prefix_overwrite [false]
 //   (both true: the prefix path's buckets in bf16, as the official policy computes them);
+//   simulated_delay [none] (with use_training_time_rtc: the model's rtc_max_delay);
 //   image_mean / image_std [ImageNet].
 // Not read: num_timestep_buckets (BeingHConfig overwrites it with 1000).
 // Refused with UNSUPPORTED when present with another value than the one the runtime computes:
 //   select_layer (-1), use_flow_matching (true; absent means false), use_expert (true),
-//   attn_mode ("causal"), force_image_size (= vit_config.image_size), vit_config.{qkv_bias (true), qk_normalization (false),
-//   norm_type ("layer_norm"), hidden_act ("gelu")}, llm_config.{hidden_act ("silu"),
-//   attention_bias (false), rope_scaling (null)}, expert_config.rms_norm_eps (= llm_config's).
+//   attn_mode ("causal"), force_image_size (= vit_config.image_size), vit_config.{qkv_bias (true),
+//   qk_normalization (false), norm_type ("layer_norm"), hidden_act ("gelu")},
+//   llm_config.{hidden_act ("silu"), attention_bias (false), rope_scaling (null)},
+//   expert_config.rms_norm_eps (= llm_config's).
 // Absent, they mean the official classes' defaults: for vit_config.qkv_bias (false),
 // qk_normalization (true) and norm_type ("rms_norm") that is not what the runtime computes, so a
 // config must state them (InternViT-300M's own config.json does).

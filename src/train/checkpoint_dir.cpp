@@ -69,6 +69,9 @@ std::string config_json(const HParams &hp, const StateInfo &s) {
            ",\n  \"max_text_tokens\": " + std::to_string(hp.max_text_tokens) +
            ",\n  \"sequence_template\": [" + seq + "]" +
            ",\n  \"action_bidirectional\": " + (hp.action_bidirectional ? "true" : "false") +
+           (hp.rtc_max_delay ? ",\n  \"use_training_time_rtc\": true, \"simulated_delay\": " +
+                                   std::to_string(hp.rtc_max_delay)
+                             : std::string()) +
            ",\n  \"connector_layer_norm_eps\": " + num(l.connector_ln_eps) +
            ",\n  \"use_flow_matching\": true,\n  \"use_expert\": true, \"select_layer\": -1" +
            ",\n  \"posterior\": {\"resampler_blocks\": " + std::to_string(s.resampler_blocks) +

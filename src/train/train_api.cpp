@@ -183,6 +183,8 @@ Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
     t->pool.reset(new ThreadPool(threads > 0 ? std::min(threads, BH07_MAX_THREADS) : 1));
     t->seed = p.seed;
     t->rtc_max_delay = p.rtc_max_delay, t->rtc_uniform = p.rtc_uniform;
+    // The model then knows it was trained to be inpainted (its exports tell the chunker).
+    t->hp.rtc_max_delay = std::max(t->hp.rtc_max_delay, p.rtc_max_delay);
     t->loss.w_align = p.w_align, t->loss.w_norm = p.w_norm, t->loss.w_rank = p.w_rank;
     t->loss.tau = p.tau, t->loss.align_layers = int(p.align_layers), t->loss.n = int(p.rank_dim);
     t->opt.lr = p.lr, t->opt.beta1 = p.beta1, t->opt.beta2 = p.beta2, t->opt.eps = p.adam_eps;
@@ -580,7 +582,7 @@ bh07_status bh07_trainer_model_info(bh07_trainer *t, bh07_model_info *out) {
         info.latent_dim = hp.llm.und_dim, info.n_views = hp.n_views, info.n_frames = hp.n_frames;
         info.image_size = hp.vit.image_size, info.default_steps = hp.default_steps;
         info.n_layers = hp.llm.n_layers, info.vocab_size = hp.llm.vocab_size;
-        info.max_text_tokens = hp.max_text_tokens;
+        info.max_text_tokens = hp.max_text_tokens, info.rtc_max_delay = hp.rtc_max_delay;
         for (const train::Param &p : t->store.all())
             if (!train::has_prefix(p.name, train::kPosteriorPrefix)) info.n_params += p.size();
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out);

@@ -144,6 +144,27 @@ def test_views_and_frames_from_the_command_line(checkpoint):
     assert rc != 0 and "camera_names must name every view" in err, err
 
 
+def test_training_time_rtc_is_recorded_for_the_chunker(checkpoint):
+    """use_training_time_rtc with simulated_delay: the model was trained to be inpainted with
+    prefixes of 0 .. simulated_delay-1 rows (bh07_model_info.rtc_max_delay); without either, 0."""
+    import bh07
+    cases = [({"use_training_time_rtc": True, "simulated_delay": 5}, 5),
+             ({"use_training_time_rtc": True}, 0),             # the official model: no delay, no RTC
+             ({"use_training_time_rtc": False, "simulated_delay": 5}, 0),
+             ({}, 0)]
+    for i, (keys, want) in enumerate(cases):
+        def edit(cfg, keys=keys):
+            cfg.pop("use_training_time_rtc", None)
+            cfg.pop("simulated_delay", None)
+            cfg.update(keys)
+        rc, err, out = convert(variant(checkpoint, f"rtc{i}", edit_config=edit))
+        assert rc == 0, err
+        assert bh07.Model(out).info.rtc_max_delay == want, keys
+    rc, err, _ = convert(variant(checkpoint, "rtc_long", edit_config=lambda cfg: cfg.update(
+        use_training_time_rtc=True, simulated_delay=10 ** 6)))
+    assert rc != 0 and "rtc_max_delay" in err, err
+
+
 def test_official_checkpoints_need_their_tokenizer(checkpoint):
     def official(cfg):
         del cfg["sequence_template"]

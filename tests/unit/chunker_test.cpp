@@ -139,11 +139,14 @@ struct Fixture {
     bh07_model *m = nullptr;
     bh07_session *s = nullptr;
     bh07_model_info info{};
-    // The tiny model with the paper's chunk of T = 20 (tiny has 8).
-    Fixture() {
-        const std::string path = ::testing::TempDir() + "chunker_t20.gguf";
+    // The tiny model with the paper's chunk of T = 20 (tiny has 8); rtc: as if trained with
+    // training-time RTC for delays 0 .. rtc - 1.
+    explicit Fixture(uint32_t rtc = 0) {
+        const std::string path =
+            ::testing::TempDir() + "chunker_t20_rtc" + std::to_string(rtc) + ".gguf";
         bh07::HParams hp = bh07::test::tiny_hparams();
         hp.chunk_len = 20;
+        hp.rtc_max_delay = rtc;
         const bh07::Status ws = bh07::test::write_random_model(path, hp);
         EXPECT_TRUE(ws.ok()) << ws.message;
         EXPECT_EQ(bh07_model_load(path.c_str(), nullptr, &m), BH07_OK) << bh07_last_error();
@@ -162,10 +165,12 @@ struct Fixture {
     }
 };
 
-void run_sim(Sim &sim, Fixture &f, uint64_t ticks, uint32_t num_steps) {
+void run_sim(Sim &sim, Fixture &f, uint64_t ticks, uint32_t num_steps,
+             uint32_t prefix_mode = BH07_PREFIX_INPAINT) {
     sim.info = f.info;
     bh07_chunker_params p;
     bh07_chunker_params_init(&p);
+    p.prefix_mode = prefix_mode;
     p.control_period_ns = sim.period;
     p.num_steps = num_steps;
     p.observe = observe;
@@ -239,6 +244,43 @@ TEST(Chunker, SpikesPastTheBufferAreBoundedAndCounted) {
     bh07_chunker_free(sim.ch);
 }
 
+// Stitching keeps the committed rows too (copied, not inpainted); AUTO stitches for a model not
+// trained with training-time RTC and inpaints for one that was, up to its trained delay.
+TEST(Chunker, PrefixModesStitchOrInpaintAsTheModelWasTrained) {
+    std::vector<float> executed[2][3];
+    for (uint32_t rtc : {0u, 6u}) {
+        Fixture f(rtc);
+        EXPECT_EQ(f.info.rtc_max_delay, rtc);
+        for (uint32_t mode : {BH07_PREFIX_AUTO, BH07_PREFIX_INPAINT, BH07_PREFIX_STITCH}) {
+            // The same context for each mode.
+            const int32_t ids[3] = {5, 6, 7};
+            ASSERT_EQ(bh07_context_reset(f.s), BH07_OK);
+            ASSERT_EQ(bh07_context_push_tokens(f.s, ids, 3), BH07_OK);
+            Sim sim;
+            sim.median_ms = 40;
+            run_sim(sim, f, 3000, 1, mode);
+            bh07_chunker_stats st;
+            st.struct_size = sizeof(st);
+            ASSERT_EQ(bh07_chunker_get_stats(sim.ch, &st), BH07_OK);
+            EXPECT_EQ(sim.rewrites, 0u) << "mode " << mode;
+            EXPECT_EQ(sim.wrong_rows, 0u) << "mode " << mode;
+            EXPECT_EQ(st.underruns, 0u) << "mode " << mode;
+            uint32_t longest = 0;
+            for (const Chunk &c : sim.chunks) longest = std::max(longest, c.prefix);
+            // max_delay 0: the trained delay - 1 for an RTC model, else T / 2
+            EXPECT_LE(longest, rtc ? rtc - 1 : f.info.chunk_len / 2);
+            for (const Chunk &c : sim.chunks)
+                executed[rtc ? 1 : 0][mode].insert(executed[rtc ? 1 : 0][mode].end(),
+                                                   c.rows.begin(), c.rows.end());
+            bh07_chunker_free(sim.ch);
+        }
+    }
+    EXPECT_EQ(executed[0][BH07_PREFIX_AUTO], executed[0][BH07_PREFIX_STITCH]);
+    EXPECT_NE(executed[0][BH07_PREFIX_AUTO], executed[0][BH07_PREFIX_INPAINT]);
+    EXPECT_EQ(executed[1][BH07_PREFIX_AUTO], executed[1][BH07_PREFIX_INPAINT]);
+    EXPECT_NE(executed[1][BH07_PREFIX_AUTO], executed[1][BH07_PREFIX_STITCH]);
+}
+
 TEST(Chunker, BadParamsAndCalls) {
     Fixture f;
     bh07_chunker *c = nullptr;
@@ -262,6 +304,9 @@ TEST(Chunker, BadParamsAndCalls) {
     p.native = 2;
     EXPECT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_ERR_INVALID_ARGUMENT);
     p.native = 0;
+    p.prefix_mode = 3;
+    EXPECT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_ERR_INVALID_ARGUMENT);
+    p.prefix_mode = BH07_PREFIX_AUTO;
     EXPECT_EQ(bh07_chunker_create(nullptr, &p, &c), BH07_ERR_INVALID_ARGUMENT);
     EXPECT_EQ(bh07_chunker_create(f.s, nullptr, &c), BH07_ERR_INVALID_ARGUMENT);
     EXPECT_EQ(c, nullptr);

@@ -68,6 +68,7 @@ _STATUS = {0: "ok", 1: "invalid argument", 2: "i/o error", 3: "bad model file", 
 OK, INVALID_ARGUMENT, STATE, NOT_FOUND = 0, 1, 7, 10
 POP_HELD, POP_NEW_CHUNK = 1, 2
 NORM_MODES = ("identity", "min_max", "q99", "mean_std", "binary")
+PREFIX_MODES = ("auto", "inpaint", "stitch")
 
 
 class Error(RuntimeError):
@@ -81,7 +82,7 @@ class ModelInfo(ctypes.Structure):
         "struct_size", "action_dim", "state_dim", "chunk_len", "n_latents", "latent_dim", "n_views",
         "n_frames", "image_size", "default_steps", "n_layers", "has_tokenizer")] + [
         ("n_params", ctypes.c_uint64), ("vocab_size", ctypes.c_uint32),
-        ("max_text_tokens", ctypes.c_uint32)]
+        ("max_text_tokens", ctypes.c_uint32), ("rtc_max_delay", ctypes.c_uint32)]
 
 
 class _ModelParams(ctypes.Structure):
@@ -154,7 +155,8 @@ class _ChunkerParams(ctypes.Structure):
                 ("native", ctypes.c_uint32), ("seed", ctypes.c_uint64),
                 ("observe", _OBSERVE_FN), ("observe_user_data", ctypes.c_void_p),
                 ("clock", _CLOCK_FN), ("clock_user_data", ctypes.c_void_p),
-                ("on_chunk", _CHUNK_FN), ("on_chunk_user_data", ctypes.c_void_p)]
+                ("on_chunk", _CHUNK_FN), ("on_chunk_user_data", ctypes.c_void_p),
+                ("prefix_mode", ctypes.c_uint32)]
 
 
 class ChunkerStats(ctypes.Structure):
@@ -610,14 +612,17 @@ class Chunker:
     loop: it never blocks and returns (action, flags) with flags a mix of POP_HELD (starved: the
     last action again) and POP_NEW_CHUNK, or raises bh07.Error (STATE) before the first chunk.
     on_chunk(telemetry: dict) is called after each published chunk. clock() -> int nanoseconds
-    replaces the monotonic clock (simulations). The chunker keeps its session alive, and closing
+    replaces the monotonic clock (simulations). prefix: "inpaint" conditions the sampler on the
+    committed prefix, "stitch" appends the new rows after it unconditioned, "auto" inpaints when
+    the model was trained with training-time RTC (info.rtc_max_delay > 0). The chunker keeps its
+    session alive, and closing
     the session closes the chunker first."""
 
     def __init__(self, session: Session, period_s: float, observe: Callable[[Session], None],
                  native: bool = False, refill_threshold: int = 0, max_delay: int = 0,
                  latency_window: int = 0, num_steps: int = 0, seed: int = 0,
                  on_chunk: Optional[Callable[[dict], None]] = None,
-                 clock: Optional[Callable[[], int]] = None):
+                 clock: Optional[Callable[[], int]] = None, prefix: str = "auto"):
         if not isinstance(session, Session):
             raise TypeError("session must be a bh07.Session")
         if not callable(observe):
@@ -677,6 +682,9 @@ class Chunker:
         p.latency_window = _int(latency_window, "latency_window", 0, _U32)
         p.num_steps = _int(num_steps, "num_steps", 0, _U32)
         p.native = 1 if native else 0
+        if prefix not in PREFIX_MODES:
+            raise ValueError(f"prefix = {prefix!r}: one of {', '.join(PREFIX_MODES)}")
+        p.prefix_mode = PREFIX_MODES.index(prefix)
         p.seed = _int(seed, "seed", 0, _U64)
         p.observe, p.on_chunk, p.clock = self._callbacks
         _check(_lib.bh07_chunker_create(session._handle(), ctypes.byref(p), ctypes.byref(self._h)))

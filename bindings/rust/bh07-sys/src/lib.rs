@@ -21,6 +21,9 @@ pub const BH07_ERR_NOT_FOUND: bh07_status = 10;
 pub const BH07_ABI_VERSION: u32 = 1;
 pub const BH07_POP_HELD: u32 = 1;
 pub const BH07_POP_NEW_CHUNK: u32 = 2;
+pub const BH07_PREFIX_AUTO: u32 = 0;
+pub const BH07_PREFIX_INPAINT: u32 = 1;
+pub const BH07_PREFIX_STITCH: u32 = 2;
 
 #[repr(C)]
 pub struct bh07_model {
@@ -63,6 +66,7 @@ pub struct bh07_model_info {
     pub n_params: u64,
     pub vocab_size: u32,
     pub max_text_tokens: u32,
+    pub rtc_max_delay: u32,
 }
 
 #[repr(C)]
@@ -145,6 +149,7 @@ pub struct bh07_chunker_params {
     pub clock_user_data: *mut c_void,
     pub on_chunk: bh07_chunker_chunk_fn,
     pub on_chunk_user_data: *mut c_void,
+    pub prefix_mode: u32,
 }
 
 #[repr(C)]
@@ -238,10 +243,10 @@ mod tests {
     // The struct layouts the header fixes (x86-64 and aarch64, LP64).
     #[test]
     fn layouts_match_the_header() {
-        assert_eq!(std::mem::size_of::<bh07_model_info>(), 64);
+        assert_eq!(std::mem::size_of::<bh07_model_info>(), 72);
         assert_eq!(std::mem::size_of::<bh07_image>(), 32);
         assert_eq!(std::mem::size_of::<bh07_sample_params>(), 40);
-        assert_eq!(std::mem::size_of::<bh07_chunker_params>(), 88);
+        assert_eq!(std::mem::size_of::<bh07_chunker_params>(), 96);
         assert_eq!(std::mem::size_of::<bh07_chunker_stats>(), 64);
         assert_eq!(std::mem::size_of::<bh07_chunk_telemetry>(), 64);
         assert_eq!(std::mem::size_of::<bh07_embodiment_info>(), 88);

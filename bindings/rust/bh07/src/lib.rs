@@ -449,6 +449,25 @@ pub struct ChunkerOptions {
     pub seed: u64,
     /// Pop the session embodiment's native actions.
     pub native: bool,
+    /// How a new chunk meets the committed prefix.
+    pub prefix_mode: PrefixMode,
+}
+
+/// `bh07_chunker_params.prefix_mode`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PrefixMode {
+    /// Inpaint when the model was trained with training-time RTC, else stitch.
+    Auto,
+    /// Condition the sampler on the committed prefix.
+    Inpaint,
+    /// Keep the committed rows and append the new chunk's after them.
+    Stitch,
+}
+
+impl Default for PrefixMode {
+    fn default() -> Self {
+        PrefixMode::Auto
+    }
 }
 
 pub type ChunkerStats = sys::bh07_chunker_stats;
@@ -566,6 +585,11 @@ impl<'s> Chunker<'s> {
         p.num_steps = options.num_steps;
         p.seed = options.seed;
         p.native = options.native as u32;
+        p.prefix_mode = match options.prefix_mode {
+            PrefixMode::Auto => sys::BH07_PREFIX_AUTO,
+            PrefixMode::Inpaint => sys::BH07_PREFIX_INPAINT,
+            PrefixMode::Stitch => sys::BH07_PREFIX_STITCH,
+        };
         p.observe = Some(observe_tramp);
         p.observe_user_data = user;
         p.on_chunk = Some(chunk_tramp);
