@@ -13,6 +13,11 @@
  *     }
  *     bh07_session_free(sess); bh07_model_free(model);
  *
+ * A robot in its own units: pick an embodiment of the model (bh07_session_set_embodiment), push
+ * bh07_context_push_native_state and take bh07_sample_native_actions ("Embodiments" below). At the
+ * robot's rate without stalls: the asynchronous chunker pops one action per tick while inference
+ * runs on another thread ("Asynchronous chunking" below).
+ *
  * Conventions that hold for every call:
  *  - Every call returns a bh07_status. On failure a message is available from
  *    bh07_last_error() (this thread) and, for session calls, bh07_session_last_error().
@@ -44,8 +49,10 @@
  *    bh07_session_plan tells its size (and the work of each call) beforehand, and
  *    bh07_session_create_in puts it in memory the caller owns. bh07_model_load_from_memory loads
  *    from a caller's read-only buffer.
- *    bh07_context_*, bh07_forward_latents, bh07_get_latents and bh07_sample_actions allocate
- *    nothing on the heap; they are safe to call from a real-time control loop.
+ *    bh07_context_*, bh07_forward_latents, bh07_get_latents, bh07_sample_actions, the native
+ *    calls, bh07_chunker_pop and bh07_chunker_step allocate nothing on the heap; they are safe to
+ *    call from a real-time control loop (the chunker's observe callback allocates only what the
+ *    caller's own code does).
  */
 #ifndef BH07_H
 #define BH07_H

@@ -105,6 +105,32 @@ def test_the_study_runs_end_to_end():
     assert logs["no_align"][-1]["align"] != logs["h07"][-1]["align"]
 
 
+def test_the_seam_study_runs():
+    """examples/toy_task/seams.py on a random toy model for a few episodes: the three modes run
+    in closed loop, the naive one holds the robot while it infers (60 ms: 3 ticks per chunk), the
+    chunkers do not after their first chunk, and bad counts are refused."""
+    build = os.environ.get("BH07_BUILD_DIR", "")
+    if not build:
+        pytest.skip("needs the build (BH07_BUILD_DIR unset)")
+    os.makedirs(WORK, exist_ok=True)
+    model = os.path.join(WORK, "seams_toy.gguf")
+    subprocess.run([os.path.join(build, "bh07-convert"), "--random", "toy", model, "--seed", "3",
+                    "--quiet", "--tokenizer",
+                    os.path.join(HERE, "..", "fixtures", "qwen3_296.tokenizer.json")], check=True)
+    script = os.path.join(HERE, "..", "..", "examples", "toy_task", "seams.py")
+    env = dict(os.environ, BH07_LIBRARY=os.path.join(build, "libbh07.so.1"))
+    r = subprocess.run([sys.executable, script, model, "--episodes", "4"], capture_output=True,
+                       text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = {l.split()[0]: l.split() for l in r.stdout.splitlines()[2:]}
+    assert sorted(rows) == ["chunker", "naive", "stitch"], r.stdout
+    held = {m: float(v[-1]) for m, v in rows.items()}
+    assert held["naive"] >= 3 * 4 and held["chunker"] < held["naive"], r.stdout
+    r = subprocess.run([sys.executable, script, model, "--episodes", "0"], capture_output=True,
+                       text=True, env=env)
+    assert r.returncode == 2, r.stderr
+
+
 @pytest.mark.parametrize("flag", ["--stride", "--execute", "--episodes"])
 def test_evaluate_refuses_counts_below_one(flag):
     r = subprocess.run([sys.executable, os.path.join(HERE, "..", "..", "examples", "toy_task", "evaluate.py"),
