@@ -2,7 +2,8 @@
 # The main job on a fresh Debian machine (as root): install what is missing, build the runtime and
 # the trainer, record the toy task's expert demonstrations (examples/toy_task/), train a small
 # Being-H0.7 policy on them with bh07-train, and drive the simulated robot with it in closed loop
-# through libbh07's Python binding, writing a filmstrip of one rollout. The trained policy is
+# through libbh07's Python binding, writing a filmstrip of one rollout; then again with a simulated
+# inference latency, naive chunking against the asynchronous chunker. The trained policy is
 # cached in build-demo/toy/: a second run only evaluates it.
 #   bash examples/run_demo.sh                the toy policy (STEPS=N to train longer or shorter)
 #   bash examples/run_demo.sh PRESET         instead: a random PRESET model (tiny | wide | full,
@@ -50,4 +51,7 @@ fi
 BH07_LIBRARY=build-demo/libbh07.so.1 /usr/bin/python3 $toy/evaluate.py "$policy" --episodes 100 \
   --filmstrip "$out/rollout.png"
 /usr/bin/python3 $toy/evaluate.py --baselines --episodes 1000  # cheap: a tighter floor and ceiling
+# The same policy with 60 ms of inference latency at 50 Hz: naive chunking against the asynchronous
+# chunker (examples/toy_task/seams.py; the README's "Asynchronous chunking" has the numbers).
+BH07_LIBRARY=build-demo/libbh07.so.1 /usr/bin/python3 $toy/seams.py "$policy" --episodes 100
 echo "filmstrip of the first episode: $out/rollout.png"

@@ -1,5 +1,5 @@
 """Closed-loop episodes of the intercept task, the policy run by libbh07 through the Python
-binding (bindings/python/bh07.py): every step the frame window (into every view) and the
+binding (the bh07 package, bindings/python): every step the frame window (into every view) and the
 agent's position go in; every EXECUTE steps an action chunk comes out and its first rows are
 executed. The window is the model's n_frames frames STRIDE steps apart, ending now (before the
 start: the first frame), as bh07-train's frame_stride cut them from the demos.

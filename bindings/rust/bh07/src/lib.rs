@@ -326,6 +326,14 @@ impl SessionRef {
         check(unsafe { sys::bh07_forward_latents(self.raw) })
     }
 
+    /// The latent queries' last hidden states, n_latents rows of latent_dim (`Status::State`
+    /// before a forward; `InvalidArgument` for a model without latents).
+    pub fn latents(&self) -> Result<Vec<f32>> {
+        let mut out = vec![0.0f32; (self.info.n_latents * self.info.latent_dim) as usize];
+        check(unsafe { sys::bh07_get_latents(self.raw, out.as_mut_ptr(), out.len()) })?;
+        Ok(out)
+    }
+
     fn params(&self, o: &SampleOptions, width: usize) -> Result<sys::bh07_sample_params> {
         let (t, a) = (self.info.chunk_len as usize, self.info.action_dim as usize);
         let mut p: sys::bh07_sample_params = unsafe { std::mem::zeroed() };

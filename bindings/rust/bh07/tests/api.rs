@@ -53,6 +53,7 @@ fn bad_inputs_are_errors_and_the_session_stays_usable() {
     let mut s = model.session(1).unwrap();
     // Out of order: nothing pushed yet.
     assert_eq!(s.forward_latents().unwrap_err().status, Status::State);
+    assert_eq!(s.latents().unwrap_err().status, Status::State);
     assert_eq!(s.sample(&SampleOptions::default()).unwrap_err().status, Status::State);
     // Wrong lengths, NaN, ids out of range, views out of range, short buffers, NUL bytes.
     assert_eq!(s.push_state(&[0.0; 3]).unwrap_err().status, Status::InvalidArgument);
@@ -85,6 +86,7 @@ fn bad_inputs_are_errors_and_the_session_stays_usable() {
     assert!(!s.last_error().is_empty());
     // Still usable.
     assert_eq!(s.sample(&SampleOptions::default()).unwrap().len(), t * a);
+    assert_eq!(s.latents().unwrap().len(), (info.n_latents * info.latent_dim) as usize);
     // Native calls without an embodiment.
     assert_eq!(s.sample_native(&SampleOptions::default()).unwrap_err().status, Status::State);
     assert_eq!(s.push_native_state(&[0.0]).unwrap_err().status, Status::State);
