@@ -500,7 +500,8 @@ BH07_API bh07_status bh07_sample_native_actions(bh07_session *session,
  * Asynchronous chunking (appended in ABI 1): universal asynchronous chunking (UAC) over a
  * session. A control thread pops one action per robot tick; an inference thread (the caller's,
  * through bh07_chunker_step, or the chunker's own, bh07_chunker_start) refills the buffer when
- * it runs low, each new chunk inpainted over the actions the robot executes meanwhile.
+ * it runs low, each new chunk joined to the actions the robot executes meanwhile (inpainted over
+ * them, or stitched after them: prefix_mode).
  *
  * One cycle: the chunker notes the tick c0 (pops so far) and estimates the delay d in ticks (the
  * 90th percentile of the last latency_window cycle latencies over control_period_ns, rounded up;
@@ -537,7 +538,7 @@ typedef struct bh07_chunk_telemetry {
     uint64_t chunk;          /* this chunk's index, from 0                                      */
     uint64_t start_tick;     /* c0: the tick of row 0 (the observation's tick)                  */
     uint32_t buffered;       /* committed rows left at c0                                       */
-    uint32_t prefix_len;     /* rows inpainted                                                  */
+    uint32_t prefix_len;     /* committed rows it starts with (inpainted or stitched)           */
     uint32_t consumed;       /* ticks popped while the cycle ran (its rows are skipped)         */
     uint32_t rewrites;       /* prefix rows that came out different (0: inpainting is exact)    */
     uint64_t latency_ns;     /* the cycle, observe to publish                                    */
@@ -568,8 +569,7 @@ typedef struct bh07_chunker_params {
     void *on_chunk_user_data;
     uint32_t prefix_mode; /* BH07_PREFIX_*: how a new chunk meets the committed prefix        */
 } bh07_chunker_params;
-#define BH07_CHUNKER_PARAMS_MIN_SIZE \
-    (offsetof(bh07_chunker_params, on_chunk_user_data) + sizeof(void *))
+#define BH07_CHUNKER_PARAMS_MIN_SIZE (offsetof(bh07_chunker_params, prefix_mode) + sizeof(uint32_t))
 /* prefix_mode. Inpainting conditions the sampler on the prefix, which only a model trained with
  * training-time RTC has learnt (the official policy inpaints no other); stitching keeps the
  * committed rows and appends the new chunk's rows after them. Either way they are never
