@@ -1,6 +1,7 @@
 #include "core/quant.h"
 
 #include <cmath>
+#include <cstring>
 
 #include "base/half.h"
 
@@ -22,6 +23,33 @@ void quantize_row_q8_0(const float *x, BlockQ8_0 *out, int n) {
     }
 }
 
+namespace {
+
+// Codes of xb for the inverse scale id: round to nearest, clamped to q4_0's -8 .. 7.
+void q4_codes(const float *xb, float id, int8_t *q) {
+    for (int i = 0; i < kQBlock; ++i) {
+        const long v = std::lrintf(xb[i] * id);
+        q[i] = int8_t(v > 7 ? 7 : v < -8 ? -8 : v);
+    }
+}
+
+// The block's squared error with the stored (f16) scale d and codes q.
+double q4_error(const float *xb, float d, const int8_t *q) {
+    double e = 0;
+    for (int i = 0; i < kQBlock; ++i) {
+        const double r = double(xb[i]) - double(d) * q[i];
+        e += r * r;
+    }
+    return e;
+}
+
+}  // namespace
+
+// The scale that minimises the block's squared error, searched as llama.cpp's quantisers do:
+// for each candidate inverse scale (the extreme value mapped to -8 + s/10, s = -10 .. 10, and
+// ggml's plain max / -8) the codes are rounded, the scale refitted by least squares for them and
+// rounded to f16, the codes rounded again against that stored scale; the candidate with the
+// smallest error wins (ggml's plain one on ties, so no block is ever worse than it).
 void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n) {
     for (int b = 0; b < n / kQBlock; ++b) {
         const float *xb = x + b * kQBlock;
@@ -31,16 +59,34 @@ void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n) {
                 amax = std::fabs(xb[i]);
                 max = xb[i];
             }
-        out[b].d = f32_to_f16(max / -8.0f);
-        const float d = f16_to_f32(out[b].d);
-        const float id = d != 0.0f ? 1.0f / d : 0.0f;
-        for (int i = 0; i < kQBlock / 2; ++i) {
-            int lo = int(std::floor(xb[i] * id + 8.5f));
-            int hi = int(std::floor(xb[i + kQBlock / 2] * id + 8.5f));
-            lo = lo > 15 ? 15 : lo < 0 ? 0 : lo;
-            hi = hi > 15 ? 15 : hi < 0 ? 0 : hi;
-            out[b].qs[i] = uint8_t(lo | (hi << 4));
+        int8_t best_q[kQBlock], q[kQBlock];
+        uint16_t best_d = f32_to_f16(max / -8.0f);  // ggml's q4_0: the extreme at -8
+        {
+            const float d = f16_to_f32(best_d), id = d != 0.0f ? 1.0f / d : 0.0f;
+            for (int i = 0; i < kQBlock; ++i) {  // ggml's rounding: floor(x / d + 8.5)
+                const int v = int(std::floor(xb[i] * id + 8.5f));
+                best_q[i] = int8_t((v > 15 ? 15 : v < 0 ? 0 : v) - 8);
+            }
         }
+        double best = q4_error(xb, f16_to_f32(best_d), best_q);
+        for (int s = -10; s <= 10 && amax > 0.0f; ++s) {
+            q4_codes(xb, (-8.0f + 0.1f * float(s)) / max, q);
+            double xq = 0, qq = 0;
+            for (int i = 0; i < kQBlock; ++i) xq += double(xb[i]) * q[i], qq += double(q[i]) * q[i];
+            if (qq == 0) continue;
+            const uint16_t dh = f32_to_f16(float(xq / qq));
+            const float d = f16_to_f32(dh);
+            if (d == 0.0f || !std::isfinite(d)) continue;
+            q4_codes(xb, 1.0f / d, q);
+            const double e = q4_error(xb, d, q);
+            if (e < best) {
+                best = e, best_d = dh;
+                std::memcpy(best_q, q, sizeof(q));
+            }
+        }
+        out[b].d = best_d;
+        for (int i = 0; i < kQBlock / 2; ++i)
+            out[b].qs[i] = uint8_t((best_q[i] + 8) | ((best_q[i + kQBlock / 2] + 8) << 4));
     }
 }
 

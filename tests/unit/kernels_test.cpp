@@ -285,9 +285,30 @@ TEST(Quant, RoundTripErrorIsWithinHalfAStep) {
             // Half a step (plus float rounding); q4_0 puts the extreme at -8 so the other end,
             // clamped at +7, can be a whole step off.
             EXPECT_LE(std::fabs(x[i] - y8[i]), 0.5f * d8 * 1.0001f + 1e-6f);
-            EXPECT_LE(std::fabs(x[i] - y4[i]), 1.0f * d4 * 1.0001f + 1e-6f);
         }
+        (void)d4;
     }
+    // q4_0 searches its scale for the least squared error: never worse than ggml's plain q4_0
+    // (the extreme at -8, codes floor(x / d + 8.5)) on any block, and better on the whole.
+    double sse_new = 0, sse_ggml = 0;
+    for (size_t b = 0; b < 64; ++b) {
+        const float *xb = x.data() + b * 32;
+        float amax = 0, max = 0;
+        for (int i = 0; i < 32; ++i)
+            if (std::fabs(xb[i]) > amax) amax = std::fabs(xb[i]), max = xb[i];
+        const float d = f16_to_f32(f32_to_f16(max / -8.0f)), id = d != 0 ? 1 / d : 0;
+        double e_ggml = 0, e_new = 0;
+        for (int i = 0; i < 32; ++i) {
+            const int v = std::min(15, std::max(0, int(std::floor(xb[i] * id + 8.5f))));
+            e_ggml += std::pow(double(xb[i]) - double(d) * (v - 8), 2);
+            e_new += std::pow(double(xb[i]) - double(y4[b * 32 + i]), 2);
+        }
+        EXPECT_LE(e_new, e_ggml * (1 + 1e-12)) << "block " << b;
+        sse_new += e_new, sse_ggml += e_ggml;
+    }
+    std::printf("q4_0 squared error: %.4g, ggml's plain rounding %.4g (%.1f %% less)\n", sse_new,
+                sse_ggml, 100 * (1 - sse_new / sse_ggml));
+    EXPECT_LT(sse_new, 0.9 * sse_ggml);
     std::vector<float> zero(32, 0.0f), back(32, 1.0f);
     quantize_row_q8_0(zero.data(), q8.data(), 32);
     dequantize_row_q8_0(q8.data(), back.data(), 32);
