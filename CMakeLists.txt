@@ -91,7 +91,7 @@ if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
   set_source_files_properties(src/core/quant_vnni.cpp PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni;-ffp-contract=fast")
-  set_source_files_properties(src/core/quant_avx512.cpp src/core/gemm_bf16.cpp src/core/attention_avx512.cpp PROPERTIES
+  set_source_files_properties(src/core/quant_avx512.cpp src/core/gemm_bf16.cpp src/core/gemm_avx512.cpp src/core/attention_avx512.cpp PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mavx512vnni;-mavx512bf16;-ffp-contract=fast")
   target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU BH07_HAVE_AVX512_TU)
 endif()

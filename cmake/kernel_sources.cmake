@@ -8,6 +8,7 @@ set(BH07_KERNEL_SOURCES
   src/core/gemm_generic.cpp
   src/core/gemm_avx2.cpp
   src/core/gemm_bf16.cpp
+  src/core/gemm_avx512.cpp
   src/core/quant.cpp
   src/core/quant_avx2.cpp
   src/core/quant_vnni.cpp

@@ -14,6 +14,7 @@ constexpr int kTileCols = 16;  // output columns per task: fixed, so sums never 
 constexpr uint32_t kF32 = 0, kF16 = 1, kQ4_0 = 2, kQ8_0 = 8, kBF16 = 30;
 
 gemm_detail::PanelFn f32_panel() {
+    if (use_avx512()) return gemm_detail::panel_avx512;
     return kernel_path() == KernelPath::kAvx2 ? gemm_detail::panel_avx2
                                               : gemm_detail::panel_generic;
 }
@@ -214,9 +215,10 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
         if (!w.packed_q || kernel_path() != KernelPath::kAvx2) __builtin_trap();
         const auto *panels = static_cast<const uint16_t *>(w.packed_q);
         const bool bf16 = w.type == kBF16;
-        ex.pool.parallel_for(n_tiles(N), [&](int p, int) {
-            gemm_detail::panel_half_avx2(y, x, panels, bf16, bias, M, N, K, p);
-        });
+        const auto half_panel =
+            use_avx512() ? gemm_detail::panel_half_avx512 : gemm_detail::panel_half_avx2;
+        ex.pool.parallel_for(n_tiles(N),
+                             [&](int p, int) { half_panel(y, x, panels, bf16, bias, M, N, K, p); });
         return;
     }
     // The loader admits no other types; the session sizes act_q for its largest product.

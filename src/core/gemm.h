@@ -76,6 +76,12 @@ void panel_avx2(float *y, const float *x, const float *packed, const float *bias
 // on the widened values, bit for bit (call only if the CPU has AVX2, FMA and F16C).
 void panel_half_avx2(float *y, const float *x, const uint16_t *packed, bool bf16, const float *bias,
                      int M, int N, int K, int p);
+// The same two with one zmm per panel row (gemm_avx512.cpp; call only if use_avx512()): the
+// same bits as the AVX2 ones (each output the same FMA chain in k order), twice the width.
+void panel_avx512(float *y, const float *x, const float *packed, const float *bias, int M, int N,
+                  int K, int p);
+void panel_half_avx512(float *y, const float *x, const uint16_t *packed, bool bf16,
+                       const float *bias, int M, int N, int K, int p);
 // bf16 (gemm_bf16.cpp; call only if use_avx512_bf16()): x as ceil(K/2) bf16 pairs per row.
 void convert_row_bf16(const float *x, int K, uint16_t *out);
 void panel_avx512bf16(float *y, const uint16_t *x, const uint16_t *packed, const float *bias, int M,

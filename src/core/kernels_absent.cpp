@@ -33,6 +33,14 @@ void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBloc
 #endif
 
 #if !defined(BH07_HAVE_AVX512_TU)
+void gemm_detail::panel_avx512(float *, const float *, const float *, const float *, int, int, int,
+                               int) {
+    std::abort();
+}
+void gemm_detail::panel_half_avx512(float *, const float *, const uint16_t *, bool, const float *,
+                                    int, int, int, int) {
+    std::abort();
+}
 void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ8 *,
                                           const float *, int, int, int) {
     std::abort();
