@@ -61,23 +61,7 @@ void block(float *y, const float *x, Panel panel, const float *bias, int N, int 
     for (int r = 0; r < MR; ++r) store_row(y + size_t(r) * N, acc[r], bias, n0, ncols);
 }
 
-// The last M % 12 rows, as one block of that many.
-template <int MR, class Panel>
-void tail(int left, float *y, const float *x, Panel panel, const float *bias, int N, int K, int n0,
-          int ncols) {
-    if (left == MR) return block<MR>(y, x, panel, bias, N, K, n0, ncols);
-    if constexpr (MR > 1) tail<MR - 1>(left, y, x, panel, bias, N, K, n0, ncols);
-}
-
-template <class Panel>
-void rows(float *y, const float *x, Panel panel, const float *bias, int M, int N, int K, int n0) {
-    const int ncols = N - n0 < kPanel ? N - n0 : kPanel;
-    int m = 0;
-    for (; m + kMr <= M; m += kMr)
-        block<kMr>(y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
-    if (m < M)
-        tail<kMr - 1>(M - m, y + size_t(m) * N, x + size_t(m) * K, panel, bias, N, K, n0, ncols);
-}
+#include "core/gemm_rows.inc"
 
 }  // namespace
 
