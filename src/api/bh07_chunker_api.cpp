@@ -33,18 +33,16 @@ bh07_status bh07_chunker_create(bh07_session *session, const bh07_chunker_params
             return bh07::make_error(BH07_ERR_INVALID_ARGUMENT,
                                     "native %u (0 or 1), prefix_mode %u (0 .. 2)", p.native,
                                     p.prefix_mode);
-        const uint32_t trained = session->impl->model().hp().rtc_max_delay;
         bh07::ChunkerConfig c;
         c.handle = session;
         c.period_ns = p.control_period_ns;
         c.threshold = p.refill_threshold;
-        c.max_delay = p.max_delay ? p.max_delay : (trained > 1 ? trained - 1 : 0);
+        c.max_delay = p.max_delay;
         c.window = p.latency_window;
         c.num_steps = p.num_steps;
         c.seed = p.seed;
         c.native = p.native == 1;
-        c.inpaint = p.prefix_mode == BH07_PREFIX_INPAINT ||
-                    (p.prefix_mode == BH07_PREFIX_AUTO && trained > 0);
+        c.prefix_mode = p.prefix_mode;
         c.observe = p.observe;
         c.observe_user = p.observe_user_data;
         c.clock = p.clock;

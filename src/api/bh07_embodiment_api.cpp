@@ -24,14 +24,6 @@ Status embodiment_at(const bh07_model *model, uint32_t index, const Embodiment *
     return Status::Ok();
 }
 
-Status check_values(const float *x, size_t n, const char *what) {
-    for (size_t i = 0; i < n; ++i)
-        if (!std::isfinite(x[i]))
-            return make_error(BH07_ERR_INVALID_ARGUMENT, "%s[%zu] = %g is not finite", what, i,
-                              double(x[i]));
-    return Status::Ok();
-}
-
 // The shared checks of the three mappings: NULL, rows of in_width in and of out_width out.
 Status check_rows(const float *in, size_t n_in, uint32_t in_width, const float *out, size_t n_out,
                   uint32_t out_width, const char *in_name, uint32_t *rows) {
@@ -46,7 +38,11 @@ Status check_rows(const float *in, size_t n_in, uint32_t in_width, const float *
     if (n_in / in_width > UINT32_MAX)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "%zu rows is too many", n_in / in_width);
     *rows = uint32_t(n_in / in_width);
-    return check_values(in, n_in, in_name);
+    const size_t bad = bh07::first_non_finite(in, n_in);
+    if (bad < n_in)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "%s[%zu] = %g is not finite", in_name, bad,
+                          double(in[bad]));
+    return Status::Ok();
 }
 
 // Every value a mapping gives is checked before any is written (out is untouched on failure):

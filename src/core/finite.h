@@ -20,4 +20,15 @@ inline bool all_finite(const float *x, size_t n) {
     return worst < 0x7f800000u;
 }
 
+// The first of n floats that is NaN or Inf, or n (for inputs in a caller's own units, which
+// have no magnitude bound).
+inline size_t first_non_finite(const float *x, size_t n) {
+    for (size_t i = 0; i < n; ++i) {
+        uint32_t b;
+        std::memcpy(&b, x + i, sizeof(b));
+        if ((b & 0x7fffffffu) >= 0x7f800000u) return i;
+    }
+    return n;
+}
+
 }  // namespace bh07

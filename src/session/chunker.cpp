@@ -51,7 +51,11 @@ Status Chunker::create(Session &session, const ChunkerConfig &cfg, std::unique_p
     c->T_ = T;
     c->A_ = hp.action_dim;
     c->width_ = cfg.native ? session.embodiment()->action.dim() : hp.action_dim;
-    c->max_delay_ = cfg.max_delay ? cfg.max_delay : T / 2;
+    // The prefix as the model was trained for it (bh07.h, prefix_mode and max_delay).
+    const uint32_t trained = hp.rtc_max_delay;
+    c->max_delay_ = cfg.max_delay ? cfg.max_delay : (trained > 1 ? trained - 1 : T / 2);
+    c->inpaint_ = cfg.prefix_mode == BH07_PREFIX_INPAINT ||
+                  (cfg.prefix_mode == BH07_PREFIX_AUTO && trained > 0);
     for (Record &r : c->records_) r.rows.assign(size_t(T) * c->width_, 0.0f);
     c->last_.assign(c->width_, 0.0f);
     c->chunk_.assign(size_t(T) * c->A_, 0.0f);
@@ -149,10 +153,10 @@ Status Chunker::cycle() {
     Status st = session_.forward_latents();
     if (st.ok())
         st = session_.sample_actions(cfg_.num_steps, cfg_.seed + cycles_, nullptr,
-                                     d && cfg_.inpaint ? prefix_.data() : nullptr,
-                                     cfg_.inpaint ? d : 0, chunk_.data(), size_t(T_) * A_);
+                                     d && inpaint_ ? prefix_.data() : nullptr, inpaint_ ? d : 0,
+                                     chunk_.data(), size_t(T_) * A_);
     if (!st.ok()) return failed(st);
-    if (!cfg_.inpaint)  // the committed rows stay as they are; the new content follows them
+    if (!inpaint_)  // the committed rows stay as they are; the new content follows them
         std::memcpy(chunk_.data(), prefix_.data(), size_t(d) * A_ * sizeof(float));
     uint32_t rewrites = 0;
     for (uint32_t j = 0; j < d; ++j)

@@ -46,12 +46,12 @@ struct ChunkerConfig {
     bh07_session *handle = nullptr;  // what observe receives
     uint64_t period_ns = 0;          // the robot's control period
     uint32_t threshold = 0;          // refill when at most this many rows remain; 0: automatic
-    uint32_t max_delay = 0;          // largest prefix; 0: T / 2
-    uint32_t window = 16;            // latencies in the estimate
+    uint32_t max_delay = 0;  // largest prefix; 0: the trained one (rtc_max_delay - 1), else T / 2
+    uint32_t window = 16;    // latencies in the estimate
     uint32_t num_steps = 0;
     uint64_t seed = 0;
-    bool native = false;  // pop the session's embodiment's native actions
-    bool inpaint = true;  // false: stitch the new suffix after the committed prefix
+    bool native = false;                      // pop the session's embodiment's native actions
+    uint32_t prefix_mode = BH07_PREFIX_AUTO;  // BH07_PREFIX_*
     bh07_chunker_observe_fn observe = nullptr;
     void *observe_user = nullptr;
     bh07_chunker_clock_fn clock = nullptr;  // nullptr: CLOCK_MONOTONIC
@@ -91,6 +91,7 @@ class Chunker {
     Session &session_;
     ChunkerConfig cfg_;
     uint32_t T_ = 0, A_ = 0, width_ = 0, max_delay_ = 0;
+    bool inpaint_ = false;  // else stitch the new suffix after the committed prefix
 
     struct Record {
         uint64_t start = 0;       // tick of row 0

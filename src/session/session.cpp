@@ -25,6 +25,17 @@ size_t first_bad_input(const float *x, size_t n) {
         if (!(std::fabs(x[i]) <= BH07_MAX_INPUT_MAGNITUDE)) return i;  // NaN fails too
     return n;
 }
+
+// The prefix checks both sampling calls make before reading a prefix of prefix_len rows.
+Status check_prefix(const float *prefix, uint32_t prefix_len, size_t T) {
+    if (prefix_len > T)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %zu",
+                          prefix_len, T);
+    if (prefix_len > 0 && prefix == nullptr)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u",
+                          prefix_len);
+    return Status::Ok();
+}
 }  // namespace
 
 Status Session::layout(int n_threads, uint32_t max_text_tokens) {
@@ -349,15 +360,6 @@ Status Session::set_embodiment(const char *name) {
     return Status::Ok();
 }
 
-namespace {
-// The first native value that is not finite, or n.
-size_t first_non_finite(const float *x, size_t n) {
-    for (size_t i = 0; i < n; ++i)
-        if (!std::isfinite(x[i])) return i;
-    return n;
-}
-}  // namespace
-
 Status Session::push_native_state(const float *state, size_t n) {
     if (emb_ == nullptr)
         return make_error(BH07_ERR_STATE, "no embodiment is set (bh07_session_set_embodiment)");
@@ -395,12 +397,7 @@ Status Session::sample_native_actions(uint32_t num_steps, uint64_t seed, const f
     if (n != size_t(T) * N)
         return make_error(BH07_ERR_INVALID_ARGUMENT,
                           "n is %zu, expected chunk_len * native action dim = %u * %u", n, T, N);
-    if (prefix_len > T)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %u",
-                          prefix_len, T);
-    if (prefix_len > 0 && prefix == nullptr)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u",
-                          prefix_len);
+    BH07_TRY(check_prefix(prefix, prefix_len, T));
     const size_t np = size_t(prefix_len) * N;
     const size_t bad = prefix_len ? first_non_finite(prefix, np) : np;
     if (bad < np)
@@ -546,12 +543,7 @@ Status Session::sample_actions(uint32_t num_steps, uint64_t seed, const float *n
     if (num_steps > BH07_MAX_STEPS)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "num_steps %u (at most %u)", num_steps,
                           BH07_MAX_STEPS);
-    if (prefix_len > T)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix_len %u exceeds chunk_len %zu",
-                          prefix_len, T);
-    if (prefix_len > 0 && prefix == nullptr)
-        return make_error(BH07_ERR_INVALID_ARGUMENT, "prefix is NULL with prefix_len %u",
-                          prefix_len);
+    BH07_TRY(check_prefix(prefix, prefix_len, T));
     if (noise && first_bad_input(noise, T * A) < T * A)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "noise[%zu] is not finite or over %g",
                           first_bad_input(noise, T * A), double(BH07_MAX_INPUT_MAGNITUDE));

@@ -57,6 +57,18 @@ static bh07_session *new_session(int threads) {
     return s;
 }
 
+/* g_pixels as view v's next frame. */
+static bh07_status push_pixels(bh07_session *s, uint32_t v) {
+    bh07_image img;
+    img.struct_size = sizeof(img);
+    img.view = v;
+    img.width = IMG_W;
+    img.height = IMG_H;
+    img.stride_bytes = 0;
+    img.rgb = g_pixels;
+    return bh07_context_push_image(s, &img);
+}
+
 /* Pushes a fixed observation (two frames for view 0, one for the others), a state, forwards. */
 static bh07_status observe(bh07_session *s, int step) {
     bh07_status st;
@@ -70,15 +82,8 @@ static bh07_status observe(bh07_session *s, int step) {
     for (v = 0; v < g_info.n_views; ++v) {
         int k;
         for (k = 0; k < (v == 0 ? 2 : 1); ++k) {
-            bh07_image img;
             fill_pixels(step * 10 + (int)v * 3 + k);
-            img.struct_size = sizeof(img);
-            img.view = v;
-            img.width = IMG_W;
-            img.height = IMG_H;
-            img.stride_bytes = 0;
-            img.rgb = g_pixels;
-            st = bh07_context_push_image(s, &img);
+            st = push_pixels(s, v);
             if (st) return st;
         }
     }
@@ -119,16 +124,8 @@ static bh07_status chunker_observe(bh07_session *s, void *user) {
     float state[4096];
     uint32_t i;
     const float *native = (const float *)user;
-    for (v = 0; v < g_info.n_views; ++v) {
-        bh07_image img;
-        img.struct_size = sizeof(img);
-        img.view = v;
-        img.width = IMG_W;
-        img.height = IMG_H;
-        img.stride_bytes = 0;
-        img.rgb = g_pixels;
-        if ((st = bh07_context_push_image(s, &img)) != BH07_OK) return st;
-    }
+    for (v = 0; v < g_info.n_views; ++v)
+        if ((st = push_pixels(s, v)) != BH07_OK) return st;
     if (native) return bh07_context_push_native_state(s, native, 8);
     for (i = 0; i < g_info.state_dim; ++i) state[i] = 0.01f * (float)i;
     return bh07_context_push_state(s, state, g_info.state_dim);
