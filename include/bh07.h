@@ -549,12 +549,16 @@ typedef struct bh07_chunk_telemetry {
 /* After each published chunk, on the inference thread. */
 typedef void (*bh07_chunker_chunk_fn)(const bh07_chunk_telemetry *telemetry, void *user_data);
 
+/* The longest control period a chunker takes (60 s). */
+#define BH07_MAX_CONTROL_PERIOD_NS 60000000000ull
+
 typedef struct bh07_chunker_params {
     uint32_t struct_size;
     uint32_t refill_threshold;  /* start a cycle when at most this many rows remain; 0: the larger
                                  * of chunk_len / 2 and 2 * delay estimate + 2, at most
                                  * chunk_len - 1  */
-    uint64_t control_period_ns; /* the robot's tick, e.g. 20000000 for 50 Hz (required)         */
+    uint64_t control_period_ns; /* the robot's tick, e.g. 20000000 for 50 Hz (required; at most
+                                 * BH07_MAX_CONTROL_PERIOD_NS)                                  */
     uint32_t max_delay;         /* largest prefix; 0: the largest the model was trained with
                                  * (rtc_max_delay - 1) if it was, else chunk_len / 2          */
     uint32_t latency_window;    /* latencies the estimate looks at; 0: 16 (at most 1024)         */
@@ -580,9 +584,9 @@ typedef struct bh07_chunker_params {
 /* Fills defaults: every field 0 / NULL (control_period_ns and observe must then be set). */
 BH07_API void bh07_chunker_params_init(bh07_chunker_params *params);
 
-/* Takes all the memory the chunker will use. INVALID_ARGUMENT for NULL, a zero period, no
- * observe, max_delay >= chunk_len, refill_threshold >= chunk_len, latency_window over 1024;
- * STATE for native = 1 without an embodiment set on the session. */
+/* Takes all the memory the chunker will use. INVALID_ARGUMENT for NULL, a zero period or one over
+ * BH07_MAX_CONTROL_PERIOD_NS, no observe, max_delay >= chunk_len, refill_threshold >= chunk_len,
+ * latency_window over 1024; STATE for native = 1 without an embodiment set on the session. */
 BH07_API bh07_status bh07_chunker_create(bh07_session *session, const bh07_chunker_params *params,
                                          bh07_chunker **out_chunker);
 /* Stops its thread if started, frees it. NULL is a no-op. */
@@ -602,8 +606,9 @@ BH07_API bh07_status bh07_chunker_pop(bh07_chunker *chunker, float *action, size
  * Returns the cycle's status (observe's, or the session call's that failed). STATE while the
  * chunker's own thread runs. */
 BH07_API bh07_status bh07_chunker_step(bh07_chunker *chunker, int *out_ran);
-/* Starts the chunker's own inference thread, which polls every control_period_ns / 4 and runs
- * cycles as bh07_chunker_step does (failures are counted; the last status is in the stats).
+/* Starts the chunker's own inference thread, which polls every control_period_ns / 4 (0.1 .. 5 ms)
+ * and runs cycles as bh07_chunker_step does (failures are counted, the last status is in the
+ * stats, and the next try waits a period, at most 0.1 s).
  * STATE if already started. bh07_chunker_stop joins it (no-op when not started). */
 BH07_API bh07_status bh07_chunker_start(bh07_chunker *chunker);
 BH07_API void bh07_chunker_stop(bh07_chunker *chunker);

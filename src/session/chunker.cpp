@@ -25,7 +25,10 @@ constexpr uint32_t kMaxWindow = 1024;
 Status Chunker::create(Session &session, const ChunkerConfig &cfg, std::unique_ptr<Chunker> *out) {
     const HParams &hp = session.model().hp();
     const uint32_t T = hp.chunk_len;
-    if (cfg.period_ns == 0) return make_error(BH07_ERR_INVALID_ARGUMENT, "control_period_ns is 0");
+    if (cfg.period_ns == 0 || cfg.period_ns > BH07_MAX_CONTROL_PERIOD_NS)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "control_period_ns %llu (1 .. %llu)",
+                          (unsigned long long)cfg.period_ns,
+                          (unsigned long long)BH07_MAX_CONTROL_PERIOD_NS);
     if (cfg.observe == nullptr)
         return make_error(BH07_ERR_INVALID_ARGUMENT,
                           "observe is NULL: the chunker needs it to "
@@ -53,7 +56,7 @@ Status Chunker::create(Session &session, const ChunkerConfig &cfg, std::unique_p
     c->width_ = cfg.native ? session.embodiment()->action.dim() : hp.action_dim;
     // The prefix as the model was trained for it (bh07.h, prefix_mode and max_delay).
     const uint32_t trained = hp.rtc_max_delay;
-    c->max_delay_ = cfg.max_delay ? cfg.max_delay : (trained > 1 ? trained - 1 : T / 2);
+    c->max_delay_ = cfg.max_delay ? cfg.max_delay : (trained ? trained - 1 : T / 2);
     c->inpaint_ = cfg.prefix_mode == BH07_PREFIX_INPAINT ||
                   (cfg.prefix_mode == BH07_PREFIX_AUTO && trained > 0);
     for (Record &r : c->records_) r.rows.assign(size_t(T) * c->width_, 0.0f);
@@ -113,7 +116,7 @@ uint32_t Chunker::estimate_delay() const {
         std::nth_element(sorted, sorted + (rank - 1), sorted + n);
         lat = sorted[rank - 1];
     }
-    const uint64_t d = (lat + cfg_.period_ns - 1) / cfg_.period_ns;
+    const uint64_t d = lat / cfg_.period_ns + (lat % cfg_.period_ns != 0);  // no overflow
     return uint32_t(std::min<uint64_t>(d, T_));
 }
 
@@ -219,15 +222,17 @@ Status Chunker::step(int *ran) {
 }
 
 void Chunker::thread_main() {
-    const uint64_t nap = std::max<uint64_t>(cfg_.period_ns / 4, 100000);  // at least 0.1 ms
+    // Naps of a quarter period, 0.1 .. 5 ms, so that stop() never waits long for the thread.
+    const uint64_t nap =
+        std::min<uint64_t>(std::max<uint64_t>(cfg_.period_ns / 4, 100000), 5000000);
+    uint64_t backoff = 0;  // after a failed cycle (camera not ready, NaN input): a period, <= 0.1 s
     while (!stop_.load(std::memory_order_acquire)) {
-        if (wants_cycle()) {
-            if (cycle().ok()) continue;
-            // A failed cycle (camera not ready, NaN input): retry after a period, not at once.
-            std::this_thread::sleep_for(std::chrono::nanoseconds(cfg_.period_ns));
-        } else {
-            std::this_thread::sleep_for(std::chrono::nanoseconds(nap));
+        if (backoff == 0 && wants_cycle()) {
+            if (!cycle().ok()) backoff = std::min<uint64_t>(cfg_.period_ns, 100000000);
+            continue;
         }
+        std::this_thread::sleep_for(std::chrono::nanoseconds(int64_t(nap)));
+        backoff = backoff > nap ? backoff - nap : 0;
     }
 }
 

@@ -518,6 +518,8 @@ int main(int argc, char **argv) {
         ahi[1] = 3;
         e.action_dim = 0;
         CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "no action dims");
+        e.action_dim = UINT32_MAX;
+        CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "2^32-1 dims");
         e.action_dim = 3, e.state_slots = NULL;
         CHECK(bh07_trainer_set_embodiment(t, &e) == BH07_ERR_INVALID_ARGUMENT, "NULL slots");
     }

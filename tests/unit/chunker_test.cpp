@@ -287,6 +287,10 @@ TEST(Chunker, BadParamsAndCalls) {
     bh07_chunker_params p;
     bh07_chunker_params_init(&p);
     EXPECT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_ERR_INVALID_ARGUMENT);  // no period
+    p.control_period_ns = BH07_MAX_CONTROL_PERIOD_NS + 1;
+    EXPECT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_ERR_INVALID_ARGUMENT);
+    p.control_period_ns = UINT64_MAX;
+    EXPECT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_ERR_INVALID_ARGUMENT);
     p.control_period_ns = 20000000;
     EXPECT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_ERR_INVALID_ARGUMENT);  // no observe
     p.observe = observe;
@@ -330,6 +334,49 @@ TEST(Chunker, BadParamsAndCalls) {
     bh07_chunker_stop(c);  // twice: no-op
     bh07_chunker_free(c);
     bh07_chunker_free(nullptr);
+}
+
+// Extremes of time: a clock that jumps to the end of uint64 gives a delay estimate of a whole
+// chunk, not an overflow; the longest period still lets stop() return at once (the thread naps
+// at most 5 ms), after a first cycle.
+TEST(Chunker, ExtremeClocksAndPeriods) {
+    Fixture f;
+    Sim sim;
+    sim.info = f.info;
+    bh07_chunker_params p;
+    bh07_chunker_params_init(&p);
+    p.control_period_ns = 3;  // (lat + 2) / 3 would wrap to 0 ticks
+    p.observe = observe;
+    p.observe_user_data = &sim;
+    struct Jump {
+        int calls = 0;
+    } jump;
+    p.clock = [](void *u) -> uint64_t {
+        return static_cast<Jump *>(u)->calls++ % 2 ? UINT64_MAX : 0;
+    };
+    p.clock_user_data = &jump;
+    bh07_chunker *c = nullptr;
+    ASSERT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_OK);
+    int ran = 0;
+    for (int i = 0; i < 3; ++i) ASSERT_EQ(bh07_chunker_step(c, &ran), BH07_OK);
+    bh07_chunker_stats st;
+    st.struct_size = sizeof(st);
+    ASSERT_EQ(bh07_chunker_get_stats(c, &st), BH07_OK);
+    EXPECT_EQ(st.delay_estimate, f.info.chunk_len);
+    bh07_chunker_free(c);
+    p.control_period_ns = BH07_MAX_CONTROL_PERIOD_NS;
+    p.clock = nullptr;
+    ASSERT_EQ(bh07_chunker_create(f.s, &p, &c), BH07_OK);
+    ASSERT_EQ(bh07_chunker_start(c), BH07_OK);
+    std::vector<float> a(f.info.action_dim);
+    while (bh07_chunker_pop(c, a.data(), a.size(), nullptr) == BH07_ERR_STATE)
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));  // the thread is napping now
+    const auto t0 = std::chrono::steady_clock::now();
+    bh07_chunker_stop(c);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_LT(s, 5.0) << "stop() waited " << s << " s for a 60 s period";  // a hang, not a speed
+    bh07_chunker_free(c);
 }
 
 // A failing observe abandons its cycle and is counted; the control side holds meanwhile.

@@ -628,8 +628,8 @@ class Chunker:
         if not callable(observe):
             raise TypeError("observe must be callable")
         if isinstance(period_s, bool) or not isinstance(period_s, (int, float)) or \
-                not 1e-6 <= period_s <= 3600:
-            raise ValueError(f"period_s = {period_s!r}: a number of seconds in 1e-6 .. 3600")
+                not 1e-6 <= period_s <= 60:
+            raise ValueError(f"period_s = {period_s!r}: a number of seconds in 1e-6 .. 60")
         self._h = _p()
         self.session = session
         self.last_exception: Optional[BaseException] = None

@@ -116,7 +116,7 @@ def test_bad_arguments(session):
         bh07.Chunker("not a session", 0.02, push)
     with pytest.raises(TypeError):
         bh07.Chunker(session, 0.02, "not callable")
-    for period in (0, -1, float("nan"), True, "0.02", 1e9):
+    for period in (0, -1, float("nan"), float("inf"), True, "0.02", 60.5, 1e9):
         with pytest.raises((ValueError, TypeError)):
             bh07.Chunker(session, period, push)
     with pytest.raises(bh07.Error):
@@ -127,6 +127,12 @@ def test_bad_arguments(session):
         bh07.Chunker(session, 0.02, push, latency_window=5000)
     with pytest.raises(ValueError):
         bh07.Chunker(session, 0.02, push, seed=-1)
+    with pytest.raises(ValueError):
+        bh07.Chunker(session, 0.02, push, seed=1 << 64)
+    with pytest.raises(ValueError):
+        bh07.Chunker(session, 0.02, push, prefix="sometimes")
+    with pytest.raises(TypeError):
+        bh07.Chunker(session, 0.02, push, num_steps=1.5)
     with pytest.raises(bh07.Error) as e:
         bh07.Chunker(session, 0.02, push, native=True)  # no embodiment set
     assert e.value.status == bh07.STATE

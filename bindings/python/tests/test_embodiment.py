@@ -268,6 +268,13 @@ def test_the_converter_refuses_bad_files_by_name(files, tmp_path):
     assert "slot 1" in convert(one(state=[{"key": "p", "slots": [0, 2]},
                                           {"key": "q", "slots": [1, 2]}]))
     assert "inside" in convert(one(state=[{"key": "p", "slots": [199, 201]}]))
+    assert "inside" in convert(one(state=[{"key": "p", "slots": [-1, 2]}]))
+    assert "inside" in convert(one(state=[{"key": "p", "slots": [0.5, 2]}]))
+    assert "inside" in convert(one(state=[{"key": "p", "slots": [0, 1e300]}]))
+    assert "slots" in convert(one(state=[{"key": "p", "slots": [0, 1, 2]}]))
+    assert "not a string" in convert(one(state=[{"key": "p", "slots": [0, 1], "mode": 3}]))
+    assert "not an array" in convert(one(action=[{"key": "a", "slots": [0, 1], "mode": "q99",
+                                                  "stats": {"q01": 0, "q99": [1]}}]))
     assert "no metadata for dataset" in convert(one(statistics="x_metadata.json"), {"y": {}})
     assert "JSON" in convert("{not json")
     assert "name" in convert(one(name="has space"))
