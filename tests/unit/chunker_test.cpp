@@ -247,8 +247,9 @@ TEST(Chunker, SpikesPastTheBufferAreBoundedAndCounted) {
 // Stitching keeps the committed rows too (copied, not inpainted); AUTO stitches for a model not
 // trained with training-time RTC and inpaints for one that was, up to its trained delay.
 TEST(Chunker, PrefixModesStitchOrInpaintAsTheModelWasTrained) {
-    std::vector<float> executed[2][3];
-    for (uint32_t rtc : {0u, 6u}) {
+    std::vector<float> executed[3][3];  // rtc 0, 6, 1 (trained for no prefix at all)
+    for (uint32_t rtc : {0u, 6u, 1u}) {
+        const int at = rtc == 0 ? 0 : rtc == 6 ? 1 : 2;
         Fixture f(rtc);
         EXPECT_EQ(f.info.rtc_max_delay, rtc);
         for (uint32_t mode : {BH07_PREFIX_AUTO, BH07_PREFIX_INPAINT, BH07_PREFIX_STITCH}) {
@@ -270,8 +271,7 @@ TEST(Chunker, PrefixModesStitchOrInpaintAsTheModelWasTrained) {
             // max_delay 0: the trained delay - 1 for an RTC model, else T / 2
             EXPECT_LE(longest, rtc ? rtc - 1 : f.info.chunk_len / 2);
             for (const Chunk &c : sim.chunks)
-                executed[rtc ? 1 : 0][mode].insert(executed[rtc ? 1 : 0][mode].end(),
-                                                   c.rows.begin(), c.rows.end());
+                executed[at][mode].insert(executed[at][mode].end(), c.rows.begin(), c.rows.end());
             bh07_chunker_free(sim.ch);
         }
     }
@@ -279,6 +279,7 @@ TEST(Chunker, PrefixModesStitchOrInpaintAsTheModelWasTrained) {
     EXPECT_NE(executed[0][BH07_PREFIX_AUTO], executed[0][BH07_PREFIX_INPAINT]);
     EXPECT_EQ(executed[1][BH07_PREFIX_AUTO], executed[1][BH07_PREFIX_INPAINT]);
     EXPECT_NE(executed[1][BH07_PREFIX_AUTO], executed[1][BH07_PREFIX_STITCH]);
+    EXPECT_EQ(executed[2][BH07_PREFIX_AUTO], executed[2][BH07_PREFIX_INPAINT]);
 }
 
 TEST(Chunker, BadParamsAndCalls) {
