@@ -230,6 +230,9 @@ typedef struct bh07_model_info {
     uint32_t max_text_tokens; /* appended in ABI 1: the model's default instruction capacity */
     uint32_t rtc_max_delay;   /* appended in ABI 1: trained with training-time RTC for prefixes of
                                * 0 .. rtc_max_delay-1 rows (0: not trained to be inpainted) */
+    uint32_t tubelet;         /* appended in ABI 1: frames the vision encoder takes at once (1:
+                               * InternViT, each frame alone; 2: V-JEPA 2.1's video tubelets); the
+                               * window holds n_frames / tubelet of them per view */
 } bh07_model_info;
 #define BH07_MODEL_INFO_MIN_SIZE (offsetof(bh07_model_info, n_params) + sizeof(uint64_t))
 /* Fills *out_info (set out_info->struct_size first; the struct_size rule above). */
@@ -327,9 +330,15 @@ BH07_API bh07_status bh07_session_get_memory(const bh07_session *session,
  * view's window of the last n_frames; the state persists until the next push_state. None of these
  * calls allocates.
  *
- * Observation window: frames are ordered oldest first, and within one frame time by view index.
- * A view that has had fewer than n_frames pushes repeats its OLDEST pushed frame to fill the
- * window (so a single push gives a window of n_frames copies of that frame).
+ * Observation window: each view's last n_frames frames, oldest first; a view that has had fewer
+ * than n_frames pushes repeats its OLDEST pushed frame in front (so a single push gives a window
+ * of n_frames copies of that frame). The vision encoder takes tubelets of `tubelet` consecutive
+ * frames (bh07_model_info; 1 for InternViT models, 2 for V-JEPA 2.1 ones): the window is cut into
+ * n_frames / tubelet of them per view, ordered oldest first and, within one time, by view index.
+ * Each push encodes exactly one tubelet — the new frame with the view's tubelet - 1 frames before
+ * it (the oldest standing in before the first) — and caches its tokens; a tubelet is never
+ * recomputed, since the window's tubelets are those the pushes 0, tubelet, 2 * tubelet, ... ago
+ * completed. So every push costs one encoder pass, whatever the tubelet.
  * ------------------------------------------------------------------------------------------- */
 
 /* Forgets instruction, frames, state and cached K/V (the arena stays). */
@@ -359,7 +368,8 @@ typedef struct bh07_image {
 } bh07_image;
 #define BH07_IMAGE_MIN_SIZE (offsetof(bh07_image, rgb) + sizeof(void *))
 /* Preprocesses the frame (centre crop to a square, bilinear resize to image_size, ImageNet
- * mean/std), runs the vision encoder once, and appends its tokens to the view's window. The
+ * mean/std), runs the vision encoder once on the tubelet this frame completes, and appends its
+ * tokens to the view's window. The
  * pixels are not referenced after the call returns.
  * Any stride the buffer really has is valid (all of uint32_t: offsets are 64-bit).
  * INVALID_ARGUMENT for NULL, view >= n_views, zero width/height, stride < width*3, or sizes over

@@ -22,6 +22,15 @@ foreach(q q8_0 q4_0 bf16)
     COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_${q}.gguf --seed 7 --type ${q} --quiet)
   set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
 endforeach()
+# The paper's V-JEPA 2.1 vision encoder in the tiny model (tubelets of 2 frames, H = 4).
+add_test(NAME make_tiny_vjepa_model
+  COMMAND bh07-convert --random tiny_vjepa ${BH07_TEST_MODELS}/tiny_vjepa.gguf --seed 7 --quiet)
+set_tests_properties(make_tiny_vjepa_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
+add_test(NAME make_tiny_vjepa_q8_0_model
+  COMMAND bh07-convert --random tiny_vjepa ${BH07_TEST_MODELS}/tiny_vjepa_q8_0.gguf --seed 7
+          --type q8_0 --quiet)
+set_tests_properties(make_tiny_vjepa_q8_0_model PROPERTIES FIXTURES_SETUP tiny_model
+  LABELS "unit;c99")
 # The tiny model with a tokenizer (Qwen3's, cut small: fixtures/README.md) for push_text.
 add_test(NAME make_tiny_tok_model
   COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_tok.gguf --seed 7 --quiet
@@ -47,7 +56,8 @@ target_link_libraries(bh07_header_cxx_check PRIVATE bh07)
 target_compile_options(bh07_header_cxx_check PRIVATE -Wall -Wextra -pedantic -Werror)
 add_test(NAME header_cxx17 COMMAND bh07_header_cxx_check)
 set_tests_properties(header_cxx17 PROPERTIES LABELS "unit")
-foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 tiny_tok tiny_emb wide)
+foreach(m tiny tiny_f16 tiny_q8_0 tiny_q4_0 tiny_bf16 tiny_tok tiny_emb tiny_vjepa tiny_vjepa_q8_0
+          wide)
   add_test(NAME api_c99_${m} COMMAND bh07_api_c99_test ${BH07_TEST_MODELS}/${m}.gguf)
   if(m STREQUAL "wide")
     set_tests_properties(api_c99_${m} PROPERTIES FIXTURES_REQUIRED wide_model LABELS "c99;slow")
@@ -160,7 +170,8 @@ set_tests_properties(exported_symbols_train PROPERTIES LABELS "unit")
 if(BH07_PYTHON)
   # *_official: the official prompt, tokenizer and preprocessing (npm's reference tokenizer is
   # installed into the build folder on first use).
-  foreach(preset tiny wide tiny_official wide_official tiny_official_mpg wide_official_mpg)
+  foreach(preset tiny wide tiny_official wide_official tiny_official_mpg wide_official_mpg
+                 tiny_vjepa wide_vjepa)
     add_test(NAME parity_${preset}
       COMMAND ${BH07_PYTHON} -m pytest -q -p no:cacheprovider
               "${CMAKE_CURRENT_SOURCE_DIR}/parity/test_parity.py::test_parity[${preset}]")

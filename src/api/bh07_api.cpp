@@ -190,6 +190,7 @@ bh07_status bh07_model_get_info(const bh07_model *model, bh07_model_info *out_in
         info.vocab_size = hp.llm.vocab_size;
         info.rtc_max_delay = hp.rtc_max_delay;
         info.max_text_tokens = hp.max_text_tokens;
+        info.tubelet = hp.vit.tubelet;
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out_info);
     });
 }

@@ -90,6 +90,10 @@ const char *segment_name(Segment s) {
     return "?";
 }
 
+const char *vit_layout_name(VitLayout l) {
+    return l == VitLayout::kVjepa21 ? "vjepa2.1" : "internvit";
+}
+
 const char *image_resize_name(ImageResize r) {
     return r == ImageResize::kShorterBicubicCrop ? "shorter_bicubic_crop" : "crop_bilinear";
 }
@@ -149,6 +153,20 @@ Status HParams::read(const gguf::File &f) {
     BH07_TRY(f.get_bool(P + "vit.use_cls", &vit.use_cls));
     BH07_TRY(f.get_bool(P + "vit.layer_scale", &vit.layer_scale));
     BH07_TRY(f.get_string(P + "vit.position_embedding", &vit.position_embedding));
+    // Optional vision keys (files before the V-JEPA layout have none of them).
+    bool second = false;
+    BH07_TRY(optional_choice(f, "vit.layout", "internvit", "vjepa2.1", &second));
+    vit.layout = second ? VitLayout::kVjepa21 : VitLayout::kInternVit;
+    vit.modality_embedding = vit.final_norm = false;
+    vit.rope_grid = 0;
+    vit.rope_theta = 1e4f;
+    if (f.find(P + "vit.modality_embedding"))
+        BH07_TRY(f.get_bool(P + "vit.modality_embedding", &vit.modality_embedding));
+    if (f.find(P + "vit.final_norm")) BH07_TRY(f.get_bool(P + "vit.final_norm", &vit.final_norm));
+    if (f.find(P + "vit.rope.reference_grid"))
+        BH07_TRY(f.get_u32(P + "vit.rope.reference_grid", &vit.rope_grid));
+    if (f.find(P + "vit.rope.freq_base"))
+        BH07_TRY(f.get_f32(P + "vit.rope.freq_base", &vit.rope_theta));
     std::string resize;
     BH07_TRY(f.get_string(P + "vit.image_resize", &resize));
     BH07_TRY(parse_image_resize(resize, &vit.resize));
@@ -179,7 +197,6 @@ Status HParams::read(const gguf::File &f) {
             return make_error(BH07_ERR_FORMAT,
                               "sequence.fixed_lengths do not add up to sequence.fixed_tokens");
     }
-    bool second = false;
     BH07_TRY(optional_choice(f, "sequence.obs_order", "frame_major", "view_major", &second));
     obs_order = second ? ObsOrder::kViewMajor : ObsOrder::kFrameMajor;
     rtc_max_delay = 0;
@@ -217,6 +234,11 @@ void HParams::write(gguf::Writer &w) const {
     w.add_bool(P + "vit.use_cls", vit.use_cls);
     w.add_bool(P + "vit.layer_scale", vit.layer_scale);
     w.add_string(P + "vit.position_embedding", vit.position_embedding);
+    w.add_string(P + "vit.layout", vit_layout_name(vit.layout));
+    w.add_bool(P + "vit.modality_embedding", vit.modality_embedding);
+    w.add_bool(P + "vit.final_norm", vit.final_norm);
+    w.add_u32(P + "vit.rope.reference_grid", vit.rope_grid);
+    w.add_f32(P + "vit.rope.freq_base", vit.rope_theta);
     w.add_string(P + "vit.image_resize", image_resize_name(vit.resize));
     w.add_f32_array(P + "vit.image_mean", vit.mean);
     w.add_f32_array(P + "vit.image_std", vit.std);
@@ -261,6 +283,52 @@ int32_t HParams::time_bucket(uint32_t i, uint32_t n, bool on_prefix_path) const 
     return int32_t(double(i) / double(n) * double(time_buckets));
 }
 
+// The vision features each layout has: InternViT is an image model with a learned position table;
+// V-JEPA 2.1 has 3-D RoPE, no CLS and no layer scale. Any other mix has no official tensor names.
+Status HParams::validate_vit() const {
+    auto unsupported = [&](const char *what) {
+        return make_error(BH07_ERR_UNSUPPORTED, "vision layout '%s' %s (not in this build)",
+                          vit_layout_name(vit.layout), what);
+    };
+    const bool rope = vit.position_embedding == "rope3d";
+    if (!rope && vit.position_embedding != "learned")
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "vision position embedding '%.40s' is not in this build (learned, "
+                          "rope3d)",
+                          vit.position_embedding.c_str());
+    if (vit.tubelet < 1 || vit.tubelet > kMaxTubelet)
+        return make_error(BH07_ERR_UNSUPPORTED, "vision tubelets of %u frames (1 .. %u)",
+                          vit.tubelet, kMaxTubelet);
+    if (n_frames % vit.tubelet != 0)
+        return make_error(BH07_ERR_FORMAT,
+                          "model hyper-parameters: %u frames per view do not divide into "
+                          "tubelets of %u",
+                          n_frames, vit.tubelet);
+    if (vit.layout == VitLayout::kInternVit) {
+        if (rope) return unsupported("with rotary positions");
+        if (vit.tubelet != 1) return unsupported("with tubelets");
+        if (vit.modality_embedding || vit.final_norm || vit.rope_grid)
+            return unsupported("with a modality embedding, a final norm or a rotary grid");
+        return Status::Ok();
+    }
+    if (!rope) return unsupported("with learned positions");
+    if (vit.use_cls || vit.layer_scale) return unsupported("with a CLS token or layer scale");
+    if (vit.n_heads == 0 || vit.rope_axis_dims() < 2)
+        return make_error(BH07_ERR_FORMAT,
+                          "model hyper-parameters: rotary positions need a vision head of at "
+                          "least 6 dimensions");
+    if (vit.rope_grid == 1 || vit.rope_grid > BH07_MAX_IMAGE_SIZE ||
+        (vit.rope_grid != 0 && vit.patch_size != 0 && vit.grid() < 2))
+        return make_error(BH07_ERR_FORMAT,
+                          "model hyper-parameters: vit.rope.reference_grid %u (0, or 2 .. %u "
+                          "with a patch grid of at least 2)",
+                          vit.rope_grid, BH07_MAX_IMAGE_SIZE);
+    if (!std::isfinite(vit.rope_theta) || vit.rope_theta <= 1.0f || vit.rope_theta > 1e9f)
+        return make_error(BH07_ERR_FORMAT,
+                          "model hyper-parameters: vision rope theta must lie in (1, 1e9]");
+    return Status::Ok();
+}
+
 uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
     uint64_t n = 0;
     for (const auto &run : fixed) n += run.size();
@@ -270,7 +338,7 @@ uint64_t HParams::sequence_slots(uint32_t text_tokens) const {
                 n += text_tokens;
                 break;
             case Segment::kObs:
-                n += uint64_t(n_frames) * n_views * vit.tokens_per_frame();
+                n += uint64_t(window_tubelets()) * n_views * vit.tokens_per_frame();
                 break;
             case Segment::kState:
                 n += 1;
@@ -336,13 +404,7 @@ Status HParams::validate() const {
                               "model hyper-parameters: %s is %llu, this build takes at most %llu",
                               b.name, (unsigned long long)b.value, (unsigned long long)b.max);
     }
-    if (vit.position_embedding != "learned")
-        return make_error(BH07_ERR_UNSUPPORTED,
-                          "vision position embedding '%s' is not in this build",
-                          vit.position_embedding.c_str());
-    if (vit.tubelet != 1)
-        return make_error(BH07_ERR_UNSUPPORTED,
-                          "vision tubelets of %u frames are not in this build", vit.tubelet);
+    BH07_TRY(validate_vit());
     if (vit.image_size % vit.patch_size != 0)
         return bad("image size must be a multiple of the patch size");
     if (vit.grid() % vit.shuffle != 0)
@@ -373,7 +435,7 @@ Status HParams::validate() const {
         if (!in_range(vit.mean[c], -16.0f, 16.0f) || !in_range(vit.std[c], 1e-4f, 1e4f))
             return bad("image mean must lie in [-16, 16] and std in [1e-4, 1e4]");
     // Sequence sizes (the planned slots must also fit the largest session a caller may ask for).
-    const uint64_t obs = uint64_t(n_frames) * n_views * vit.tokens_per_frame();
+    const uint64_t obs = uint64_t(window_tubelets()) * n_views * vit.tokens_per_frame();
     if (obs > BH07_MAX_OBS_TOKENS)
         return make_error(BH07_ERR_UNSUPPORTED, "observation window of %llu tokens (at most %u)",
                           (unsigned long long)obs, BH07_MAX_OBS_TOKENS);

@@ -38,7 +38,17 @@ enum class ImageResize : uint8_t {
 const char *image_resize_name(ImageResize r);
 Status parse_image_resize(const std::string &name, ImageResize *out);
 
+// Which vision encoder family a model's ViT is: it names the tensors (model/weights.cpp) and says
+// which of the features below exist (HParams::validate ties them together).
+enum class VitLayout : uint8_t {
+    kInternVit,  // "internvit": Being-H0.5's InternViT-300M (CLS, learned positions, layer scale)
+    kVjepa21,    // "vjepa2.1": the paper's V-JEPA 2.1 (no CLS, 3-D RoPE, modality embedding,
+                 // final LayerNorm, a 3-D patch conv over tubelets of `tubelet` frames)
+};
+const char *vit_layout_name(VitLayout l);
+
 struct VitParams {
+    VitLayout layout = VitLayout::kInternVit;
     uint32_t image_size = 0;  // input side in pixels
     uint32_t patch_size = 0;
     uint32_t dim = 0;
@@ -49,8 +59,17 @@ struct VitParams {
     bool use_cls = true;
     bool layer_scale = true;
     uint32_t shuffle = 2;  // pixel-shuffle factor per side (downsample ratio 0.5 -> 2)
-    std::string position_embedding = "learned";  // "learned" (InternViT); rotary: not in this build
-    uint32_t tubelet = 1;                        // frames per patch (V-JEPA: 2; not in this build)
+    // "learned" (InternViT: a table added to the tokens) or "rope3d" (V-JEPA: rotary positions
+    // in time, height and width applied to q and k in every block; model/vision.h).
+    std::string position_embedding = "learned";
+    uint32_t tubelet = 1;  // frames per patch: 1 an image tokenizer, 2 V-JEPA's video tubelets
+    bool modality_embedding = false;  // V-JEPA 2.1: one learned vector added to every patch token
+    bool final_norm = false;          // a LayerNorm after the last block (V-JEPA's norms_block[-1])
+    // rope3d: the patch grid the rotary positions were trained at. Positions along height and
+    // width are scaled by (rope_grid - 1) / (grid - 1), as V-JEPA 2.1's interpolate_rope does
+    // (its pretrained grid is 256 px / 16 = 16); 0: positions are the patch indices.
+    uint32_t rope_grid = 0;
+    float rope_theta = 1e4f;
     ImageResize resize = ImageResize::kCropBilinear;
     std::vector<float> mean = {0.485f, 0.456f, 0.406f};
     std::vector<float> std = {0.229f, 0.224f, 0.225f};
@@ -60,6 +79,10 @@ struct VitParams {
     uint32_t n_tokens() const { return n_patches() + (use_cls ? 1 : 0); }
     uint32_t tokens_per_frame() const { return n_patches() / (shuffle * shuffle); }
     uint32_t shuffled_dim() const { return dim * shuffle * shuffle; }
+    // rope3d: the rotated width of each axis (time, height, width) within a head, V-JEPA's
+    // 2 * ((head_dim / 3) / 2); the head's remaining dimensions are not rotated.
+    uint32_t rope_axis_dims() const { return 2 * ((dim / n_heads / 3) / 2); }
+    uint32_t patch_inputs() const { return 3 * tubelet * patch_size * patch_size; }
 };
 
 struct LlmParams {
@@ -110,6 +133,8 @@ struct HParams {
     std::vector<std::string> camera_names;  // one per view, or empty (names are for the caller)
     uint32_t n_latents = 0;                 // K
     uint32_t n_views = 1, n_frames = 1;
+    // Entries of one view's window: each encodes vit.tubelet consecutive frames (model/vision.h).
+    uint32_t window_tubelets() const { return n_frames / vit.tubelet; }
     bool action_bidirectional = false;
     uint32_t max_text_tokens = 64;  // default instruction capacity of a session
     MpgParams mpg;
@@ -125,6 +150,7 @@ struct HParams {
     void write(gguf::Writer &w) const;
     // Checks every value against its meaning and this build's maxima (BH07_MAX_* in bh07.h).
     Status validate() const;
+    Status validate_vit() const;  // the vision layout's features (part of validate)
     // The action encoder's bucket for denoising step i of n (rows outside a prefix);
     // on_prefix_path: the call has a prefix (the official RTC path).
     int32_t time_bucket(uint32_t i, uint32_t n, bool on_prefix_path) const;
@@ -137,6 +163,7 @@ Status parse_sequence_template(const std::vector<std::string> &names, std::vecto
 
 extern const char *const kTaskPlaceholder;        // "{task_description}"
 constexpr size_t kMaxSegments = 32;               // template entries
+constexpr uint32_t kMaxTubelet = 4;               // frames per vision tubelet
 constexpr size_t kMaxFixedTokens = 4096;          // all fixed runs together
 constexpr size_t kMaxInstructionTemplate = 4096;  // bytes
 constexpr uint32_t kMaxMpgProjections = 1024;

@@ -87,9 +87,10 @@ struct LoadVisitor : TensorVisitor {
         return Status::Ok();
     }
 
-    void tensor(const std::string &name, const std::vector<uint64_t> &shape, InitKind,
+    void tensor(const std::string &name, const std::vector<uint64_t> &official_shape, InitKind,
                 const float **slot, WeightMatrix *matrix) override {
         if (!status.ok()) return;
+        const std::vector<uint64_t> shape = gguf_tensor_shape(official_shape);
         const std::string stored = gguf_tensor_name(name);
         const gguf::TensorInfo *ti = m.file_->tensor(stored);
         if (!ti) {

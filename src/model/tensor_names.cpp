@@ -22,6 +22,17 @@ const NameMap kNames[] = {
     {"vit_model.encoder.layers.#.norm2", "v.blk.#.ln2"},
     {"vit_model.encoder.layers.#.ls1", "v.blk.#.ls1"},
     {"vit_model.encoder.layers.#.ls2", "v.blk.#.ls2"},
+    {"vit_model.patch_embed.proj", "v.patch_embd"},
+    {"vit_model.patch_embed_img.proj", "v.patch_embd"},
+    {"vit_model.video_mod_embed", "v.modality_embd"},
+    {"vit_model.img_mod_embed", "v.modality_embd"},
+    {"vit_model.blocks.#.attn.qkv", "v.blk.#.attn_qkv"},
+    {"vit_model.blocks.#.attn.proj", "v.blk.#.attn_out"},
+    {"vit_model.blocks.#.mlp.fc1", "v.blk.#.ffn_up"},
+    {"vit_model.blocks.#.mlp.fc2", "v.blk.#.ffn_down"},
+    {"vit_model.blocks.#.norm1", "v.blk.#.ln1"},
+    {"vit_model.blocks.#.norm2", "v.blk.#.ln2"},
+    {"vit_model.norms_block.3", "v.post_ln"},
     {"connector.mlp1.0", "mm.ln"},
     {"connector.mlp1.1", "mm.fc1"},
     {"connector.mlp1.3", "mm.fc2"},
@@ -80,10 +91,11 @@ std::string gguf_tensor_name(const std::string &official) {
             base.resize(base.size() - suffix.size());
             break;
         }
-    std::string layer;  // the first "layers.N" becomes "layers.#"
-    const size_t at = base.find("layers.");
+    std::string layer;  // the first "layers.N" (V-JEPA: "blocks.N") becomes "layers.#"
+    size_t at = base.find("layers."), skip = 7;
+    if (at == std::string::npos) at = base.find("blocks."), skip = 7;
     if (at != std::string::npos) {
-        size_t b = at + 7, e = b;
+        size_t b = at + skip, e = b;
         while (e < base.size() && std::isdigit(static_cast<unsigned char>(base[e]))) ++e;
         if (e == b) return "";
         layer = base.substr(b, e - b);
@@ -97,6 +109,13 @@ std::string gguf_tensor_name(const std::string &official) {
         return out + suffix;
     }
     return "";
+}
+
+std::vector<uint64_t> gguf_tensor_shape(const std::vector<uint64_t> &shape) {
+    if (shape.size() <= 4) return shape;
+    std::vector<uint64_t> out = {shape[0], 1, shape[shape.size() - 2], shape.back()};
+    for (size_t d = 1; d + 2 < shape.size(); ++d) out[1] *= shape[d];
+    return out;
 }
 
 }  // namespace bh07

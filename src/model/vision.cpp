@@ -1,5 +1,6 @@
 #include "model/vision.h"
 
+#include <cmath>
 #include <cstring>
 
 #include "core/attention.h"
@@ -9,11 +10,59 @@
 
 namespace bh07 {
 
+namespace {
+
+// The rotation of every token's three axes (V-JEPA's positions; vision.h), in double, rounded once.
+void fill_rope_tables(const VitParams &v, float *cos_out, float *sin_out) {
+    const uint32_t g = v.grid(), half = v.rope_axis_dims() / 2;
+    const double scale = v.rope_grid ? double(v.rope_grid - 1) / double(g - 1) : 1.0;
+    for (uint32_t i = 0; i < v.n_patches(); ++i) {
+        const double pos[3] = {0.0, double(i / g) * scale, double(i % g) * scale};
+        for (int a = 0; a < 3; ++a)
+            for (uint32_t j = 0; j < half; ++j) {
+                const double ang = pos[a] * std::pow(double(v.rope_theta), -double(j) / half);
+                const size_t at = (size_t(i) * 3 + a) * half + j;
+                cos_out[at] = float(std::cos(ang));
+                sin_out[at] = float(std::sin(ang));
+            }
+    }
+}
+
+// q and k of every head of every token rotated in place (qkv [P, 3D]: q, k, v blocks of D).
+void apply_rope3d(const VitParams &v, const float *cos_t, const float *sin_t, float *qkv,
+                  ThreadPool &pool) {
+    const int P = int(v.n_patches()), D = int(v.dim), heads = int(v.n_heads), hd = D / heads;
+    const int r = int(v.rope_axis_dims()), half = r / 2;
+    pool.parallel_for(P, [&](int i, int) {
+        const float *c = cos_t + size_t(i) * 3 * half, *s = sin_t + size_t(i) * 3 * half;
+        for (int part = 0; part < 2; ++part)
+            for (int h = 0; h < heads; ++h) {
+                float *x = qkv + size_t(i) * 3 * D + size_t(part) * D + size_t(h) * hd;
+                for (int a = 0; a < 3; ++a)
+                    for (int j = 0; j < half; ++j) {
+                        float *pair = x + a * r + 2 * j;
+                        const float x0 = pair[0], x1 = pair[1];
+                        const float cj = c[a * half + j], sj = s[a * half + j];
+                        pair[0] = x0 * cj - x1 * sj;
+                        pair[1] = x1 * cj + x0 * sj;
+                    }
+            }
+    });
+}
+
+}  // namespace
+
 void VisionScratch::plan(Arena &arena, const HParams &hp, int n_threads) {
     const VitParams &v = hp.vit;
-    const size_t N = v.n_tokens(), D = v.dim, P = v.n_patches(), p = v.patch_size;
+    const size_t N = v.n_tokens(), D = v.dim, P = v.n_patches();
     image = arena.take<float>(3 * size_t(v.image_size) * v.image_size);
-    patches = arena.take<float>(P * 3 * p * p);
+    if (v.position_embedding == "rope3d") {
+        const size_t n = P * 3 * (v.rope_axis_dims() / 2);
+        rope_cos = arena.take<float>(n);
+        rope_sin = arena.take<float>(n);
+        if (rope_cos && rope_sin) fill_rope_tables(v, rope_cos, rope_sin);
+    }
+    patches = arena.take<float>(P * v.patch_inputs());
     x = arena.take<float>(N * D);
     h = arena.take<float>(N * D);
     qkv = arena.take<float>(N * 3 * D);
@@ -29,32 +78,38 @@ const float *vision_last_hidden(const VisionScratch &s, const HParams &hp) {
     return s.x + (hp.vit.use_cls ? hp.vit.dim : 0);
 }
 
-void encode_frame(const Model &m, VisionScratch &s, const float *image, float *out, Exec &ex) {
+void encode_tubelet(const Model &m, VisionScratch &s, const float *const *frames, float *out,
+                    Exec &ex) {
     const HParams &hp = m.hp();
     const VitParams &v = hp.vit;
     const ModelWeights &w = m.w();
     const int S = int(v.image_size), p = int(v.patch_size), g = int(v.grid());
     const int D = int(v.dim), N = int(v.n_tokens()), P = int(v.n_patches());
-    const int cls = v.use_cls ? 1 : 0;
+    const int cls = v.use_cls ? 1 : 0, t = int(v.tubelet);
 
-    // Patchify: row (py, px), column (c, ky, kx) — the conv weight's flattening order.
+    // Patchify: row (py, px), column (c, frame, ky, kx) — the conv weight's flattening order.
     for (int py = 0; py < g; ++py)
         for (int px = 0; px < g; ++px) {
-            float *row = s.patches + size_t(py * g + px) * 3 * p * p;
+            float *row = s.patches + size_t(py * g + px) * v.patch_inputs();
             for (int c = 0; c < 3; ++c)
-                for (int ky = 0; ky < p; ++ky)
-                    std::memcpy(row + (c * p + ky) * p,
-                                image + size_t(c) * S * S + size_t(py * p + ky) * S + px * p,
-                                sizeof(float) * p);
+                for (int f = 0; f < t; ++f)
+                    for (int ky = 0; ky < p; ++ky)
+                        std::memcpy(
+                            row + ((c * t + f) * p + ky) * p,
+                            frames[f] + size_t(c) * S * S + size_t(py * p + ky) * S + px * p,
+                            sizeof(float) * p);
         }
     matmul(s.x + size_t(cls) * D, s.patches, w.patch.w, w.patch.b, P, ex);
     if (cls) std::memcpy(s.x, w.cls, sizeof(float) * D);
-    add_inplace(s.x, w.pos, size_t(N) * D);
+    if (w.pos) add_inplace(s.x, w.pos, size_t(N) * D);
+    if (w.modality)
+        for (int i = 0; i < N; ++i) add_inplace(s.x + size_t(i) * D, w.modality, size_t(D));
 
     const int F = int(v.mlp_dim);
     for (const VitLayer &l : w.vit) {
         layer_norm(s.h, s.x, l.norm1_w, l.norm1_b, N, D, v.ln_eps, ex.pool);
         matmul(s.qkv, s.h, l.qkv.w, l.qkv.b, N, ex);
+        if (s.rope_cos) apply_rope3d(v, s.rope_cos, s.rope_sin, s.qkv, ex.pool);
         dense_attention(s.att, s.qkv, N, int(v.n_heads), D / int(v.n_heads), s.attn_scratch,
                         s.attn_scratch_per_thread, ex.pool);
         matmul(s.h, s.att, l.proj.w, l.proj.b, N, ex);
@@ -71,6 +126,9 @@ void encode_frame(const Model &m, VisionScratch &s, const float *image, float *o
         else
             add_inplace(s.x, s.h, size_t(N) * D);
     }
+
+    if (w.final_norm_w)
+        layer_norm(s.x, s.x, w.final_norm_w, w.final_norm_b, N, D, v.ln_eps, ex.pool);
 
     // Pixel shuffle (InternVL): token (a, b) of the s-times smaller grid takes channel block
     // (dr * s + dc) from patch (s*a + dr, s*b + dc).

@@ -46,38 +46,60 @@ void expert(Walker &wk, const std::string &base, const std::string &sfx, ExpertL
     wk.norm(base + ".post_attention_layernorm" + sfx + ".weight", dim, &e.post_norm);
 }
 
+// The ViT in its layout's official names: InternViT as Being-H0.5's checkpoints hold it, V-JEPA 2.1
+// as Meta's VisionTransformer names its modules, under "vit_model." (the runtime uses the last of
+// its four norms_block LayerNorms, the one its forward applies after the last block).
+void vision_tensors(Walker &wk, const VitParams &vp, ModelWeights *w) {
+    const uint64_t D = vp.dim, p = vp.patch_size, t = vp.tubelet;
+    const bool vjepa = vp.layout == VitLayout::kVjepa21;
+    if (vjepa) {
+        const std::string patch =
+            t > 1 ? "vit_model.patch_embed.proj" : "vit_model.patch_embed_img.proj";
+        wk.matrix(patch + ".weight", {D, 3, t, p, p}, w->patch.w);
+        wk.t(patch + ".bias", {D}, InitKind::kBias, &w->patch.b);
+        if (vp.modality_embedding)
+            wk.t(t > 1 ? "vit_model.video_mod_embed" : "vit_model.img_mod_embed", {1, 1, D},
+                 InitKind::kEmbedding, &w->modality);
+    } else {
+        const std::string emb = "vit_model.embeddings.";
+        if (vp.use_cls) wk.t(emb + "class_embedding", {1, 1, D}, InitKind::kEmbedding, &w->cls);
+        wk.matrix(emb + "patch_embedding.weight", {D, 3, p, p}, w->patch.w);
+        wk.t(emb + "patch_embedding.bias", {D}, InitKind::kBias, &w->patch.b);
+        wk.t(emb + "position_embedding", {1, uint64_t(vp.n_tokens()), D}, InitKind::kEmbedding,
+             &w->pos);
+    }
+    w->vit.resize(vp.n_layers);
+    const int d = int(D), f = int(vp.mlp_dim);
+    for (uint32_t i = 0; i < vp.n_layers; ++i) {
+        VitLayer &l = w->vit[i];
+        const std::string b =
+            (vjepa ? "vit_model.blocks." : "vit_model.encoder.layers.") + std::to_string(i) + ".";
+        wk.linear(b + "attn.qkv", l.qkv, 3 * d, d, true);
+        wk.linear(b + "attn.proj", l.proj, d, d, true);
+        wk.linear(b + "mlp.fc1", l.fc1, f, d, true);
+        wk.linear(b + "mlp.fc2", l.fc2, d, f, true);
+        wk.norm(b + "norm1.weight", d, &l.norm1_w);
+        wk.t(b + "norm1.bias", {D}, InitKind::kBias, &l.norm1_b);
+        wk.norm(b + "norm2.weight", d, &l.norm2_w);
+        wk.t(b + "norm2.bias", {D}, InitKind::kBias, &l.norm2_b);
+        if (vp.layer_scale) {
+            wk.t(b + "ls1", {D}, InitKind::kLayerScale, &l.ls1);
+            wk.t(b + "ls2", {D}, InitKind::kLayerScale, &l.ls2);
+        }
+    }
+    if (vp.final_norm) {
+        wk.norm("vit_model.norms_block.3.weight", d, &w->final_norm_w);
+        wk.t("vit_model.norms_block.3.bias", {D}, InitKind::kBias, &w->final_norm_b);
+    }
+}
+
 }  // namespace
 
 void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
     Walker wk{v};
     const VitParams &vp = hp.vit;
     const LlmParams &lp = hp.llm;
-    const int D = int(vp.dim), p = int(vp.patch_size);
-    const std::string emb = "vit_model.embeddings.";
-    if (vp.use_cls)
-        wk.t(emb + "class_embedding", {1, 1, uint64_t(D)}, InitKind::kEmbedding, &w->cls);
-    wk.matrix(emb + "patch_embedding.weight", {uint64_t(D), 3, uint64_t(p), uint64_t(p)},
-              w->patch.w);
-    wk.t(emb + "patch_embedding.bias", {uint64_t(D)}, InitKind::kBias, &w->patch.b);
-    wk.t(emb + "position_embedding", {1, uint64_t(vp.n_tokens()), uint64_t(D)},
-         InitKind::kEmbedding, &w->pos);
-    w->vit.resize(vp.n_layers);
-    for (uint32_t i = 0; i < vp.n_layers; ++i) {
-        VitLayer &l = w->vit[i];
-        std::string b = "vit_model.encoder.layers." + std::to_string(i) + ".";
-        wk.linear(b + "attn.qkv", l.qkv, 3 * D, D, true);
-        wk.linear(b + "attn.proj", l.proj, D, D, true);
-        wk.linear(b + "mlp.fc1", l.fc1, int(vp.mlp_dim), D, true);
-        wk.linear(b + "mlp.fc2", l.fc2, D, int(vp.mlp_dim), true);
-        wk.norm(b + "norm1.weight", D, &l.norm1_w);
-        wk.t(b + "norm1.bias", {uint64_t(D)}, InitKind::kBias, &l.norm1_b);
-        wk.norm(b + "norm2.weight", D, &l.norm2_w);
-        wk.t(b + "norm2.bias", {uint64_t(D)}, InitKind::kBias, &l.norm2_b);
-        if (vp.layer_scale) {
-            wk.t(b + "ls1", {uint64_t(D)}, InitKind::kLayerScale, &l.ls1);
-            wk.t(b + "ls2", {uint64_t(D)}, InitKind::kLayerScale, &l.ls2);
-        }
-    }
+    vision_tensors(wk, vp, w);
     const int S = int(vp.shuffled_dim()), Hu = int(lp.und_dim), Ha = int(lp.act_dim);
     wk.norm("connector.mlp1.0.weight", S, &w->conn_ln_w);
     wk.t("connector.mlp1.0.bias", {uint64_t(S)}, InitKind::kBias, &w->conn_ln_b);
@@ -114,8 +136,13 @@ void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v) {
 }
 
 bool is_unused_tensor(const std::string &name) {
-    // lm_head: the runtime never decodes text; posterior.*: bh07-train's training-only branch.
-    return name.rfind("language_model.lm_head", 0) == 0 || name.rfind("posterior.", 0) == 0;
+    // lm_head: the runtime never decodes text; posterior.*: bh07-train's training-only branch;
+    // V-JEPA's first three norms_block LayerNorms normalise the hierarchical outputs its
+    // pretraining distils, not the last layer's.
+    for (const char *prefix : {"language_model.lm_head", "posterior.", "vit_model.norms_block.0.",
+                               "vit_model.norms_block.1.", "vit_model.norms_block.2."})
+        if (name.rfind(prefix, 0) == 0) return true;
+    return false;
 }
 
 }  // namespace bh07

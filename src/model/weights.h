@@ -39,9 +39,11 @@ struct MotLayer {
 struct ModelWeights {
     // vision
     const float *cls = nullptr;  // [D]
-    Linear patch;                // conv weight [D, 3, p, p] seen as [D, 3*p*p] (always f32)
-    const float *pos = nullptr;  // [n_tokens, D]
+    Linear patch;  // conv weight [D, 3, (tubelet,) p, p] seen as [D, patch_inputs] (always f32)
+    const float *pos = nullptr;       // learned positions [n_tokens, D]
+    const float *modality = nullptr;  // V-JEPA's modality embedding [D]
     std::vector<VitLayer> vit;
+    const float *final_norm_w = nullptr, *final_norm_b = nullptr;  // LayerNorm after the blocks
     // connector: LayerNorm(4D) -> Linear -> GELU -> Linear
     const float *conn_ln_w = nullptr, *conn_ln_b = nullptr;
     Linear conn1, conn2;
@@ -73,8 +75,8 @@ struct TensorVisitor {
 // Walks every tensor the runtime uses, in a fixed order, with its official checkpoint name.
 void visit_tensors(const HParams &hp, ModelWeights *w, TensorVisitor &v);
 
-// Official names the runtime knows but does not use (dropped by the converter): lm_head, and the
-// trainer's posterior branch (posterior.*).
+// Official names the runtime knows but does not use (dropped by the converter): lm_head, the
+// trainer's posterior branch (posterior.*) and V-JEPA's hierarchical norms_block.0-2.
 bool is_unused_tensor(const std::string &name);
 
 }  // namespace bh07

@@ -75,7 +75,7 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
                 text_len_ = sp.len;
                 break;
             case Segment::kObs:
-                sp.len = int(hp.n_frames * hp.n_views) * tpf;
+                sp.len = int(hp.window_tubelets() * hp.n_views) * tpf;
                 dynamic_seen = true;
                 break;
             case Segment::kState:
@@ -100,8 +100,8 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
         if (!dynamic_seen) static_end_ = at;
     }
     n_slots_ = at;
-    max_und_rows_ =
-        int(max_text_) + int(hp.n_frames * hp.n_views) * tpf + int(hp.n_latents) + fixed_tokens;
+    max_und_rows_ = int(max_text_) + int(hp.window_tubelets() * hp.n_views) * tpf +
+                    int(hp.n_latents) + fixed_tokens;
     max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
     max_text_bytes_ = model_.tokenizer() ? size_t(kTextBytesPerToken) * max_text_ : 0;
     template_task_at_ = hp.instruction_template.find(kTaskPlaceholder);  // validate(): present
@@ -175,6 +175,8 @@ void Session::plan(Arena &a) {
     kv_.plan(a, hp, n_slots_);
     frames_ = a.take<float>(size_t(hp.n_views) * hp.n_frames * hp.vit.tokens_per_frame() * Hu);
     frame_new_ = a.take<float>(size_t(hp.vit.tokens_per_frame()) * Hu);
+    const size_t image = size_t(3) * hp.vit.image_size * hp.vit.image_size;
+    history_ = a.take<float>(size_t(hp.n_views) * (hp.vit.tubelet - 1) * image);
     x_und_ = a.take<float>(size_t(max_und_rows_) * Hu);
     x_act_ = a.take<float>(size_t(max_act_rows_) * Ha);
     und_slots_ = a.take<int32_t>(size_t(max_und_rows_));
@@ -206,10 +208,9 @@ void Session::plan(Arena &a) {
         const VitParams &v = hp.vit;
         const LlmParams &l = hp.llm;
         int rows = std::max({int(v.n_tokens()), max_und_rows_, max_act_rows_ + 1});
-        int cols =
-            int(std::max({v.dim, v.mlp_dim, v.shuffled_dim(), 3 * v.patch_size * v.patch_size,
-                          l.und_dim, l.und_mlp, l.act_dim, l.act_mlp, 2 * l.act_dim,
-                          l.n_heads * l.head_dim, hp.state_dim, hp.action_dim}));
+        int cols = int(std::max({v.dim, v.mlp_dim, v.shuffled_dim(), v.patch_inputs(), l.und_dim,
+                                 l.und_mlp, l.act_dim, l.act_mlp, 2 * l.act_dim,
+                                 l.n_heads * l.head_dim, hp.state_dim, hp.action_dim}));
         act_q_bytes_ = activation_scratch_bytes(rows, cols);
         act_q_ = a.take<uint8_t>(act_q_bytes_);
     }
@@ -309,13 +310,30 @@ Status Session::push_image(uint32_t view, uint32_t width, uint32_t height, uint3
                           (unsigned long long)row);
     const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
     preprocess_image(rgb, width, height, size_t(row_stride), hp.vit, resize_, vision_.image);
+    // The tubelet ending at this frame: the view's previous tubelet - 1 frames, oldest first, the
+    // oldest pushed one standing in for frames before the first (as the window pads).
+    const uint32_t t = hp.vit.tubelet;
+    const size_t image = size_t(3) * hp.vit.image_size * hp.vit.image_size;
+    float *hist = history_ + size_t(view) * (t - 1) * image;  // [t - 1]: newest first
+    const uint32_t have = std::min(frames_pushed_[view], t - 1);
+    const float *tubelet[kMaxTubelet];
+    for (uint32_t f = 0; f < t; ++f) {
+        const uint32_t back = t - 1 - f;  // frames before this one
+        tubelet[f] = back == 0   ? vision_.image
+                     : have == 0 ? vision_.image
+                                 : hist + size_t(std::min(back, have) - 1) * image;
+    }
     Exec ex = exec();
     // Encoded aside first: a frame that comes out non-finite must not replace the window's oldest.
-    encode_frame(model_, vision_, vision_.image, frame_new_, ex);
+    encode_tubelet(model_, vision_, tubelet, frame_new_, ex);
     if (!all_finite(frame_new_, frame))
         return make_error(BH07_ERR_NUMERIC,
                           "the vision encoder produced NaN/Inf for this frame (weights or image "
                           "normalisation out of range); the window is unchanged");
+    if (t > 1) {
+        std::memmove(hist + image, hist, (t - 2) * image * sizeof(float));
+        std::memcpy(hist, vision_.image, image * sizeof(float));
+    }
     float *dst = frames_ + (size_t(view) * hp.n_frames + frame_head_[view]) * frame;
     std::memcpy(dst, frame_new_, frame * sizeof(float));
     frame_head_[view] = (frame_head_[view] + 1) % hp.n_frames;
@@ -415,19 +433,20 @@ Status Session::sample_native_actions(uint32_t num_steps, uint64_t seed, const f
     return Status::Ok();
 }
 
+// The ring holds the tubelet of each of the view's last n_frames pushes (one per push). Window
+// entry `age` is the tubelet ending tubelet * (entries - 1 - age) pushes before the newest; before
+// the first push that is the first push's (whose frames are all the first frame).
 int Session::window_ring_index(uint32_t view, uint32_t age) const {
-    const uint32_t H = model_.hp().n_frames, pushed = frames_pushed_[view];
+    const HParams &hp = model_.hp();
+    const uint32_t H = hp.n_frames, pushed = frames_pushed_[view];
     if (pushed == 0) return -1;
-    if (pushed < H) {  // not wrapped yet: frames sit at 0 .. pushed-1, oldest repeated in front
-        uint32_t missing = H - pushed;
-        return int(age < missing ? 0 : age - missing);
-    }
-    return int((frame_head_[view] + age) % H);
+    const uint32_t back = std::min(hp.vit.tubelet * (hp.window_tubelets() - 1 - age), pushed - 1);
+    return int((frame_head_[view] + H - 1 - back) % H);
 }
 
 const float *Session::window_frame(uint32_t view, uint32_t age) const {
     const HParams &hp = model_.hp();
-    if (view >= hp.n_views || age >= hp.n_frames) return nullptr;
+    if (view >= hp.n_views || age >= hp.window_tubelets()) return nullptr;
     int ring = window_ring_index(view, age);
     if (ring < 0) return nullptr;
     const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
@@ -470,11 +489,11 @@ Status Session::forward_latents() {
                 break;
             }
             case Segment::kObs:
-                for (uint32_t h = 0; h < hp.n_frames; ++h)
+                for (uint32_t h = 0; h < hp.window_tubelets(); ++h)
                     for (uint32_t v = 0; v < hp.n_views; ++v) {
                         const float *src = window_frame(v, h);
                         const uint32_t place = hp.obs_order == ObsOrder::kViewMajor
-                                                   ? v * hp.n_frames + h
+                                                   ? v * hp.window_tubelets() + h
                                                    : h * hp.n_views + v;
                         for (int j = 0; j < tpf; ++j) und_slots_[nu + j] = b + int(place) * tpf + j;
                         std::memcpy(x_und_ + size_t(nu) * Hu, src, sizeof(float) * frame);

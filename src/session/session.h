@@ -83,10 +83,12 @@ class Session {
     int n_threads() const { return n_threads_; }
     uint32_t max_text_tokens() const { return max_text_; }
 
-    // For tests: the connector tokens of the frame at window position `age` (0 = oldest) of a
-    // view, [tokens_per_frame, und_dim]; nullptr if the view has no frame.
+    // For tests: the connector tokens of the tubelet at window position `age` (0 = oldest, up to
+    // window_tubelets() - 1) of a view, [tokens_per_frame, und_dim]; nullptr if the view has no
+    // frame.
     const float *window_frame(uint32_t view, uint32_t age) const;
-    // For tests: the ViT output of the last encoded frame, [patches, vit dim] (CLS dropped).
+    // For tests: the ViT output of the last encoded tubelet, [patches, vit dim] (CLS dropped;
+    // after the final norm where the model has one).
     const float *last_vit_hidden() const { return vision_last_hidden(vision_, model_.hp()); }
 
   private:
@@ -124,8 +126,9 @@ class Session {
     HeadsScratch heads_;
     MpgScratch mpg_;
     KvCache kv_;
-    float *frames_ = nullptr;     // [views, n_frames (ring), tokens_per_frame, Hu]
-    float *frame_new_ = nullptr;  // [tokens_per_frame, Hu]: a frame checked before it enters
+    float *frames_ = nullptr;     // [views, n_frames (ring: the tubelet of each push), tpf, Hu]
+    float *frame_new_ = nullptr;  // [tokens_per_frame, Hu]: a tubelet checked before it enters
+    float *history_ = nullptr;    // [views, tubelet - 1, 3, S, S]: each view's previous frames
     float *x_und_ = nullptr, *x_act_ = nullptr;
     int32_t *und_slots_ = nullptr, *act_slots_ = nullptr;
     int32_t *positions_ = nullptr;

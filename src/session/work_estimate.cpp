@@ -23,20 +23,18 @@ void estimate_work(const HParams &hp, uint32_t max_text_tokens, WorkEstimate *ou
     const VitParams &v = hp.vit;
     const LlmParams &l = hp.llm;
     // Every factor is bounded by HParams::validate (BH07_MAX_*), so no product below nears 2^64.
-    const uint64_t N = v.n_tokens(), P = v.n_patches(), D = v.dim, p = v.patch_size;
+    const uint64_t N = v.n_tokens(), P = v.n_patches(), D = v.dim;
     WorkEstimate w;
-    w.flops_image = linear(P, 3 * p * p, D);
+    w.flops_image = linear(P, v.patch_inputs(), D);
     w.flops_image += uint64_t(v.n_layers) * (linear(N, D, 3 * D) + attention(N, N, 1, D) +
                                              linear(N, D, D) + 2 * linear(N, D, v.mlp_dim));
     w.flops_image += linear(v.tokens_per_frame(), v.shuffled_dim(), l.und_dim) +
                      linear(v.tokens_per_frame(), l.und_dim, l.und_dim);
 
     const uint64_t slots = hp.sequence_slots(max_text_tokens);
-    const uint64_t obs = uint64_t(hp.n_frames) * hp.n_views * v.tokens_per_frame();
     // Every slot but the state and the actions is an understanding row (text, frames, fixed runs,
     // latents).
     const uint64_t und_rows = slots - 1 - hp.chunk_len, act_rows = 1;
-    (void)obs;
     const uint64_t Ha = l.act_dim, A = hp.action_dim, T = hp.chunk_len;
     w.flops_forward = linear(1, hp.state_dim, Ha) + linear(1, Ha, Ha);
     w.flops_forward +=

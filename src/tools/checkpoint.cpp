@@ -72,6 +72,7 @@ namespace {
 // InternVisionConfig, Qwen3Config), which for three ViT keys is the 6B model's and not what the
 // runtime computes: such a config is refused too, naming the key and the default.
 struct Refusal {
+    const char *layout;   // the vision layout it applies to (vit_config.model_type); "" any
     const char *section;  // "" top level, else vit_config / llm_config
     const char *key;
     json::Value::Type type;
@@ -79,17 +80,24 @@ struct Refusal {
     const char *official_default;  // what an absent key means
 };
 const Refusal kRefusals[] = {
-    {"", "select_layer", json::Value::kNumber, "-1", "-1"},
-    {"", "use_flow_matching", json::Value::kBool, "true", "false"},
-    {"", "use_expert", json::Value::kBool, "true", "true"},
-    {"", "attn_mode", json::Value::kString, "causal", "causal"},
-    {"vit_config", "qkv_bias", json::Value::kBool, "true", "false"},
-    {"vit_config", "qk_normalization", json::Value::kBool, "false", "true"},
-    {"vit_config", "norm_type", json::Value::kString, "layer_norm", "rms_norm"},
-    {"vit_config", "hidden_act", json::Value::kString, "gelu", "gelu"},
-    {"llm_config", "hidden_act", json::Value::kString, "silu", "silu"},
-    {"llm_config", "attention_bias", json::Value::kBool, "false", "false"},
-    {"llm_config", "rope_scaling", json::Value::kNull, "null", "null"},
+    {"", "", "select_layer", json::Value::kNumber, "-1", "-1"},
+    {"", "", "use_flow_matching", json::Value::kBool, "true", "false"},
+    {"", "", "use_expert", json::Value::kBool, "true", "true"},
+    {"", "", "attn_mode", json::Value::kString, "causal", "causal"},
+    {"internvit", "vit_config", "qkv_bias", json::Value::kBool, "true", "false"},
+    {"internvit", "vit_config", "qk_normalization", json::Value::kBool, "false", "true"},
+    {"internvit", "vit_config", "norm_type", json::Value::kString, "layer_norm", "rms_norm"},
+    {"internvit", "vit_config", "hidden_act", json::Value::kString, "gelu", "gelu"},
+    // Meta's VisionTransformer arguments (app/vjepa_2_1), defaults as its constructor has them.
+    {"vjepa2_1", "vit_config", "use_rope", json::Value::kBool, "true", "false"},
+    {"vjepa2_1", "vit_config", "use_silu", json::Value::kBool, "false", "false"},
+    {"vjepa2_1", "vit_config", "qkv_bias", json::Value::kBool, "true", "true"},
+    {"vjepa2_1", "vit_config", "n_registers", json::Value::kNumber, "0", "0"},
+    {"vjepa2_1", "vit_config", "has_cls_first", json::Value::kBool, "false", "false"},
+    {"vjepa2_1", "vit_config", "is_causal", json::Value::kBool, "false", "false"},
+    {"", "llm_config", "hidden_act", json::Value::kString, "silu", "silu"},
+    {"", "llm_config", "attention_bias", json::Value::kBool, "false", "false"},
+    {"", "llm_config", "rope_scaling", json::Value::kNull, "null", "null"},
 };
 
 std::string as_text(const json::Value &v) {
@@ -110,8 +118,9 @@ std::string as_text(const json::Value &v) {
     }
 }
 
-Status check_supported(const json::Value &cfg) {
+Status check_supported(const json::Value &cfg, const char *layout) {
     for (const Refusal &r : kRefusals) {
+        if (*r.layout && std::string(r.layout) != layout) continue;
         const json::Value *sec = *r.section ? cfg.get(r.section) : &cfg;
         const json::Value *v = sec ? sec->get(r.key) : nullptr;
         if (!v) {
@@ -143,7 +152,19 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
         return make_error(BH07_ERR_FORMAT, "config.json: llm_config/vit_config missing");
     const json::Value *ex = llm->get("expert_config");
     if (!ex) return make_error(BH07_ERR_FORMAT, "config.json: llm_config.expert_config missing");
-    BH07_TRY(check_supported(cfg));
+    // The vision encoder's family: InternViT's config says intern_vit_6b (or nothing, as bh07's
+    // older reference checkpoints), V-JEPA 2.1's vjepa2_1.
+    const json::Value *vt = vit->get("model_type");
+    if (vt && vt->type != json::Value::kString)
+        return make_error(BH07_ERR_FORMAT, "config.json: vit_config.model_type is not a string");
+    const std::string vit_type = vt ? vt->str : "intern_vit_6b";
+    if (vit_type != "intern_vit_6b" && vit_type != "vjepa2_1")
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "config.json: vit_config.model_type '%.40s' (this build: intern_vit_6b, "
+                          "vjepa2_1)",
+                          vit_type.c_str());
+    const bool vjepa = vit_type == "vjepa2_1";
+    BH07_TRY(check_supported(cfg, vjepa ? "vjepa2_1" : "internvit"));
     LlmParams &l = hp.llm;
     l.und_dim = r.u32(llm, "hidden_size", "llm_config");
     l.und_mlp = r.u32(llm, "intermediate_size", "llm_config");
@@ -183,8 +204,25 @@ Status hparams_from_config(const json::Value &cfg, HParams *out) {
     v.n_heads = r.u32(vit, "num_attention_heads", "vit_config");
     v.mlp_dim = r.u32(vit, "intermediate_size", "vit_config");
     v.ln_eps = r.f32(vit, "layer_norm_eps", 1e-6f);
-    v.use_cls = r.boolean(vit, "use_cls", true);
-    v.layer_scale = r.boolean(vit, "layer_scale", true);
+    v.use_cls = r.boolean(vit, "use_cls", !vjepa);
+    v.layer_scale = r.boolean(vit, "layer_scale", !vjepa);
+    if (vjepa) {
+        v.layout = VitLayout::kVjepa21;
+        v.position_embedding = "rope3d";
+        v.tubelet = r.u32(vit, "tubelet_size", "vit_config", 2);
+        v.modality_embedding = r.boolean(vit, "modality_embedding", true);
+        v.final_norm = true;
+        // interpolate_rope scales positions to the grid V-JEPA was pretrained at: 256 px for
+        // patch 16, 252 px for patch 14 (the only two its code knows).
+        if (r.boolean(vit, "interpolate_rope", false)) {
+            if (v.patch_size != 14 && v.patch_size != 16)
+                return make_error(BH07_ERR_UNSUPPORTED,
+                                  "config.json: vit_config.interpolate_rope with patch size %u "
+                                  "(V-JEPA defines its grid for 14 and 16 only)",
+                                  v.patch_size);
+            v.rope_grid = (v.patch_size == 16 ? 256 : 252) / v.patch_size;
+        }
+    }
     float ratio = r.f32(&cfg, "downsample_ratio", 0.5f);
     if (!(ratio > 0.0f) || ratio > 1.0f ||
         std::fabs(1.0f / ratio - std::round(1.0f / ratio)) > 1e-4f)

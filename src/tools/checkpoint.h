@@ -28,6 +28,11 @@ namespace bh07 {
 //   (both true: the prefix path's buckets in bf16, as the official policy computes them);
 //   simulated_delay [none] (with use_training_time_rtc: the model's rtc_max_delay);
 //   image_mean / image_std [ImageNet].
+// vit_config.model_type "vjepa2_1" (absent: "intern_vit_6b") is the paper's V-JEPA 2.1 encoder
+// (model/vision.h), its tensors under vit_model. in Meta's names; read: tubelet_size [2],
+// interpolate_rope [false], modality_embedding [true] beside the sizes above (no CLS, no layer
+// scale); refused unless as computed: use_rope (true; absent means false), use_silu (false),
+// qkv_bias (true), n_registers (0), has_cls_first (false), is_causal (false).
 // Not read: num_timestep_buckets (BeingHConfig overwrites it with 1000).
 // Refused with UNSUPPORTED when present with another value than the one the runtime computes:
 //   select_layer (-1), use_flow_matching (true; absent means false), use_expert (true),

@@ -1,7 +1,8 @@
 // bh07-convert: official Being-H checkpoint (or a random preset) -> bh07 GGUF model file.
 //
 //   bh07-convert CHECKPOINT_DIR OUT.gguf [--type f32|f16|bf16] [--quiet]
-//   bh07-convert --random micro|tiny|toy|wide|full OUT.gguf [--seed N] [--type ...] [--layers N]
+//   bh07-convert --random micro|tiny|toy|wide|full[_vjepa] OUT.gguf [--seed N] [--type ...]
+//   [--layers N]
 //   [--quiet]
 //   bh07-convert --embodiment FILE [--embodiment FILE]... MODEL.gguf OUT.gguf
 //
@@ -71,7 +72,8 @@ void usage() {
     std::fprintf(
         stderr,
         "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
-        "       bh07-convert --random micro|tiny|toy|wide|full OUT.gguf [--seed N] [--type T]\n"
+        "       bh07-convert --random micro|tiny|toy|wide|full[_vjepa] OUT.gguf [--seed N] [--type "
+        "T]\n"
         "                    [--layers N] [--latents K] [--keep-f32 PATTERN]... [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
@@ -372,7 +374,7 @@ int main(int argc, char **argv) {
     for (const Planned &p : plan.list) {
         uint32_t t = type_of(p);
         types.push_back(t);
-        Status st = w.add_tensor(gguf_tensor_name(p.name), t, p.shape);
+        Status st = w.add_tensor(gguf_tensor_name(p.name), t, gguf_tensor_shape(p.shape));
         if (!st.ok()) return fail(st);
         total += w.tensor_bytes(w.n_tensors() - 1);
     }

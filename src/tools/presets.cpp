@@ -6,7 +6,37 @@
 
 namespace bh07 {
 
+namespace {
+// The paper's vision encoder in place of InternViT: V-JEPA 2.1 with patch 16 over tubelets of two
+// frames, 3-D RoPE interpolated from its 16 x 16 pretraining grid, a modality embedding and the
+// final LayerNorm (model/vision.h). The window keeps its frames: H / 2 tubelets per view.
+void use_vjepa(HParams &hp) {
+    VitParams &v = hp.vit;
+    v.layout = VitLayout::kVjepa21;
+    v.patch_size = 16;
+    v.image_size = v.image_size == 56 ? 64 : v.image_size;  // tiny: 4 x 4 patches as before
+    v.use_cls = v.layer_scale = false;
+    v.position_embedding = "rope3d";
+    v.tubelet = 2;
+    v.modality_embedding = v.final_norm = true;
+    v.rope_grid = 16;
+    hp.n_frames = hp.n_frames < 4 ? 4 : hp.n_frames;
+}
+}  // namespace
+
 bool preset_hparams(const std::string &name, HParams *out) {
+    const std::string tail = "_vjepa";
+    if (name.size() > tail.size() &&
+        name.compare(name.size() - tail.size(), tail.size(), tail) == 0) {
+        const std::string base = name.substr(0, name.size() - tail.size());
+        if (base != "tiny" && base != "wide" && base != "full") return false;
+        HParams hp;
+        if (!preset_hparams(base, &hp)) return false;
+        use_vjepa(hp);
+        hp.name = "bh07-random-" + name;
+        *out = hp;
+        return true;
+    }
     HParams hp;
     hp.name = "bh07-random-" + name;
     hp.action_dim = hp.state_dim = 200;

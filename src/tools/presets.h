@@ -1,4 +1,5 @@
-// Built-in model shapes (tiny / wide / full) and the random initialiser used by --random.
+// Built-in model shapes (tiny / wide / full, and each with the paper's V-JEPA 2.1 vision encoder:
+// tiny_vjepa / wide_vjepa / full_vjepa) and the random initialiser used by --random.
 #pragma once
 
 #include <cstdint>

@@ -38,7 +38,8 @@ Status export_model(const std::string &path, const HParams &hp, ParamStore &stor
             return make_error(BH07_ERR_FORMAT,
                               "export: the trainer has no tensor %s of %llu values",
                               t.first.c_str(), (unsigned long long)n);
-        BH07_TRY(w.add_tensor(gguf_tensor_name(t.first), gguf::GGML_F32, t.second));
+        BH07_TRY(
+            w.add_tensor(gguf_tensor_name(t.first), gguf::GGML_F32, gguf_tensor_shape(t.second)));
         params.push_back(p);
     }
     return w.write(path, [&](size_t i, uint8_t *dst, size_t n) {

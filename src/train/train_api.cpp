@@ -135,6 +135,11 @@ Status check_trainable(const HParams &hp) {
         return make_error(BH07_ERR_UNSUPPORTED,
                           "the trainer runs the paper's sequence (text, "
                           "obs, state, latents, actions); this model has another template");
+    if (hp.vit.layout != VitLayout::kInternVit)
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "the trainer's vision encoder is InternViT's; a %s model runs in "
+                          "libbh07 but this build cannot train it",
+                          vit_layout_name(hp.vit.layout));
     if (!hp.vit.use_cls || !hp.vit.layer_scale || hp.vit.shuffle != 2 || hp.action_bidirectional)
         return make_error(BH07_ERR_UNSUPPORTED,
                           "the trainer needs a CLS token, layer scale, "

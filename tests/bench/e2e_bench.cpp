@@ -122,7 +122,7 @@ int main(int argc, char **argv) {
     bh07::HParams hp;
     if (!bh07::gguf::File::open(path, true, &file).ok() || !hp.read(*file).ok()) return 1;
     const size_t Hu = hp.llm.und_dim, tpf = hp.vit.tokens_per_frame();
-    const size_t rows = ids.size() + size_t(hp.n_frames) * hp.n_views * tpf + hp.n_latents;
+    const size_t rows = ids.size() + size_t(hp.window_tubelets()) * hp.n_views * tpf + hp.n_latents;
     const size_t TA = size_t(hp.chunk_len) * hp.action_dim;
     const double check_image = finite_check_us(tpf * Hu);
     const double check_forward = finite_check_us(rows * Hu + hp.llm.act_dim);

@@ -602,6 +602,8 @@ int main(int argc, char **argv) {
     CHECK(g_info.action_dim == 200 && g_info.state_dim == 200, "unified dims %u %u",
           g_info.action_dim, g_info.state_dim);
     CHECK(g_info.chunk_len > 0 && g_info.n_views > 0 && g_info.n_params > 0, "info");
+    CHECK(g_info.tubelet >= 1 && g_info.n_frames % g_info.tubelet == 0, "tubelet %u of %u frames",
+          g_info.tubelet, g_info.n_frames);
     CHECK(bh07_model_camera_name(g_model, g_info.n_views) == NULL &&
               bh07_model_camera_name(NULL, 0) == NULL,
           "camera name beyond the views");

@@ -123,7 +123,7 @@ int main(int argc, char **argv) {
     std::vector<float> frames = load_f32(dir, "frame_tokens");
     const size_t frame = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
     std::vector<float> got(frames.size());
-    for (uint32_t h = 0; h < hp.n_frames; ++h)
+    for (uint32_t h = 0; h < hp.window_tubelets(); ++h)
         for (uint32_t v = 0; v < hp.n_views; ++v)
             std::memcpy(got.data() + (size_t(h) * hp.n_views + v) * frame, s->window_frame(v, h),
                         frame * sizeof(float));

@@ -5,6 +5,7 @@ bh07-convert turns it into GGUF (f32), the reference computes the golden scenari
 bh07_parity replays it and compares ViT output, frame tokens, latents, one velocity and the
 sampled actions (with and without a prefix).
 Tolerances: tiny max abs error <= 1e-4; wide max abs error / max |ref| <= 1e-3.
+*_vjepa: the paper's V-JEPA 2.1 vision encoder (tubelets of two frames, 3-D RoPE) in the window.
 """
 import os
 import subprocess
@@ -17,7 +18,8 @@ REF = os.path.join(HERE, "..", "reference")
 
 CASES = {"tiny": ("--abs", "1e-4"), "wide": ("--rel", "1e-3"),
          "tiny_official": ("--abs", "1e-4"), "wide_official": ("--rel", "1e-3"),
-         "tiny_official_mpg": ("--abs", "1e-4"), "wide_official_mpg": ("--rel", "1e-3")}
+         "tiny_official_mpg": ("--abs", "1e-4"), "wide_official_mpg": ("--rel", "1e-3"),
+         "tiny_vjepa": ("--abs", "1e-4"), "wide_vjepa": ("--rel", "1e-3")}
 
 
 def run(cmd):

@@ -6,8 +6,8 @@
 The scenario (also replayed by the C++ parity test from the manifest):
   instruction tokens; view v gets frames[v] pushed in order (odd sizes, to exercise crop+resize);
   one state; noise. Outputs, as raw little-endian float32 files listed in manifest.json:
-  frame_tokens (the window's connector tokens, [n_frames, n_views, tokens, Hu]), vit_hidden (ViT
-  output of the last pushed frame, CLS dropped), latents [K, Hu], velocity [T, A] (one
+  frame_tokens (the window's connector tokens, [n_frames / tubelet, n_views, tokens, Hu]),
+  vit_hidden (ViT output of the tubelet the last push completed, CLS dropped), latents [K, Hu], velocity [T, A] (one
   evaluation at x = noise, bucket 0), actions [T, A] (default steps, no prefix), actions_prefix
   [T, A] (3 steps, prefix of 3 rows).
 """
@@ -72,19 +72,23 @@ def main():
     prefix = torch.from_numpy(rng.uniform(-1, 1, size=(3, A)).astype(np.float32))
 
     with torch.no_grad():
+        # A view's window: its last H frames, the oldest repeated in front while fewer were
+        # pushed, cut into consecutive tubelets (oldest first), each encoded as a clip of its own.
+        t = model.tubelet
         per_view = [[] for _ in range(V)]
-        vit_hidden = None
         for v, img in images:
-            tokens, vit_hidden = model.encode_frame(model.preprocess(img))
-            per_view[v].append(tokens)
-        window = []  # [H][V] oldest first; short views repeat their oldest frame
-        for h in range(H):
-            row = []
-            for v in range(V):
-                frames = per_view[v][-H:]
-                missing = H - len(frames)
-                row.append(frames[max(0, h - missing)])
-            window.append(row)
+            per_view[v].append(model.preprocess(img))
+
+        def padded(frames, n):
+            return [frames[0]] * max(0, n - len(frames)) + frames[-n:]
+
+        last_view = images[-1][0]
+        _, vit_hidden = model.encode_tubelet(padded(per_view[last_view], t))  # the last push's
+        window = [[None] * V for _ in range(H // t)]  # [H / t][V] oldest first
+        for v in range(V):
+            frames = padded(per_view[v], H)
+            for j in range(H // t):
+                window[j][v] = model.encode_tubelet(frames[j * t:(j + 1) * t])[0]
         zeros = torch.zeros(T, dtype=torch.long)
         latents, velocity = model.run(text, window, state, noise, zeros)
         steps = cfg.get("num_inference_timesteps", 4)

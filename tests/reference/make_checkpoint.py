@@ -17,13 +17,13 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from model import BeingH07, init_random  # noqa: E402
-from presets import OFFICIAL, config_for  # noqa: E402
+from presets import OFFICIAL, VJEPA, config_for  # noqa: E402
 from safetensors_io import save_file  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--preset", required=True, choices=["tiny", "wide", "tiny_mpg", "wide_mpg"] + sorted(OFFICIAL))
+    ap.add_argument("--preset", required=True, choices=["tiny", "wide", "tiny_mpg", "wide_mpg"] + sorted(OFFICIAL) + list(VJEPA))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", required=True)
     ap.add_argument("--dtype", default="bf16", choices=["bf16", "f32"])

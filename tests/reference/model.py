@@ -127,6 +127,108 @@ class VitModel(nn.Module):
         return x  # last layer output, CLS first
 
 
+# V-JEPA 2.1's encoder, written from what Meta's app/vjepa_2_1 VisionTransformer computes (facts in
+# src/model/vision.h), with its module names so state_dict() holds Meta's names under vit_model.
+
+def rope3d_rotate(x, pos, theta=10000.0):
+    """x [..., N, r] rotated by pos [N] in adjacent pairs (2j, 2j+1) at frequency
+    theta^(-2j/r), in float32 as the official code computes it."""
+    r = x.shape[-1]
+    omega = 1.0 / theta ** (torch.arange(r // 2, dtype=torch.float32) / (r / 2.0))
+    ang = pos.to(torch.float32)[:, None] * omega[None, :]  # [N, r/2]
+    cos, sin = ang.cos().repeat_interleave(2, -1), ang.sin().repeat_interleave(2, -1)
+    x0, x1 = x[..., 0::2], x[..., 1::2]
+    partner = torch.stack((-x1, x0), dim=-1).flatten(-2)  # (x0, x1) -> (-x1, x0)
+    return x * cos + partner * sin
+
+
+class VJepaAttention(nn.Module):
+    def __init__(self, d, heads, rope_grid):
+        super().__init__()
+        self.heads, self.rope_grid = heads, rope_grid
+        self.qkv = nn.Linear(d, 3 * d)
+        self.proj = nn.Linear(d, d)
+
+    def forward(self, x, t_len, g):
+        b, n, c = x.shape
+        hd = c // self.heads
+        qkv = self.qkv(x).reshape(b, n, 3, self.heads, hd).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv[0], qkv[1], qkv[2]  # [B, heads, N, hd]
+        ids = torch.arange(n)
+        t_pos = (ids // (g * g)).float()
+        h_pos = ((ids % (g * g)) // g).float()
+        w_pos = (ids % g).float()
+        if self.rope_grid:
+            h_pos = h_pos * (self.rope_grid - 1) / (g - 1)
+            w_pos = w_pos * (self.rope_grid - 1) / (g - 1)
+        r = 2 * ((hd // 3) // 2)
+
+        def rotate(z):
+            parts = [rope3d_rotate(z[..., a * r:(a + 1) * r], p)
+                     for a, p in enumerate((t_pos, h_pos, w_pos))]
+            return torch.cat(parts + [z[..., 3 * r:]], dim=-1)
+
+        q, k = rotate(q), rotate(k)
+        att = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(hd), dim=-1)
+        return self.proj((att @ v).transpose(1, 2).reshape(b, n, c))
+
+
+class VJepaBlock(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        d, eps = c["hidden_size"], c.get("layer_norm_eps", 1e-6)
+        self.norm1 = nn.LayerNorm(d, eps=eps)
+        self.attn = VJepaAttention(d, c["num_attention_heads"],
+                                   16 if c.get("interpolate_rope", True) else 0)
+        self.norm2 = nn.LayerNorm(d, eps=eps)
+        self.mlp = VitMlp(d, c["intermediate_size"])
+
+    def forward(self, x, t_len, g):
+        x = x + self.attn(self.norm1(x), t_len, g)
+        return x + self.mlp(self.norm2(x))
+
+
+class PatchEmbed3D(nn.Module):
+    def __init__(self, d, p, t):
+        super().__init__()
+        self.proj = nn.Conv3d(3, d, kernel_size=(t, p, p), stride=(t, p, p))
+
+    def forward(self, clip):  # [B, 3, T, S, S] -> [B, T/t * g * g, D], time then rows then columns
+        return self.proj(clip).flatten(2).transpose(1, 2)
+
+
+class VJepaVit(nn.Module):
+    """tubelet_size 2: the video tokenizer (patch_embed, video_mod_embed); 1: the image one
+    (patch_embed_img, img_mod_embed). Four norms_block as Meta's ViT has; its forward (not
+    training) applies the last."""
+
+    def __init__(self, c):
+        super().__init__()
+        d, p, t = c["hidden_size"], c["patch_size"], c.get("tubelet_size", 2)
+        self.tubelet, self.patch = t, p
+        if t > 1:
+            self.patch_embed = PatchEmbed3D(d, p, t)
+        else:
+            self.patch_embed_img = PatchEmbed3D(d, p, 1)
+        if c.get("modality_embedding", True):
+            setattr(self, "video_mod_embed" if t > 1 else "img_mod_embed",
+                    nn.Parameter(torch.zeros(1, 1, d)))
+        self.blocks = nn.ModuleList([VJepaBlock(c) for _ in range(c["num_hidden_layers"])])
+        eps = c.get("layer_norm_eps", 1e-6)
+        self.norms_block = nn.ModuleList([nn.LayerNorm(d, eps=eps) for _ in range(4)])
+
+    def forward(self, clip):  # [B, 3, T, S, S], T a multiple of the tubelet
+        embed = self.patch_embed if self.tubelet > 1 else self.patch_embed_img
+        x = embed(clip)
+        mod = getattr(self, "video_mod_embed" if self.tubelet > 1 else "img_mod_embed", None)
+        if mod is not None:
+            x = x + mod
+        g = clip.shape[-1] // self.patch
+        for blk in self.blocks:
+            x = blk(x, clip.shape[2] // self.tubelet, g)
+        return self.norms_block[-1](x)
+
+
 def pixel_shuffle(x, scale_factor=0.5):
     """InternVL's pixel shuffle (ps_version v2), verbatim in its view/permute steps."""
     n, w, h, c = x.size()
@@ -265,8 +367,11 @@ class BeingH07(nn.Module):
         self.cfg = cfg
         v, l = cfg["vit_config"], cfg["llm_config"]
         hu, ha = l["hidden_size"], l["expert_config"]["hidden_size"]
-        shuffled = v["hidden_size"] * 4
-        self.vit_model = VitModel(v)
+        ratio = cfg.get("downsample_ratio", 0.5)
+        shuffled = int(round(v["hidden_size"] / (ratio * ratio)))
+        self.vjepa = v.get("model_type") == "vjepa2_1"
+        self.tubelet = v.get("tubelet_size", 2) if self.vjepa else 1
+        self.vit_model = VJepaVit(v) if self.vjepa else VitModel(v)
         self.connector = nn.Module()
         self.connector.mlp1 = nn.Sequential(
             nn.LayerNorm(shuffled, eps=cfg.get("connector_layer_norm_eps", 1e-5)),
@@ -313,9 +418,19 @@ class BeingH07(nn.Module):
 
     def encode_frame(self, img):
         """img [3, S, S] -> (connector tokens [P/4, Hu], ViT output without CLS [P, D])."""
-        x = self.vit_model(img[None])[:, 1:]
+        return self.encode_tubelet([img])
+
+    def encode_tubelet(self, frames):
+        """frames: `tubelet` preprocessed [3, S, S] frames, oldest first, encoded as one clip ->
+        (connector tokens, ViT output [P, D]: InternViT's without CLS, V-JEPA's final-normed)."""
+        assert len(frames) == self.tubelet
+        if self.vjepa:
+            x = self.vit_model(torch.stack(frames, dim=1)[None])  # [1, 3, t, S, S]
+        else:
+            x = self.vit_model(frames[0][None])[:, 1:]
         g = int(x.shape[1] ** 0.5)
-        shuffled = pixel_shuffle(x.reshape(1, g, g, -1))
+        ratio = self.cfg.get("downsample_ratio", 0.5)
+        shuffled = pixel_shuffle(x.reshape(1, g, g, -1), ratio)
         tokens = self.connector.mlp1(shuffled.reshape(1, -1, shuffled.shape[-1]))
         return tokens[0], x[0]
 
@@ -557,7 +672,7 @@ def init_random(model, seed):
             elif name.endswith("bias"):
                 p.copy_(uniform(p.shape, 0.0, 0.02))
             elif name.endswith(("class_embedding", "position_embedding", "embed_tokens.weight",
-                                "latent_queries")):
+                                "latent_queries", "mod_embed")):
                 p.copy_(uniform(p.shape, 0.0, 0.5))
             else:
                 fan_in = p[0].numel()

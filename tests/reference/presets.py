@@ -12,7 +12,29 @@ MPG = dict(use_mpg=True, mpg_lambda=0.5, mpg_num_projections=32, mpg_refinement_
            mpg_gate_temperature=2.0)
 
 
+# The paper's vision encoder: V-JEPA 2.1 in place of InternViT (patch 16 over tubelets of two
+# frames, 3-D RoPE interpolated from its 256 px grid, modality embedding, final LayerNorm), with
+# Meta's own constructor arguments for the features; four frames make two tubelets per view.
+VJEPA = ("tiny_vjepa", "wide_vjepa")
+
+
+def vjepa_vit(vit):
+    return dict(model_type="vjepa2_1", image_size=64 if vit["image_size"] == 56 else vit["image_size"],
+                patch_size=16, hidden_size=vit["hidden_size"],
+                num_hidden_layers=vit["num_hidden_layers"],
+                num_attention_heads=vit["num_attention_heads"],
+                intermediate_size=vit["intermediate_size"], layer_norm_eps=1e-6, tubelet_size=2,
+                use_rope=True, interpolate_rope=True, modality_embedding=True, use_silu=False,
+                qkv_bias=True, n_registers=0, has_cls_first=False, is_causal=False)
+
+
 def config_for(preset):
+    if preset in VJEPA:
+        cfg = config_for(preset[:-len("_vjepa")])
+        cfg["vit_config"] = vjepa_vit(cfg["vit_config"])
+        cfg.update(num_frames=4, force_image_size=cfg["vit_config"]["image_size"],
+                   name_or_path=f"reference-{preset}")
+        return cfg
     if preset in ("tiny_mpg", "wide_mpg"):  # the paper's layout with MPG (benchmarks)
         cfg = config_for(preset[:-4])
         cfg.update(MPG, name_or_path=f"reference-{preset}")

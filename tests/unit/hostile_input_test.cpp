@@ -142,6 +142,52 @@ TEST(Hostile, EverySizeIsBoundedByTheBuildMaxima) {
     }
 }
 
+TEST(Hostile, VisionLayoutsRefuseFeaturesTheyDoNotHave) {
+    // Each layout's features are tied together; every other mix is refused by name, and sizes
+    // the rotary positions or the tubelets cannot use are FORMAT errors.
+    HParams vjepa;
+    ASSERT_TRUE(preset_hparams("tiny_vjepa", &vjepa));
+    ASSERT_TRUE(vjepa.validate().ok()) << vjepa.validate().message;
+    struct Case {
+        const char *what;
+        bool from_vjepa;
+        bh07_status code;
+        std::function<void(HParams &)> edit;
+    };
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    const Case cases[] = {
+        {"internvit + rope3d", false, BH07_ERR_UNSUPPORTED,
+         [](HParams &h) { h.vit.position_embedding = "rope3d"; }},
+        {"internvit + tubelets", false, BH07_ERR_UNSUPPORTED,
+         [](HParams &h) { h.vit.tubelet = 2; }},
+        {"internvit + final norm", false, BH07_ERR_UNSUPPORTED,
+         [](HParams &h) { h.vit.final_norm = true; }},
+        {"vjepa + learned", true, BH07_ERR_UNSUPPORTED,
+         [](HParams &h) { h.vit.position_embedding = "learned"; }},
+        {"vjepa + cls", true, BH07_ERR_UNSUPPORTED, [](HParams &h) { h.vit.use_cls = true; }},
+        {"vjepa + layer scale", true, BH07_ERR_UNSUPPORTED,
+         [](HParams &h) { h.vit.layer_scale = true; }},
+        {"tubelet 0", true, BH07_ERR_UNSUPPORTED, [](HParams &h) { h.vit.tubelet = 0; }},
+        {"tubelet 2^32-1", true, BH07_ERR_UNSUPPORTED,
+         [](HParams &h) { h.vit.tubelet = 0xffffffffu; }},
+        {"frames not whole tubelets", true, BH07_ERR_FORMAT, [](HParams &h) { h.vit.tubelet = 3; }},
+        {"head of 4", true, BH07_ERR_FORMAT, [](HParams &h) { h.vit.dim = 8, h.vit.n_heads = 2; }},
+        {"rope grid 1", true, BH07_ERR_FORMAT, [](HParams &h) { h.vit.rope_grid = 1; }},
+        {"rope grid huge", true, BH07_ERR_FORMAT,
+         [](HParams &h) { h.vit.rope_grid = 0xffffffffu; }},
+        {"rope grid on a 1-patch grid", true, BH07_ERR_FORMAT,
+         [](HParams &h) { h.vit.image_size = 16, h.vit.shuffle = 1; }},
+        {"rope theta NaN", true, BH07_ERR_FORMAT, [nan](HParams &h) { h.vit.rope_theta = nan; }},
+        {"rope theta 1", true, BH07_ERR_FORMAT, [](HParams &h) { h.vit.rope_theta = 1.0f; }},
+    };
+    for (const Case &c : cases) {
+        HParams hp = c.from_vjepa ? vjepa : tiny_hparams();
+        c.edit(hp);
+        Status st = hp.validate();
+        EXPECT_EQ(st.code, c.code) << c.what << ": " << st.message;
+    }
+}
+
 TEST(Hostile, MetadataFloatsOutOfTheirRangeAreFormatErrors) {
     const float nan = std::numeric_limits<float>::quiet_NaN();
     struct Case {

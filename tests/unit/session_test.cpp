@@ -10,7 +10,10 @@
 #include <string>
 #include <vector>
 
+#include "core/thread_pool.h"
+#include "model/image_preprocess.h"
 #include "model/model.h"
+#include "model/vision.h"
 #include "test_util.h"
 
 using namespace bh07;
@@ -73,6 +76,58 @@ TEST(Session, WindowRepeatsTheOldestFrameThenSlides) {
     ASSERT_TRUE(s->push_image(0, 60, 60, 0, c.data()).ok());
     EXPECT_EQ(std::memcmp(s->window_frame(0, 0), fb.data(), n * 4), 0);  // [b, c]
     EXPECT_EQ(s->window_frame(1, 0), nullptr);
+}
+
+TEST(Session, TubeletWindowEncodesEachPushOnceAndSlidesByFrames) {
+    // V-JEPA layout, H = 4 frames in tubelets of 2: each push encodes the tubelet of the view's
+    // previous frame and this one, and the window is the last H frames (oldest repeated in
+    // front) cut into tubelets. Each entry must be, bit for bit, the encoder run directly on the
+    // frames it stands for.
+    auto m = load(model_path("tiny_vjepa.gguf"));
+    const HParams &hp = m->hp();
+    ASSERT_EQ(hp.vit.tubelet, 2u);
+    ASSERT_EQ(hp.window_tubelets(), 2u);
+    std::unique_ptr<Session> s;
+    ASSERT_TRUE(Session::create(*m, 2, 0, &s).ok());
+
+    Arena counting;
+    VisionScratch vs;
+    ResizeScratch rs;
+    vs.plan(counting, hp, 2);
+    rs.plan(counting, hp.vit);
+    Arena arena;
+    ASSERT_TRUE(arena.allocate(counting.used()));
+    vs.plan(arena, hp, 2);
+    rs.plan(arena, hp.vit);
+    ThreadPool pool(2);
+    Exec ex{pool, nullptr, 0};
+    const size_t side = hp.vit.image_size, img = 3 * side * side;
+    const size_t n = size_t(hp.vit.tokens_per_frame()) * hp.llm.und_dim;
+    std::vector<std::vector<float>> pre;  // each pushed frame, preprocessed
+    auto expected = [&](int first, int second) {
+        std::vector<float> out(n);
+        const float *frames[2] = {pre[size_t(first)].data(), pre[size_t(second)].data()};
+        encode_tubelet(*m, vs, frames, out.data(), ex);
+        return out;
+    };
+    // The window after each push, as (first, second) frame of each tubelet, oldest first.
+    const int want[5][2][2] = {
+        {{0, 0}, {0, 0}}, {{0, 0}, {0, 1}}, {{0, 0}, {1, 2}}, {{0, 1}, {2, 3}}, {{1, 2}, {3, 4}}};
+    for (int k = 0; k < 5; ++k) {
+        auto px = image(70 + k, 66, 10 + k);
+        pre.emplace_back(img);
+        preprocess_image(px.data(), 70 + k, 66, size_t(70 + k) * 3, hp.vit, rs, pre.back().data());
+        ASSERT_TRUE(s->push_image(0, 70 + k, 66, 0, px.data()).ok());
+        for (int j = 0; j < 2; ++j) {
+            const std::vector<float> e = expected(want[k][j][0], want[k][j][1]);
+            ASSERT_NE(s->window_frame(0, uint32_t(j)), nullptr);
+            EXPECT_EQ(std::memcmp(s->window_frame(0, uint32_t(j)), e.data(), n * 4), 0)
+                << "push " << k << ", tubelet " << j;
+        }
+    }
+    EXPECT_EQ(s->window_frame(0, 2), nullptr);  // only H / 2 entries
+    // The frame order inside a tubelet matters (a conv over time): (b, a) is not (a, b).
+    EXPECT_NE(expected(3, 4), expected(4, 3));
 }
 
 TEST(Session, ReusedInstructionCacheMatchesRecomputation) {

@@ -19,7 +19,8 @@ using namespace bh07;
 using namespace bh07::test;
 
 TEST(TensorNames, EveryTensorHasAUniqueShortName) {
-    for (const char *preset : {"micro", "tiny", "toy", "wide", "full"}) {
+    for (const char *preset :
+         {"micro", "tiny", "toy", "wide", "full", "tiny_vjepa", "wide_vjepa", "full_vjepa"}) {
         HParams hp;
         ASSERT_TRUE(preset_hparams(preset, &hp));
         hp.llm.n_layers = hp.vit.n_layers = BH07_MAX_LAYERS;  // the longest layer indices

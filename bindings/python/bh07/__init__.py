@@ -82,7 +82,8 @@ class ModelInfo(ctypes.Structure):
         "struct_size", "action_dim", "state_dim", "chunk_len", "n_latents", "latent_dim", "n_views",
         "n_frames", "image_size", "default_steps", "n_layers", "has_tokenizer")] + [
         ("n_params", ctypes.c_uint64), ("vocab_size", ctypes.c_uint32),
-        ("max_text_tokens", ctypes.c_uint32), ("rtc_max_delay", ctypes.c_uint32)]
+        ("max_text_tokens", ctypes.c_uint32), ("rtc_max_delay", ctypes.c_uint32),
+        ("tubelet", ctypes.c_uint32)]
 
 
 class _ModelParams(ctypes.Structure):

@@ -67,6 +67,7 @@ pub struct bh07_model_info {
     pub vocab_size: u32,
     pub max_text_tokens: u32,
     pub rtc_max_delay: u32,
+    pub tubelet: u32,
 }
 
 #[repr(C)]
