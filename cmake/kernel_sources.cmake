@@ -15,5 +15,6 @@ set(BH07_KERNEL_SOURCES
   src/core/quant_avx512.cpp
   src/core/kernels_absent.cpp
   src/core/ops.cpp
+  src/core/rope3d.cpp
   src/core/rng.cpp
 )

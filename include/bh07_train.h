@@ -65,9 +65,15 @@ typedef struct bh07_train_params {
     uint32_t rtc_max_delay, rtc_uniform;
     /* The largest batch the step arena is planned for (larger ones are refused): samples per
      * call (1 .. 64; 0: 4), instruction ids per sample (0: the model's max_text_tokens), future
-     * frames per sample (1 .. 64; 0: n_views; a plain VLA's is always 0). Memory grows with all
+     * frames per sample (1 .. 64, whole tubelets; 0: n_views * tubelet; a plain VLA's is always 0). Memory grows with all
      * three: see bh07_trainer_memory. */
     uint32_t max_batch, max_text, max_future;
+    /* Appended in ABI 1: the frozen future encoder's input side in pixels. 0: 256 for a V-JEPA 2.1
+     * model (the paper's; its rotary positions take any grid), the model's image_size for an
+     * InternViT one (its learned position table fixes it, so no other value is accepted). A
+     * V-JEPA side must be a multiple of the patch with an even patch grid. Not kept in states:
+     * a resumed trainer takes it from its params, like the schedule. */
+    uint32_t future_image_size;
 } bh07_train_params;
 #define BH07_TRAIN_PARAMS_MIN_SIZE (offsetof(bh07_train_params, resampler_mlp) + sizeof(uint32_t))
 /* Fills the defaults above (as zeros where "0:" says so). */
@@ -110,9 +116,12 @@ BH07_API const char *bh07_trainer_last_error(const bh07_trainer *trainer);
 BH07_API const char *bh07_train_last_error(void);
 
 /* One training sample. Context images: n_views * n_frames of them, oldest frame first, then by
- * view (the model's window); future images: 1 .. max_future frames after the chunk starts (a
- * plain VLA reads neither future_images nor n_future). Images are preprocessed as the runtime
- * does (bh07_context_push_image); image.view is not read. */
+ * view (the model's window; a V-JEPA model encodes each view's consecutive `tubelet` frames
+ * together, as the runtime's window does); future images: 1 .. max_future frames after the chunk
+ * starts, in the same order (with tubelet > 1: a multiple of n_views * tubelet, resized to
+ * future_image_size), each view's consecutive tubelet frames one clip of the frozen future
+ * encoder (a plain VLA reads neither future_images nor n_future). Images are preprocessed as the
+ * runtime does (bh07_context_push_image); image.view is not read. */
 typedef struct bh07_train_sample {
     uint32_t struct_size;
     const int32_t *text_ids; /* the instruction, n_text (<= max_text) ids below vocab_size  */

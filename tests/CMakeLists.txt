@@ -101,7 +101,8 @@ target_compile_options(bh07_train_c99_test PRIVATE -Wall -Wextra -pedantic -Werr
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/train_c99_work)
 add_test(NAME train_c99_tiny
   COMMAND bh07_train_c99_test ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
-          ${BH07_TEST_MODELS}/tiny_nolat.gguf ${CMAKE_CURRENT_BINARY_DIR}/train_c99_work)
+          ${BH07_TEST_MODELS}/tiny_nolat.gguf ${CMAKE_CURRENT_BINARY_DIR}/train_c99_work
+          ${BH07_TEST_MODELS}/tiny_vjepa.gguf)
 set_tests_properties(train_c99_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "c99")
 
 add_test(NAME train_cli

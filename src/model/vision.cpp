@@ -1,66 +1,26 @@
 #include "model/vision.h"
 
-#include <cmath>
 #include <cstring>
 
 #include "core/attention.h"
 #include "core/gemm.h"
 #include "core/ops.h"
+#include "core/rope3d.h"
 #include "core/thread_pool.h"
 
 namespace bh07 {
-
-namespace {
-
-// The rotation of every token's three axes (V-JEPA's positions; vision.h), in double, rounded once.
-void fill_rope_tables(const VitParams &v, float *cos_out, float *sin_out) {
-    const uint32_t g = v.grid(), half = v.rope_axis_dims() / 2;
-    const double scale = v.rope_grid ? double(v.rope_grid - 1) / double(g - 1) : 1.0;
-    for (uint32_t i = 0; i < v.n_patches(); ++i) {
-        const double pos[3] = {0.0, double(i / g) * scale, double(i % g) * scale};
-        for (int a = 0; a < 3; ++a)
-            for (uint32_t j = 0; j < half; ++j) {
-                const double ang = pos[a] * std::pow(double(v.rope_theta), -double(j) / half);
-                const size_t at = (size_t(i) * 3 + a) * half + j;
-                cos_out[at] = float(std::cos(ang));
-                sin_out[at] = float(std::sin(ang));
-            }
-    }
-}
-
-// q and k of every head of every token rotated in place (qkv [P, 3D]: q, k, v blocks of D).
-void apply_rope3d(const VitParams &v, const float *cos_t, const float *sin_t, float *qkv,
-                  ThreadPool &pool) {
-    const int P = int(v.n_patches()), D = int(v.dim), heads = int(v.n_heads), hd = D / heads;
-    const int r = int(v.rope_axis_dims()), half = r / 2;
-    pool.parallel_for(P, [&](int i, int) {
-        const float *c = cos_t + size_t(i) * 3 * half, *s = sin_t + size_t(i) * 3 * half;
-        for (int part = 0; part < 2; ++part)
-            for (int h = 0; h < heads; ++h) {
-                float *x = qkv + size_t(i) * 3 * D + size_t(part) * D + size_t(h) * hd;
-                for (int a = 0; a < 3; ++a)
-                    for (int j = 0; j < half; ++j) {
-                        float *pair = x + a * r + 2 * j;
-                        const float x0 = pair[0], x1 = pair[1];
-                        const float cj = c[a * half + j], sj = s[a * half + j];
-                        pair[0] = x0 * cj - x1 * sj;
-                        pair[1] = x1 * cj + x0 * sj;
-                    }
-            }
-    });
-}
-
-}  // namespace
 
 void VisionScratch::plan(Arena &arena, const HParams &hp, int n_threads) {
     const VitParams &v = hp.vit;
     const size_t N = v.n_tokens(), D = v.dim, P = v.n_patches();
     image = arena.take<float>(3 * size_t(v.image_size) * v.image_size);
     if (v.position_embedding == "rope3d") {
-        const size_t n = P * 3 * (v.rope_axis_dims() / 2);
-        rope_cos = arena.take<float>(n);
-        rope_sin = arena.take<float>(n);
-        if (rope_cos && rope_sin) fill_rope_tables(v, rope_cos, rope_sin);
+        const int r = int(v.rope_axis_dims());
+        rope_cos = arena.take<float>(rope3d_table_floats(int(P), r));
+        rope_sin = arena.take<float>(rope3d_table_floats(int(P), r));
+        if (rope_cos && rope_sin)
+            rope3d_tables(int(v.grid()), int(P), r, int(v.rope_grid), v.rope_theta, rope_cos,
+                          rope_sin);
     }
     patches = arena.take<float>(P * v.patch_inputs());
     x = arena.take<float>(N * D);
@@ -109,7 +69,13 @@ void encode_tubelet(const Model &m, VisionScratch &s, const float *const *frames
     for (const VitLayer &l : w.vit) {
         layer_norm(s.h, s.x, l.norm1_w, l.norm1_b, N, D, v.ln_eps, ex.pool);
         matmul(s.qkv, s.h, l.qkv.w, l.qkv.b, N, ex);
-        if (s.rope_cos) apply_rope3d(v, s.rope_cos, s.rope_sin, s.qkv, ex.pool);
+        if (s.rope_cos)  // q and k, each token's rows independent
+            ex.pool.parallel_for(N, [&](int i, int) {
+                for (int part = 0; part < 2; ++part)
+                    rope3d_rotate(s.qkv + size_t(part) * D, size_t(3) * D, i, i + 1, int(v.n_heads),
+                                  D / int(v.n_heads), int(v.rope_axis_dims()), s.rope_cos,
+                                  s.rope_sin, false);
+            });
         dense_attention(s.att, s.qkv, N, int(v.n_heads), D / int(v.n_heads), s.attn_scratch,
                         s.attn_scratch_per_thread, ex.pool);
         matmul(s.h, s.att, l.proj.w, l.proj.b, N, ex);

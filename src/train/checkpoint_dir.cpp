@@ -28,6 +28,19 @@ std::string config_json(const HParams &hp, const StateInfo &s) {
     auto arr = [](const std::vector<float> &a) {
         return "[" + num(a[0]) + ", " + num(a[1]) + ", " + num(a[2]) + "]";
     };
+    // The layout's own keys: InternViT's config.json, or Meta's V-JEPA 2.1 constructor arguments.
+    const std::string vit_keys =
+        v.layout == VitLayout::kVjepa21
+            ? std::string(", \"model_type\": \"vjepa2_1\", \"tubelet_size\": ") +
+                  std::to_string(v.tubelet) + ", \"use_rope\": true, \"interpolate_rope\": " +
+                  (v.rope_grid ? "true" : "false") +
+                  ", \"modality_embedding\": " + (v.modality_embedding ? "true" : "false") +
+                  ", \"use_silu\": false, \"qkv_bias\": true, \"n_registers\": 0"
+                  ", \"has_cls_first\": false, \"is_causal\": false}"
+            : std::string(", \"use_cls\": ") + (v.use_cls ? "true" : "false") +
+                  ", \"layer_scale\": " + (v.layer_scale ? "true" : "false") +
+                  ", \"qkv_bias\": true, \"qk_normalization\": false, \"norm_type\": "
+                  "\"layer_norm\", \"hidden_act\": \"gelu\"}";
     return "{\n  \"model_type\": \"beingh\",\n  \"architectures\": [\"BeingH\"],\n"
            "  \"name_or_path\": \"" +
            hp.name +
@@ -50,13 +63,9 @@ std::string config_json(const HParams &hp, const StateInfo &s) {
            ", \"num_hidden_layers\": " + std::to_string(v.n_layers) +
            ", \"num_attention_heads\": " + std::to_string(v.n_heads) +
            ", \"intermediate_size\": " + std::to_string(v.mlp_dim) +
-           ", \"layer_norm_eps\": " + num(v.ln_eps) +
-           ", \"use_cls\": " + (v.use_cls ? "true" : "false") +
-           ", \"layer_scale\": " + (v.layer_scale ? "true" : "false") +
-           ", \"qkv_bias\": true, \"qk_normalization\": false, \"norm_type\": \"layer_norm\""
-           ", \"hidden_act\": \"gelu\"},\n"
-           "  \"downsample_ratio\": " +
-           num(1.0 / v.shuffle) + ",\n  \"force_image_size\": " + std::to_string(v.image_size) +
+           ", \"layer_norm_eps\": " + num(v.ln_eps) + vit_keys +
+           ",\n  \"downsample_ratio\": " + num(1.0 / v.shuffle) +
+           ",\n  \"force_image_size\": " + std::to_string(v.image_size) +
            ",\n  \"image_resize\": \"" + image_resize_name(v.resize) +
            "\",\n  \"image_mean\": " + arr(v.mean) + ",\n  \"image_std\": " + arr(v.std) +
            ",\n  \"action_chunk_length\": " + std::to_string(hp.chunk_len) +
@@ -87,6 +96,13 @@ Status write_checkpoint_dir(const std::string &dir, const HParams &hp, const Sta
         return make_error(BH07_ERR_UNSUPPORTED,
                           "the checkpoint export writes the paper's layout only (no MPG, fixed "
                           "template runs or view-major frames)");
+    const VitParams &v = hp.vit;
+    if (v.layout == VitLayout::kVjepa21 && v.rope_grid &&
+        v.rope_grid * v.patch_size != (v.patch_size == 16 ? 256u : 252u))
+        return make_error(BH07_ERR_UNSUPPORTED,
+                          "the checkpoint export: V-JEPA's config says interpolate_rope, which "
+                          "means its own grid (256 px / 16 or 252 px / 14), not %u",
+                          v.rope_grid);
     ::mkdir(dir.c_str(), 0755);
     {
         std::ofstream cfg(dir + "/config.json");

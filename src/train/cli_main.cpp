@@ -104,6 +104,7 @@ const Field kFields[] = {
     BH07_FIELD(max_batch, kU32),
     BH07_FIELD(max_text, kU32),
     BH07_FIELD(max_future, kU32),
+    BH07_FIELD(future_image_size, kU32),
 };
 #undef BH07_FIELD
 
@@ -174,9 +175,12 @@ struct Synthetic : Source {
         return uint32_t(x ^ (x >> 31));
     }
     void make(uint64_t seed, uint64_t step, uint32_t B) {
-        const uint32_t n_img = info.n_views * info.n_frames, per = n_img + 1;
+        // One future frame (a V-JEPA model: one tubelet of every view).
+        const uint32_t n_img = info.n_views * info.n_frames;
+        const uint32_t n_fut = info.tubelet > 1 ? info.n_views * info.tubelet : 1,
+                       per = n_img + n_fut;
         rgb.assign(size_t(B) * per, std::vector<uint8_t>(size_t(side) * side * 3));
-        images.resize(size_t(B) * n_img), future.resize(B);
+        images.resize(size_t(B) * n_img), future.resize(size_t(B) * n_fut);
         text.resize(B), state.resize(B), actions.resize(B), batch.resize(B);
         for (uint32_t b = 0; b < B; ++b) {
             const uint64_t k = seed * 1000003ull + step * 131ull + b;
@@ -195,7 +199,7 @@ struct Synthetic : Source {
                 if (i < n_img)
                     images[size_t(b) * n_img + i] = im;
                 else
-                    future[b] = im;
+                    future[size_t(b) * n_fut + (i - n_img)] = im;
             }
             text[b].resize(4 + hash(k + 1) % 4);
             for (size_t i = 0; i < text[b].size(); ++i)
@@ -215,8 +219,8 @@ struct Synthetic : Source {
             s.n_text = uint32_t(text[b].size());
             s.images = &images[size_t(b) * n_img];
             s.n_images = n_img;
-            s.future_images = &future[b];
-            s.n_future = 1;
+            s.future_images = &future[size_t(b) * n_fut];
+            s.n_future = n_fut;
             s.state = state[b].data();
             s.actions = actions[b].data();
         }

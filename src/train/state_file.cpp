@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "format/gguf.h"
+#include "model/tensor_names.h"
 
 namespace bh07::train {
 
@@ -46,7 +47,7 @@ Status save_state(const std::string &path, ParamStore &store, const StateInfo &i
     for (size_t i = 0; i < store.all().size(); ++i)
         for (int k = 0; k < 3; ++k) {
             const Param &p = store.all()[i];
-            BH07_TRY(w.add_tensor(short_name(i, k), gguf::GGML_F32, p.shape));
+            BH07_TRY(w.add_tensor(short_name(i, k), gguf::GGML_F32, gguf_tensor_shape(p.shape)));
             order.push_back({&p, k});
         }
     return w.write(path, [&](size_t i, uint8_t *dst, size_t n) {

@@ -47,9 +47,10 @@ struct bh07_trainer {
         std::vector<train::ImageSample> samples;
     } in;
     uint32_t max_batch = 0, max_text = 0, max_future = 0;
+    VitParams future_vit;  // the future encoder's preprocessing: the model's at its own side
     Arena input_arena;
     Arena resize_arena;
-    ResizeScratch resize;
+    ResizeScratch resize, future_resize;
     char last_error[256] = {0};
 };
 
@@ -116,10 +117,26 @@ Status resolve(const bh07_train_params *in, const HParams &hp, bh07_train_params
     if (p->rank_dim > uint32_t(train::kMaxRankDim)) return bad("rank_dim exceeds 64");
     if (p->max_batch == 0) p->max_batch = 4;
     if (p->max_text == 0) p->max_text = hp.max_text_tokens;
-    if (p->max_future == 0) p->max_future = std::max(1u, hp.n_views);
+    const uint32_t tubelet = hp.vit.tubelet;
+    if (p->max_future == 0) p->max_future = std::max(1u, hp.n_views) * tubelet;
     if (hp.n_latents == 0) p->max_future = 0, p->rank_dim = 0;  // a plain VLA: no posterior
     if (p->max_batch > 64 || p->max_text > BH07_MAX_TEXT_TOKENS || p->max_future > 64)
         return bad("max_batch 1 .. 64, max_text up to BH07_MAX_TEXT_TOKENS, max_future 1 .. 64");
+    if (tubelet > 1 && p->max_future % (hp.n_views * tubelet) != 0)
+        return bad("max_future must be whole tubelets of every view (n_views * tubelet frames)");
+    const bool vjepa = hp.vit.layout == VitLayout::kVjepa21;
+    uint32_t &side = p->future_image_size;
+    if (side == 0) side = vjepa ? 256 : hp.vit.image_size;
+    if (!vjepa && side != hp.vit.image_size)
+        return bad(
+            "future_image_size: an InternViT model's learned positions fix it to its "
+            "image_size");
+    const uint32_t patch = hp.vit.patch_size;
+    if (side > BH07_MAX_IMAGE_SIZE || side % patch != 0 || (side / patch) % 2 != 0 ||
+        side / patch < 2 || uint64_t(side / patch) * (side / patch) > BH07_MAX_FRAME_PATCHES)
+        return bad(
+            "future_image_size must be a multiple of the patch with an even patch grid "
+            "of at least 2 and at most BH07_MAX_FRAME_PATCHES patches");
     return Status::Ok();
 }
 
@@ -135,15 +152,12 @@ Status check_trainable(const HParams &hp) {
         return make_error(BH07_ERR_UNSUPPORTED,
                           "the trainer runs the paper's sequence (text, "
                           "obs, state, latents, actions); this model has another template");
-    if (hp.vit.layout != VitLayout::kInternVit)
+    const bool internvit = hp.vit.layout == VitLayout::kInternVit;
+    if ((internvit && (!hp.vit.use_cls || !hp.vit.layer_scale)) || hp.vit.shuffle != 2 ||
+        hp.action_bidirectional)
         return make_error(BH07_ERR_UNSUPPORTED,
-                          "the trainer's vision encoder is InternViT's; a %s model runs in "
-                          "libbh07 but this build cannot train it",
-                          vit_layout_name(hp.vit.layout));
-    if (!hp.vit.use_cls || !hp.vit.layer_scale || hp.vit.shuffle != 2 || hp.action_bidirectional)
-        return make_error(BH07_ERR_UNSUPPORTED,
-                          "the trainer needs a CLS token, layer scale, "
-                          "pixel shuffle 2 and causal actions");
+                          "the trainer needs pixel shuffle 2, causal actions and, for InternViT, "
+                          "a CLS token and layer scale");
     return Status::Ok();
 }
 
@@ -162,6 +176,11 @@ train::TrainDims dims_of(const HParams &hp, const bh07_train_params &p) {
     d.vision.S = int(v.image_size), d.vision.p = int(v.patch_size), d.vision.D = int(v.dim);
     d.vision.F = int(v.mlp_dim), d.vision.heads = int(v.n_heads), d.vision.layers = int(v.n_layers);
     d.vision.Hu = q.Hu, d.vision.ln_eps = v.ln_eps, d.vision.conn_eps = l.connector_ln_eps;
+    d.vision.vjepa = v.layout == VitLayout::kVjepa21, d.vision.t = int(v.tubelet);
+    d.vision.modality = v.modality_embedding;
+    d.vision.rope_grid = int(v.rope_grid), d.vision.rope_theta = v.rope_theta;
+    d.future = d.vision;
+    d.future.S = int(p.future_image_size);
     return d;
 }
 
@@ -172,7 +191,8 @@ void plan_inputs(bh07_trainer *t, Arena &a) {
     const size_t n = size_t(hp.chunk_len) * hp.action_dim, Hu = hp.llm.und_dim;
     bh07_trainer::Inputs &in = t->in;
     in.images = train::carve_f(a, B * hp.n_views * hp.n_frames * img);
-    in.future = train::carve_f(a, B * t->max_future * img);
+    const size_t fimg = size_t(3) * t->future_vit.image_size * t->future_vit.image_size;
+    in.future = train::carve_f(a, B * t->max_future * fimg);
     in.state = train::carve_f(a, B * hp.state_dim);
     in.actions = train::carve_f(a, B * n), in.eps = train::carve_f(a, B * n);
     in.mask = train::carve_f(a, B * n);
@@ -199,13 +219,18 @@ Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
     t->info.resampler_blocks = p.resampler_blocks, t->info.resampler_heads = p.resampler_heads;
     t->info.resampler_mlp = p.resampler_mlp;
     t->max_batch = p.max_batch, t->max_text = p.max_text, t->max_future = p.max_future;
-    if (!train::plan_arena(t->resize_arena, [&](Arena &a) { t->resize.plan(a, t->hp.vit); }))
+    t->future_vit = t->hp.vit;
+    t->future_vit.image_size = p.future_image_size;
+    if (!train::plan_arena(t->resize_arena, [&](Arena &a) {
+            t->resize.plan(a, t->hp.vit), t->future_resize.plan(a, t->future_vit);
+        }))
         return make_error(BH07_ERR_OUT_OF_MEMORY, "preprocessing scratch");
     if (!train::plan_arena(t->input_arena, [&](Arena &a) { plan_inputs(t, a); }))
         return make_error(BH07_ERR_OUT_OF_MEMORY, "the batch's input buffers");
     train::TrainLimits lim;
     lim.batch = int(p.max_batch), lim.text = int(p.max_text);
     lim.images = int(t->hp.n_views * t->hp.n_frames), lim.future = int(p.max_future);
+    lim.views = int(t->hp.n_views);
     t->trainer.reset(
         new train::Trainer(t->store, dims_of(t->hp, p), t->loss, t->opt, lim, *t->pool));
     if (!t->trainer->ok())
@@ -280,8 +305,12 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
     if (t->max_future == 0) {  // a plain VLA: the future frames have no branch to go to
         x.n_future = 0;
     } else {
-        if (x.n_future < 1 || x.n_future > t->max_future)
-            return bad("n_future must lie in 1 .. the trainer's max_future");
+        const uint32_t tub = hp.vit.tubelet;
+        if (x.n_future < 1 || x.n_future > t->max_future ||
+            (tub > 1 && x.n_future % (hp.n_views * tub) != 0))
+            return bad(
+                "n_future must lie in 1 .. the trainer's max_future, in whole tubelets "
+                "of every view");
         if (!x.future_images) return bad("future_images is NULL");
     }
     if (!x.images || !x.state || !x.actions) return bad("images, state or actions is NULL");
@@ -293,7 +322,9 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
             if (x.action_mask[i] != 0.0f && x.action_mask[i] != 1.0f)
                 return bad("action_mask holds values other than 0 and 1");
     const size_t side = hp.vit.image_size, img = 3 * side * side;
-    auto image = [&](const bh07_image &im, float *dst) -> Status {
+    const size_t fside = t->future_vit.image_size, fimg = 3 * fside * fside;
+    auto image = [&](const bh07_image &im, const VitParams &vit, ResizeScratch &rs,
+                     float *dst) -> Status {
         bh07_image m;
         std::memset(&m, 0, sizeof(m));
         BH07_TRY(read_struct(&im, BH07_IMAGE_MIN_SIZE, "bh07_image", &m));
@@ -302,16 +333,18 @@ Status convert_sample(bh07_trainer *t, const bh07_train_sample *in, uint32_t ind
             return bad("an image is NULL or of a size outside 1 .. BH07_MAX_IMAGE_SIDE");
         const uint64_t stride = m.stride_bytes ? m.stride_bytes : uint64_t(m.width) * 3;
         if (stride < uint64_t(m.width) * 3) return bad("an image's stride is below width * 3");
-        preprocess_image(m.rgb, m.width, m.height, size_t(stride), hp.vit, t->resize, dst);
+        preprocess_image(m.rgb, m.width, m.height, size_t(stride), vit, rs, dst);
         return Status::Ok();
     };
     // Into this sample's share of the input buffers.
     bh07_trainer::Inputs &buf = t->in;
     const size_t n_img = size_t(hp.n_views) * hp.n_frames;
     float *images = &buf.images[index * n_img * img],
-          *future = &buf.future[index * t->max_future * img];
-    for (uint32_t i = 0; i < x.n_images; ++i) BH07_TRY(image(x.images[i], images + i * img));
-    for (uint32_t i = 0; i < x.n_future; ++i) BH07_TRY(image(x.future_images[i], future + i * img));
+          *future = &buf.future[index * t->max_future * fimg];
+    for (uint32_t i = 0; i < x.n_images; ++i)
+        BH07_TRY(image(x.images[i], hp.vit, t->resize, images + i * img));
+    for (uint32_t i = 0; i < x.n_future; ++i)
+        BH07_TRY(image(x.future_images[i], t->future_vit, t->future_resize, future + i * fimg));
     out->images = images, out->n_images = int(x.n_images);
     out->future_images = future, out->n_future = int(x.n_future);
     train::TrainSample &s = out->s;
@@ -588,6 +621,7 @@ bh07_status bh07_trainer_model_info(bh07_trainer *t, bh07_model_info *out) {
         info.image_size = hp.vit.image_size, info.default_steps = hp.default_steps;
         info.n_layers = hp.llm.n_layers, info.vocab_size = hp.llm.vocab_size;
         info.max_text_tokens = hp.max_text_tokens, info.rtc_max_delay = hp.rtc_max_delay;
+        info.tubelet = hp.vit.tubelet;
         for (const train::Param &p : t->store.all())
             if (!train::has_prefix(p.name, train::kPosteriorPrefix)) info.n_params += p.size();
         return write_struct(info, BH07_MODEL_INFO_MIN_SIZE, "bh07_model_info", out);

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "core/thread_pool.h"
+#include "model/hparams.h"
 #include "train/gemm.h"
 
 namespace bh07::train {
@@ -43,43 +44,70 @@ std::vector<std::pair<std::string, Shape>> expert_tensors(int l, int e, const Po
             {b + mlp + "down_proj.weight", {u(W), u(F)}}};
 }
 
-// (name, shape) of the vision encoder and connector under `prefix`, in VisionParams order.
-std::vector<std::pair<std::string, Shape>> vision_tensors(const std::string &prefix,
-                                                          const VisionDims &v, int Hu) {
-    const std::string e = prefix + "vit_model.embeddings.";
-    std::vector<std::pair<std::string, Shape>> t = {
-        {e + "class_embedding", {1, 1, u(v.D)}},
-        {e + "patch_embedding.weight", {u(v.D), 3, u(v.p), u(v.p)}},
-        {e + "patch_embedding.bias", {u(v.D)}},
-        {e + "position_embedding", {1, u(v.N()), u(v.D)}}};
-    for (int l = 0; l < v.layers; ++l) {
-        const std::string b = prefix + "vit_model.encoder.layers." + std::to_string(l) + ".";
-        for (auto &x :
-             std::vector<std::pair<std::string, Shape>>{{"norm1.weight", {u(v.D)}},
-                                                        {"norm1.bias", {u(v.D)}},
-                                                        {"attn.qkv.weight", {u(3 * v.D), u(v.D)}},
-                                                        {"attn.qkv.bias", {u(3 * v.D)}},
-                                                        {"attn.proj.weight", {u(v.D), u(v.D)}},
-                                                        {"attn.proj.bias", {u(v.D)}},
-                                                        {"ls1", {u(v.D)}},
-                                                        {"norm2.weight", {u(v.D)}},
-                                                        {"norm2.bias", {u(v.D)}},
-                                                        {"mlp.fc1.weight", {u(v.F), u(v.D)}},
-                                                        {"mlp.fc1.bias", {u(v.F)}},
-                                                        {"mlp.fc2.weight", {u(v.D), u(v.F)}},
-                                                        {"mlp.fc2.bias", {u(v.D)}},
-                                                        {"ls2", {u(v.D)}}})
-            t.push_back({b + x.first, x.second});
+// Every tensor of the vision encoder and connector under `prefix`, with where it binds: the
+// runtime's official names of the layout (model/weights.cpp), so exports load there.
+struct VisionSlot {
+    std::string name;
+    Shape shape;
+    const float **value;
+    float **grad;
+};
+std::vector<VisionSlot> vision_slots(const std::string &prefix, const VisionDims &v, int Hu,
+                                     VisionParams *p, VisionGrads *g) {
+    const uint64_t D = u(v.D), F = u(v.F);
+    std::vector<VisionSlot> t;
+    auto add = [&](const std::string &name, Shape shape, const float **value, float **grad) {
+        t.push_back({prefix + name, std::move(shape), value, grad});
+    };
+    p->layers.resize(size_t(v.layers)), g->layers.resize(size_t(v.layers));
+    if (v.vjepa) {
+        const std::string patch =
+            v.t > 1 ? "vit_model.patch_embed.proj." : "vit_model.patch_embed_img.proj.";
+        add(patch + "weight", {D, 3, u(v.t), u(v.p), u(v.p)}, &p->patch_w, &g->patch_w);
+        add(patch + "bias", {D}, &p->patch_b, &g->patch_b);
+        if (v.modality)
+            add(v.t > 1 ? "vit_model.video_mod_embed" : "vit_model.img_mod_embed", {1, 1, D},
+                &p->modality, &g->modality);
+    } else {
+        const std::string e = "vit_model.embeddings.";
+        add(e + "class_embedding", {1, 1, D}, &p->cls, &g->cls);
+        add(e + "patch_embedding.weight", {D, 3, u(v.p), u(v.p)}, &p->patch_w, &g->patch_w);
+        add(e + "patch_embedding.bias", {D}, &p->patch_b, &g->patch_b);
+        add(e + "position_embedding", {1, u(v.N()), D}, &p->pos, &g->pos);
     }
-    const std::string c = prefix + "connector.mlp1.";
-    const uint64_t SD = u(4 * v.D);
-    for (auto &x : std::vector<std::pair<std::string, Shape>>{{"0.weight", {SD}},
-                                                              {"0.bias", {SD}},
-                                                              {"1.weight", {u(Hu), SD}},
-                                                              {"1.bias", {u(Hu)}},
-                                                              {"3.weight", {u(Hu), u(Hu)}},
-                                                              {"3.bias", {u(Hu)}}})
-        t.push_back({c + x.first, x.second});
+    for (int l = 0; l < v.layers; ++l) {
+        VitLayerParams &a = p->layers[size_t(l)];
+        VitLayerGrads &b = g->layers[size_t(l)];
+        a.ls1 = a.ls2 = nullptr, b.ls1 = b.ls2 = nullptr;
+        const std::string n =
+            (v.vjepa ? "vit_model.blocks." : "vit_model.encoder.layers.") + std::to_string(l) + ".";
+        add(n + "norm1.weight", {D}, &a.n1w, &b.n1w);
+        add(n + "norm1.bias", {D}, &a.n1b, &b.n1b);
+        add(n + "attn.qkv.weight", {3 * D, D}, &a.qkvw, &b.qkvw);
+        add(n + "attn.qkv.bias", {3 * D}, &a.qkvb, &b.qkvb);
+        add(n + "attn.proj.weight", {D, D}, &a.projw, &b.projw);
+        add(n + "attn.proj.bias", {D}, &a.projb, &b.projb);
+        if (!v.vjepa) add(n + "ls1", {D}, &a.ls1, &b.ls1);
+        add(n + "norm2.weight", {D}, &a.n2w, &b.n2w);
+        add(n + "norm2.bias", {D}, &a.n2b, &b.n2b);
+        add(n + "mlp.fc1.weight", {F, D}, &a.fc1w, &b.fc1w);
+        add(n + "mlp.fc1.bias", {F}, &a.fc1b, &b.fc1b);
+        add(n + "mlp.fc2.weight", {D, F}, &a.fc2w, &b.fc2w);
+        add(n + "mlp.fc2.bias", {D}, &a.fc2b, &b.fc2b);
+        if (!v.vjepa) add(n + "ls2", {D}, &a.ls2, &b.ls2);
+    }
+    if (v.vjepa) {
+        add("vit_model.norms_block.3.weight", {D}, &p->fn_w, &g->fn_w);
+        add("vit_model.norms_block.3.bias", {D}, &p->fn_b, &g->fn_b);
+    }
+    const std::string c = "connector.mlp1.";
+    const uint64_t SD = 4 * D;
+    add(c + "0.weight", {SD}, &p->cln_w, &g->cln_w);
+    add(c + "0.bias", {SD}, &p->cln_b, &g->cln_b);
+    add(c + "1.weight", {u(Hu), SD}, &p->c1w, &g->c1w);
+    add(c + "1.bias", {u(Hu)}, &p->c1b, &g->c1b);
+    add(c + "3.weight", {u(Hu), u(Hu)}, &p->c2w, &g->c2w);
+    add(c + "3.bias", {u(Hu)}, &p->c2b, &g->c2b);
     return t;
 }
 
@@ -152,26 +180,11 @@ std::vector<std::pair<std::string, Shape>> policy_tensors(const PolicyDims &d, u
 
 void bind_vision_params(ParamStore &s, const std::string &prefix, const VisionDims &v, int Hu,
                         VisionParams *p, VisionGrads *g) {
-    auto t = vision_tensors(prefix, v, Hu);
-    size_t i = 0;
-    auto next = [&](const float **pv, float **pgr) {
-        *pv = s.value(t[i].first);
-        *pgr = s.grad(t[i].first);
-        ++i;
-    };
-    next(&p->cls, &g->cls), next(&p->patch_w, &g->patch_w), next(&p->patch_b, &g->patch_b);
-    next(&p->pos, &g->pos);
-    p->layers.resize(size_t(v.layers)), g->layers.resize(size_t(v.layers));
-    for (int l = 0; l < v.layers; ++l) {
-        VitLayerParams &a = p->layers[size_t(l)];
-        VitLayerGrads &b = g->layers[size_t(l)];
-        next(&a.n1w, &b.n1w), next(&a.n1b, &b.n1b), next(&a.qkvw, &b.qkvw), next(&a.qkvb, &b.qkvb);
-        next(&a.projw, &b.projw), next(&a.projb, &b.projb), next(&a.ls1, &b.ls1);
-        next(&a.n2w, &b.n2w), next(&a.n2b, &b.n2b), next(&a.fc1w, &b.fc1w), next(&a.fc1b, &b.fc1b);
-        next(&a.fc2w, &b.fc2w), next(&a.fc2b, &b.fc2b), next(&a.ls2, &b.ls2);
+    *p = VisionParams(), *g = VisionGrads();
+    for (const VisionSlot &x : vision_slots(prefix, v, Hu, p, g)) {
+        *x.value = s.value(x.name);
+        *x.grad = s.grad(x.name);
     }
-    next(&p->cln_w, &g->cln_w), next(&p->cln_b, &g->cln_b), next(&p->c1w, &g->c1w);
-    next(&p->c1b, &g->c1b), next(&p->c2w, &g->c2w), next(&p->c2b, &g->c2b);
 }
 
 bool declare_policy_params(ParamStore &store, const PolicyDims &d) {
@@ -180,11 +193,13 @@ bool declare_policy_params(ParamStore &store, const PolicyDims &d) {
 }
 
 bool declare_params(ParamStore &store, const TrainDims &d) {
-    for (auto &x : vision_tensors("", d.vision, d.policy.Hu)) store.add(x.first, x.second);
+    VisionParams vp;
+    VisionGrads vg;
+    for (auto &x : vision_slots("", d.vision, d.policy.Hu, &vp, &vg)) store.add(x.name, x.shape);
     for (auto &x : policy_tensors(d.policy, uint32_t(d.policy.vocab))) store.add(x.first, x.second);
     if (!d.policy.posterior()) return store.plan();
-    for (auto &x : vision_tensors(kFutureEncoderPrefix, d.vision, d.policy.Hu)) {
-        Param &p = store.add(x.first, x.second);
+    for (auto &x : vision_slots(kFutureEncoderPrefix, d.future, d.policy.Hu, &vp, &vg)) {
+        Param &p = store.add(x.name, x.shape);
         p.trainable = false, p.fixed = true;  // frozen, always: no gradient, no moments
     }
     return store.plan();
@@ -254,17 +269,18 @@ Trainer::Trainer(ParamStore &store, const TrainDims &d, const LossConfig &loss,
 }
 
 void Trainer::carve(Arena &a, int threads) {
-    const VisionDims &v = d_.vision;
-    const int B = limits_.batch, T = v.T(), Hu = d_.policy.Hu;
-    vtapes_.resize(size_t(B) * limits_.images);
+    const VisionDims &v = d_.vision, &f = d_.future;
+    const int B = limits_.batch, T = v.T(), Tf = f.T(), Hu = d_.policy.Hu;
+    const int tubelets = limits_.images / v.t, future_tubelets = limits_.future / f.t;
+    vtapes_.resize(size_t(B) * size_t(tubelets));
     for (VisionTape &t : vtapes_) t.carve(a, v);
-    if (d_.policy.posterior()) frozen_.carve(a, v);
     vscratch_.carve(a, v, threads);
-    frames_ = carve_f(a, size_t(B) * limits_.images * T * Hu);
+    if (d_.policy.posterior()) frozen_.carve(a, f), fscratch_.carve(a, f, threads);
+    frames_ = carve_f(a, size_t(B) * tubelets * T * Hu);
     dframes_ = carve_f(a, frames_.size());
-    future_ = carve_f(a, size_t(B) * limits_.future * T * Hu);
+    future_ = carve_f(a, size_t(B) * future_tubelets * Tf * Hu);
     samples_.resize(size_t(B)), dframe_ptrs_.resize(size_t(B));
-    const PolicyLimits pl{B, limits_.text, limits_.images * T, limits_.future * T};
+    const PolicyLimits pl{B, limits_.text, tubelets * T, future_tubelets * Tf};
     work_.carve(a, d_.policy, loss_, pl, threads);
 }
 
@@ -281,8 +297,9 @@ bool Trainer::fits(const ImageSample *batch, int n) const {
     if (n < 1 || n > limits_.batch) return false;
     for (int b = 0; b < n; ++b) {
         const ImageSample &x = batch[b];
-        if (x.n_images < 0 || x.n_images > limits_.images ||
+        if (x.n_images < 0 || x.n_images > limits_.images || x.n_images % d_.vision.t != 0 ||
             x.n_future < (limits_.future > 0 ? 1 : 0) || x.n_future > limits_.future ||
+            (d_.future.t > 1 && x.n_future % (limits_.views * d_.future.t) != 0) ||
             x.s.n_text < 0 || x.s.n_text > limits_.text)
             return false;
     }
@@ -292,7 +309,7 @@ bool Trainer::fits(const ImageSample *batch, int n) const {
 void Trainer::rebind() {
     bind_vision_params(store_, "", d_.vision, d_.policy.Hu, &vp_, &vg_);
     if (d_.policy.posterior())
-        bind_vision_params(store_, kFutureEncoderPrefix, d_.vision, d_.policy.Hu, &fp_, &fg_);
+        bind_vision_params(store_, kFutureEncoderPrefix, d_.future, d_.policy.Hu, &fp_, &fg_);
     bind_policy(store_, d_.policy, &pp_, &pg_);
     constexpr size_t kChunk = size_t(1) << 16;
     chunks_.clear();
@@ -310,9 +327,11 @@ LossTerms Trainer::step(ImageSample *batch, int n, ThreadPool &pool) {
 }
 
 LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool, bool add) {
-    const VisionDims &v = d_.vision;
-    const int Hu = d_.policy.Hu, T = v.T();
-    const size_t img = size_t(3) * v.S * v.S, tok = size_t(T) * Hu;
+    const VisionDims &v = d_.vision, &f = d_.future;
+    const int Hu = d_.policy.Hu, T = v.T(), Tf = f.T(), V = limits_.views;
+    const size_t img = size_t(3) * v.S * v.S, fimg = size_t(3) * f.S * f.S;
+    const size_t tok = size_t(T) * Hu, ftok = size_t(Tf) * Hu;
+    const int tubelets = limits_.images / v.t;
     gemm_thread_scratch();  // the calling thread's, made once (the pool's were at construction)
     if (!add)
         for (Param &p : store_.all()) std::fill(p.grad.begin(), p.grad.end(), 0.0f);
@@ -320,24 +339,35 @@ LossTerms Trainer::compute(ImageSample *batch, int n, ThreadPool &pool, bool add
         const ImageSample &x = batch[b];
         TrainSample &s = samples_[size_t(b)];
         s = x.s;
-        float *frames = &frames_[size_t(b) * limits_.images * tok];
-        float *future = &future_[size_t(b) * limits_.future * tok];
-        for (int i = 0; i < x.n_images; ++i)
-            vision_forward(frames + size_t(i) * tok, x.images + size_t(i) * img, vp_, v,
-                           vtapes_[size_t(b) * limits_.images + size_t(i)], vscratch_, pool);
-        for (int i = 0; i < x.n_future; ++i)
-            vision_forward(future + size_t(i) * tok, x.future_images + size_t(i) * img, fp_, v,
-                           frozen_, vscratch_, pool);
-        s.frames = frames, s.n_obs = x.n_images * T;
-        s.future = future, s.n_future = x.n_future * T;
-        dframe_ptrs_[size_t(b)] = &dframes_[size_t(b) * limits_.images * tok];
+        float *frames = &frames_[size_t(b) * tubelets * tok];
+        float *future = &future_[size_t(b) * (limits_.future / f.t) * ftok];
+        // Context tubelet j of view c: that view's frames j*t .. j*t+t-1 (images frame-major),
+        // its tokens at j * V + c, as the runtime's window orders them.
+        const int n_tub = x.n_images / v.t;
+        for (int i = 0; i < n_tub; ++i) {
+            const int j = i / V, c = i % V;
+            const float *clip[kMaxTubelet];
+            for (int k = 0; k < v.t; ++k) clip[k] = x.images + size_t((j * v.t + k) * V + c) * img;
+            vision_forward(frames + size_t(i) * tok, clip, vp_, v,
+                           vtapes_[size_t(b) * tubelets + size_t(i)], vscratch_, pool);
+        }
+        for (int i = 0; i < x.n_future / f.t; ++i) {  // the same order (one view: consecutive)
+            const int j = f.t > 1 ? i / V : i, c = f.t > 1 ? i % V : 0, stride = f.t > 1 ? V : 1;
+            const float *clip[kMaxTubelet];
+            for (int k = 0; k < f.t; ++k)
+                clip[k] = x.future_images + size_t((j * f.t + k) * stride + c) * fimg;
+            vision_forward(future + size_t(i) * ftok, clip, fp_, f, frozen_, fscratch_, pool);
+        }
+        s.frames = frames, s.n_obs = n_tub * T;
+        s.future = future, s.n_future = x.n_future / f.t * Tf;
+        dframe_ptrs_[size_t(b)] = &dframes_[size_t(b) * tubelets * tok];
     }
     const LossTerms lt = policy_step(samples_.data(), n, pp_, pg_, d_.policy, loss_,
                                      dframe_ptrs_.data(), work_, pool);
     for (int b = 0; b < n; ++b)
-        for (int i = 0; i < batch[b].n_images; ++i)
+        for (int i = 0; i < batch[b].n_images / v.t; ++i)
             vision_backward(nullptr, dframe_ptrs_[size_t(b)] + size_t(i) * tok, vp_, vg_, v,
-                            vtapes_[size_t(b) * limits_.images + size_t(i)], vscratch_, pool);
+                            vtapes_[size_t(b) * tubelets + size_t(i)], vscratch_, pool);
     gradient_norm(pool);
     return lt;
 }

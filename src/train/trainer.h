@@ -34,13 +34,21 @@ bool has_prefix(const std::string &name, const char *prefix);
 struct TrainDims {
     PolicyDims policy;
     VisionDims vision;
+    // The posterior's frozen future encoder: the context encoder's architecture at its own image
+    // size (the paper's 256 px for V-JEPA, whose rotary positions take any grid; InternViT's
+    // learned positions fix it to the context's).
+    VisionDims future;
 };
 
 // One sample with its images (views of the caller's arrays).
 struct ImageSample {
-    const float *images = nullptr;  // [n_images, 3, S, S] context frames, preprocessed
+    // [n_images, 3, S, S] context frames, preprocessed: oldest first, then by view. Each view's
+    // consecutive `tubelet` frames are one tubelet, encoded together.
+    const float *images = nullptr;
     int n_images = 0;
-    const float *future_images = nullptr;  // [n_future, 3, S, S] future frames for the posterior
+    // [n_future, 3, Sf, Sf] future frames for the posterior (Sf: TrainDims::future's side), in
+    // the same order (with tubelets of t > 1: n_future a multiple of views * t).
+    const float *future_images = nullptr;
     int n_future = 0;
     TrainSample s;  // text, state, a, eps, mask, t (frames and future are filled by the step)
 };
@@ -49,6 +57,7 @@ struct ImageSample {
 struct TrainLimits {
     int batch = 1, text = 0, images = 0, future = 1;  // samples; per sample: ids, images, future
                                                       // (future 0: a plain VLA's)
+    int views = 1;                                    // cameras among the images
 };
 
 // What the trainer holds, in bytes (printed before step 1).
@@ -113,11 +122,11 @@ class Trainer {
     TrainLimits limits_;
     bool ok_ = false;
     int threads_ = 1;
-    Arena arena_;                     // the step's memory
-    std::vector<VisionTape> vtapes_;  // [batch * images]
-    VisionTape frozen_;               // the future encoder's (forward only, reused)
-    VisionScratch vscratch_;
-    Buf frames_, future_, dframes_;  // [batch][images * T * Hu], [batch][future * T * Hu]
+    Arena arena_;                        // the step's memory
+    std::vector<VisionTape> vtapes_;     // [batch * images]
+    VisionTape frozen_;                  // the future encoder's (forward only, reused)
+    VisionScratch vscratch_, fscratch_;  // the context encoder's; the future encoder's
+    Buf frames_, future_, dframes_;      // [batch][images * T * Hu], [batch][future * T * Hu]
     std::vector<TrainSample> samples_;
     std::vector<float *> dframe_ptrs_;
     PolicyWork work_;

@@ -4,7 +4,11 @@
  * memory plan (its report; no heap allocation in compute and step, malloc interposed; batches
  * beyond the plan refused).
  *
- *   bh07_train_c99_test TINY.gguf TINY_Q8_0.gguf NO_LATENTS.gguf WORK_DIR */
+ *   bh07_train_c99_test TINY.gguf TINY_Q8_0.gguf NO_LATENTS.gguf WORK_DIR [TINY_VJEPA.gguf]
+ *
+ * With the V-JEPA model: its future frames go in whole tubelets of every view at
+ * future_image_size (bad sizes and counts refused by name), steps train the encoder, the export
+ * runs in the runtime. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -15,16 +19,16 @@
 #include "bh07_train.h"
 #include "check.h"
 
-enum { W = 40, H = 30, MAXI = 8 };
-static uint8_t g_rgb[MAXI + 2][W * H * 3];
-static bh07_image g_img[MAXI], g_fut[2];
+enum { W = 40, H = 30, MAXI = 8, MAXF = 4 };
+static uint8_t g_rgb[MAXI + MAXF][W * H * 3];
+static bh07_image g_img[MAXI], g_fut[MAXF];
 static float g_state[2][4096], g_actions[2][8 * 4096];
 static int32_t g_text[2][5];
 static bh07_model_info g_info;
 
 static void make_batch(bh07_train_sample *batch, uint32_t n_images) {
     uint32_t s, i, j;
-    for (i = 0; i < MAXI + 2; ++i)
+    for (i = 0; i < MAXI + MAXF; ++i)
         for (j = 0; j < W * H * 3; ++j) g_rgb[i][j] = (uint8_t)((j * 13 + i * 71 + j / 9) & 0xff);
     for (i = 0; i < MAXI; ++i) {
         g_img[i].struct_size = sizeof(bh07_image);
@@ -34,7 +38,7 @@ static void make_batch(bh07_train_sample *batch, uint32_t n_images) {
         g_img[i].stride_bytes = 0;
         g_img[i].rgb = g_rgb[i];
     }
-    for (i = 0; i < 2; ++i) {
+    for (i = 0; i < MAXF; ++i) {
         g_fut[i] = g_img[0];
         g_fut[i].rgb = g_rgb[MAXI + i];
     }
@@ -565,6 +569,64 @@ int main(int argc, char **argv) {
     CHECK(l.align == l2.align, "RTC touched the latents' terms");
     bh07_trainer_free(t);
     bh07_trainer_free(t2);
+
+    if (argc > 5) { /* --- the V-JEPA 2.1 encoder: tubelets, the future encoder's own size */
+        bh07_model *m = NULL;
+        bh07_train_losses l3;
+        uint32_t nf;
+        CHECK(bh07_model_load(argv[5], NULL, &m) == BH07_OK, "load %s", argv[5]);
+        g_info.struct_size = sizeof(g_info);
+        CHECK(bh07_model_get_info(m, &g_info) == BH07_OK && g_info.tubelet == 2,
+              "the V-JEPA model's tubelet %u", g_info.tubelet);
+        bh07_model_free(m);
+        nf = g_info.n_views * g_info.tubelet;
+        bh07_train_params_init(&p);
+        p.seed = 42, p.lr = 1e-3f, p.total_steps = 10;
+        p.future_image_size = 40; /* 2.5 patches a side */
+        CHECK(bh07_trainer_create(argv[5], &p, &t) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_train_last_error(), "future_image_size"),
+              "a future side that is not whole patches: %s", bh07_train_last_error());
+        p.future_image_size = 48; /* 3 patches: an odd grid the pixel shuffle cannot halve */
+        CHECK(bh07_trainer_create(argv[5], &p, &t) == BH07_ERR_INVALID_ARGUMENT,
+              "an odd future grid");
+        p.future_image_size = 0;
+        p.max_future = 3;
+        CHECK(bh07_trainer_create(argv[5], &p, &t) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_train_last_error(), "tubelets"),
+              "max_future of part tubelets: %s", bh07_train_last_error());
+        p.max_future = 0;
+        CHECK(bh07_trainer_create(argv[5], &p, &t) == BH07_OK, "V-JEPA trainer: %s",
+              bh07_train_last_error());
+        make_batch(batch, g_info.n_views * g_info.n_frames);
+        batch[0].n_future = 1; /* half a tubelet */
+        CHECK(bh07_trainer_compute(t, batch, 2, &l3) == BH07_ERR_INVALID_ARGUMENT &&
+                  strstr(bh07_trainer_last_error(t), "tubelets"),
+              "a future frame short of a tubelet: %s", bh07_trainer_last_error(t));
+        batch[0].n_future = batch[1].n_future = nf;
+        CHECK(bh07_trainer_compute(t, batch, 2, &l3) == BH07_OK && isfinite(l3.total) &&
+                  l3.fm_prior > 0 && l3.align > 0,
+              "V-JEPA compute: %s", bh07_trainer_last_error(t));
+        {
+            const char *qkv = "vit_model.blocks.0.attn.qkv.weight";
+            size_t n = 0, i;
+            float *g;
+            double sum = 0;
+            CHECK(bh07_trainer_param_size(t, qkv, &n) == BH07_OK && n > 0, "%s", qkv);
+            g = (float *)malloc(n * sizeof(float));
+            CHECK(g && bh07_trainer_get_grad(t, qkv, g, n) == BH07_OK, "the encoder's gradient: %s",
+                  bh07_trainer_last_error(t));
+            for (i = 0; g && i < n; ++i) sum += fabs(g[i]);
+            CHECK(sum > 0, "the context encoder got no gradient");
+            free(g);
+            CHECK(bh07_trainer_param_size(
+                      t, "posterior.future_encoder.vit_model.norms_block.3.weight", &n) == BH07_OK,
+                  "the future encoder's tensors");
+        }
+        CHECK(bh07_trainer_step(t, batch, 2, &l3) == BH07_OK, "V-JEPA step: %s",
+              bh07_trainer_last_error(t));
+        check_export(t, argv[4], "vjepa.gguf", g_info.n_latents, 0);
+        bh07_trainer_free(t);
+    }
     printf("%d passed, %d failed\n", g_pass, g_fail);
     return g_fail ? 1 : 0;
 }

@@ -98,6 +98,7 @@ train::TrainDims train_dims(const json::Value &man) {
     d.vision.Hu = d.policy.Hu;
     d.vision.ln_eps = float(man.get("ln_eps")->num);
     d.vision.conn_eps = float(man.get("conn_eps")->num);
+    d.future = d.vision;
     return d;
 }
 
@@ -398,6 +399,11 @@ int main(int argc, char **argv) {
         d.S = dim("S"), d.p = dim("p"), d.D = dim("D"), d.F = dim("F"), d.heads = dim("heads");
         d.layers = dim("layers"), d.Hu = dim("Hu");
         d.ln_eps = float(man.get("ln_eps")->num), d.conn_eps = float(man.get("conn_eps")->num);
+        // The V-JEPA layout: tubelets of t frames, 3-D RoPE, modality embedding, final norm.
+        if (man.get("vjepa")) {
+            d.vjepa = true, d.t = dim("t"), d.modality = dim("modality") != 0;
+            d.rope_grid = dim("rope_grid");
+        }
         std::map<std::string, std::vector<float>> w, gw;
         auto get = [&](const std::string &n) {
             w[n] = load<float>(n);
@@ -406,21 +412,30 @@ int main(int argc, char **argv) {
         };
         train::VisionParams P;
         train::VisionGrads G;
-        std::tie(P.cls, G.cls) = get("cls");
+        if (!d.vjepa) {
+            std::tie(P.cls, G.cls) = get("cls");
+            std::tie(P.pos, G.pos) = get("pos");
+        } else if (d.modality) {
+            std::tie(P.modality, G.modality) = get("modality");
+        }
         std::tie(P.patch_w, G.patch_w) = get("patch_w");
         std::tie(P.patch_b, G.patch_b) = get("patch_b");
-        std::tie(P.pos, G.pos) = get("pos");
         const char *ln[14] = {"n1w", "n1b", "qkvw", "qkvb", "projw", "projb", "ls1",
                               "n2w", "n2b", "fc1w", "fc1b", "fc2w",  "fc2b",  "ls2"};
         for (int l = 0; l < d.layers; ++l) {
-            const float *pw[14];
-            float *pg[14];
+            const float *pw[14] = {};
+            float *pg[14] = {};
             for (int i = 0; i < 14; ++i)
-                std::tie(pw[i], pg[i]) = get("L" + std::to_string(l) + "_" + ln[i]);
+                if (!d.vjepa || (i != 6 && i != 13))  // V-JEPA has no layer scale
+                    std::tie(pw[i], pg[i]) = get("L" + std::to_string(l) + "_" + ln[i]);
             P.layers.push_back({pw[0], pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], pw[8],
                                 pw[9], pw[10], pw[11], pw[12], pw[13]});
             G.layers.push_back({pg[0], pg[1], pg[2], pg[3], pg[4], pg[5], pg[6], pg[7], pg[8],
                                 pg[9], pg[10], pg[11], pg[12], pg[13]});
+        }
+        if (d.vjepa) {
+            std::tie(P.fn_w, G.fn_w) = get("fn_w");
+            std::tie(P.fn_b, G.fn_b) = get("fn_b");
         }
         std::tie(P.cln_w, G.cln_w) = get("cln_w");
         std::tie(P.cln_b, G.cln_b) = get("cln_b");
@@ -433,7 +448,10 @@ int main(int argc, char **argv) {
         train::VisionTape tape;
         train::VisionScratch vs;
         plan([&](Arena &a) { tape.carve(a, d), vs.carve(a, d, pool.size()); });
-        train::vision_forward(out.data(), image.data(), P, d, tape, vs, pool);
+        const size_t frame = size_t(3) * d.S * d.S;
+        const float *clip[kMaxTubelet];
+        for (int k = 0; k < d.t; ++k) clip[k] = image.data() + size_t(k) * frame;
+        train::vision_forward(out.data(), clip, P, d, tape, vs, pool);
         train::vision_backward(dimage.data(), dout.data(), P, G, d, tape, vs, pool);
         save("y", out), save("dimage", dimage);
         for (auto &kv : gw) save(kv.first, kv.second);
@@ -593,9 +611,10 @@ int main(int argc, char **argv) {
         train::VisionTape tape;
         train::VisionScratch vs;
         plan([&](Arena &a) { tape.carve(a, d.vision), vs.carve(a, d.vision, pool.size()); });
-        for (int i = 0; i < n_img; ++i)  // frame-major: frame f of view v is image f * V + v
-            train::vision_forward(&frames[size_t(i) * T * Hu], img[size_t(i) % V].data(), vp,
-                                  d.vision, tape, vs, pool);
+        for (int i = 0; i < n_img; ++i) {  // frame-major: frame f of view v is image f * V + v
+            const float *one[1] = {img[size_t(i) % V].data()};
+            train::vision_forward(&frames[size_t(i) * T * Hu], one, vp, d.vision, tape, vs, pool);
+        }
         x.frames = frames.data(), x.n_obs = n_img * T;
         x.future = frames.data(), x.n_future = T;
         auto proj = load<float>("P");
@@ -643,7 +662,7 @@ int main(int argc, char **argv) {
         std::vector<std::vector<int32_t>> text(B);
         std::vector<std::vector<float>> images(B), future(B), st(B), a(B), eps(B), mk(B);
         train::TrainLimits lim;
-        lim.batch = int(B);
+        lim.batch = int(B), lim.views = man.get("V") ? dim("V") : 1;
         for (size_t b = 0; b < B; ++b) {
             const std::string s = std::to_string(b);
             train::ImageSample &x = batch[b];

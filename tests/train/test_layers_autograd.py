@@ -381,6 +381,16 @@ def test_heads_against_the_reference_model():
     check("heads", dict(T=T, A=A, Sd=Sd, Ha=Ha), inputs, ref, bar=1e-4)
 
 
+def vision_dims(cfg, **layout):
+    """The gradcheck tool's manifest for a config's ViT and connector (layout: V-JEPA's keys)."""
+    v = cfg["vit_config"]
+    return dict(S=v["image_size"], p=v["patch_size"], D=v["hidden_size"],
+                F=v["intermediate_size"], heads=v["num_attention_heads"],
+                layers=v["num_hidden_layers"], Hu=cfg["llm_config"]["hidden_size"],
+                ln_eps=v.get("layer_norm_eps", 1e-6),
+                conn_eps=cfg.get("connector_layer_norm_eps", 1e-5), **layout)
+
+
 def test_vision_and_connector_against_the_reference_model():
     """The tiny model's ViT (CLS, positions, 2 layers with layer scale), pixel shuffle and
     connector: every weight's gradient and the image's."""
@@ -415,10 +425,47 @@ def test_vision_and_connector_against_the_reference_model():
     inputs.update(image=img.detach().numpy(), dy=dy)
     ref = {k: p.grad for k, p in params.items()}
     ref.update(y=tokens, dimage=img.grad)
-    dims = dict(S=v["image_size"], p=v["patch_size"], D=v["hidden_size"], F=v["intermediate_size"],
-                heads=v["num_attention_heads"], layers=v["num_hidden_layers"],
-                Hu=cfg["llm_config"]["hidden_size"], ln_eps=v.get("layer_norm_eps", 1e-6),
-                conn_eps=cfg.get("connector_layer_norm_eps", 1e-5))
+    check("vision", vision_dims(cfg), inputs, ref, bar=1e-4, per_tensor=False)
+
+
+@pytest.mark.parametrize("side", [64, 96])
+def test_vjepa_vision_and_connector_against_the_reference_model(side):
+    """The paper's V-JEPA 2.1 encoder (tiny_vjepa): a tubelet of two frames through the 3-D patch
+    conv, modality embedding, 2 blocks with 3-D RoPE (interpolated from the 16 x 16 grid, some
+    head dimensions unrotated), the final LayerNorm, pixel shuffle and connector: every weight's
+    gradient and both frames'. At the model's side and at another (the same weights on a 6 x 6
+    grid: what the frozen future encoder does at its own resolution)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
+    from model import BeingH07, init_random
+    from presets import config_for
+    cfg = config_for("tiny_vjepa")
+    cfg["vit_config"]["image_size"] = side
+    model = BeingH07(cfg)
+    init_random(model, 6)
+    v = cfg["vit_config"]
+    rng = np.random.default_rng(13)
+    clip = torch.tensor(f32(rng, 2, 3, v["image_size"], v["image_size"]), requires_grad=True)
+    tokens, _ = model.encode_tubelet([clip[0], clip[1]])
+    dy = f32(rng, *tokens.shape)
+    (tokens * torch.tensor(dy)).sum().backward()
+    vm, conn = model.vit_model, model.connector.mlp1
+    params = dict(patch_w=vm.patch_embed.proj.weight, patch_b=vm.patch_embed.proj.bias,
+                  modality=vm.video_mod_embed, fn_w=vm.norms_block[3].weight,
+                  fn_b=vm.norms_block[3].bias, cln_w=conn[0].weight, cln_b=conn[0].bias,
+                  c1w=conn[1].weight, c1b=conn[1].bias, c2w=conn[3].weight, c2b=conn[3].bias)
+    for l, blk in enumerate(vm.blocks):
+        for k, prm in dict(n1w=blk.norm1.weight, n1b=blk.norm1.bias, qkvw=blk.attn.qkv.weight,
+                           qkvb=blk.attn.qkv.bias, projw=blk.attn.proj.weight,
+                           projb=blk.attn.proj.bias, n2w=blk.norm2.weight, n2b=blk.norm2.bias,
+                           fc1w=blk.mlp.fc1.weight, fc1b=blk.mlp.fc1.bias,
+                           fc2w=blk.mlp.fc2.weight, fc2b=blk.mlp.fc2.bias).items():
+            params[f"L{l}_{k}"] = prm
+    inputs = {k: p.detach().numpy() for k, p in params.items()}
+    inputs.update(image=clip.detach().numpy(), dy=dy)
+    ref = {k: p.grad for k, p in params.items()}
+    ref.update(y=tokens, dimage=clip.grad)
+    dims = vision_dims(cfg, vjepa=1, t=v["tubelet_size"], modality=1, rope_grid=16)
     check("vision", dims, inputs, ref, bar=1e-4, per_tensor=False)
 
 
