@@ -147,7 +147,7 @@ set(BH07_TRAIN_SOURCES
   src/train/norm_stats.cpp
   # official-layout checkpoint directories: the converter's readers (JSON by nlohmann/json)
   src/tools/checkpoint.cpp
-  src/tools/safetensors.cpp
+  src/tools/safetensors.cpp src/tools/mapped_file.cpp
   src/tools/json.cpp
 )
 find_package(nlohmann_json 3.10 QUIET)
@@ -233,7 +233,9 @@ endif()
 if(BH07_BUILD_TOOLS)
   add_executable(bh07-convert
     src/tools/convert_main.cpp
-    src/tools/safetensors.cpp
+    src/tools/assemble.cpp
+    src/tools/torch_checkpoint.cpp
+    src/tools/safetensors.cpp src/tools/mapped_file.cpp
     src/tools/checkpoint.cpp
     src/tools/presets.cpp
     src/tools/tokenizer_json.cpp

@@ -132,7 +132,10 @@ add_executable(bh07_unit_tests
   unit/template_test.cpp
   unit/embodiment_test.cpp
   unit/chunker_test.cpp
-  ../src/tools/presets.cpp)
+  unit/torch_checkpoint_test.cpp
+  ../src/tools/presets.cpp
+  ../src/tools/torch_checkpoint.cpp
+  ../src/tools/safetensors.cpp ../src/tools/mapped_file.cpp)
 target_link_libraries(bh07_unit_tests PRIVATE bh07_objects bh07_json GTest::gtest_main)
 target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})
 gtest_discover_tests(bh07_unit_tests
@@ -196,6 +199,12 @@ endfunction()
 # The converter's refusals and overrides on official-layout checkpoints.
 bh07_parity_pytest(convert_refusals test_convert_refusals.py
   "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_LIBRARY=$<TARGET_FILE:bh07>")
+
+# bh07-convert assemble: the paper's H0.7 from look-alikes of the public parts in their
+# publishers' layouts (Meta's torch.save V-JEPA, Hugging Face's Qwen3); the parts land unchanged,
+# the model matches the reference and trains; unsupported features are refused by name.
+bh07_parity_pytest(assemble test_assemble.py
+  "BH07_CONVERT=$<TARGET_FILE:bh07-convert>;BH07_PARITY=$<TARGET_FILE:bh07_parity>;BH07_TRAIN=$<TARGET_FILE:bh07-train>")
 
 # The official image preprocessing against Pillow, bit for bit (python3-pil).
 add_executable(bh07_preprocess parity/preprocess_main.cpp)

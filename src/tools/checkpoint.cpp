@@ -1,7 +1,5 @@
 #include "tools/checkpoint.h"
 
-#include <dirent.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -290,29 +288,7 @@ Status Checkpoint::open(const std::string &dir) {
     BH07_TRY(with_context(json::parse(text.data(), text.size(), &config_), "config.json"));
     BH07_TRY(hparams_from_config(config_, &hp_));
     if (hp_.name.empty()) hp_.name = dir.substr(dir.find_last_of('/') + 1);
-
-    std::vector<std::string> names;
-    DIR *d = opendir(dir.c_str());
-    if (!d) return make_error(BH07_ERR_IO, "cannot list '%s'", dir.c_str());
-    while (dirent *e = readdir(d)) {
-        std::string n = e->d_name;
-        if (n.size() > 12 && n.compare(n.size() - 12, 12, ".safetensors") == 0) names.push_back(n);
-    }
-    closedir(d);
-    std::sort(names.begin(), names.end());
-    if (names.empty()) return make_error(BH07_ERR_FORMAT, "no *.safetensors in '%s'", dir.c_str());
-    for (const auto &n : names) {
-        std::unique_ptr<SafetensorsFile> f;
-        BH07_TRY(SafetensorsFile::open(dir + "/" + n, &f));
-        for (const auto &kv : f->tensors()) {
-            if (index_.count(kv.first))
-                return make_error(BH07_ERR_FORMAT, "tensor '%s' appears in two files",
-                                  kv.first.c_str());
-            index_[kv.first] = &kv.second;
-        }
-        files_.push_back(std::move(f));
-    }
-    return Status::Ok();
+    return open_safetensors_dir(dir, &files_, &index_);
 }
 
 }  // namespace bh07

@@ -41,6 +41,7 @@
 #include "model/tensor_names.h"
 #include "model/weights.h"
 #include "text/tokenizer.h"
+#include "tools/assemble.h"
 #include "tools/checkpoint.h"
 #include "tools/embodiment_json.h"
 #include "tools/official_prompt.h"
@@ -86,7 +87,14 @@ void usage() {
         "  --cameras NAME,NAME,...: the views' camera names, in view order (stored for callers)\n"
         "  --embodiment FILE: add (or replace) the embodiments FILE describes (repeatable)\n"
         "       bh07-convert --embodiment FILE... MODEL.gguf OUT.gguf: the same for a model "
-        "file\n");
+        "file\n"
+        "       bh07-convert assemble OUT.gguf --vision VJEPA.pt --und QWEN3_DIR [--act "
+        "QWEN3_DIR]\n"
+        "                    [--vision-key K] [--vision-heads N] [--tubelet 1|2] [--image-size S]\n"
+        "                    [--views N] [--frames H] [--chunk T] [--latents K] [--seed N]\n"
+        "                    [--type T]: the paper's H0.7 from public parts (tools/assemble.h):\n"
+        "                 Meta's V-JEPA 2.1 .pt, a Qwen3 LM as the understanding expert and\n"
+        "                 optionally one as the action expert; the rest starts random (seeded)\n");
 }
 
 int fail(const Status &st) {
@@ -157,10 +165,13 @@ int main(int argc, char **argv) {
     uint64_t seed = 0;
     long layers = -1, views = -1, frames = -1, latents = -1;
     bool quiet = false;
+    const bool assembling = argc > 1 && std::string(argv[1]) == "assemble";
+    AssembleOptions parts;
+    long chunk = -1;
     std::vector<std::string> pos, embodiment_files;
     std::vector<std::string> keep_f32 = {"proprio_encoder_robot.", "action_encoder.",
                                          "action_decoder."};
-    for (int i = 1; i < argc; ++i) {
+    for (int i = assembling ? 2 : 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> const char * {
             if (i + 1 >= argc) {
@@ -169,7 +180,33 @@ int main(int argc, char **argv) {
             }
             return argv[++i];
         };
-        if (a == "--random")
+        auto count = [&]() -> uint32_t {  // a bounded count, or usage
+            const char *s = next();
+            char *end = nullptr;
+            const unsigned long v = std::strtoul(s, &end, 10);
+            if (!*s || *end || v > 0x7fffffffUL) {
+                std::fprintf(stderr, "bh07-convert: %s %s is not a count\n", a.c_str(), s);
+                std::exit(2);
+            }
+            return uint32_t(v);
+        };
+        if (assembling && a == "--vision")
+            parts.vision = next();
+        else if (assembling && a == "--vision-key")
+            parts.vision_key = next();
+        else if (assembling && a == "--vision-heads")
+            parts.vision_heads = count();
+        else if (assembling && a == "--tubelet")
+            parts.tubelet = count();
+        else if (assembling && a == "--und")
+            parts.und = next();
+        else if (assembling && a == "--act")
+            parts.act = next();
+        else if (assembling && a == "--image-size")
+            parts.image_size = count();
+        else if (assembling && a == "--chunk")
+            chunk = long(count());
+        else if (a == "--random")
             preset = next();
         else if (a == "--type")
             type = next();
@@ -206,11 +243,12 @@ int main(int argc, char **argv) {
         } else
             pos.push_back(a);
     }
-    if ((preset.empty() && pos.size() != 2) || (!preset.empty() && pos.size() != 1)) {
+    if (assembling ? pos.size() != 1 || !preset.empty()
+                   : (preset.empty() && pos.size() != 2) || (!preset.empty() && pos.size() != 1)) {
         usage();
         return 2;
     }
-    if (preset.empty()) src = pos[0];
+    if (preset.empty() && !assembling) src = pos[0];
     out = pos.back();
     if (preset.empty() && !embodiment_files.empty()) {  // a model file, not a checkpoint folder
         struct stat sb;
@@ -236,7 +274,26 @@ int main(int argc, char **argv) {
 
     HParams hp;
     Checkpoint ckpt;
-    if (!preset.empty()) {
+    Assembled assembled;
+    // Where tensor values come from: a checkpoint's files, the assembled parts, or nowhere
+    // (a random preset; parts the assembly has not start as init_tensor's kTraining).
+    const std::map<std::string, const SafeTensor *> *source = nullptr;
+    if (assembling) {
+        if (views >= 0) parts.views = uint32_t(views < 0x7fffffff ? views : 0x7fffffff);
+        if (frames >= 0) parts.frames = uint32_t(frames < 0x7fffffff ? frames : 0x7fffffff);
+        if (latents >= 0) parts.latents = uint32_t(latents < 0x7fffffff ? latents : 0x7fffffff);
+        if (chunk >= 0) parts.chunk = uint32_t(chunk);
+        views = frames = -1;
+        Status st = assemble(parts, &assembled);
+        if (!st.ok()) return fail(st);
+        hp = assembled.hp;
+        source = &assembled.tensors;
+        src = "assembled:" + parts.vision + "," + parts.und +
+              (parts.act.empty() ? "" : "," + parts.act) + ",seed=" + std::to_string(seed);
+        if (!quiet)
+            for (const std::string &n : assembled.notes)
+                std::fprintf(stderr, "bh07-convert: %s\n", n.c_str());
+    } else if (!preset.empty()) {
         if (!preset_hparams(preset, &hp)) {
             std::fprintf(stderr,
                          "bh07-convert: unknown preset '%s' (micro, tiny, toy, wide, full)\n",
@@ -256,6 +313,7 @@ int main(int argc, char **argv) {
         Status st = ckpt.open(src);
         if (!st.ok()) return fail(st);
         hp = ckpt.hp();
+        source = &ckpt.tensors();
         hp.vit.resize = ImageResize::kShorterBicubicCrop;  // what the official policy runs
     }
     // The official config.json has no view or frame count (they come from the data config).
@@ -277,7 +335,14 @@ int main(int argc, char **argv) {
     // The tokenizer (checked against the vocabulary), and the official prompt built with it.
     TokenizerData tokens;
     bool has_tokenizer = false;
-    if (tokenizer_path.empty() && preset.empty()) {
+    if (assembling && assembled.has_tokenizer && tokenizer_path.empty()) {
+        tokens = assembled.tokenizer;
+        has_tokenizer = true;
+        std::unique_ptr<Tokenizer> check;
+        Status st = Tokenizer::build(tokens, hp.llm.vocab_size, &check);
+        if (!st.ok()) return fail(with_context(st, (parts.und + "/tokenizer.json").c_str()));
+    }
+    if (tokenizer_path.empty() && preset.empty() && !assembling) {
         std::string candidate = src + "/tokenizer.json";
         if (std::FILE *f = std::fopen(candidate.c_str(), "rb")) {
             std::fclose(f);
@@ -294,7 +359,7 @@ int main(int argc, char **argv) {
         if (!st.ok()) return fail(with_context(st, tokenizer_path.c_str()));
         has_tokenizer = true;
     }
-    if (preset.empty() && ckpt.official_prompt()) {
+    if (preset.empty() && !assembling && ckpt.official_prompt()) {
         if (!tokenizer)
             return fail(make_error(BH07_ERR_FORMAT,
                                    "'%s' has no tokenizer.json: the official prompt is built "
@@ -319,12 +384,14 @@ int main(int argc, char **argv) {
     Collect plan;
     visit_tensors(hp, &dummy, plan);
 
-    if (preset.empty()) {  // check names and shapes before writing anything
+    if (source) {  // check names and shapes before writing anything
         std::string problems;
-        int n_problems = 0;
+        int n_problems = 0, n_random = 0;
         for (const Planned &p : plan.list) {
-            auto it = ckpt.tensors().find(p.name);
-            if (it == ckpt.tensors().end()) {
+            auto it = source->find(p.name);
+            if (it == source->end() && assembling) {
+                ++n_random;  // no part has it: it starts random (init_tensor, kTraining)
+            } else if (it == source->end()) {
                 problems += "  missing: " + p.name + " " + shape_str(p.shape) + "\n";
                 ++n_problems;
             } else if (it->second->shape != p.shape) {
@@ -335,7 +402,10 @@ int main(int argc, char **argv) {
         }
         // Nothing is dropped silently: the documented unused tensors (lm_head) with a note,
         // anything else the runtime would not run is a refusal naming it.
-        for (const auto &kv : ckpt.tensors()) {
+        if (assembling && !quiet)
+            std::fprintf(stderr, "bh07-convert: %zu tensors from the parts, %d start random\n",
+                         plan.list.size() - size_t(n_random), n_random);
+        for (const auto &kv : *source) {
             bool known = false;
             for (const Planned &p : plan.list) known |= p.name == kv.first;
             if (known) continue;
@@ -386,8 +456,10 @@ int main(int argc, char **argv) {
     Status st = w.write(out, [&](size_t i, uint8_t *dst, size_t n_bytes) -> Status {
         const Planned &p = plan.list[i];
         f32.resize(size_t(p.n_elems));
-        if (preset.empty())
-            safetensor_to_f32(*ckpt.tensors().at(p.name), f32.data());
+        if (source && source->count(p.name))
+            safetensor_to_f32(*source->at(p.name), f32.data());
+        else if (assembling)
+            init_tensor(InitScheme::kTraining, p.kind, p.shape, seed, i, f32.data());
         else
             random_tensor(p.kind, p.shape, seed, i, f32.data());
         if (types[i] == gguf::GGML_F32) {

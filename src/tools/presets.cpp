@@ -118,40 +118,44 @@ bool preset_hparams(const std::string &name, HParams *out) {
     return true;
 }
 
-void random_tensor(InitKind kind, const std::vector<uint64_t> &shape, uint64_t seed, uint64_t index,
-                   float *out) {
+void init_tensor(InitScheme scheme, InitKind kind, const std::vector<uint64_t> &shape,
+                 uint64_t seed, uint64_t index, float *out) {
     uint64_t n = 1, fan_in = 1;
     for (size_t d = 0; d < shape.size(); ++d) {
         n *= shape[d];
         if (d > 0) fan_in *= shape[d];
     }
-    double stdv = 1.0, mean = 0.0;
+    const bool test = scheme == InitScheme::kTest;
+    double stdv = 0.0, mean = 0.0;  // of a uniform distribution
     switch (kind) {
         case InitKind::kWeight:
-            stdv = 1.0 / std::sqrt(double(fan_in));
+            stdv = 1.0 / std::sqrt(double(fan_in)) / (test ? 1.0 : std::sqrt(3.0));
             break;
         case InitKind::kBias:
-            stdv = 0.02;
+            stdv = test ? 0.02 : 0.0;
             break;
         case InitKind::kEmbedding:
-            stdv = 0.5;
+            stdv = test ? 0.5 : 0.02;
             break;
         case InitKind::kNorm:
-            mean = 1.0;
-            stdv = 0.1 / std::sqrt(3.0);
+            mean = 1.0, stdv = test ? 0.1 / std::sqrt(3.0) : 0.0;
             break;
         case InitKind::kLayerScale:
-            mean = 0.3;
-            stdv = 0.1 / std::sqrt(3.0);
+            mean = test ? 0.3 : 1.0, stdv = test ? 0.1 / std::sqrt(3.0) : 0.0;
             break;
     }
-    const double half_width = stdv * std::sqrt(3.0);  // uniform with that std
+    const double half_width = stdv * std::sqrt(3.0);
     uint64_t state = mix64(seed ^ mix64(index + 0x632BE59BD9B4E019ull));
     for (uint64_t i = 0; i < n; ++i) {
         state += 0x9E3779B97F4A7C15ull;
         double u = double(mix64(state) >> 11) * 0x1.0p-53;  // [0, 1)
         out[i] = float(mean + (2.0 * u - 1.0) * half_width);
     }
+}
+
+void random_tensor(InitKind kind, const std::vector<uint64_t> &shape, uint64_t seed, uint64_t index,
+                   float *out) {
+    init_tensor(InitScheme::kTest, kind, shape, seed, index, out);
 }
 
 }  // namespace bh07

@@ -1,10 +1,8 @@
 #include "tools/safetensors.h"
 
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
+#include <dirent.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -14,31 +12,10 @@
 
 namespace bh07 {
 
-SafetensorsFile::~SafetensorsFile() {
-    if (map_) munmap(const_cast<uint8_t *>(map_), size_);
-}
-
 Status SafetensorsFile::open(const std::string &path, std::unique_ptr<SafetensorsFile> *out) {
-    // Non-blocking: a FIFO or device must not hang the converter; only regular files are read.
-    int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
-    if (fd < 0)
-        return make_error(BH07_ERR_IO, "cannot open '%s': %s", path.c_str(), std::strerror(errno));
-    struct stat st;
-    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-        ::close(fd);
-        return make_error(BH07_ERR_IO, "'%s' is not a regular file", path.c_str());
-    }
-    if (st.st_size < 8) {
-        ::close(fd);
-        return make_error(BH07_ERR_FORMAT, "'%s' is too short for safetensors", path.c_str());
-    }
     std::unique_ptr<SafetensorsFile> f(new SafetensorsFile());
-    void *m = mmap(nullptr, size_t(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0);
-    ::close(fd);
-    if (m == MAP_FAILED) return make_error(BH07_ERR_IO, "cannot map '%s'", path.c_str());
-    f->map_ = static_cast<const uint8_t *>(m);
-    f->size_ = size_t(st.st_size);
-    BH07_TRY(f->parse(f->map_, f->size_, path));
+    BH07_TRY(f->file_.open(path, 8, "safetensors"));
+    BH07_TRY(f->parse(f->file_.data(), f->file_.size(), path));
     *out = std::move(f);
     return Status::Ok();
 }
@@ -127,6 +104,33 @@ void safetensor_to_f32(const SafeTensor &t, float *out) {
         std::memcpy(&h, t.data + 2 * i, 2);
         out[i] = bf ? bf16_to_f32(h) : f16_to_f32(h);
     }
+}
+
+Status open_safetensors_dir(const std::string &dir,
+                            std::vector<std::unique_ptr<SafetensorsFile>> *files,
+                            std::map<std::string, const SafeTensor *> *index) {
+    std::vector<std::string> names;
+    DIR *d = opendir(dir.c_str());
+    if (!d) return make_error(BH07_ERR_IO, "cannot list '%s'", dir.c_str());
+    while (dirent *e = readdir(d)) {
+        std::string n = e->d_name;
+        if (n.size() > 12 && n.compare(n.size() - 12, 12, ".safetensors") == 0) names.push_back(n);
+    }
+    closedir(d);
+    std::sort(names.begin(), names.end());
+    if (names.empty()) return make_error(BH07_ERR_FORMAT, "no *.safetensors in '%s'", dir.c_str());
+    for (const auto &n : names) {
+        std::unique_ptr<SafetensorsFile> f;
+        BH07_TRY(SafetensorsFile::open(dir + "/" + n, &f));
+        for (const auto &kv : f->tensors()) {
+            if (index->count(kv.first))
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' appears in two files",
+                                  kv.first.c_str());
+            (*index)[kv.first] = &kv.second;
+        }
+        files->push_back(std::move(f));
+    }
+    return Status::Ok();
 }
 
 }  // namespace bh07

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "base/status.h"
+#include "tools/mapped_file.h"
 
 namespace bh07 {
 
@@ -24,7 +25,6 @@ struct SafeTensor {
 
 class SafetensorsFile {
   public:
-    ~SafetensorsFile();
     static Status open(const std::string &path, std::unique_ptr<SafetensorsFile> *out);
     // Over bytes the caller keeps alive (fuzzing, tests); `name` appears in messages.
     static Status parse_borrowed(const uint8_t *data, size_t size, const std::string &name,
@@ -33,10 +33,15 @@ class SafetensorsFile {
 
   private:
     Status parse(const uint8_t *bytes, size_t size, const std::string &name);
-    const uint8_t *map_ = nullptr;
-    size_t size_ = 0;
+    MappedFile file_;  // unmapped when open() was not used
     std::map<std::string, SafeTensor> tensors_;
 };
+
+// Every *.safetensors file of a directory (sorted by name: shards in order), with one index of
+// their tensors by name; a name in two files is a FORMAT error, no file at all too.
+Status open_safetensors_dir(const std::string &dir,
+                            std::vector<std::unique_ptr<SafetensorsFile>> *files,
+                            std::map<std::string, const SafeTensor *> *index);
 
 // Reads element i of a tensor as float (F32/F16/BF16).
 void safetensor_to_f32(const SafeTensor &t, float *out);

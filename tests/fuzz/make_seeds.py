@@ -5,6 +5,7 @@
 gguf: bh07-convert --random micro (every weight type) and tiny; safetensors and config.json: the
 reference checkpoint writer's tiny layout (tests/reference/make_checkpoint.py), plus short
 safetensors files cut from it (a few of its real tensors, so the fuzzer's inputs stay small);
+torch: two torch.save files shaped like Meta's V-JEPA checkpoints;
 image: a handful of geometries. Needs /usr/bin/python3 with torch (make_checkpoint.py).
 """
 import json
@@ -19,7 +20,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def main():
     converter, out = sys.argv[1], sys.argv[2]
     dirs = {k: os.path.join(out, k)
-            for k in ("gguf", "safetensors", "config_json", "image", "tokenizer")}
+            for k in ("gguf", "safetensors", "config_json", "image", "tokenizer", "torch")}
     for d in dirs.values():
         os.makedirs(d, exist_ok=True)
     for t in ("f32", "f16", "bf16", "q8_0", "q4_0"):
@@ -72,6 +73,20 @@ def main():
         with open(os.path.join(dirs["safetensors"], f"cut_{n}.safetensors"), "wb") as f:
             f.write(struct.pack("<Q", len(text)) + text + payload)
 
+    # torch.save files as Meta's checkpoints are laid out: a dict of state dicts (one strided and
+    # one bf16 tensor), an optimiser state, ints, floats, strings.
+    import collections
+    import torch
+    g = torch.Generator().manual_seed(1)
+    sd = collections.OrderedDict([("module.backbone.blocks.0.norm1.weight", torch.randn(4, generator=g)),
+                                  ("module.backbone.patch_embed.proj.weight",
+                                   torch.randn(2, 3, 2, 2, 2, generator=g).to(torch.bfloat16)),
+                                  ("strided", torch.randn(3, 4, generator=g)[:, 1:3])])
+    torch.save({"ema_encoder": sd, "epoch": 3, "lr": 0.5, "name": "vit",
+                "opt": {"state": {0: {"step": torch.tensor(2.0)}}, "param_groups": [{"params": [0]}]}},
+               os.path.join(dirs["torch"], "meta_like.pt"))
+    torch.save(collections.OrderedDict([("w", torch.zeros(2, 2).half())]),
+               os.path.join(dirs["torch"], "state_dict.pt"))
     for i, (w, h, pad, view, flags) in enumerate(
             [(64, 48, 0, 0, 1), (93, 71, 5, 1, 0), (1, 300, 0, 0, 1), (300, 1, 17, 1, 0), (511, 511, 255, 0, 0),
              (56, 56, 2, 0, 2)]):

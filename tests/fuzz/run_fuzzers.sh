@@ -26,7 +26,7 @@ CC=clang CXX=clang++ cmake -S . -B $B -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBH07_F
   -DBH07_SANITIZE=address,undefined -DBH07_BUILD_TESTS=OFF -DBH07_BUILD_EXAMPLES=OFF \
   -DBH07_WERROR=ON >/dev/null
 cmake --build $B -j"$(nproc)" --target bh07-convert fuzz_gguf_buffer fuzz_gguf_file \
-  fuzz_safetensors fuzz_config_json fuzz_image fuzz_tokenizer
+  fuzz_safetensors fuzz_config_json fuzz_image fuzz_tokenizer fuzz_torch_checkpoint
 if [ ! -d $B/seeds ]; then
   rm -rf $B/seeds.partial
   /usr/bin/python3 tests/fuzz/make_seeds.py $B/bh07-convert $B/seeds.partial
@@ -59,6 +59,7 @@ run fuzz_gguf_file gguf 65536
 run fuzz_safetensors safetensors 16384
 run fuzz_config_json config_json 4096
 run fuzz_image image 4096
+run fuzz_torch_checkpoint torch 8192
 export BH07_FUZZ_TOKENIZER=$PWD/tests/fixtures/qwen3_296.tokenizer.json
 run fuzz_tokenizer tokenizer 8192
 echo "fuzzers: all passed"

@@ -32,7 +32,13 @@ def load_checkpoint(d):
     for n in sorted(os.listdir(d)):
         if n.endswith(".safetensors"):
             sd.update(load_file(os.path.join(d, n)))
-    model.load_state_dict({k: v.float() for k, v in sd.items()})
+    # A checkpoint bh07-train exported holds what the runtime uses: lm_head and V-JEPA's
+    # hierarchical norms_block.0-2 (which no forward here reads) may be absent.
+    res = model.load_state_dict({k: v.float() for k, v in sd.items()}, strict=False)
+    unused = ("language_model.lm_head.", "vit_model.norms_block.0.", "vit_model.norms_block.1.",
+              "vit_model.norms_block.2.")
+    missing = [k for k in res.missing_keys if not k.startswith(unused)]
+    assert not missing and not res.unexpected_keys, (missing, res.unexpected_keys)
     return cfg, model.eval()
 
 
