@@ -2,7 +2,8 @@
  *
  * A trainer holds every tensor of a model in f32 (value, gradient, AdamW moments) plus the
  * training-only posterior branch: a frozen future-frame encoder (the context ViT and connector,
- * copied at create) and a Perceiver resampler whose K outputs pair with the K latent queries.
+ * copied at create; InternViT or V-JEPA 2.1 as the model's, the latter at its own
+ * future_image_size) and a Perceiver resampler whose K outputs pair with the K latent queries.
  * Each step packs the batch into one sequence with both branches (shared context; prior
  * [latents; actions]; posterior [future embeddings; actions]), computes
  *     L = L_FM(prior) + L_FM(post) + w_align L_align + w_norm R_norm + w_rank R_rank

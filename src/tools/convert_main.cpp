@@ -75,7 +75,8 @@ void usage() {
         "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
         "       bh07-convert --random micro|tiny|toy|wide|full[_vjepa] OUT.gguf [--seed N] [--type "
         "T]\n"
-        "                    [--layers N] [--latents K] [--keep-f32 PATTERN]... [--quiet]\n"
+        "                    [--layers N] [--llm-layers N] [--latents K] [--keep-f32 PATTERN]...\n"
+        "                    [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
         "                 the second for random presets)\n"
@@ -163,7 +164,7 @@ int rewrite_model(const std::string &in, const std::string &out,
 int main(int argc, char **argv) {
     std::string src, out, preset, type = "f32", resize, tokenizer_path, prompt_template, cameras;
     uint64_t seed = 0;
-    long layers = -1, views = -1, frames = -1, latents = -1;
+    long layers = -1, llm_layers = -1, views = -1, frames = -1, latents = -1;
     bool quiet = false;
     const bool assembling = argc > 1 && std::string(argv[1]) == "assemble";
     AssembleOptions parts;
@@ -214,6 +215,8 @@ int main(int argc, char **argv) {
             seed = std::strtoull(next(), nullptr, 10);
         else if (a == "--layers")
             layers = std::strtol(next(), nullptr, 10);
+        else if (a == "--llm-layers")
+            llm_layers = std::strtol(next(), nullptr, 10);
         else if (a == "--latents")
             latents = std::strtol(next(), nullptr, 10);
         else if (a == "--quiet")
@@ -301,6 +304,7 @@ int main(int argc, char **argv) {
             return 2;
         }
         if (layers > 0) hp.vit.n_layers = hp.llm.n_layers = uint32_t(layers);
+        if (llm_layers > 0) hp.llm.n_layers = uint32_t(llm_layers);  // the ViT's cost alone
         if (latents == 0) {  // a model without latent queries (and so without their segment)
             hp.n_latents = 0;
             hp.sequence.erase(
