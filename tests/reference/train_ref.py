@@ -155,12 +155,23 @@ def future_encoder(model):
     return vit, conn
 
 
-def encode(model, vit, conn, img):
+def encode(model, vit, conn, clip):
+    """A clip (the model's tubelet of frames [3, S, S], oldest first) through a copy of the ViT
+    and connector: InternViT's output without CLS, V-JEPA's final-normed."""
     from model import pixel_shuffle
-    x = vit(img[None])[:, 1:]
+    x = vit(torch.stack(clip, dim=1)[None]) if model.vjepa else vit(clip[0][None])[:, 1:]
     g = int(x.shape[1] ** 0.5)
     shuffled = pixel_shuffle(x.reshape(1, g, g, -1))
     return conn.mlp1(shuffled.reshape(1, -1, shuffled.shape[-1]))[0]
+
+
+def tubelets(images, t, views):
+    """bh07_train.h's order: images oldest first, then by view; view c's consecutive t frames
+    j*t .. j*t+t-1 are one clip, placed at j * views + c (the runtime window's order)."""
+    if t == 1:
+        return [[img] for img in images]
+    return [[images[((i // views) * t + k) * views + i % views] for k in range(t)]
+            for i in range(len(images) // t)]
 
 
 def hf_cosine_with_min_lr(step, warmup, total, base, min_lr):
@@ -187,13 +198,15 @@ def ref_train(model, res, fut, batch, w, steps, lr, wd, clip, warmup_steps=2000,
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda k: hf_cosine_with_min_lr(k, warmup, steps, lr, min_lr))
     vit, conn = fut
+    t, views = model.tubelet, model.cfg.get("num_views", 1)
     totals = []
     for _ in range(steps):
         opt.zero_grad()
         step_batch = []
         for b in batch:
-            frames = torch.cat([model.encode_frame(img)[0] for img in b["images"]])
-            future = torch.cat([encode(model, vit, conn, img) for img in b["future_images"]])
+            frames = torch.cat([model.encode_tubelet(c)[0] for c in tubelets(b["images"], t, views)])
+            future = torch.cat([encode(model, vit, conn, c)
+                                for c in tubelets(b["future_images"], t, views)])
             step_batch.append(dict(b, frames=frames, future=future))
         terms = train_loss(model, res, step_batch, w)
         terms["total"].backward()

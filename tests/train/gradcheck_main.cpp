@@ -98,7 +98,12 @@ train::TrainDims train_dims(const json::Value &man) {
     d.vision.Hu = d.policy.Hu;
     d.vision.ln_eps = float(man.get("ln_eps")->num);
     d.vision.conn_eps = float(man.get("conn_eps")->num);
+    if (man.get("vjepa")) {  // the V-JEPA layout; the future encoder at its own side Sf
+        d.vision.vjepa = true, d.vision.t = num(man, "t"), d.vision.modality = num(man, "modality");
+        d.vision.rope_grid = num(man, "rope_grid");
+    }
     d.future = d.vision;
+    if (man.get("Sf")) d.future.S = num(man, "Sf");
     return d;
 }
 
@@ -659,6 +664,7 @@ int main(int argc, char **argv) {
         const size_t B = size_t(dim("B"));
         std::vector<train::ImageSample> batch(B);
         const size_t img = size_t(3) * d.vision.S * d.vision.S;
+        const size_t fimg = size_t(3) * d.future.S * d.future.S;
         std::vector<std::vector<int32_t>> text(B);
         std::vector<std::vector<float>> images(B), future(B), st(B), a(B), eps(B), mk(B);
         train::TrainLimits lim;
@@ -668,7 +674,7 @@ int main(int argc, char **argv) {
             train::ImageSample &x = batch[b];
             images[b] = load<float>("images" + s), future[b] = load<float>("future_images" + s);
             x.images = images[b].data(), x.n_images = int(images[b].size() / img);
-            x.future_images = future[b].data(), x.n_future = int(future[b].size() / img);
+            x.future_images = future[b].data(), x.n_future = int(future[b].size() / fimg);
             text[b] = load<int32_t>("text" + s), st[b] = load<float>("state" + s);
             a[b] = load<float>("a" + s), eps[b] = load<float>("eps" + s);
             mk[b] = load<float>("mask" + s);

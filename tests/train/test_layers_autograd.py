@@ -591,7 +591,8 @@ def tiny_trainer_setup(seed=8, preset="tiny"):
     from posterior import Resampler
     from presets import config_for
     from train_ref import future_encoder
-    cfg = config_for("tiny")
+    vjepa = preset == "tiny_vjepa"
+    cfg = config_for(preset if vjepa else "tiny")
     if preset == "toy":  # tools/presets.cpp's toy
         cfg["vit_config"]["patch_size"], cfg["num_views"] = 7, 1
     model = BeingH07(cfg)
@@ -613,14 +614,20 @@ def tiny_trainer_setup(seed=8, preset="tiny"):
     names.update({"posterior.resampler." + k: p for k, p in res.named_parameters()})
     names.update({"posterior.future_encoder.vit_model." + k: p for k, p in fut[0].named_parameters()})
     names.update({"posterior.future_encoder.connector." + k: p for k, p in fut[1].named_parameters()})
+    # V-JEPA's hierarchical norms_block.0-2 run in no forward: neither trainer nor runtime has them.
+    names = {k: p for k, p in names.items() if not any(f"norms_block.{j}." in k for j in range(3))}
     inputs = {k: p.detach().numpy().copy() for k, p in names.items()}
     rng = np.random.default_rng(15)
     S = v["image_size"]
+    # V-JEPA: whole tubelets of both views (2 frames each), the future encoder at 96 px (a 6 x 6
+    # grid: another size than the context's, as the paper's 256 against 224).
+    Sf = 96 if vjepa else S
+    counts = ((3, 4, 4, 0.37), (5, 8, 4, 0.81)) if vjepa else ((3, 2, 1, 0.37), (5, 1, 2, 0.81))
     batch = []
-    for i, (n_text, n_img, n_fut, t) in enumerate(((3, 2, 1, 0.37), (5, 1, 2, 0.81))):
+    for i, (n_text, n_img, n_fut, t) in enumerate(counts):
         b = dict(text=[int(x) for x in rng.integers(0, c["vocab_size"], n_text)],
                  images=[torch.tensor(f32(rng, 3, S, S)) for _ in range(n_img)],
-                 future_images=[torch.tensor(f32(rng, 3, S, S)) for _ in range(n_fut)],
+                 future_images=[torch.tensor(f32(rng, 3, Sf, Sf)) for _ in range(n_fut)],
                  state=torch.tensor(f32(rng, Sd)), a=torch.tensor(f32(rng, T, A)),
                  eps=torch.tensor(f32(rng, T, A)), t=t,
                  mask=torch.tensor((rng.random((T, A)) < 0.8).astype(np.float32)))
@@ -646,17 +653,23 @@ def tiny_trainer_setup(seed=8, preset="tiny"):
                 B=len(batch), w_align=w["align"], w_norm=w["norm"], w_rank=w["rank"], tau=w["tau"],
                 align_layers=w["align_layers"], n=n, steps=steps, lr=lr, wd=wd, clip=clip,
                 resume_at=7)  # also: stop at 7, save the state file, resume = the straight run
+    if vjepa:
+        dims.update(vjepa=1, t=v["tubelet_size"], modality=1, rope_grid=16, V=cfg["num_views"],
+                    Sf=Sf)
     return model, res, fut, names, inputs, batch, dims, w
 
 
-def test_twenty_trainer_steps_follow_the_pytorch_reference():
+@pytest.mark.parametrize("preset", ["tiny", "tiny_vjepa"])
+def test_twenty_trainer_steps_follow_the_pytorch_reference(preset):
     """The whole trainer (ViT, frozen future encoder, resampler, packed dual-branch step, vision
     backward, clipping, AdamW, schedule) for 20 steps on one batch of two samples with images,
-    against train_ref.ref_train: every tensor's final value (the issue's trajectory bar, 1e-4)."""
+    against train_ref.ref_train: every tensor's final value (the issue's trajectory bar, 1e-4).
+    tiny_vjepa: the V-JEPA encoder over tubelets of both views (the trainer's grouping against
+    the reference's reading of bh07_train.h), the frozen future encoder at its own 96 px."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reference"))
     from train_ref import ref_train
-    model, res, fut, names, inputs, batch, dims, w = tiny_trainer_setup()
+    model, res, fut, names, inputs, batch, dims, w = tiny_trainer_setup(preset=preset)
     steps, lr, wd, clip = dims["steps"], dims["lr"], dims["wd"], dims["clip"]
     totals = ref_train(model, res, fut, batch, w, steps, lr, wd, clip)
     ref = {k: p for k, p in names.items() if k != "language_model.lm_head.weight"}
