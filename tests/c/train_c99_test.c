@@ -580,6 +580,8 @@ int main(int argc, char **argv) {
               "the V-JEPA model's tubelet %u", g_info.tubelet);
         bh07_model_free(m);
         nf = g_info.n_views * g_info.tubelet;
+        memset(&l3, 0, sizeof(l3));
+        l3.struct_size = sizeof(l3);
         bh07_train_params_init(&p);
         p.seed = 42, p.lr = 1e-3f, p.total_steps = 10;
         p.future_image_size = 40; /* 2.5 patches a side */
