@@ -16,5 +16,6 @@ set(BH07_KERNEL_SOURCES
   src/core/kernels_absent.cpp
   src/core/ops.cpp
   src/core/rope3d.cpp
+  src/core/arena.cpp
   src/core/rng.cpp
 )

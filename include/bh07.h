@@ -318,6 +318,15 @@ typedef struct bh07_memory_info {
     uint32_t struct_size;
     uint64_t arena_bytes;   /* activations, KV cache, frame cache: taken at create */
     uint64_t weights_bytes; /* model tensors (mapped or read)                       */
+    /* Appended in ABI 1: where arena_bytes goes. The rest of it is the session's small state
+     * (positions, rotary tables, the instruction, state, latents, quantised activations). */
+    uint64_t kv_cache_bytes; /* every layer's K/V for every slot of the sequence        */
+    uint64_t window_bytes;   /* the frame window: each view's cached tubelet tokens and
+                              * (V-JEPA) its previous frames                             */
+    uint64_t scratch_bytes;  /* the calls' work buffers, each placed by its lifetime: a
+                              * push_image's share memory with a forward's, a layer's MLP
+                              * with its attention (TFLite Micro's greedy planner)       */
+    uint64_t scratch_unshared_bytes; /* what those buffers would take one after another   */
 } bh07_memory_info;
 #define BH07_MEMORY_INFO_MIN_SIZE (offsetof(bh07_memory_info, weights_bytes) + sizeof(uint64_t))
 /* Fills *out_info (set struct_size first). Never allocates. */

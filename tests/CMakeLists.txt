@@ -46,6 +46,13 @@ add_test(NAME make_wide_model
   COMMAND bh07-convert --random wide ${BH07_TEST_MODELS}/wide.gguf --seed 7 --type bf16 --quiet)
 set_tests_properties(make_wide_model PROPERTIES FIXTURES_SETUP wide_model LABELS "slow;c99")
 
+# The arena's recorded sizes on wide too (the unit run notes wide as absent when the slow fixture
+# has not made it; here it must be there).
+add_test(NAME arena_size_wide
+  COMMAND bh07_unit_tests --gtest_filter=Session.ArenaStaysWithinItsRecordedSize)
+set_tests_properties(arena_size_wide PROPERTIES FIXTURES_REQUIRED "wide_model;tiny_model"
+  LABELS "slow" ENVIRONMENT "BH07_TEST_MODELS=${BH07_TEST_MODELS};BH07_REQUIRE_WIDE=1")
+
 # The C API from a C99 program, and the header as C++17.
 add_executable(bh07_api_c99_test c/api_c99_test.c)
 target_link_libraries(bh07_api_c99_test PRIVATE bh07 m)

@@ -277,6 +277,9 @@ bh07_status bh07_session_get_memory(const bh07_session *session, bh07_memory_inf
         std::memset(&info, 0, sizeof(info));
         info.arena_bytes = session->impl->arena_bytes();
         info.weights_bytes = session->impl->model().weights_bytes();
+        const bh07::Session::MemoryBreakdown &b = session->impl->memory_breakdown();
+        info.kv_cache_bytes = b.kv_cache, info.window_bytes = b.window;
+        info.scratch_bytes = b.scratch, info.scratch_unshared_bytes = b.scratch_unshared;
         return write_struct(info, BH07_MEMORY_INFO_MIN_SIZE, "bh07_memory_info", out_info);
     });
 }

@@ -18,16 +18,18 @@ void KvCache::plan(Arena &arena, const HParams &hp, int slots) {
 }
 
 namespace {
-void plan_expert(Arena &arena, ExpertScratch &e, int rows, int dim, int mlp, size_t qd,
-                 size_t kvd) {
+// Each buffer's first and last step in a layer (mot.h): out and mlp are the expert's own steps.
+void plan_expert(Arena &arena, ExpertScratch &e, int rows, int dim, int mlp, size_t qd, size_t kvd,
+                 int first, int out, int mlp_step) {
     const size_t r = size_t(rows);
-    e.h = arena.take<float>(r * dim);
-    e.q = arena.take<float>(r * qd);
-    e.k = arena.take<float>(r * kvd);
-    e.v = arena.take<float>(r * kvd);
-    e.att = arena.take<float>(r * qd);
-    e.gate = arena.take<float>(r * mlp);
-    e.up = arena.take<float>(r * mlp);
+    const int project = first + kMotProject, attend = first + kMotAttend;
+    e.h = arena.take_scratch<float>(r * dim, project, mlp_step);
+    e.q = arena.take_scratch<float>(r * qd, project, attend);
+    e.k = arena.take_scratch<float>(r * kvd, project, project);  // copied into the cache
+    e.v = arena.take_scratch<float>(r * kvd, project, project);
+    e.att = arena.take_scratch<float>(r * qd, attend, out);
+    e.gate = arena.take_scratch<float>(r * mlp, mlp_step, mlp_step);
+    e.up = arena.take_scratch<float>(r * mlp, mlp_step, mlp_step);
 }
 
 // Attention-input half of a layer for one expert's rows: norms, q/k/v, QK-norm, RoPE, cache write.
@@ -69,13 +71,16 @@ void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, in
 }  // namespace
 
 void MotScratch::plan(Arena &arena, const HParams &hp, int max_und_rows, int max_act_rows,
-                      int n_slots, int n_threads) {
+                      int n_slots, int n_threads, int first) {
     const LlmParams &p = hp.llm;
     const size_t qd = size_t(p.n_heads) * p.head_dim, kvd = size_t(p.n_kv_heads) * p.head_dim;
-    plan_expert(arena, und, max_und_rows, int(p.und_dim), int(p.und_mlp), qd, kvd);
-    plan_expert(arena, act, max_act_rows, int(p.act_dim), int(p.act_mlp), qd, kvd);
+    plan_expert(arena, und, max_und_rows, int(p.und_dim), int(p.und_mlp), qd, kvd, first,
+                first + kMotUndOut, first + kMotUndMlp);
+    plan_expert(arena, act, max_act_rows, int(p.act_dim), int(p.act_mlp), qd, kvd, first,
+                first + kMotActOut, first + kMotActMlp);
     attn_scratch_per_thread = attention_scratch_floats(n_slots);
-    attn_scratch = arena.take<float>(attn_scratch_per_thread * size_t(n_threads));
+    attn_scratch = arena.take_scratch<float>(attn_scratch_per_thread * size_t(n_threads),
+                                             first + kMotAttend, first + kMotAttend);
 }
 
 void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &ctx,

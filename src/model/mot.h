@@ -35,12 +35,26 @@ struct ExpertScratch {
     float *gate = nullptr, *up = nullptr;
 };
 
+// The steps of one layer, in mot_forward's order (for the arena's lifetimes, core/arena.h): both
+// experts project (norm, q/k/v, cache write), both attend, then each expert's output projection
+// and MLP. No scratch value crosses a layer: the residual streams are the caller's.
+enum MotStep : int {
+    kMotProject = 0,
+    kMotAttend = 1,
+    kMotUndOut = 2,
+    kMotUndMlp = 3,
+    kMotActOut = 4,
+    kMotActMlp = 5,
+    kMotSteps = 6,
+};
+
 struct MotScratch {
     ExpertScratch und, act;
     float *attn_scratch = nullptr;
     size_t attn_scratch_per_thread = 0;
+    // Scratch over steps first .. first + kMotSteps - 1 of the owner's timeline.
     void plan(Arena &arena, const HParams &hp, int max_und_rows, int max_act_rows, int n_slots,
-              int n_threads);
+              int n_threads, int first);
 };
 
 // Where the rows of one pass sit in the sequence.

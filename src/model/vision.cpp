@@ -10,11 +10,11 @@
 
 namespace bh07 {
 
-void VisionScratch::plan(Arena &arena, const HParams &hp, int n_threads) {
+void VisionScratch::plan(Arena &arena, const HParams &hp, int n_threads, int step) {
     const VitParams &v = hp.vit;
     const size_t N = v.n_tokens(), D = v.dim, P = v.n_patches();
-    image = arena.take<float>(3 * size_t(v.image_size) * v.image_size);
-    if (v.position_embedding == "rope3d") {
+    auto take = [&](size_t n) { return arena.take_scratch<float>(n, step, step); };
+    if (v.position_embedding == "rope3d") {  // filled once: they outlive every push
         const int r = int(v.rope_axis_dims());
         rope_cos = arena.take<float>(rope3d_table_floats(int(P), r));
         rope_sin = arena.take<float>(rope3d_table_floats(int(P), r));
@@ -22,16 +22,17 @@ void VisionScratch::plan(Arena &arena, const HParams &hp, int n_threads) {
             rope3d_tables(int(v.grid()), int(P), r, int(v.rope_grid), v.rope_theta, rope_cos,
                           rope_sin);
     }
-    patches = arena.take<float>(P * v.patch_inputs());
-    x = arena.take<float>(N * D);
-    h = arena.take<float>(N * D);
-    qkv = arena.take<float>(N * 3 * D);
-    att = arena.take<float>(N * D);
-    mlp = arena.take<float>(N * v.mlp_dim);
-    shuffled = arena.take<float>(P * D);
-    conn = arena.take<float>(size_t(v.tokens_per_frame()) * hp.llm.und_dim);
+    image = take(3 * size_t(v.image_size) * v.image_size);
+    patches = take(P * v.patch_inputs());
+    x = take(N * D);
+    h = take(N * D);
+    qkv = take(N * 3 * D);
+    att = take(N * D);
+    mlp = take(N * v.mlp_dim);
+    shuffled = take(P * D);
+    conn = take(size_t(v.tokens_per_frame()) * hp.llm.und_dim);
     attn_scratch_per_thread = attention_scratch_floats(int(N));
-    attn_scratch = arena.take<float>(attn_scratch_per_thread * size_t(n_threads));
+    attn_scratch = take(attn_scratch_per_thread * size_t(n_threads));
 }
 
 const float *vision_last_hidden(const VisionScratch &s, const HParams &hp) {

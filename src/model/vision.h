@@ -47,7 +47,8 @@ struct VisionScratch {
     float *attn_scratch = nullptr;
     size_t attn_scratch_per_thread = 0;
 
-    void plan(Arena &arena, const HParams &hp, int n_threads);
+    // Everything but the rotary tables lives in `step` alone (core/arena.h): one push.
+    void plan(Arena &arena, const HParams &hp, int n_threads, int step);
 };
 
 // frames: vit.tubelet pointers to preprocessed [3, S, S] frames, oldest first.
@@ -55,7 +56,8 @@ struct VisionScratch {
 void encode_tubelet(const Model &m, VisionScratch &s, const float *const *frames, float *out,
                     Exec &ex);
 
-// The ViT output before pixel shuffle and connector, for tests: [P, D] (CLS dropped).
+// The ViT output before pixel shuffle and connector, for tests: [P, D] (CLS dropped); valid
+// until the arena's other users of the push's step run (a forward).
 const float *vision_last_hidden(const VisionScratch &s, const HParams &hp);
 
 }  // namespace bh07

@@ -114,6 +114,7 @@ Status Session::estimate(const Model &model, int n_threads, uint32_t max_text_to
     BH07_TRY(s.layout(n_threads, max_text_tokens));
     Arena counting;
     s.plan(counting);
+    counting.plan_scratch();
     SessionPlan p;
     p.arena_bytes = counting.used();
     p.n_threads = s.n_threads_;
@@ -134,6 +135,7 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
     BH07_TRY(s->layout(n_threads, max_text_tokens));
     Arena counting;  // same carving code, no memory: gives the exact size
     s->plan(counting);
+    counting.plan_scratch();
     if (memory) {
         if (memory_bytes < counting.used())
             return make_error(BH07_ERR_CAPACITY,
@@ -144,6 +146,7 @@ Status Session::create(const Model &model, int n_threads, uint32_t max_text_toke
         return make_error(BH07_ERR_OUT_OF_MEMORY, "cannot allocate the session arena (%zu bytes)",
                           counting.used());
     }
+    s->arena_.use_plan(counting);
     s->plan(s->arena_);
 
     MaskLayout ml;
@@ -167,18 +170,28 @@ void Session::plan(Arena &a) {
     const HParams &hp = model_.hp();
     const int Hu = int(hp.llm.und_dim), Ha = int(hp.llm.act_dim), threads = n_threads_;
     const size_t T = hp.chunk_len, A = hp.action_dim;
-    vision_.plan(a, hp, threads);
+    // The timeline of the scratch buffers (core/arena.h): a push_image in step kImage, a forward
+    // or sample in the steps after it (the layers', then the whole call's). Calls never overlap,
+    // so one call's scratch shares memory with another's; within a layer, the MLP's with the
+    // attention's.
+    const int kImage = 0, kLayers = 1, kCall = kLayers + kMotSteps;
+    vision_.plan(a, hp, threads, kImage);
     resize_.plan(a, hp.vit);
-    mot_.plan(a, hp, max_und_rows_, max_act_rows_, n_slots_, threads);
+    mot_.plan(a, hp, max_und_rows_, max_act_rows_, n_slots_, threads, kLayers);
     heads_.plan(a, hp, max_act_rows_);
     mpg_.plan(a, hp);
+    size_t at = a.used();
     kv_.plan(a, hp, n_slots_);
+    breakdown_.kv_cache = a.used() - at;
+    at = a.used();
     frames_ = a.take<float>(size_t(hp.n_views) * hp.n_frames * hp.vit.tokens_per_frame() * Hu);
-    frame_new_ = a.take<float>(size_t(hp.vit.tokens_per_frame()) * Hu);
+    frame_new_ = a.take_scratch<float>(size_t(hp.vit.tokens_per_frame()) * Hu, kImage, kImage);
     const size_t image = size_t(3) * hp.vit.image_size * hp.vit.image_size;
     history_ = a.take<float>(size_t(hp.n_views) * (hp.vit.tubelet - 1) * image);
-    x_und_ = a.take<float>(size_t(max_und_rows_) * Hu);
-    x_act_ = a.take<float>(size_t(max_act_rows_) * Ha);
+    breakdown_.window = a.used() - at;
+    // The residual streams live through a whole forward or sample (every layer's steps).
+    x_und_ = a.take_scratch<float>(size_t(max_und_rows_) * Hu, kLayers, kCall);
+    x_act_ = a.take_scratch<float>(size_t(max_act_rows_) * Ha, kLayers, kCall);
     und_slots_ = a.take<int32_t>(size_t(max_und_rows_));
     act_slots_ = a.take<int32_t>(size_t(max_act_rows_));
     positions_ = a.take<int32_t>(size_t(n_slots_));
@@ -214,6 +227,8 @@ void Session::plan(Arena &a) {
         act_q_bytes_ = activation_scratch_bytes(rows, cols);
         act_q_ = a.take<uint8_t>(act_q_bytes_);
     }
+    breakdown_.scratch = a.scratch_bytes();
+    breakdown_.scratch_unshared = a.scratch_requested();
 }
 
 void Session::update_positions() {

@@ -80,6 +80,12 @@ class Session {
 
     const Model &model() const { return model_; }
     size_t arena_bytes() const { return arena_.capacity(); }
+    // Where the arena goes (bh07_memory_info): the K/V cache, the frame window, and the calls'
+    // scratch, overlaid by lifetime, beside what it would take unshared.
+    struct MemoryBreakdown {
+        size_t kv_cache = 0, window = 0, scratch = 0, scratch_unshared = 0;
+    };
+    const MemoryBreakdown &memory_breakdown() const { return breakdown_; }
     int n_threads() const { return n_threads_; }
     uint32_t max_text_tokens() const { return max_text_; }
 
@@ -102,6 +108,7 @@ class Session {
     const Model &model_;
     std::unique_ptr<ThreadPool> pool_;
     Arena arena_;
+    MemoryBreakdown breakdown_;
     BlockMask mask_;
 
     // layout (slots)

@@ -93,11 +93,13 @@ TEST(Session, TubeletWindowEncodesEachPushOnceAndSlidesByFrames) {
     Arena counting;
     VisionScratch vs;
     ResizeScratch rs;
-    vs.plan(counting, hp, 2);
+    vs.plan(counting, hp, 2, 0);
     rs.plan(counting, hp.vit);
+    counting.plan_scratch();
     Arena arena;
     ASSERT_TRUE(arena.allocate(counting.used()));
-    vs.plan(arena, hp, 2);
+    arena.use_plan(counting);
+    vs.plan(arena, hp, 2, 0);
     rs.plan(arena, hp.vit);
     ThreadPool pool(2);
     Exec ex{pool, nullptr, 0};
@@ -128,6 +130,46 @@ TEST(Session, TubeletWindowEncodesEachPushOnceAndSlidesByFrames) {
     EXPECT_EQ(s->window_frame(0, 2), nullptr);  // only H / 2 entries
     // The frame order inside a tubelet matters (a conv over time): (b, a) is not (a, b).
     EXPECT_NE(expected(3, 4), expected(4, 3));
+}
+
+TEST(Session, ArenaStaysWithinItsRecordedSize) {
+    // The arena as planned on this commit's models (bytes; the tiny models' default session,
+    // two threads). A change that grows one by more than 3 % fails here: re-record it only with
+    // the reason. wide also keeps the lifetime planner's saving: at least 25 % below what the
+    // same buffers take unshared.
+    struct Recorded {
+        const char *model;
+        size_t bytes;
+    };
+    const Recorded recorded[] = {{"tiny.gguf", 145792},
+                                 {"tiny_vjepa.gguf", 320064},
+                                 {"tiny_q8_0.gguf", 188160},
+                                 {"wide.gguf", 61366848}};
+    for (const Recorded &r : recorded) {
+        const std::string path = model_path(r.model);
+        if (std::string(r.model) == "wide.gguf" && access(path.c_str(), R_OK) != 0) {
+            if (std::getenv("BH07_REQUIRE_WIDE")) FAIL() << path << " is missing";
+            std::printf("[  NOTE    ] %s missing (made by the slow fixture): skipped\n",
+                        path.c_str());
+            continue;
+        }
+        auto m = load(path);
+        ASSERT_TRUE(m);
+        std::unique_ptr<Session> s;
+        ASSERT_TRUE(Session::create(*m, 2, 0, &s).ok());
+        const Session::MemoryBreakdown &b = s->memory_breakdown();
+        const size_t unshared = s->arena_bytes() - b.scratch + b.scratch_unshared;
+        std::printf(
+            "%-16s arena %zu (kv %zu, window %zu, scratch %zu of %zu unshared: %.1f %% "
+            "below unshared)\n",
+            r.model, s->arena_bytes(), b.kv_cache, b.window, b.scratch, b.scratch_unshared,
+            100.0 * (1.0 - double(s->arena_bytes()) / double(unshared)));
+        EXPECT_LE(double(s->arena_bytes()), 1.03 * double(r.bytes)) << r.model << " grew";
+        EXPECT_LE(b.kv_cache + b.window + b.scratch, s->arena_bytes()) << r.model;
+        if (std::string(r.model) == "wide.gguf") {
+            EXPECT_LE(double(s->arena_bytes()), 0.75 * double(unshared)) << "the planner's saving";
+        }
+    }
 }
 
 TEST(Session, ReusedInstructionCacheMatchesRecomputation) {

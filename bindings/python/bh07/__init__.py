@@ -97,8 +97,9 @@ class _SessionParams(ctypes.Structure):
 
 
 class _MemoryInfo(ctypes.Structure):
-    _fields_ = [("struct_size", ctypes.c_uint32), ("arena_bytes", ctypes.c_uint64),
-                ("weights_bytes", ctypes.c_uint64)]
+    _fields_ = [("struct_size", ctypes.c_uint32)] + [(n, ctypes.c_uint64) for n in (
+        "arena_bytes", "weights_bytes", "kv_cache_bytes", "window_bytes", "scratch_bytes",
+        "scratch_unshared_bytes")]
 
 
 class _PlanInfo(ctypes.Structure):
@@ -470,7 +471,7 @@ class Session:
     def memory(self):
         m = _MemoryInfo(struct_size=ctypes.sizeof(_MemoryInfo))
         _check(_lib.bh07_session_get_memory(self._handle(), ctypes.byref(m)))
-        return {"arena_bytes": m.arena_bytes, "weights_bytes": m.weights_bytes}
+        return {name: getattr(m, name) for name, _ in _MemoryInfo._fields_[1:]}
 
     def reset(self):
         _check(_lib.bh07_context_reset(self._handle()))
