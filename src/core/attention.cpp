@@ -4,12 +4,12 @@
 #include <cstring>
 
 #include "core/block_mask.h"
-#include "core/cpu.h"
+#include "core/gemm.h"
 #include "core/thread_pool.h"
 
 namespace bh07 {
 
-namespace {
+namespace attention_detail {
 
 // scores[j] = scale * <q, k row keys[j]>, rows of stride ks.
 void scores_generic(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
@@ -36,16 +36,20 @@ void weighted_sum_generic(float *out, const float *p, const float *v, size_t vs,
     }
 }
 
-struct RowKernels {
-    decltype(&scores_generic) scores;
-    decltype(&weighted_sum_generic) weighted_sum;
-};
+}  // namespace attention_detail
 
+namespace {
+
+struct RowKernels {
+    decltype(&attention_detail::scores_generic) scores;
+    decltype(&attention_detail::weighted_sum_generic) weighted_sum;
+};
+// The widest kernels the table's width (core/gemm.h) allows for this head size.
 RowKernels row_kernels(int head_dim) {
-    if (use_avx512() && head_dim % 16 == 0)
-        return {attention_detail::scores_avx512, attention_detail::weighted_sum_avx512};
-    if (kernel_path() == KernelPath::kAvx2 && head_dim % 8 == 0)
-        return {attention_detail::scores_avx2, attention_detail::weighted_sum_avx2};
+    using namespace attention_detail;
+    const int width = attention_row_width();
+    if (width >= 16 && head_dim % 16 == 0) return {scores_avx512, weighted_sum_avx512};
+    if (width >= 8 && head_dim % 8 == 0) return {scores_avx2, weighted_sum_avx2};
     return {scores_generic, weighted_sum_generic};
 }
 

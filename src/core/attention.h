@@ -29,6 +29,12 @@ void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_
                      size_t scratch_per_thread, ThreadPool &pool);
 
 namespace attention_detail {
+// The two inner loops of attention over rows keys[j] of stride ks / vs: scores[j] = scale *
+// <q, k_j>, and out = sum_j p[j] v_j. The portable forms (any head_dim):
+void scores_generic(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
+                    int n, int head_dim, float scale);
+void weighted_sum_generic(float *out, const float *p, const float *v, size_t vs,
+                          const int32_t *keys, int n, int head_dim);
 // AVX2 forms of the two inner loops (head_dim a multiple of 8): scores[j] = scale * <q, k_j>, and
 // out = sum_j p[j] v_j, over rows keys[j] of stride ks / vs.
 void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,

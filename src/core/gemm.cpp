@@ -11,13 +11,6 @@ namespace bh07 {
 namespace {
 
 constexpr int kTileCols = 16;  // output columns per task: fixed, so sums never depend on threads
-constexpr uint32_t kF32 = 0, kF16 = 1, kQ4_0 = 2, kQ8_0 = 8, kBF16 = 30;
-
-gemm_detail::PanelFn f32_panel() {
-    if (use_avx512()) return gemm_detail::panel_avx512;
-    return kernel_path() == KernelPath::kAvx2 ? gemm_detail::panel_avx2
-                                              : gemm_detail::panel_generic;
-}
 
 int n_tiles(int N) {
     return (N + kTileCols - 1) / kTileCols;
@@ -89,57 +82,28 @@ void pack_f32_panels(const float *w, int N, int K, float *out) {
     }
 }
 
-size_t kernel_copy_bytes(uint32_t type, int N, int K) {
-    const bool vnni = int8_path() != Int8Path::kTile, avx2 = kernel_path() == KernelPath::kAvx2;
-    switch (type) {
-        case kQ8_0:
-            return vnni ? panel_q8_blocks(N, K) * sizeof(PanelBlockQ8) : 0;
-        case kQ4_0:
-            return vnni ? panel_q4_blocks(N, K) * sizeof(PanelBlockQ4) : 0;
-        case kBF16:
-            if (use_avx512_bf16()) return packed_bf16_halves(N, K) * 2;
-            return avx2 ? packed_half_count(N, K) * 2 : 0;
-        case kF16:
-            return avx2 ? packed_half_count(N, K) * 2 : 0;
-        default:
-            return 0;
-    }
-}
-
-void make_kernel_copy(const void *src, uint32_t type, int N, int K, void *out) {
-    const auto *h = static_cast<const uint16_t *>(src);
-    auto *o = static_cast<uint16_t *>(out);
-    switch (type) {
-        case kQ8_0:
-            return repack_q8_0_panels(static_cast<const BlockQ8_0 *>(src), N, K,
-                                      static_cast<PanelBlockQ8 *>(out));
-        case kQ4_0:
-            return repack_q4_0_panels(static_cast<const BlockQ4_0 *>(src), N, K,
-                                      static_cast<PanelBlockQ4 *>(out));
-        case kBF16:
-            return use_avx512_bf16() ? pack_bf16_panels(h, N, K, o) : pack_half_panels(h, N, K, o);
-        case kF16:
-            return pack_half_panels(h, N, K, o);
-        default:
-            __builtin_trap();  // kernel_copy_bytes was 0: nothing to make
-    }
-}
-
-bool converts_activations(uint32_t type) {
-    return type == kQ8_0 || type == kQ4_0 || (type == kBF16 && use_avx512_bf16());
-}
-
 namespace {
+
+// The kernels each product calls, decided once per process with the table's rows (table()).
+struct Chosen {
+    gemm_detail::PanelFn f32_panel;
+    decltype(&gemm_detail::panel_half_avx2) half_panel;
+    decltype(&quantize_activation_row) quantize;
+    decltype(&quant_detail::qgemm_tile_generic) tile;
+    bool wide_vnni;  // 512-bit vpdpbusd (else 256-bit)
+};
+const Chosen &chosen();
+
 void f32_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                 ThreadPool &pool) {
+                 Exec &ex) {
     const int N = w.rows, K = w.cols;
     if (w.packed) {
-        gemm_detail::PanelFn fn = f32_panel();
-        pool.parallel_for(n_tiles(N), [&](int p, int) { fn(y, x, w.packed, bias, M, N, K, p); });
+        gemm_detail::PanelFn fn = chosen().f32_panel;
+        ex.pool.parallel_for(n_tiles(N), [&](int p, int) { fn(y, x, w.packed, bias, M, N, K, p); });
         return;
     }
     const float *wf = w.f32();  // unpacked: plain loops, one column tile per task
-    pool.parallel_for(n_tiles(N), [&](int t, int) {
+    ex.pool.parallel_for(n_tiles(N), [&](int t, int) {
         const int n0 = t * kTileCols, n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
         for (int m = 0; m < M; ++m)
             for (int n = n0; n < n1; ++n) {
@@ -149,6 +113,18 @@ void f32_product(float *y, const float *x, const WeightMatrix &w, const float *b
             }
     });
 }
+
+// f16/bf16 in 16-bit panels, widened as loaded.
+void half_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                  Exec &ex) {
+    if (!w.packed_q) __builtin_trap();  // the loader made the panels
+    const int N = w.rows, K = w.cols;
+    const auto *panels = static_cast<const uint16_t *>(w.packed_q);
+    const bool bf16 = w.type == WeightType::kBF16;
+    const auto fn = chosen().half_panel;
+    ex.pool.parallel_for(n_tiles(N), [&](int p, int) { fn(y, x, panels, bf16, bias, M, N, K, p); });
+}
+
 // Runs fn(panel, m0, rows) over every panel of 16 columns and every chunk of rows. A chunk's
 // converted activations (row_bytes each) stay in L2 while every panel passes over them, rather
 // than all M rows streaming from L3 once per panel; each panel's weights are then read once per
@@ -172,12 +148,12 @@ void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, F &&fn) {
 void vnni_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
                   Exec &ex) {
     const int N = w.rows;
-    const bool wide = int8_path() == Int8Path::kAvx512Vnni;
+    const bool wide = chosen().wide_vnni;
     over_row_chunks(ex.pool, M, N, xq.row_bytes(), [&](int p, int m0, int rows) {
         ActRows part = xq;
         part.base += size_t(m0) * xq.row_bytes();
         float *yc = y + size_t(m0) * N;
-        if (w.type == kQ8_0) {
+        if (w.type == WeightType::kQ8_0) {
             const auto *q8 = static_cast<const PanelBlockQ8 *>(w.packed_q);
             wide ? quant_detail::qgemm_panel_avx512vnni(yc, part, q8, bias, rows, N, p)
                  : quant_detail::qgemm_panel_avxvnni(yc, part, q8, bias, rows, N, p);
@@ -192,6 +168,7 @@ void vnni_product(float *y, const ActRows &xq, const WeightMatrix &w, const floa
 // bf16 panels, by the AVX-512 BF16 kernel: activations converted to bf16 pairs first.
 void bf16_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                   Exec &ex) {
+    if (!w.packed_q) __builtin_trap();
     const int N = w.rows, K = w.cols, K2 = (K + 1) / 2;
     auto *xb = reinterpret_cast<uint16_t *>(ex.act_q);
     ex.pool.parallel_for(M, [&](int m, int) {
@@ -204,47 +181,140 @@ void bf16_product(float *y, const float *x, const WeightMatrix &w, const float *
     });
 }
 
-}  // namespace
-
-void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex) {
-    const int N = w.rows, K = w.cols;
-    if (M <= 0 || N <= 0) return;
-    if (w.type == kF32) return f32_product(y, x, w, bias, M, ex.pool);
-    if (w.type == kF16 || (w.type == kBF16 && !use_avx512_bf16())) {
-        // 16-bit panels, widened as loaded (the loader widens them itself on the portable path).
-        if (!w.packed_q || kernel_path() != KernelPath::kAvx2) __builtin_trap();
-        const auto *panels = static_cast<const uint16_t *>(w.packed_q);
-        const bool bf16 = w.type == kBF16;
-        const auto half_panel =
-            use_avx512() ? gemm_detail::panel_half_avx512 : gemm_detail::panel_half_avx2;
-        ex.pool.parallel_for(n_tiles(N),
-                             [&](int p, int) { half_panel(y, x, panels, bf16, bias, M, N, K, p); });
-        return;
-    }
-    // The loader admits no other types; the session sizes act_q for its largest product.
-    if (w.type != kQ8_0 && w.type != kQ4_0 && w.type != kBF16) __builtin_trap();
-    if (activation_scratch_bytes(M, K) > ex.act_q_bytes) __builtin_trap();
-    if (w.type == kBF16) {
-        if (!w.packed_q) __builtin_trap();
-        return bf16_product(y, x, w, bias, M, ex);
-    }
+// q8_0/q4_0: x quantised to q8_0 rows first, then the repacked panels (VNNI) or the stored
+// blocks (tiles).
+ActRows quantize_rows(const float *x, int M, int K, Exec &ex) {
     ActRows xq;
     xq.base = ex.act_q;
     xq.K = K;
-    const auto quantize = kernel_path() == KernelPath::kAvx2
-                              ? quant_detail::quantize_activation_row_avx2
-                              : quantize_activation_row;
+    const auto quantize = chosen().quantize;
     ex.pool.parallel_for(M, [&](int m, int) {
         quantize(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
                  const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)));
     });
-    if (w.packed_q && int8_path() != Int8Path::kTile) return vnni_product(y, xq, w, bias, M, ex);
-    const auto tile = kernel_path() == KernelPath::kAvx2 ? quant_detail::qgemm_tile_avx2
-                                                         : quant_detail::qgemm_tile_generic;
+    return xq;
+}
+void int8_tile_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                       Exec &ex) {
+    const int N = w.rows;
+    const ActRows xq = quantize_rows(x, M, w.cols, ex);
+    const auto tile = chosen().tile;
     ex.pool.parallel_for(n_tiles(N), [&](int t, int) {
         const int n0 = t * kTileCols, n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
         tile(y, xq, w.data, w.type, bias, M, N, n0, n1);
     });
+}
+
+// The repacked panels the loader makes on a VNNI CPU (a matrix without them, as some tests build,
+// takes the tiles).
+void int8_vnni_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                       Exec &ex) {
+    if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
+    vnni_product(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
+}
+
+size_t q8_panel_bytes(int N, int K) {
+    return panel_q8_blocks(N, K) * sizeof(PanelBlockQ8);
+}
+size_t q4_panel_bytes(int N, int K) {
+    return panel_q4_blocks(N, K) * sizeof(PanelBlockQ4);
+}
+size_t half_panel_bytes(int N, int K) {
+    return packed_half_count(N, K) * 2;
+}
+size_t bf16_panel_bytes(int N, int K) {
+    return packed_bf16_halves(N, K) * 2;
+}
+void make_q8_panels(const void *src, int N, int K, void *out) {
+    repack_q8_0_panels(static_cast<const BlockQ8_0 *>(src), N, K, static_cast<PanelBlockQ8 *>(out));
+}
+void make_q4_panels(const void *src, int N, int K, void *out) {
+    repack_q4_0_panels(static_cast<const BlockQ4_0 *>(src), N, K, static_cast<PanelBlockQ4 *>(out));
+}
+void make_half_panels(const void *src, int N, int K, void *out) {
+    pack_half_panels(static_cast<const uint16_t *>(src), N, K, static_cast<uint16_t *>(out));
+}
+void make_bf16_panels(const void *src, int N, int K, void *out) {
+    pack_bf16_panels(static_cast<const uint16_t *>(src), N, K, static_cast<uint16_t *>(out));
+}
+
+// The one place that asks the CPU (core/cpu.h) which kernels to run, once per process.
+struct Table {
+    WeightKernels f32, f16, bf16, q8_0, q4_0;
+    Chosen k;
+    int attention_width;
+};
+const Table &table() {
+    static const Table t = [] {
+        const bool avx2 = kernel_path() == KernelPath::kAvx2, vnni = int8_path() != Int8Path::kTile;
+        const bool avx512 = use_avx512(), bf16_dot = use_avx512_bf16();
+        Table r;
+        r.k.f32_panel = avx512 ? gemm_detail::panel_avx512
+                        : avx2 ? gemm_detail::panel_avx2
+                               : gemm_detail::panel_generic;
+        r.k.half_panel = avx512 ? gemm_detail::panel_half_avx512 : gemm_detail::panel_half_avx2;
+        r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
+        r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
+        r.k.wide_vnni = int8_path() == Int8Path::kAvx512Vnni;
+        r.attention_width = avx512 ? 16 : avx2 ? 8 : 1;
+        r.f32 = {"f32", false, nullptr, nullptr, true, false, f32_product};
+        // f16/bf16: 16-bit panels where a kernel reads them (AVX2), else widened to f32.
+        r.f16 = avx2 ? WeightKernels{"f16", false, half_panel_bytes, make_half_panels,
+                                     false, false, half_product}
+                     : WeightKernels{"f16", false, nullptr, nullptr, true, false, f32_product};
+        r.bf16 = bf16_dot ? WeightKernels{"bf16", false, bf16_panel_bytes, make_bf16_panels,
+                                          false,  true,  bf16_product}
+                 : avx2   ? WeightKernels{"bf16", false, half_panel_bytes, make_half_panels,
+                                        false,  false, half_product}
+                        : WeightKernels{"bf16", false, nullptr, nullptr, true, false, f32_product};
+        r.q8_0 =
+            vnni ? WeightKernels{"q8_0", true, q8_panel_bytes,   make_q8_panels,
+                                 false,  true, int8_vnni_product}
+                 : WeightKernels{"q8_0", true, nullptr, nullptr, false, true, int8_tile_product};
+        r.q4_0 =
+            vnni ? WeightKernels{"q4_0", true, q4_panel_bytes,   make_q4_panels,
+                                 false,  true, int8_vnni_product}
+                 : WeightKernels{"q4_0", true, nullptr, nullptr, false, true, int8_tile_product};
+        return r;
+    }();
+    return t;
+}
+
+const Chosen &chosen() {
+    return table().k;
+}
+
+}  // namespace
+
+int attention_row_width() {
+    return table().attention_width;
+}
+
+const WeightKernels *weight_kernels(WeightType type) {
+    const Table &t = table();
+    switch (type) {
+        case WeightType::kF32:
+            return &t.f32;
+        case WeightType::kF16:
+            return &t.f16;
+        case WeightType::kBF16:
+            return &t.bf16;
+        case WeightType::kQ8_0:
+            return &t.q8_0;
+        case WeightType::kQ4_0:
+            return &t.q4_0;
+    }
+    return nullptr;
+}
+
+void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex) {
+    if (M <= 0 || w.rows <= 0) return;
+    const WeightKernels *k = weight_kernels(w.type);
+    // The loader admits no other types; the session sizes act_q for its largest product.
+    if (!k) __builtin_trap();
+    if (k->converts_activations && activation_scratch_bytes(M, w.cols) > ex.act_q_bytes)
+        __builtin_trap();
+    k->product(y, x, w, bias, M, ex);
 }
 
 }  // namespace bh07

@@ -13,18 +13,20 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "base/weight_type.h"
+
 namespace bh07 {
 
 class ThreadPool;
 
 struct WeightMatrix {
     const void *data = nullptr;
-    uint32_t type = 0;               // ggml type id: 0 f32, 1 f16, 2 q4_0, 8 q8_0, 30 bf16
+    WeightType type = WeightType::kF32;
     int rows = 0;                    // N (out features)
     int cols = 0;                    // K (in features)
     const float *packed = nullptr;   // f32 only: the same weights in 16-column panels
     const void *packed_q = nullptr;  // f16/bf16/q8_0/q4_0: the kernels' own copy, when they
-                                     // read one (make_kernel_copy)
+                                     // read one (WeightKernels::make_copy)
     const float *f32() const { return static_cast<const float *>(data); }
 };
 
@@ -41,16 +43,6 @@ void pack_half_panels(const uint16_t *w, int N, int K, uint16_t *out);
 size_t packed_bf16_halves(int N, int K);
 void pack_bf16_panels(const uint16_t *w, int N, int K, uint16_t *out);
 
-// The one place that knows which layout this process's kernels read for a stored weight type
-// (f16, bf16, q8_0, q4_0; f32 always takes pack_f32_panels). kernel_copy_bytes is 0 when the
-// kernels read the stored tensor as it is (q8_0/q4_0 on the tile path) or cannot (f16/bf16 on the
-// portable path: widen to f32 instead). make_kernel_copy writes that copy (src 2-byte aligned);
-// the matrix then points packed_q at it. converts_activations: whether products with this type
-// quantise or round their activations on the fly (they need Exec::act_q).
-size_t kernel_copy_bytes(uint32_t type, int N, int K);
-void make_kernel_copy(const void *src, uint32_t type, int N, int K, void *out);
-bool converts_activations(uint32_t type);
-
 // What a matrix product needs besides its operands: the pool, and scratch for activations
 // converted on the fly (activation_scratch_bytes(max M, max K) bytes: q8_0 blocks or bf16 pairs,
 // whichever the weights take; none for f32 weights).
@@ -59,6 +51,30 @@ struct Exec {
     uint8_t *act_q = nullptr;
     size_t act_q_bytes = 0;
 };
+
+// One table decides the kernels: a row per stored weight type, chosen once per process from the
+// CPU's paths (core/cpu.h), as ggml-cpu's type_traits are. The loader, matmul and the benchmarks
+// read it; nothing else asks the CPU about weights.
+struct WeightKernels {
+    const char *name;
+    bool quantised;  // ggml blocks of 32 with an f16 scale (the loader checks the scales)
+    // The kernels' own copy of a Linear weight: its bytes (nullptr: none; the kernels read the
+    // stored tensor, or `widen` says they take f32 panels) and how it is made (src 2-byte
+    // aligned; the matrix then points packed_q at it).
+    size_t (*copy_bytes)(int N, int K);
+    void (*make_copy)(const void *src, int N, int K, void *out);
+    bool widen;  // the loader widens the tensor to f32 (f32 panels for a Linear weight)
+    bool converts_activations;  // products quantise or round x on the fly (Exec::act_q)
+    // y = x w^T + bias for w of this type as the loader leaves it.
+    void (*product)(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                    Exec &ex);
+};
+// nullptr for a type this build does not run.
+const WeightKernels *weight_kernels(WeightType type);
+
+// The same table's vector width for attention's row kernels (core/attention.cpp): 16 (AVX-512),
+// 8 (AVX2) or 1 (the portable loops); a head takes the widest that divides its dimension.
+int attention_row_width();
 
 size_t activation_scratch_bytes(int max_rows, int max_cols);
 

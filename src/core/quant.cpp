@@ -200,9 +200,9 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
 }
 }  // namespace
 
-void qgemm_tile_generic(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
-                        int M, int N, int n0, int n1) {
-    if (type == 8)
+void qgemm_tile_generic(float *y, const ActRows &x, const void *w, WeightType type,
+                        const float *bias, int M, int N, int n0, int n1) {
+    if (type == WeightType::kQ8_0)
         tile(y, x, static_cast<const BlockQ8_0 *>(w), bias, M, N, n0, n1);
     else
         tile(y, x, static_cast<const BlockQ4_0 *>(w), bias, M, N, n0, n1);

@@ -13,6 +13,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "base/weight_type.h"
+
 namespace bh07 {
 
 constexpr int kQBlock = 32;
@@ -95,9 +97,9 @@ void repack_q4_0_panels(const BlockQ4_0 *w, int N, int K, PanelBlockQ4 *out);
 // Columns [n0, n1) of y [M, N] = act x (dequantised weights w [N, K])^T + bias, for q8_0 or
 // q4_0 weights (type as ggml ids 8, 2).
 namespace quant_detail {
-void qgemm_tile_generic(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
-                        int M, int N, int n0, int n1);
-void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
+void qgemm_tile_generic(float *y, const ActRows &x, const void *w, WeightType type,
+                        const float *bias, int M, int N, int n0, int n1);
+void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
                      int M, int N, int n0, int n1);
 // Panel p (16 columns) of y, all M rows, from repacked weights. Call only if the CPU has the
 // instructions (cpu_has_avx_vnni / cpu_has_avx512_vnni).

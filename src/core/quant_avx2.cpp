@@ -151,9 +151,9 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_
     }
 }
 
-void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
+void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
                      int M, int N, int n0, int n1) {
-    if (type == 8)
+    if (type == WeightType::kQ8_0)
         tile(y, x, static_cast<const BlockQ8_0 *>(w), bias, M, N, n0, n1);
     else
         tile(y, x, static_cast<const BlockQ4_0 *>(w), bias, M, N, n0, n1);
@@ -165,7 +165,7 @@ namespace bh07::quant_detail {
 void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
     quantize_activation_row(x, K, d, sums, q);
 }
-void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, uint32_t type, const float *bias,
+void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
                      int M, int N, int n0, int n1) {
     qgemm_tile_generic(y, x, w, type, bias, M, N, n0, n1);
 }

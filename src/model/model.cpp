@@ -114,13 +114,14 @@ struct LoadVisitor : TensorVisitor {
         }
         const size_t n = size_t(ti->n_elems);
         m.n_params_ += n;
-        const bool quantised = ti->type == gguf::GGML_Q8_0 || ti->type == gguf::GGML_Q4_0;
-        const bool half = ti->type == gguf::GGML_F16 || ti->type == gguf::GGML_BF16;
-        if (!quantised && !half && ti->type != gguf::GGML_F32) {
+        const WeightType type = WeightType(ti->type);
+        const WeightKernels *kernels = weight_kernels(type);
+        if (!kernels) {
             status = make_error(BH07_ERR_UNSUPPORTED, "tensor '%s' has type %s, not in this build",
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
+        const bool quantised = kernels->quantised;
         if (quantised && !quantization_version_ok()) {
             status = make_error(
                 BH07_ERR_FORMAT, "tensor '%s' is %s but general.quantization_version is not %u",
@@ -133,21 +134,21 @@ struct LoadVisitor : TensorVisitor {
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
-        // A Linear weight the kernels read in its own type: q8_0/q4_0 always, f16/bf16 where a
-        // kernel reads 16-bit panels (elsewhere they are widened to f32 below).
+        // A Linear weight the kernels read in its own type (the table says which: q8_0/q4_0
+        // always, f16/bf16 where a kernel reads 16-bit panels); the rest is widened to f32 below.
         const size_t copy_bytes =
-            matrix ? kernel_copy_bytes(ti->type, matrix->rows, matrix->cols) : 0;
-        if (quantised || (half && copy_bytes)) {
-            if (ti->type == gguf::GGML_Q8_0)
+            matrix && kernels->copy_bytes ? kernels->copy_bytes(matrix->rows, matrix->cols) : 0;
+        if (matrix && !kernels->widen) {
+            if (type == WeightType::kQ8_0)
                 status = check_scales<BlockQ8_0>(name, ti->data, n / kQBlock);
-            else if (ti->type == gguf::GGML_Q4_0)
+            else if (type == WeightType::kQ4_0)
                 status = check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
             else
-                status = check_finite_half(name, ti->data, n, ti->type == gguf::GGML_BF16);
+                status = check_finite_half(name, ti->data, n, type == WeightType::kBF16);
             if (!status.ok()) return;
-            matrix->type = ti->type;
+            matrix->type = type;
             matrix->data = ti->data;
-            if (converts_activations(ti->type)) m.converts_activations_ = true;
+            if (kernels->converts_activations) m.converts_activations_ = true;
             if (!copy_bytes) {  // q8_0/q4_0 blocks read as mapped
                 m.weights_bytes_ += ti->n_bytes;
                 return;
@@ -160,7 +161,7 @@ struct LoadVisitor : TensorVisitor {
                 src = source.data();
             }
             Model::Buffer buf = Model::allocate((copy_bytes + sizeof(float) - 1) / sizeof(float));
-            make_kernel_copy(src, ti->type, matrix->rows, matrix->cols, buf.get());
+            kernels->make_copy(src, matrix->rows, matrix->cols, buf.get());
             matrix->packed_q = buf.get();
             matrix->data = nullptr;
             m.widened_.push_back(std::move(buf));
@@ -184,7 +185,7 @@ struct LoadVisitor : TensorVisitor {
         const size_t packed_n = packed_f32_floats(matrix->rows, matrix->cols);
         Model::Buffer packed = Model::allocate(packed_n);
         pack_f32_panels(p, matrix->rows, matrix->cols, packed.get());
-        matrix->type = gguf::GGML_F32;
+        matrix->type = WeightType::kF32;
         matrix->packed = packed.get();
         matrix->data = nullptr;
         m.widened_.push_back(std::move(packed));

@@ -60,8 +60,9 @@ struct Operands {
 // The kernels' own copy of a stored weight, made the way the loader makes it (none if they read
 // the stored tensor as it is).
 std::vector<uint8_t> kernel_copy(const void *src, uint32_t type, int N, int K) {
-    std::vector<uint8_t> out(kernel_copy_bytes(type, N, K));
-    if (!out.empty()) make_kernel_copy(src, type, N, K, out.data());
+    const WeightKernels *k = weight_kernels(WeightType(type));
+    std::vector<uint8_t> out(k->copy_bytes ? k->copy_bytes(N, K) : 0);
+    if (!out.empty()) k->make_copy(src, N, K, out.data());
     return out;
 }
 
@@ -85,7 +86,8 @@ Operands make(int M, int N, int K) {
     o.act.resize(activation_scratch_bytes(M, K));
     o.q8_copy = kernel_copy(o.q8.data(), 8, N, K);
     o.q4_copy = kernel_copy(o.q4.data(), 2, N, K);
-    if (use_avx512_bf16()) o.bf16_copy = kernel_copy(o.bf16.data(), 30, N, K);
+    if (weight_kernels(WeightType::kBF16)->converts_activations)  // the AVX-512 BF16 kernel
+        o.bf16_copy = kernel_copy(o.bf16.data(), 30, N, K);
     o.panels.resize(packed_f32_floats(N, K));
     pack_f32_panels(o.w.data(), N, K, o.panels.data());
     return o;
@@ -106,7 +108,7 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
                        : type == 8 ? static_cast<const void *>(o.q8.data())
                        : type == 2 ? static_cast<const void *>(o.q4.data())
                                    : static_cast<const void *>(o.bf16.data());
-    WeightMatrix w{data, type, s.N, s.K};
+    WeightMatrix w{data, WeightType(type), s.N, s.K};
     if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
     const std::vector<uint8_t> &copy = type == 8 ? o.q8_copy : type == 2 ? o.q4_copy : o.bf16_copy;
     if (type != 0 && !copy.empty()) w.packed_q = copy.data();
@@ -209,8 +211,8 @@ int main(int argc, char **argv) {
         b->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(0.2);
     }
     benchmark::Initialize(&bargc, args.data());
-    std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", kernel_path_name(), g_threads,
-                openblas_get_config());
+    std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", kernel_path_name(),
+                g_threads, openblas_get_config());
     const Ceilings ceil = probe_ceilings();
     const double fma1 = ceil.f32, int81 = ceil.int8;
     std::printf("ceilings x%d threads: f32 %.1f GFLOP/s, int8 %.1f GOP/s, bf16 %.1f GFLOP/s\n",

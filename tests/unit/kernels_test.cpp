@@ -25,7 +25,7 @@ namespace {
 WeightMatrix packed(const std::vector<float> &w, int N, int K, std::vector<float> &storage) {
     storage.resize(packed_f32_floats(N, K));
     pack_f32_panels(w.data(), N, K, storage.data());
-    WeightMatrix m{w.data(), 0, N, K};
+    WeightMatrix m{w.data(), WeightType::kF32, N, K};
     m.packed = storage.data();
     return m;
 }
@@ -45,7 +45,8 @@ TEST(Gemm, MatchesDoubleReferenceOnAwkwardShapes) {
         std::vector<float> y(size_t(M) * N), y_plain(size_t(M) * N), panels;
         Exec ex{pool};
         matmul(y.data(), x.data(), packed(w, N, K, panels), b.data(), M, ex);
-        matmul(y_plain.data(), x.data(), WeightMatrix{w.data(), 0, N, K}, b.data(), M, ex);
+        matmul(y_plain.data(), x.data(), WeightMatrix{w.data(), WeightType::kF32, N, K}, b.data(),
+               M, ex);
         for (int m = 0; m < M; ++m)
             for (int n = 0; n < N; ++n) {
                 double r = b[n];
@@ -298,7 +299,7 @@ TEST(Gemm, Bf16MatmulIsBitwiseIdenticalForAnyThreadCount) {
     std::vector<uint16_t> w(wf.size()), panels(packed_bf16_halves(N, K));
     for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
     pack_bf16_panels(w.data(), N, K, panels.data());
-    WeightMatrix wm{nullptr, 30, N, K};
+    WeightMatrix wm{nullptr, WeightType::kBF16, N, K};
     wm.packed_q = panels.data();
     std::vector<uint8_t> act(activation_scratch_bytes(M, K));
     std::vector<float> ref(size_t(M) * N), y(ref.size());
@@ -374,8 +375,8 @@ TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
                 dequantize_row_q4_0(q4.data() + size_t(n) * K / 32, wd.data() + size_t(n) * K, K);
         }
         std::vector<float> g(size_t(M) * N), v(size_t(M) * N);
-        quant_detail::qgemm_tile_generic(g.data(), a, w, uint32_t(type), bias.data(), M, N, 0, N);
-        quant_detail::qgemm_tile_avx2(v.data(), a, w, uint32_t(type), bias.data(), M, N, 0, N);
+        quant_detail::qgemm_tile_generic(g.data(), a, w, WeightType(type), bias.data(), M, N, 0, N);
+        quant_detail::qgemm_tile_avx2(v.data(), a, w, WeightType(type), bias.data(), M, N, 0, N);
         for (int m = 0; m < M; ++m)
             for (int n = 0; n < N; ++n) {
                 double r = bias[n];
@@ -411,7 +412,7 @@ TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
     const int M = 19, N = 70, K = 128;
     auto x = randn(size_t(M) * K, 25), wf = randn(size_t(N) * K, 26);
     auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
-    WeightMatrix w{q4.data(), 2, N, K};
+    WeightMatrix w{q4.data(), WeightType::kQ4_0, N, K};
     std::vector<uint8_t> act(activation_scratch_bytes(M, K));
     std::vector<float> ref(size_t(M) * N), y(ref.size());
     for (int t = 1; t <= 3; ++t) {
@@ -444,8 +445,10 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
         repack_q8_0_panels(q8.data(), N, K, panels.data());
         repack_q4_0_panels(q4.data(), N, K, panels4.data());
         std::vector<float> g(size_t(M) * N), g4(size_t(M) * N);
-        quant_detail::qgemm_tile_generic(g.data(), a, q8.data(), 8, bias.data(), M, N, 0, N);
-        quant_detail::qgemm_tile_generic(g4.data(), a, q4.data(), 2, bias.data(), M, N, 0, N);
+        quant_detail::qgemm_tile_generic(g.data(), a, q8.data(), WeightType::kQ8_0, bias.data(), M,
+                                         N, 0, N);
+        quant_detail::qgemm_tile_generic(g4.data(), a, q4.data(), WeightType::kQ4_0, bias.data(), M,
+                                         N, 0, N);
         for (int wide = 0; wide < 2; ++wide) {
             if (!(wide ? avx512 : avx)) continue;
             const char *name = wide ? "avx512vnni" : "avxvnni";
