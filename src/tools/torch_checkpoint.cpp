@@ -517,8 +517,7 @@ Status TorchCheckpoint::parse(const uint8_t *bytes, size_t size, const std::stri
     BH07_TRY(up.run(&root));
     if (root->kind != Val::kDict) return bad(what, "the saved object is not a dict");
 
-    auto tensor = [&](const std::string &dict, const std::string &name, const Val &t,
-                      SafeTensor *out) -> Status {
+    auto tensor = [&](const std::string &name, const Val &t, SafeTensor *out) -> Status {
         const Val &s = *t.items[0];
         const int esize = dtype_bytes(s.dtype);
         if (esize == 0)
@@ -575,7 +574,6 @@ Status TorchCheckpoint::parse(const uint8_t *bytes, size_t size, const std::stri
             }
         }
         out->data = dst;
-        (void)dict;
         return Status::Ok();
     };
     auto collect = [&](const std::string &key, const Val &dict) -> Status {
@@ -588,7 +586,7 @@ Status TorchCheckpoint::parse(const uint8_t *bytes, size_t size, const std::stri
                 continue;
             }
             SafeTensor t;
-            BH07_TRY(tensor(key, kv.first->s, *kv.second, &t));
+            BH07_TRY(tensor(kv.first->s, *kv.second, &t));
             if (!tensors.emplace(kv.first->s, t).second)
                 return bad(what, "a tensor name saved twice");
         }
