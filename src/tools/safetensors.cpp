@@ -95,7 +95,7 @@ Status SafetensorsFile::parse(const uint8_t *bytes, size_t size, const std::stri
 void safetensor_to_f32(const SafeTensor &t, float *out) {
     const size_t n = size_t(t.n_elems);
     if (t.dtype == "F32") {
-        std::memcpy(out, t.data, n * 4);
+        if (n) std::memcpy(out, t.data, n * 4);  // an empty tensor may come with null pointers
         return;
     }
     const bool bf = t.dtype == "BF16";
