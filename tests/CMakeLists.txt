@@ -140,10 +140,14 @@ add_executable(bh07_unit_tests
   unit/embodiment_test.cpp
   unit/chunker_test.cpp
   unit/torch_checkpoint_test.cpp
+  unit/tokenizer_json_test.cpp
   ../src/tools/presets.cpp
+  ../src/tools/tokenizer_json.cpp
   ../src/tools/torch_checkpoint.cpp
   ../src/tools/safetensors.cpp ../src/tools/mapped_file.cpp)
 target_link_libraries(bh07_unit_tests PRIVATE bh07_objects bh07_json GTest::gtest_main)
+target_compile_definitions(bh07_unit_tests
+  PRIVATE BH07_FIXTURES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})
 gtest_discover_tests(bh07_unit_tests
   PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"

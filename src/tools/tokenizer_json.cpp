@@ -114,10 +114,12 @@ Status tokenizer_from_json(const json::Value &tj, TokenizerData *out) {
             const json::Value *special = a.get("special");
             const bool is_special = special && special->type == json::Value::kBool && special->b;
             // An added token that is also the vocabulary's entry for the same text stays that one.
-            size_t i = size_t(id->num);
-            if (id->num >= 0 && i < d.tokens.size() && d.types[i] == kTokenNormal &&
-                d.tokens[i] == content->str)
-                continue;
+            // The id is bounded before it is cast: a double past size_t's range is undefined.
+            const double n = id->num;
+            if (n >= 0 && n < double(d.tokens.size()) && n == double(size_t(n))) {
+                const size_t i = size_t(n);
+                if (d.types[i] == kTokenNormal && d.tokens[i] == content->str) continue;
+            }
             BH07_TRY(set_token(&d, id->num, content->str,
                                is_special ? kTokenControl : kTokenUserDefined));
         }
