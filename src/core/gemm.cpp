@@ -88,18 +88,29 @@ namespace {
 struct Chosen {
     gemm_detail::PanelFn f32_panel;
     decltype(&gemm_detail::panel_half_avx2) half_panel;
+    int f32_panels;  // panels per task of the two above (gemm.h, PanelFn)
     decltype(&quantize_activation_row) quantize;
     decltype(&quant_detail::qgemm_tile_generic) tile;
     bool wide_vnni;  // 512-bit vpdpbusd (else 256-bit)
 };
 const Chosen &chosen();
 
+// Runs fn(first panel, panel count) over the panels of N columns, chosen().f32_panels per task.
+// Each output is computed whole by one task, so the grouping does not change any value.
+template <class F>
+void over_panel_groups(ThreadPool &pool, int N, F &&fn) {
+    const int panels = n_tiles(N), per = chosen().f32_panels;
+    pool.parallel_for((panels + per - 1) / per,
+                      [&](int t, int) { fn(t * per, std::min(per, panels - t * per)); });
+}
+
 void f32_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                  Exec &ex) {
     const int N = w.rows, K = w.cols;
     if (w.packed) {
         gemm_detail::PanelFn fn = chosen().f32_panel;
-        ex.pool.parallel_for(n_tiles(N), [&](int p, int) { fn(y, x, w.packed, bias, M, N, K, p); });
+        over_panel_groups(ex.pool, N,
+                          [&](int p, int np) { fn(y, x, w.packed, bias, M, N, K, p, np); });
         return;
     }
     const float *wf = w.f32();  // unpacked: plain loops, one column tile per task
@@ -122,7 +133,8 @@ void half_product(float *y, const float *x, const WeightMatrix &w, const float *
     const auto *panels = static_cast<const uint16_t *>(w.packed_q);
     const bool bf16 = w.type == WeightType::kBF16;
     const auto fn = chosen().half_panel;
-    ex.pool.parallel_for(n_tiles(N), [&](int p, int) { fn(y, x, panels, bf16, bias, M, N, K, p); });
+    over_panel_groups(ex.pool, N,
+                      [&](int p, int np) { fn(y, x, panels, bf16, bias, M, N, K, p, np); });
 }
 
 // Runs fn(panel, m0, rows) over every panel of 16 columns and every chunk of rows. A chunk's
@@ -253,6 +265,7 @@ const Table &table() {
                         : avx2 ? gemm_detail::panel_avx2
                                : gemm_detail::panel_generic;
         r.k.half_panel = avx512 ? gemm_detail::panel_half_avx512 : gemm_detail::panel_half_avx2;
+        r.k.f32_panels = avx512 ? 2 : 1;
         r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
         r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
         r.k.wide_vnni = int8_path() == Int8Path::kAvx512Vnni;

@@ -81,23 +81,26 @@ size_t activation_scratch_bytes(int max_rows, int max_cols);
 void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex);
 
 namespace gemm_detail {
-// Computes the 16 columns of packed panel p of y for all M rows.
+// Computes the columns of packed panels p .. p + np - 1 of y (16 each) for all M rows. A task
+// takes as many panels as its kernel holds in registers (Chosen::f32_panels in gemm.cpp: 2 for
+// AVX-512, 1 otherwise); the kernels that hold one loop over the rest.
 using PanelFn = void (*)(float *y, const float *x, const float *packed, const float *bias, int M,
-                         int N, int K, int p);
+                         int N, int K, int p, int np);
 void panel_generic(float *y, const float *x, const float *packed, const float *bias, int M, int N,
-                   int K, int p);
+                   int K, int p, int np = 1);
 void panel_avx2(float *y, const float *x, const float *packed, const float *bias, int M, int N,
-                int K, int p);
+                int K, int p, int np = 1);
 // f16/bf16 panels (pack_half_panels) widened as they are loaded: the same products as panel_avx2
 // on the widened values, bit for bit (call only if the CPU has AVX2, FMA and F16C).
 void panel_half_avx2(float *y, const float *x, const uint16_t *packed, bool bf16, const float *bias,
-                     int M, int N, int K, int p);
-// The same two with one zmm per panel row (gemm_avx512.cpp; call only if use_avx512()): the
-// same bits as the AVX2 ones (each output the same FMA chain in k order), twice the width.
+                     int M, int N, int K, int p, int np = 1);
+// The same two with one zmm per panel row, two panels at a time and all of k per block
+// (gemm_avx512.cpp; call only if use_avx512(); np 1 or 2): the same bits as the AVX2 ones (each
+// output the same FMA chain in k order).
 void panel_avx512(float *y, const float *x, const float *packed, const float *bias, int M, int N,
-                  int K, int p);
+                  int K, int p, int np = 1);
 void panel_half_avx512(float *y, const float *x, const uint16_t *packed, bool bf16,
-                       const float *bias, int M, int N, int K, int p);
+                       const float *bias, int M, int N, int K, int p, int np = 1);
 // bf16 (gemm_bf16.cpp; call only if use_avx512_bf16()): x as ceil(K/2) bf16 pairs per row.
 void convert_row_bf16(const float *x, int K, uint16_t *out);
 void panel_avx512bf16(float *y, const uint16_t *x, const uint16_t *packed, const float *bias, int M,

@@ -12,11 +12,11 @@ namespace bh07 {
 #if !defined(BH07_HAVE_AVX2_TU)
 // The portable kernel computes the same thing (the kernel tests compare the two everywhere).
 void gemm_detail::panel_avx2(float *y, const float *x, const float *packed, const float *bias,
-                             int M, int N, int K, int p) {
-    panel_generic(y, x, packed, bias, M, N, K, p);
+                             int M, int N, int K, int p, int np) {
+    panel_generic(y, x, packed, bias, M, N, K, p, np);
 }
 void gemm_detail::panel_half_avx2(float *, const float *, const uint16_t *, bool, const float *,
-                                  int, int, int, int) {
+                                  int, int, int, int, int) {
     std::abort();
 }
 #endif
@@ -34,11 +34,11 @@ void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBloc
 
 #if !defined(BH07_HAVE_AVX512_TU)
 void gemm_detail::panel_avx512(float *, const float *, const float *, const float *, int, int, int,
-                               int) {
+                               int, int) {
     std::abort();
 }
 void gemm_detail::panel_half_avx512(float *, const float *, const uint16_t *, bool, const float *,
-                                    int, int, int, int) {
+                                    int, int, int, int, int) {
     std::abort();
 }
 void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ8 *,

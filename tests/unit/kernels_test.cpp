@@ -99,26 +99,33 @@ TEST(Gemm, HalfPanelsGiveTheF32ProductOfTheWidenedWeights) {
     }
 }
 
-// The AVX-512 f32 kernel (one zmm per panel row, 12-row blocks) against the AVX2 one: the same FMA
-// chain per output, so the same bits, at every remainder of rows (1 .. 2 blocks + 11), columns
-// (a partial panel) and depth, with and without a bias; f32, f16 and bf16 panels alike.
+// The AVX-512 f32 kernel (one zmm per panel row, 14-row blocks of two panels) against the AVX2
+// one: the same FMA chain per output, so the same bits, at every remainder of rows (1 .. 3 blocks
+// + 1), columns (a partial panel, an odd panel left alone) and depth, with and without a bias;
+// f32, f16 and bf16 panels.
 TEST(Gemm, Avx512PathGivesTheAvx2PathsBits) {
     if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
-    for (int N : {1, 16, 37}) {
+    // Panels p .. p + 1 per call where there are two, as the table runs them.
+    auto each_pair = [](int N, auto &&fn) {
+        const int panels = (N + 15) / 16;
+        for (int p = 0; p < panels; p += 2) fn(p, std::min(2, panels - p));
+    };
+    for (int N : {1, 16, 37, 48}) {
         for (int K : {1, 7, 64, 131}) {
             auto w = randn(size_t(N) * K, 90 + N + K), bias = randn(size_t(N), 91);
             std::vector<float> panels;
             WeightMatrix pm = packed(w, N, K, panels);
             std::vector<uint16_t> h(w.size()), hp(packed_half_count(N, K));
-            for (int M = 1; M <= 35; ++M) {
+            for (int M = 1; M <= 43; ++M) {
                 auto x = randn(size_t(M) * K, 92 + M);
                 for (const float *b : {static_cast<const float *>(nullptr),
                                        static_cast<const float *>(bias.data())}) {
                     std::vector<float> a(size_t(M) * N, -1.0f), c(size_t(M) * N, -2.0f);
-                    for (int p = 0; p < (N + 15) / 16; ++p) {
+                    for (int p = 0; p < (N + 15) / 16; ++p)
                         gemm_detail::panel_avx2(a.data(), x.data(), pm.packed, b, M, N, K, p);
-                        gemm_detail::panel_avx512(c.data(), x.data(), pm.packed, b, M, N, K, p);
-                    }
+                    each_pair(N, [&](int p, int np) {
+                        gemm_detail::panel_avx512(c.data(), x.data(), pm.packed, b, M, N, K, p, np);
+                    });
                     ASSERT_EQ(std::memcmp(a.data(), c.data(), a.size() * 4), 0)
                         << M << "x" << N << "x" << K << (b ? " with bias" : "");
                 }
@@ -127,12 +134,13 @@ TEST(Gemm, Avx512PathGivesTheAvx2PathsBits) {
                         h[i] = bf16 ? f32_to_bf16(w[i]) : f32_to_f16(w[i]);
                     pack_half_panels(h.data(), N, K, hp.data());
                     std::vector<float> a(size_t(M) * N), c(size_t(M) * N);
-                    for (int p = 0; p < (N + 15) / 16; ++p) {
+                    for (int p = 0; p < (N + 15) / 16; ++p)
                         gemm_detail::panel_half_avx2(a.data(), x.data(), hp.data(), bf16,
                                                      bias.data(), M, N, K, p);
+                    each_pair(N, [&](int p, int np) {
                         gemm_detail::panel_half_avx512(c.data(), x.data(), hp.data(), bf16,
-                                                       bias.data(), M, N, K, p);
-                    }
+                                                       bias.data(), M, N, K, p, np);
+                    });
                     ASSERT_EQ(std::memcmp(a.data(), c.data(), a.size() * 4), 0)
                         << M << "x" << N << "x" << K << (bf16 ? " bf16" : " f16");
                 }
@@ -142,19 +150,21 @@ TEST(Gemm, Avx512PathGivesTheAvx2PathsBits) {
 }
 
 TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
-    const int M = 29, N = 100, K = 77;
-    auto x = randn(size_t(M) * K, 6), w = randn(size_t(N) * K, 7);
-    std::vector<float> ref(size_t(M) * N), panels;
-    WeightMatrix pm = packed(w, N, K, panels);
-    ThreadPool one(1);
-    Exec ex1{one};
-    matmul(ref.data(), x.data(), pm, nullptr, M, ex1);
-    for (int t = 2; t <= 4; ++t) {
-        ThreadPool pool(t);
-        Exec ex{pool};
-        std::vector<float> y(ref.size());
-        matmul(y.data(), x.data(), pm, nullptr, M, ex);
-        EXPECT_EQ(std::memcmp(y.data(), ref.data(), y.size() * 4), 0) << t << " threads";
+    for (int K : {77, 450}) {
+        const int M = 29, N = 100;
+        auto x = randn(size_t(M) * K, 6), w = randn(size_t(N) * K, 7);
+        std::vector<float> ref(size_t(M) * N), panels;
+        WeightMatrix pm = packed(w, N, K, panels);
+        ThreadPool one(1);
+        Exec ex1{one};
+        matmul(ref.data(), x.data(), pm, nullptr, M, ex1);
+        for (int t = 2; t <= 4; ++t) {
+            ThreadPool pool(t);
+            Exec ex{pool};
+            std::vector<float> y(ref.size());
+            matmul(y.data(), x.data(), pm, nullptr, M, ex);
+            EXPECT_EQ(std::memcmp(y.data(), ref.data(), y.size() * 4), 0) << t << " threads";
+        }
     }
 }
 
