@@ -16,7 +16,7 @@ enum class KernelPath { kGeneric, kAvx2 };
 enum class Int8Path {
     kTile,        // block dot products on the ggml layout (portable, or AVX2 maddubs)
     kAvxVnni,     // 256-bit vpdpbusd, 3 rows x 16 columns
-    kAvx512Vnni,  // 512-bit vpdpbusd, up to 12 rows x 16 columns
+    kAvx512Vnni,  // 512-bit vpdpbusd, 6 rows x 32 columns (ActGroups)
 };
 
 KernelPath kernel_path();

@@ -22,7 +22,9 @@ size_t activation_scratch_bytes(int max_rows, int max_cols) {
     ActRows a;
     a.K = max_cols / kQBlock * kQBlock;
     const size_t bf16_row = size_t(max_cols + 1) / 2 * 4;
-    return size_t(max_rows) * std::max(a.row_bytes(), bf16_row);
+    // ActGroups' rows are ActRows' bytes, rounded up to whole groups.
+    const size_t rows = size_t(ActGroups::groups(max_rows)) * ActGroups::kRows;
+    return rows * std::max(a.row_bytes(), bf16_row);
 }
 
 size_t packed_half_count(int N, int K) {
@@ -91,7 +93,6 @@ struct Chosen {
     int f32_panels;  // panels per task of the two above (gemm.h, PanelFn)
     decltype(&quantize_activation_row) quantize;
     decltype(&quant_detail::qgemm_tile_generic) tile;
-    bool wide_vnni;  // 512-bit vpdpbusd (else 256-bit)
 };
 const Chosen &chosen();
 
@@ -137,7 +138,8 @@ void half_product(float *y, const float *x, const WeightMatrix &w, const float *
                       [&](int p, int np) { fn(y, x, panels, bf16, bias, M, N, K, p, np); });
 }
 
-// Runs fn(panel, m0, rows) over every panel of 16 columns and every chunk of rows. A chunk's
+// Runs fn(panel, panels, m0, rows) over every group of `per` panels of 16 columns (the last may
+// have fewer) and every chunk of rows (whole 12-row blocks, so whole ActGroups too). A chunk's
 // converted activations (row_bytes each) stay in L2 while every panel passes over them, rather
 // than all M rows streaming from L3 once per panel; each panel's weights are then read once per
 // chunk. 512 KiB is half a typical 1-2 MiB L2, the rest left for the panel being read (larger
@@ -145,35 +147,32 @@ void half_product(float *y, const float *x, const WeightMatrix &w, const float *
 // machine's noise). A row's result does not depend on the rows it is grouped with, so neither the
 // chunking nor the threads change any output.
 template <class F>
-void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, F &&fn) {
+void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, int per, F &&fn) {
     constexpr size_t kChunkBytes = 512 << 10;
-    const int panels = n_tiles(N);
+    static_assert(12 % ActGroups::kRows == 0, "chunks start at a group");
+    const int panels = n_tiles(N), groups = (panels + per - 1) / per;
     const int chunk = std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
     const int chunks = (M + chunk - 1) / chunk;
-    pool.parallel_for(chunks * panels, [&](int t, int) {
-        const int m0 = t / panels * chunk;
-        fn(t % panels, m0, std::min(chunk, M - m0));
+    pool.parallel_for(chunks * groups, [&](int t, int) {
+        const int m0 = t / groups * chunk, p = t % groups * per;
+        fn(p, std::min(per, panels - p), m0, std::min(chunk, M - m0));
     });
 }
 
-// q8_0/q4_0 panels repacked at load, by the VNNI kernels.
+// q8_0/q4_0 panels repacked at load, by the 256-bit VNNI kernel.
 void vnni_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
                   Exec &ex) {
     const int N = w.rows;
-    const bool wide = chosen().wide_vnni;
-    over_row_chunks(ex.pool, M, N, xq.row_bytes(), [&](int p, int m0, int rows) {
+    over_row_chunks(ex.pool, M, N, xq.row_bytes(), 1, [&](int p, int, int m0, int rows) {
         ActRows part = xq;
         part.base += size_t(m0) * xq.row_bytes();
         float *yc = y + size_t(m0) * N;
-        if (w.type == WeightType::kQ8_0) {
-            const auto *q8 = static_cast<const PanelBlockQ8 *>(w.packed_q);
-            wide ? quant_detail::qgemm_panel_avx512vnni(yc, part, q8, bias, rows, N, p)
-                 : quant_detail::qgemm_panel_avxvnni(yc, part, q8, bias, rows, N, p);
-        } else {
-            const auto *q4 = static_cast<const PanelBlockQ4 *>(w.packed_q);
-            wide ? quant_detail::qgemm_panel_avx512vnni(yc, part, q4, bias, rows, N, p)
-                 : quant_detail::qgemm_panel_avxvnni(yc, part, q4, bias, rows, N, p);
-        }
+        if (w.type == WeightType::kQ8_0)
+            quant_detail::qgemm_panel_avxvnni(
+                yc, part, static_cast<const PanelBlockQ8 *>(w.packed_q), bias, rows, N, p);
+        else
+            quant_detail::qgemm_panel_avxvnni(
+                yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p);
     });
 }
 
@@ -187,7 +186,7 @@ void bf16_product(float *y, const float *x, const WeightMatrix &w, const float *
         gemm_detail::convert_row_bf16(x + size_t(m) * K, K, xb + size_t(m) * K2 * 2);
     });
     const auto *panels = static_cast<const uint16_t *>(w.packed_q);
-    over_row_chunks(ex.pool, M, N, size_t(K2) * 4, [&](int p, int m0, int rows) {
+    over_row_chunks(ex.pool, M, N, size_t(K2) * 4, 1, [&](int p, int, int m0, int rows) {
         gemm_detail::panel_avx512bf16(y + size_t(m0) * N, xb + size_t(m0) * K2 * 2, panels, bias,
                                       rows, N, K, p);
     });
@@ -202,7 +201,7 @@ ActRows quantize_rows(const float *x, int M, int K, Exec &ex) {
     const auto quantize = chosen().quantize;
     ex.pool.parallel_for(M, [&](int m, int) {
         quantize(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
-                 const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)));
+                 const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)), 1, kQBlock);
     });
     return xq;
 }
@@ -223,6 +222,32 @@ void int8_vnni_product(float *y, const float *x, const WeightMatrix &w, const fl
                        Exec &ex) {
     if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
     vnni_product(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
+}
+
+// The same panels by the AVX-512 VNNI kernel, x quantised into ActGroups (rows past M zero).
+void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                          Exec &ex) {
+    if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
+    const int N = w.rows, K = w.cols, R = ActGroups::kRows;
+    ActGroups xg;
+    xg.base = ex.act_q;
+    xg.K = K;
+    const auto quantize = chosen().quantize;
+    ex.pool.parallel_for(ActGroups::groups(M) * R, [&](int m, int) {
+        quantize_group_row(xg, m, m < M ? x + size_t(m) * K : nullptr, quantize);
+    });
+    over_row_chunks(
+        ex.pool, M, N, K / kQBlock * (8 + kQBlock), 2, [&](int p, int np, int m0, int rows) {
+            ActGroups part = xg;
+            part.base = const_cast<uint8_t *>(xg.block(m0 / R, 0));
+            float *yc = y + size_t(m0) * N;
+            if (w.type == WeightType::kQ8_0)
+                quant_detail::qgemm_panel_avx512vnni(
+                    yc, part, static_cast<const PanelBlockQ8 *>(w.packed_q), bias, rows, N, p, np);
+            else
+                quant_detail::qgemm_panel_avx512vnni(
+                    yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p, np);
+        });
 }
 
 size_t q8_panel_bytes(int N, int K) {
@@ -268,7 +293,8 @@ const Table &table() {
         r.k.f32_panels = avx512 ? 2 : 1;
         r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
         r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
-        r.k.wide_vnni = int8_path() == Int8Path::kAvx512Vnni;
+        const auto int8_panels =
+            int8_path() == Int8Path::kAvx512Vnni ? int8_vnni512_product : int8_vnni_product;
         r.attention_width = avx512 ? 16 : avx2 ? 8 : 1;
         r.f32 = {"f32", false, nullptr, nullptr, true, false, f32_product};
         // f16/bf16: 16-bit panels where a kernel reads them (AVX2), else widened to f32.
@@ -281,12 +307,12 @@ const Table &table() {
                                         false,  false, half_product}
                         : WeightKernels{"bf16", false, nullptr, nullptr, true, false, f32_product};
         r.q8_0 =
-            vnni ? WeightKernels{"q8_0", true, q8_panel_bytes,   make_q8_panels,
-                                 false,  true, int8_vnni_product}
+            vnni ? WeightKernels{"q8_0", true, q8_panel_bytes, make_q8_panels,
+                                 false,  true, int8_panels}
                  : WeightKernels{"q8_0", true, nullptr, nullptr, false, true, int8_tile_product};
         r.q4_0 =
-            vnni ? WeightKernels{"q4_0", true, q4_panel_bytes,   make_q4_panels,
-                                 false,  true, int8_vnni_product}
+            vnni ? WeightKernels{"q4_0", true, q4_panel_bytes, make_q4_panels,
+                                 false,  true, int8_panels}
                  : WeightKernels{"q4_0", true, nullptr, nullptr, false, true, int8_tile_product};
         return r;
     }();

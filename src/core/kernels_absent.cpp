@@ -41,12 +41,12 @@ void gemm_detail::panel_half_avx512(float *, const float *, const uint16_t *, bo
                                     int, int, int, int, int) {
     std::abort();
 }
-void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ8 *,
-                                          const float *, int, int, int) {
+void quant_detail::qgemm_panel_avx512vnni(float *, const ActGroups &, const PanelBlockQ8 *,
+                                          const float *, int, int, int, int) {
     std::abort();
 }
-void quant_detail::qgemm_panel_avx512vnni(float *, const ActRows &, const PanelBlockQ4 *,
-                                          const float *, int, int, int) {
+void quant_detail::qgemm_panel_avx512vnni(float *, const ActGroups &, const PanelBlockQ4 *,
+                                          const float *, int, int, int, int) {
     std::abort();
 }
 void attention_detail::scores_avx512(float *, const float *, const float *, size_t, const int32_t *,

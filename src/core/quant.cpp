@@ -107,19 +107,35 @@ void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n) {
     }
 }
 
-void quantize_activation_row(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q) {
+void quantize_activation_row(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q,
+                             int step, int q_step) {
     for (int b = 0; b < K / kQBlock; ++b) {
         const float *xb = x + b * kQBlock;
         float amax = 0.0f;
         for (int i = 0; i < kQBlock; ++i) amax = std::fmax(amax, std::fabs(xb[i]));
-        d[b] = amax / 127.0f;
+        d[size_t(b) * step] = amax / 127.0f;
         const float id = amax != 0.0f ? 127.0f / amax : 0.0f;
+        int8_t *qb = q + size_t(b) * q_step;
         int32_t sum = 0;
         for (int i = 0; i < kQBlock; ++i) {
-            q[b * kQBlock + i] = int8_t(std::lrintf(xb[i] * id));
-            sum += q[b * kQBlock + i];
+            qb[i] = int8_t(std::lrintf(xb[i] * id));
+            sum += qb[i];
         }
-        neg_sums[b] = -sum;
+        neg_sums[size_t(b) * step] = -sum;
+    }
+}
+
+void quantize_group_row(const ActGroups &x, int m, const float *x_row, QuantizeRowFn quantize) {
+    constexpr int R = ActGroups::kRows, step = int(ActGroups::kBlockBytes / 4);
+    uint8_t *g = const_cast<uint8_t *>(x.block(m / R, 0));
+    float *d = reinterpret_cast<float *>(g) + m % R;
+    int32_t *s = reinterpret_cast<int32_t *>(g + 4 * R) + m % R;
+    int8_t *q = reinterpret_cast<int8_t *>(g + 8 * R) + (m % R) * kQBlock;
+    if (x_row) return quantize(x_row, x.K, d, s, q, step, int(ActGroups::kBlockBytes));
+    for (size_t b = 0; b < x.blocks(); ++b) {
+        d[b * step] = 0.0f;
+        s[b * step] = 0;
+        std::memset(q + b * ActGroups::kBlockBytes, 0, kQBlock);
     }
 }
 

@@ -56,11 +56,36 @@ struct ActRows {
         return reinterpret_cast<const int8_t *>(base + size_t(m) * row_bytes() + blocks() * 8);
     }
 };
-void quantize_activation_row(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q);
+// Block b's scale and negated sum go to d[b * step] and neg_sums[b * step], its 32 values to
+// q + b * q_step: ActRows' layout with the defaults, ActGroups' with its steps.
+void quantize_activation_row(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q,
+                             int step = 1, int q_step = kQBlock);
 namespace quant_detail {
 // The same, bytes identical, with AVX2 (call only if the CPU has it).
-void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q);
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q,
+                                  int step = 1, int q_step = kQBlock);
 }  // namespace quant_detail
+
+// The same quantised activations for the AVX-512 VNNI kernel, rows in groups of kRows: a group's
+// block b holds d[kRows] (f32), neg_sums[kRows] (int32), then q[kRows][32], so every operand of a
+// block is one pointer plus a constant (with ActRows' per-row pointers, 6 rows need 18 address
+// registers). Rows past M in the last group are zero (their results are computed, not stored).
+struct ActGroups {
+    static constexpr int kRows = 6;
+    static constexpr size_t kBlockBytes = kRows * (8 + kQBlock);
+    uint8_t *base = nullptr;
+    int K = 0;
+    size_t blocks() const { return size_t(K / kQBlock); }
+    size_t group_bytes() const { return blocks() * kBlockBytes; }
+    static int groups(int M) { return (M + kRows - 1) / kRows; }
+    const uint8_t *block(int g, size_t b) const {
+        return base + size_t(g) * group_bytes() + b * kBlockBytes;
+    }
+};
+// Row m of x's groups from the row x_row (K values), or zeros where x_row is nullptr (rows past
+// M), with one of the row quantisers above (the same bytes as ActRows would hold).
+using QuantizeRowFn = void (*)(const float *, int, float *, int32_t *, int8_t *, int, int);
+void quantize_group_row(const ActGroups &x, int m, const float *x_row, QuantizeRowFn quantize);
 
 // Weights repacked at load for the VNNI kernels (256- and 512-bit read the same panels). vpdpbusd
 // multiplies unsigned by signed bytes: the weights are made the unsigned operand and the
@@ -107,10 +132,11 @@ void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ8 *w, cons
                          int M, int N, int p);
 void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
                          int M, int N, int p);
-void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias,
-                            int M, int N, int p);
-void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
-                            int M, int N, int p);
+// Panels p .. p + np - 1 (np 1 or 2), M rows, from activations in groups (x.base at group 0).
+void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ8 *w, const float *bias,
+                            int M, int N, int p, int np = 1);
+void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w, const float *bias,
+                            int M, int N, int p, int np = 1);
 }  // namespace quant_detail
 
 }  // namespace bh07

@@ -120,7 +120,8 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
 
 // The same arithmetic as quantize_activation_row (amax / 127, x * (127 / amax) rounded to nearest
 // even), 32 values at a time, so both give identical bytes.
-void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q) {
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_sums, int8_t *q,
+                                  int step, int q_step) {
     const __m256 sign = _mm256_set1_ps(-0.0f);
     for (int b = 0; b < K / kQBlock; ++b) {
         const float *xb = x + b * kQBlock;
@@ -133,7 +134,7 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_
         h = _mm_max_ps(h, _mm_movehl_ps(h, h));
         h = _mm_max_ss(h, _mm_movehdup_ps(h));
         const float amax = _mm_cvtss_f32(h);
-        d[b] = amax / 127.0f;
+        d[size_t(b) * step] = amax / 127.0f;
         const __m256 id = _mm256_set1_ps(amax != 0.0f ? 127.0f / amax : 0.0f);
         __m256i n[4];
         for (int i = 0; i < 4; ++i) n[i] = _mm256_cvtps_epi32(_mm256_mul_ps(v[i], id));
@@ -141,13 +142,13 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_
         const __m256i w01 = _mm256_packs_epi32(n[0], n[1]), w23 = _mm256_packs_epi32(n[2], n[3]);
         const __m256i bytes = _mm256_permutevar8x32_epi32(
             _mm256_packs_epi16(w01, w23), _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
-        _mm256_storeu_si256(reinterpret_cast<__m256i *>(q + b * kQBlock), bytes);
+        _mm256_storeu_si256(reinterpret_cast<__m256i *>(q + size_t(b) * q_step), bytes);
         const __m256i s =
             _mm256_add_epi32(_mm256_add_epi32(n[0], n[1]), _mm256_add_epi32(n[2], n[3]));
         __m128i t = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256(s, 1));
         t = _mm_add_epi32(t, _mm_shuffle_epi32(t, 0x4e));
         t = _mm_add_epi32(t, _mm_shuffle_epi32(t, 0xb1));
-        neg_sums[b] = -_mm_cvtsi128_si32(t);
+        neg_sums[size_t(b) * step] = -_mm_cvtsi128_si32(t);
     }
 }
 
@@ -162,8 +163,9 @@ void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type,
 }  // namespace bh07::quant_detail
 #else
 namespace bh07::quant_detail {
-void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q) {
-    quantize_activation_row(x, K, d, sums, q);
+void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums, int8_t *q,
+                                  int step, int q_step) {
+    quantize_activation_row(x, K, d, sums, q, step, q_step);
 }
 void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
                      int M, int N, int n0, int n1) {

@@ -2,13 +2,18 @@
 // (PanelBlockQ8/Q4: the same panels as the 256-bit AVX-VNNI kernels). Compiled with
 // -mavx512f -mavx512bw -mavx512vl -mavx512vnni (this file only); called only when the CPU has them.
 //
-// Why it is faster than the 256-bit form: one zmm holds a whole 16-column group of 4 k, so each
-// row's 4 activation bytes feed one vpdpbusd straight from memory (an embedded broadcast, no
-// shuffle), and 32 registers hold 12 rows of int32 and float accumulators. Per block of 32 k and
-// 12 rows that is 96 vpdpbusd against 8 weight loads and 36 float operations.
+// Shapes: x in ActGroups (6 rows per group, quant.h), panels [P][K / 32] blocks, y [M, N].
+// Register block: one group of 6 rows x 2 panels: 12 int32 block accumulators and 12 float
+// accumulators. One zmm holds a whole 16-column group of 4 k, so each row's 4 activation bytes
+// feed vpdpbusd straight from memory (an embedded broadcast), and per block of 32 k that is 96
+// vpdpbusd for 16 weight loads and 48 broadcasts. Every operand of a block is one pointer plus a
+// constant: the 12-row, one-panel block before this read ActRows through a pointer per row, more
+// than x86 has registers for, and reached 0.26-0.35 of the vpdpbusd ceiling on a Zen 5 EPYC at
+// M >= 64; this one 0.47-0.67. A last group of fewer rows runs as a block of that many.
 //
 // Numerics as in quant_vnni.cpp: exact int32 per block (accumulators start at -offset * block
-// sum), float across blocks in k order, so results never depend on threads.
+// sum), then f += float(acc) * (d_w * d_x) across blocks in k order, so results never depend on
+// threads or on how columns are grouped.
 #include <cstring>
 
 #include "core/quant.h"
@@ -20,7 +25,7 @@ namespace bh07::quant_detail {
 
 namespace {
 
-constexpr int kRows = 12;
+constexpr int kR = ActGroups::kRows;
 
 // The unsigned operand for k group g (k = 4g .. 4g + 3 of the block), all 16 columns.
 inline __m512i weights(const PanelBlockQ8 &pb, int g) {
@@ -31,69 +36,99 @@ inline __m512i weights(const PanelBlockQ4 &pb, int g) {
     return _mm512_and_si512(g < 4 ? r : _mm512_srli_epi16(r, 4), _mm512_set1_epi8(0x0f));
 }
 
-// MR rows starting at row m, the 16 columns of one panel.
-template <int MR, typename Block>
-void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bias, int N, int n0,
-          int ncols) {
-    const int nb = x.K / kQBlock;
-    __m512 f[MR];
-#pragma GCC unroll 12
-    for (int r = 0; r < MR; ++r) f[r] = _mm512_setzero_ps();
-    for (int b = 0; b < nb; ++b) {
-        const Block &pb = panel[b];
-        __m512i acc[MR];
-        for (int r = 0; r < MR; ++r)
-            acc[r] =
-                _mm512_slli_epi32(_mm512_set1_epi32(x.neg_sums(m + r)[b]), Block::kOffsetShift);
+// The first MR rows of one group (the rest, past M, are left out) x NP panels.
+template <int MR, int NP, typename Block>
+void group(float *y, const uint8_t *xg, size_t nb, const Block *const *panel, const float *bias,
+           int N, const int *n0, const __mmask16 *keep) {
+    __m512 f[MR][NP];
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 2
+        for (int q = 0; q < NP; ++q) f[r][q] = _mm512_setzero_ps();
+    for (size_t b = 0; b < nb; ++b, xg += ActGroups::kBlockBytes) {
+        const float *xd = reinterpret_cast<const float *>(xg);
+        const int32_t *xs = reinterpret_cast<const int32_t *>(xg + 4 * kR);
+        const uint8_t *xq = xg + 8 * kR;
+        __m512i acc[MR][NP];
+#pragma GCC unroll 6
+        for (int r = 0; r < MR; ++r) {
+            const __m512i start = _mm512_slli_epi32(_mm512_set1_epi32(xs[r]), Block::kOffsetShift);
+#pragma GCC unroll 2
+            for (int q = 0; q < NP; ++q) acc[r][q] = start;
+        }
 #pragma GCC unroll 8
         for (int g = 0; g < 8; ++g) {
-            const __m512i w = weights(pb, g);
-#pragma GCC unroll 12
+            __m512i w[NP];
+#pragma GCC unroll 2
+            for (int q = 0; q < NP; ++q) w[q] = weights(panel[q][b], g);
+#pragma GCC unroll 6
             for (int r = 0; r < MR; ++r) {
                 int32_t four;
-                std::memcpy(&four, x.q(m + r) + b * kQBlock + 4 * g, 4);
-                acc[r] = _mm512_dpbusd_epi32(acc[r], w, _mm512_set1_epi32(four));
+                std::memcpy(&four, xq + r * kQBlock + 4 * g, 4);
+                const __m512i a = _mm512_set1_epi32(four);
+#pragma GCC unroll 2
+                for (int q = 0; q < NP; ++q) acc[r][q] = _mm512_dpbusd_epi32(acc[r][q], w[q], a);
             }
         }
-        const __m512 dw = _mm512_loadu_ps(pb.d);
-#pragma GCC unroll 12
-        for (int r = 0; r < MR; ++r)
-            f[r] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(acc[r]),
-                                   _mm512_mul_ps(dw, _mm512_set1_ps(x.d(m + r)[b])), f[r]);
+        __m512 dw[NP];
+#pragma GCC unroll 2
+        for (int q = 0; q < NP; ++q) dw[q] = _mm512_loadu_ps(panel[q][b].d);
+#pragma GCC unroll 6
+        for (int r = 0; r < MR; ++r) {
+            const __m512 dx = _mm512_set1_ps(xd[r]);
+#pragma GCC unroll 2
+            for (int q = 0; q < NP; ++q)
+                f[r][q] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(acc[r][q]), _mm512_mul_ps(dw[q], dx),
+                                          f[r][q]);
+        }
     }
-    const __mmask16 keep = __mmask16((1u << ncols) - 1);
-    const __m512 bv = bias ? _mm512_maskz_loadu_ps(keep, bias + n0) : _mm512_setzero_ps();
-#pragma GCC unroll 12
-    for (int r = 0; r < MR; ++r)
-        _mm512_mask_storeu_ps(y + size_t(m + r) * N + n0, keep, _mm512_add_ps(f[r], bv));
+#pragma GCC unroll 2
+    for (int q = 0; q < NP; ++q) {
+        const __m512 bv = bias ? _mm512_maskz_loadu_ps(keep[q], bias + n0[q]) : _mm512_setzero_ps();
+        for (int r = 0; r < MR; ++r)
+            _mm512_mask_storeu_ps(y + size_t(r) * N + n0[q], keep[q], _mm512_add_ps(f[r][q], bv));
+    }
 }
 
-// The last M % 12 rows, as one block of that many.
-template <int MR, typename Block>
-void tail(int left, float *y, const ActRows &x, int m, const Block *panel, const float *bias, int N,
-          int n0, int ncols) {
-    if (left == MR) return rows<MR>(y, x, m, panel, bias, N, n0, ncols);
-    if constexpr (MR > 1) tail<MR - 1>(left, y, x, m, panel, bias, N, n0, ncols);
+// The last group's `rows` (1 .. kR) as a block of that many.
+template <int MR, int NP, typename Block>
+void last_group(int rows, float *y, const uint8_t *xg, size_t nb, const Block *const *panel,
+                const float *bias, int N, const int *n0, const __mmask16 *keep) {
+    if (rows == MR) return group<MR, NP>(y, xg, nb, panel, bias, N, n0, keep);
+    if constexpr (MR > 1) last_group<MR - 1, NP>(rows, y, xg, nb, panel, bias, N, n0, keep);
 }
 
 template <typename Block>
-void panel(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N, int p) {
-    const int nb = x.K / kQBlock, n0 = p * 16, ncols = N - n0 < 16 ? N - n0 : 16;
-    const Block *blocks = w + size_t(p) * nb;
-    int m = 0;
-    for (; m + kRows <= M; m += kRows) rows<kRows>(y, x, m, blocks, bias, N, n0, ncols);
-    if (m < M) tail<kRows - 1>(M - m, y, x, m, blocks, bias, N, n0, ncols);
+void panels(float *y, const ActGroups &x, const Block *w, const float *bias, int M, int N, int p,
+            int np) {
+    const size_t nb = x.blocks();
+    const Block *pan[2];
+    int n0[2];
+    __mmask16 keep[2];
+    for (int q = 0; q < np; ++q) {
+        pan[q] = w + size_t(p + q) * nb;
+        n0[q] = (p + q) * 16;
+        keep[q] = __mmask16((1u << (N - n0[q] < 16 ? N - n0[q] : 16)) - 1u);
+    }
+    for (int g = 0; g < ActGroups::groups(M); ++g) {
+        float *yg = y + size_t(g) * kR * N;
+        const int rows = M - g * kR < kR ? M - g * kR : kR;
+        if (np == 2)
+            last_group<kR, 2>(rows, yg, x.block(g, 0), nb, pan, bias, N, n0, keep);
+        else
+            last_group<kR, 1>(rows, yg, x.block(g, 0), nb, pan, bias, N, n0, keep);
+    }
 }
 
 }  // namespace
 
-void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias,
-                            int M, int N, int p) {
-    panel(y, x, w, bias, M, N, p);
+void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ8 *w, const float *bias,
+                            int M, int N, int p, int np) {
+    panels(y, x, w, bias, M, N, p, np);
 }
-void qgemm_panel_avx512vnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
-                            int M, int N, int p) {
-    panel(y, x, w, bias, M, N, p);
+void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w, const float *bias,
+                            int M, int N, int p, int np) {
+    panels(y, x, w, bias, M, N, p, np);
 }
 
 }  // namespace bh07::quant_detail

@@ -436,18 +436,27 @@ TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
 }
 
 TEST(Quant, VnniPanelsMatchThePortablePath) {
-    // Every VNNI kernel this CPU has, whatever BH07_KERNEL chose. Shapes cover each row-block
-    // remainder of the 12-row AVX-512 block and of the 3-row AVX-VNNI block, and a ragged panel.
+    // Every VNNI kernel this CPU has, whatever BH07_KERNEL chose. Shapes cover each row remainder
+    // of the 6-row AVX-512 group and of the 3-row AVX-VNNI block, a ragged panel, an odd panel
+    // left alone by the AVX-512 kernel's pairs (N = 37) and pairs of whole panels (N = 64). The
+    // AVX-512 kernel reads ActGroups, the same quantised bytes regrouped, and does the same
+    // arithmetic in the same order as the 256-bit one: where both run, their bits agree.
     const bool avx = cpu_has_avx_vnni(), avx512 = cpu_has_avx512_vnni();
     if (!avx && !avx512) GTEST_SKIP() << "no AVX-VNNI or AVX-512 VNNI on this CPU";
-    std::vector<std::tuple<int, int, int>> shapes{
-        {1, 16, 32}, {2, 37, 96}, {7, 45, 256}, {64, 33, 64}, {600, 16, 64}};
+    std::vector<std::tuple<int, int, int>> shapes{{1, 16, 32},  {2, 37, 96},   {7, 45, 256},
+                                                  {64, 33, 64}, {600, 16, 64}, {13, 64, 128}};
     for (int M = 3; M <= 25; ++M) shapes.emplace_back(M, 20, 64);
     for (auto [M, N, K] : shapes) {
         auto x = randn(size_t(M) * K, 31 + M), wf = randn(size_t(N) * K, 32),
              bias = randn(size_t(N), 33);
-        std::vector<uint8_t> act;
+        std::vector<uint8_t> act, grouped(activation_scratch_bytes(M, K), 0xAB);
         ActRows a = quantize_activations(x, M, K, act);
+        ActGroups ag;
+        ag.base = grouped.data();
+        ag.K = K;
+        for (int m = 0; m < ActGroups::groups(M) * ActGroups::kRows; ++m)
+            quantize_group_row(ag, m, m < M ? x.data() + size_t(m) * K : nullptr,
+                               quantize_activation_row);
         auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
         auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
         std::vector<PanelBlockQ8> panels(panel_q8_blocks(N, K));
@@ -459,16 +468,19 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
                                          N, 0, N);
         quant_detail::qgemm_tile_generic(g4.data(), a, q4.data(), WeightType::kQ4_0, bias.data(), M,
                                          N, 0, N);
+        std::vector<float> by_path[2][2];  // [wide][q4]
         for (int wide = 0; wide < 2; ++wide) {
             if (!(wide ? avx512 : avx)) continue;
             const char *name = wide ? "avx512vnni" : "avxvnni";
             std::vector<float> v(size_t(M) * N, NAN), v4(size_t(M) * N, NAN);
-            for (int p = 0; p < (N + 15) / 16; ++p) {
+            const int panels_n = (N + 15) / 16;
+            for (int p = 0; p < panels_n; p += wide ? 2 : 1) {
                 if (wide) {
-                    quant_detail::qgemm_panel_avx512vnni(v.data(), a, panels.data(), bias.data(), M,
-                                                         N, p);
-                    quant_detail::qgemm_panel_avx512vnni(v4.data(), a, panels4.data(), bias.data(),
-                                                         M, N, p);
+                    const int np = std::min(2, panels_n - p);
+                    quant_detail::qgemm_panel_avx512vnni(v.data(), ag, panels.data(), bias.data(),
+                                                         M, N, p, np);
+                    quant_detail::qgemm_panel_avx512vnni(v4.data(), ag, panels4.data(), bias.data(),
+                                                         M, N, p, np);
                 } else {
                     quant_detail::qgemm_panel_avxvnni(v.data(), a, panels.data(), bias.data(), M, N,
                                                       p);
@@ -482,6 +494,15 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
             for (size_t i = 0; i < g.size(); ++i)
                 ASSERT_NEAR(v[i], g[i], 1e-5 * (1 + std::fabs(g[i])))
                     << name << " q8 " << M << "x" << N << "x" << K << " at " << i;
+            by_path[wide][0] = v;
+            by_path[wide][1] = v4;
+        }
+        if (avx && avx512) {
+            for (int q4 = 0; q4 < 2; ++q4) {
+                ASSERT_EQ(std::memcmp(by_path[0][q4].data(), by_path[1][q4].data(), g.size() * 4),
+                          0)
+                    << (q4 ? "q4 " : "q8 ") << M << "x" << N << "x" << K;
+            }
         }
     }
 }
