@@ -224,7 +224,7 @@ void int8_vnni_product(float *y, const float *x, const WeightMatrix &w, const fl
     vnni_product(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
 }
 
-// The same panels by the AVX-512 VNNI kernel, x quantised into ActGroups (rows past M zero).
+// The same panels by the AVX-512 VNNI kernel, x quantised into ActGroups.
 void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                           Exec &ex) {
     if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
@@ -233,9 +233,8 @@ void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const
     xg.base = ex.act_q;
     xg.K = K;
     const auto quantize = chosen().quantize;
-    ex.pool.parallel_for(ActGroups::groups(M) * R, [&](int m, int) {
-        quantize_group_row(xg, m, m < M ? x + size_t(m) * K : nullptr, quantize);
-    });
+    ex.pool.parallel_for(
+        M, [&](int m, int) { quantize_group_row(xg, m, x + size_t(m) * K, quantize); });
     over_row_chunks(
         ex.pool, M, N, K / kQBlock * (8 + kQBlock), 2, [&](int p, int np, int m0, int rows) {
             ActGroups part = xg;

@@ -131,12 +131,7 @@ void quantize_group_row(const ActGroups &x, int m, const float *x_row, QuantizeR
     float *d = reinterpret_cast<float *>(g) + m % R;
     int32_t *s = reinterpret_cast<int32_t *>(g + 4 * R) + m % R;
     int8_t *q = reinterpret_cast<int8_t *>(g + 8 * R) + (m % R) * kQBlock;
-    if (x_row) return quantize(x_row, x.K, d, s, q, step, int(ActGroups::kBlockBytes));
-    for (size_t b = 0; b < x.blocks(); ++b) {
-        d[b * step] = 0.0f;
-        s[b * step] = 0;
-        std::memset(q + b * ActGroups::kBlockBytes, 0, kQBlock);
-    }
+    quantize(x_row, x.K, d, s, q, step, int(ActGroups::kBlockBytes));
 }
 
 size_t panel_q8_blocks(int N, int K) {

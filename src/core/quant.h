@@ -69,7 +69,7 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_
 // The same quantised activations for the AVX-512 VNNI kernel, rows in groups of kRows: a group's
 // block b holds d[kRows] (f32), neg_sums[kRows] (int32), then q[kRows][32], so every operand of a
 // block is one pointer plus a constant (with ActRows' per-row pointers, 6 rows need 18 address
-// registers). Rows past M in the last group are zero (their results are computed, not stored).
+// registers). The rows of a last group past M are never written or read.
 struct ActGroups {
     static constexpr int kRows = 6;
     static constexpr size_t kBlockBytes = kRows * (8 + kQBlock);
@@ -82,8 +82,8 @@ struct ActGroups {
         return base + size_t(g) * group_bytes() + b * kBlockBytes;
     }
 };
-// Row m of x's groups from the row x_row (K values), or zeros where x_row is nullptr (rows past
-// M), with one of the row quantisers above (the same bytes as ActRows would hold).
+// Row m of x's groups from the row x_row (K values), with one of the row quantisers above (the
+// same bytes as ActRows would hold).
 using QuantizeRowFn = void (*)(const float *, int, float *, int32_t *, int8_t *, int, int);
 void quantize_group_row(const ActGroups &x, int m, const float *x_row, QuantizeRowFn quantize);
 

@@ -7,9 +7,11 @@
 // accumulators. One zmm holds a whole 16-column group of 4 k, so each row's 4 activation bytes
 // feed vpdpbusd straight from memory (an embedded broadcast), and per block of 32 k that is 96
 // vpdpbusd for 16 weight loads and 48 broadcasts. Every operand of a block is one pointer plus a
-// constant: the 12-row, one-panel block before this read ActRows through a pointer per row, more
-// than x86 has registers for, and reached 0.26-0.35 of the vpdpbusd ceiling on a Zen 5 EPYC at
-// M >= 64; this one 0.47-0.67. A last group of fewer rows runs as a block of that many.
+// constant (the 12-row, one-panel block before this read ActRows through a pointer per row, more
+// than x86 has registers for). On a Zen 5 EPYC at M >= 64, back to back: 0.38-0.56 of the
+// vpdpbusd ceiling before, 0.46-0.63 now (geomean 1.15x; K = 6144 is 10 % slower, as each weight
+// load now feeds 6 rows, not 12). 12 rows x 1 panel on the groups was slower than both. A last
+// group of fewer rows runs as a block of that many.
 //
 // Numerics as in quant_vnni.cpp: exact int32 per block (accumulators start at -offset * block
 // sum), then f += float(acc) * (d_w * d_x) across blocks in k order, so results never depend on

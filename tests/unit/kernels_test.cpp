@@ -454,9 +454,8 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
         ActGroups ag;
         ag.base = grouped.data();
         ag.K = K;
-        for (int m = 0; m < ActGroups::groups(M) * ActGroups::kRows; ++m)
-            quantize_group_row(ag, m, m < M ? x.data() + size_t(m) * K : nullptr,
-                               quantize_activation_row);
+        for (int m = 0; m < M; ++m)  // rows past M stay 0xAB, as nothing writes them in a session
+            quantize_group_row(ag, m, x.data() + size_t(m) * K, quantize_activation_row);
         auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
         auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
         std::vector<PanelBlockQ8> panels(panel_q8_blocks(N, K));
