@@ -235,18 +235,17 @@ void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const
     const auto quantize = chosen().quantize;
     ex.pool.parallel_for(
         M, [&](int m, int) { quantize_group_row(xg, m, x + size_t(m) * K, quantize); });
-    over_row_chunks(
-        ex.pool, M, N, K / kQBlock * (8 + kQBlock), 2, [&](int p, int np, int m0, int rows) {
-            ActGroups part = xg;
-            part.base = const_cast<uint8_t *>(xg.block(m0 / R, 0));
-            float *yc = y + size_t(m0) * N;
-            if (w.type == WeightType::kQ8_0)
-                quant_detail::qgemm_panel_avx512vnni(
-                    yc, part, static_cast<const PanelBlockQ8 *>(w.packed_q), bias, rows, N, p, np);
-            else
-                quant_detail::qgemm_panel_avx512vnni(
-                    yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p, np);
-        });
+    over_row_chunks(ex.pool, M, N, xg.group_bytes() / R, 2, [&](int p, int np, int m0, int rows) {
+        ActGroups part = xg;
+        part.base = const_cast<uint8_t *>(xg.block(m0 / R, 0));
+        float *yc = y + size_t(m0) * N;
+        if (w.type == WeightType::kQ8_0)
+            quant_detail::qgemm_panel_avx512vnni(
+                yc, part, static_cast<const PanelBlockQ8 *>(w.packed_q), bias, rows, N, p, np);
+        else
+            quant_detail::qgemm_panel_avx512vnni(
+                yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p, np);
+    });
 }
 
 size_t q8_panel_bytes(int N, int K) {
