@@ -92,15 +92,7 @@ target_compile_options(bh07_objects PRIVATE ${BH07_WARNINGS})
 target_compile_definitions(bh07_objects PRIVATE BH07_BUILD BH07_VERSION_STRING="${PROJECT_VERSION}")
 set_target_properties(bh07_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
   CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
-if(BH07_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
-  set_source_files_properties(src/core/gemm_avx2.cpp src/core/quant_avx2.cpp src/core/attention_avx2.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
-  set_source_files_properties(src/core/quant_vnni.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni;-ffp-contract=fast")
-  set_source_files_properties(src/core/quant_avx512.cpp src/core/gemm_bf16.cpp src/core/gemm_avx512.cpp src/core/attention_avx512.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mavx512vnni;-mavx512bf16;-ffp-contract=fast")
-  target_compile_definitions(bh07_objects PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU BH07_HAVE_AVX512_TU)
-endif()
+bh07_kernel_flags(bh07_objects "" ${BH07_AVX2_KERNELS})
 
 add_library(bh07 SHARED $<TARGET_OBJECTS:bh07_objects>)
 add_library(bh07_static STATIC $<TARGET_OBJECTS:bh07_objects>)

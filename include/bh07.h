@@ -138,8 +138,9 @@ BH07_API const char *bh07_status_string(bh07_status status);
  * next failing call on this thread. */
 BH07_API const char *bh07_last_error(void);
 /* The kernel path this process runs: "generic", "avx2", "avx2+avxvnni",
- * "avx2+avx512vnni+avx512bf16", ... It is chosen once, at first use, from the CPU and the
- * BH07_KERNEL environment variable (see bh07_model_load); static storage, never NULL. */
+ * "avx2+avx512vnni+avx512bf16", "neon", "neon+dotprod", ... It is chosen once, at first use, from
+ * the CPU and the BH07_KERNEL environment variable (see bh07_model_load); static storage, never
+ * NULL. */
 BH07_API const char *bh07_kernel_path(void);
 
 typedef struct bh07_model bh07_model;     /* immutable after load; shareable across threads */
@@ -181,10 +182,10 @@ BH07_API void bh07_model_params_init(bh07_model_params *params);
  * build lacks, a size over a BH07_MAX_*), OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0.
  * f32 weight matrices are packed once into the GEMM's panel layout (their mapped pages are then
  * released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 (widened to f32 on
- * the portable path); q8_0/q4_0 are used as mapped, or repacked once for the VNNI kernels on CPUs
- * that have them. The kernel path is chosen once per process from the CPU; the environment variable
- * BH07_KERNEL=generic|avx2| avxvnni|avx512 narrows it (see README). Load therefore takes time
- * proportional to the weights, once. */
+ * the portable path and AArch64); q8_0/q4_0 are used as mapped, or repacked once for the VNNI or
+ * sdot kernels on CPUs that have them. The kernel path is chosen once per process from the CPU; the
+ * environment variable BH07_KERNEL=generic|avx2|avxvnni|avx512 (AArch64: generic|neon) narrows it
+ * (see README). Load therefore takes time proportional to the weights, once. */
 BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
                                      bh07_model **out_model);
 

@@ -45,9 +45,13 @@ BH07_CHUNKER_SOAK_TICKS=20000 TSAN_OPTIONS=halt_on_error=1 ctest --test-dir buil
 # config.json and camera frames, a short fixed budget each (the long runs: see tests/fuzz/).
 bash tests/fuzz/run_fuzzers.sh 20
 
-# The portable kernel path on another architecture: aarch64, run under qemu-user.
+# The kernels on another architecture: aarch64 (NEON, sdot and the portable path), run under
+# qemu-user.
 cmake -S tests/cross -B build-aarch64 -DCMAKE_TOOLCHAIN_FILE="$PWD/cmake/aarch64-linux-gnu.cmake"
 cmake --build build-aarch64 -j"$jobs"
 qemu-aarch64 build-aarch64/bh07_kernel_tests
+# and the narrower AArch64 paths through matmul: NEON f32 with the portable int8 tiles, and portable.
+BH07_KERNEL=neon qemu-aarch64 build-aarch64/bh07_kernel_tests
+BH07_KERNEL=generic qemu-aarch64 build-aarch64/bh07_kernel_tests
 
 echo "bh07: all test stages passed"

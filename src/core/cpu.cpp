@@ -5,18 +5,25 @@
 #if defined(__x86_64__) || defined(__i386__)
 #include <cpuid.h>
 #endif
+#if defined(BH07_HAVE_DOTPROD_TU) && defined(__linux__)
+#include <sys/auxv.h>
+#ifndef HWCAP_ASIMDDP
+#define HWCAP_ASIMDDP (1ul << 20)  // glibc before 2.28 does not name it
+#endif
+#endif
 
 namespace bh07 {
 
 namespace {
 
-// The widest level BH07_KERNEL allows: 0 generic, 1 avx2, 2 avxvnni, 3 avx512 (default).
+// The widest level BH07_KERNEL allows: 0 generic, 1 avx2 or neon, 2 avxvnni, 3 avx512 (default).
+// On AArch64, level 1 is NEON without sdot and 2 or more adds sdot.
 int allowed_level() {
     static const int level = [] {
         const char *force = std::getenv("BH07_KERNEL");
         if (!force || !*force) return 3;
         if (std::strcmp(force, "generic") == 0) return 0;
-        if (std::strcmp(force, "avx2") == 0) return 1;
+        if (std::strcmp(force, "avx2") == 0 || std::strcmp(force, "neon") == 0) return 1;
         if (std::strcmp(force, "avxvnni") == 0) return 2;
         return 3;
     }();
@@ -80,14 +87,35 @@ bool cpu_has_avx512_bf16() {
 #endif
 }
 
+bool cpu_has_neon() {
+#if defined(BH07_HAVE_NEON_TU)
+    return true;
+#else
+    return false;
+#endif
+}
+
+bool cpu_has_neon_dotprod() {
+#if defined(BH07_HAVE_DOTPROD_TU) && defined(__linux__)
+    return (getauxval(AT_HWCAP) & HWCAP_ASIMDDP) != 0;
+#else
+    return false;
+#endif
+}
+
 KernelPath kernel_path() {
-    static const KernelPath path =
-        allowed_level() >= 1 && cpu_has_avx2_fma() ? KernelPath::kAvx2 : KernelPath::kGeneric;
+    static const KernelPath path = allowed_level() < 1  ? KernelPath::kGeneric
+                                   : cpu_has_avx2_fma() ? KernelPath::kAvx2
+                                   : cpu_has_neon()     ? KernelPath::kNeon
+                                                        : KernelPath::kGeneric;
     return path;
 }
 
 Int8Path int8_path() {
     static const Int8Path path = [] {
+        if (kernel_path() == KernelPath::kNeon)
+            return allowed_level() >= 2 && cpu_has_neon_dotprod() ? Int8Path::kNeonDot
+                                                                  : Int8Path::kTile;
         if (kernel_path() != KernelPath::kAvx2) return Int8Path::kTile;
         if (allowed_level() >= 3 && cpu_has_avx512_vnni()) return Int8Path::kAvx512Vnni;
         if (allowed_level() >= 2 && cpu_has_avx_vnni()) return Int8Path::kAvxVnni;
@@ -109,6 +137,8 @@ bool use_avx512_bf16() {
 
 const char *kernel_path_name() {
     if (kernel_path() == KernelPath::kGeneric) return "generic";
+    if (kernel_path() == KernelPath::kNeon)
+        return int8_path() == Int8Path::kNeonDot ? "neon+dotprod" : "neon";
     const bool bf16 = use_avx512_bf16();
     switch (int8_path()) {
         case Int8Path::kAvx512Vnni:
@@ -116,6 +146,7 @@ const char *kernel_path_name() {
         case Int8Path::kAvxVnni:
             return bf16 ? "avx2+avxvnni+avx512bf16" : "avx2+avxvnni";
         case Int8Path::kTile:
+        case Int8Path::kNeonDot:
             break;
     }
     return bf16 ? "avx2+avx512bf16" : "avx2";

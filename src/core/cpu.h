@@ -5,18 +5,23 @@
 //   avxvnni   as avx2, with the 256-bit AVX-VNNI int8 kernels
 //   avx512    the best the CPU has (the default): AVX-512 attention, AVX-512 VNNI int8 and
 //             AVX-512 BF16 products
-// Asking for a path the CPU lacks gives the best one below it.
+// and on AArch64:
+//   neon      the NEON f32 panel kernel, int8 products by the portable block dot products
+//   (default) as neon, with the sdot int8 kernel where the CPU has the dot-product extension
+// Asking for a path the CPU lacks gives the best one below it (on AArch64, avx2 means neon).
 #pragma once
 
 namespace bh07 {
 
-enum class KernelPath { kGeneric, kAvx2 };
+// kAvx2: the x86 kernels (AVX2+FMA and what the CPU adds); kNeon: the AArch64 ones.
+enum class KernelPath { kGeneric, kAvx2, kNeon };
 
 // How q8_0/q4_0 products are computed (all read the same repacked panels, except kTile).
 enum class Int8Path {
     kTile,        // block dot products on the ggml layout (portable, or AVX2 maddubs)
     kAvxVnni,     // 256-bit vpdpbusd, 3 rows x 16 columns
     kAvx512Vnni,  // 512-bit vpdpbusd, 6 rows x 32 columns (ActGroups)
+    kNeonDot,     // AArch64 sdot, 4 rows x 8 columns (its own signed q8_0 panels)
 };
 
 KernelPath kernel_path();
@@ -25,7 +30,7 @@ Int8Path int8_path();
 bool use_avx512();
 // bf16 weights kept as bf16 and multiplied with vdpbf16ps (activations rounded to bf16).
 bool use_avx512_bf16();
-// "generic", "avx2", "avx2+avxvnni", "avx2+avx512vnni+avx512bf16", ...
+// "generic", "avx2", "avx2+avxvnni", "avx2+avx512vnni+avx512bf16", "neon", "neon+dotprod", ...
 const char *kernel_path_name();
 
 // What the CPU (and this build) can do, whatever BH07_KERNEL says: for tests that run every path.
@@ -34,5 +39,7 @@ bool cpu_has_avx_vnni();
 bool cpu_has_avx512();
 bool cpu_has_avx512_vnni();
 bool cpu_has_avx512_bf16();
+bool cpu_has_neon();          // every AArch64 CPU (NEON is part of the base architecture)
+bool cpu_has_neon_dotprod();  // ARMv8.2 dot product (sdot/udot), from the kernel's HWCAP
 
 }  // namespace bh07

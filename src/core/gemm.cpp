@@ -159,20 +159,21 @@ void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, int per, 
     });
 }
 
-// q8_0/q4_0 panels repacked at load, by the 256-bit VNNI kernel.
-void vnni_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
-                  Exec &ex) {
+// q8_0/q4_0 panels repacked at load (B8 for q8_0, PanelBlockQ4 for q4_0), by a kernel that reads
+// ActRows a panel at a time: the 256-bit VNNI one or AArch64's sdot one.
+template <class B8, void (*K8)(float *, const ActRows &, const B8 *, const float *, int, int, int),
+          void (*K4)(float *, const ActRows &, const PanelBlockQ4 *, const float *, int, int, int)>
+void row_panel_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
+                       Exec &ex) {
     const int N = w.rows;
     over_row_chunks(ex.pool, M, N, xq.row_bytes(), 1, [&](int p, int, int m0, int rows) {
         ActRows part = xq;
         part.base += size_t(m0) * xq.row_bytes();
         float *yc = y + size_t(m0) * N;
         if (w.type == WeightType::kQ8_0)
-            quant_detail::qgemm_panel_avxvnni(
-                yc, part, static_cast<const PanelBlockQ8 *>(w.packed_q), bias, rows, N, p);
+            K8(yc, part, static_cast<const B8 *>(w.packed_q), bias, rows, N, p);
         else
-            quant_detail::qgemm_panel_avxvnni(
-                yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p);
+            K4(yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p);
     });
 }
 
@@ -216,13 +217,21 @@ void int8_tile_product(float *y, const float *x, const WeightMatrix &w, const fl
     });
 }
 
-// The repacked panels the loader makes on a VNNI CPU (a matrix without them, as some tests build,
-// takes the tiles).
-void int8_vnni_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                       Exec &ex) {
+// The repacked panels the loader makes on a VNNI or sdot CPU (a matrix without them, as some
+// tests build, takes the tiles).
+template <class B8, void (*K8)(float *, const ActRows &, const B8 *, const float *, int, int, int),
+          void (*K4)(float *, const ActRows &, const PanelBlockQ4 *, const float *, int, int, int)>
+void int8_panel_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                        Exec &ex) {
     if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
-    vnni_product(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
+    row_panel_product<B8, K8, K4>(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
 }
+constexpr auto int8_vnni_product =
+    int8_panel_product<PanelBlockQ8, quant_detail::qgemm_panel_avxvnni,
+                       quant_detail::qgemm_panel_avxvnni>;
+constexpr auto int8_neon_dot_product =
+    int8_panel_product<PanelBlockS8, quant_detail::qgemm_panel_neon_dot,
+                       quant_detail::qgemm_panel_neon_dot>;
 
 // The same panels by the AVX-512 VNNI kernel, x quantised into ActGroups.
 void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
@@ -251,6 +260,9 @@ void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const
 size_t q8_panel_bytes(int N, int K) {
     return panel_q8_blocks(N, K) * sizeof(PanelBlockQ8);
 }
+size_t s8_panel_bytes(int N, int K) {
+    return panel_q8_blocks(N, K) * sizeof(PanelBlockS8);
+}
 size_t q4_panel_bytes(int N, int K) {
     return panel_q4_blocks(N, K) * sizeof(PanelBlockQ4);
 }
@@ -262,6 +274,10 @@ size_t bf16_panel_bytes(int N, int K) {
 }
 void make_q8_panels(const void *src, int N, int K, void *out) {
     repack_q8_0_panels(static_cast<const BlockQ8_0 *>(src), N, K, static_cast<PanelBlockQ8 *>(out));
+}
+void make_s8_panels(const void *src, int N, int K, void *out) {
+    repack_q8_0_panels_signed(static_cast<const BlockQ8_0 *>(src), N, K,
+                              static_cast<PanelBlockS8 *>(out));
 }
 void make_q4_panels(const void *src, int N, int K, void *out) {
     repack_q4_0_panels(static_cast<const BlockQ4_0 *>(src), N, K, static_cast<PanelBlockQ4 *>(out));
@@ -281,18 +297,37 @@ struct Table {
 };
 const Table &table() {
     static const Table t = [] {
-        const bool avx2 = kernel_path() == KernelPath::kAvx2, vnni = int8_path() != Int8Path::kTile;
+        const bool avx2 = kernel_path() == KernelPath::kAvx2;
+        const bool neon = kernel_path() == KernelPath::kNeon;
         const bool avx512 = use_avx512(), bf16_dot = use_avx512_bf16();
         Table r;
         r.k.f32_panel = avx512 ? gemm_detail::panel_avx512
                         : avx2 ? gemm_detail::panel_avx2
+                        : neon ? gemm_detail::panel_neon
                                : gemm_detail::panel_generic;
         r.k.half_panel = avx512 ? gemm_detail::panel_half_avx512 : gemm_detail::panel_half_avx2;
         r.k.f32_panels = avx512 ? 2 : 1;
         r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
         r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
-        const auto int8_panels =
-            int8_path() == Int8Path::kAvx512Vnni ? int8_vnni512_product : int8_vnni_product;
+        // The int8 kernel that reads panels, and the panels it reads for q8_0 (nullptr: tiles).
+        WeightKernels::Product int8_panels = nullptr;
+        size_t (*q8_bytes)(int, int) = q8_panel_bytes;
+        void (*q8_copy)(const void *, int, int, void *) = make_q8_panels;
+        switch (int8_path()) {
+            case Int8Path::kAvx512Vnni:
+                int8_panels = int8_vnni512_product;
+                break;
+            case Int8Path::kAvxVnni:
+                int8_panels = int8_vnni_product;
+                break;
+            case Int8Path::kNeonDot:
+                int8_panels = int8_neon_dot_product;
+                q8_bytes = s8_panel_bytes, q8_copy = make_s8_panels;
+                break;
+            case Int8Path::kTile:
+                break;
+        }
+        const bool int8_copy = int8_panels != nullptr;
         r.attention_width = avx512 ? 16 : avx2 ? 8 : 1;
         r.f32 = {"f32", false, nullptr, nullptr, true, false, f32_product};
         // f16/bf16: 16-bit panels where a kernel reads them (AVX2), else widened to f32.
@@ -305,13 +340,13 @@ const Table &table() {
                                         false,  false, half_product}
                         : WeightKernels{"bf16", false, nullptr, nullptr, true, false, f32_product};
         r.q8_0 =
-            vnni ? WeightKernels{"q8_0", true, q8_panel_bytes, make_q8_panels,
-                                 false,  true, int8_panels}
-                 : WeightKernels{"q8_0", true, nullptr, nullptr, false, true, int8_tile_product};
-        r.q4_0 =
-            vnni ? WeightKernels{"q4_0", true, q4_panel_bytes, make_q4_panels,
-                                 false,  true, int8_panels}
-                 : WeightKernels{"q4_0", true, nullptr, nullptr, false, true, int8_tile_product};
+            int8_copy
+                ? WeightKernels{"q8_0", true, q8_bytes, q8_copy, false, true, int8_panels}
+                : WeightKernels{"q8_0", true, nullptr, nullptr, false, true, int8_tile_product};
+        r.q4_0 = int8_copy ? WeightKernels{"q4_0", true, q4_panel_bytes, make_q4_panels,
+                                           false,  true, int8_panels}
+                           : WeightKernels{"q4_0", true, nullptr,          nullptr,
+                                           false,  true, int8_tile_product};
         return r;
     }();
     return t;

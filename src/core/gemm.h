@@ -7,7 +7,7 @@
 // Quantised weights: x is first quantised to q8_0 per row (into Exec::act_q), then each output
 // is a sum of exact int8 block dot products. Work is split into fixed tiles of output columns,
 // so the sum order of every output element is the same for any thread count. The kernel path
-// (portable or AVX2+FMA) is picked once at run time (core/cpu.h).
+// (portable, the x86 ones or NEON) is picked once at run time (core/cpu.h).
 #pragma once
 
 #include <cstddef>
@@ -66,8 +66,9 @@ struct WeightKernels {
     bool widen;  // the loader widens the tensor to f32 (f32 panels for a Linear weight)
     bool converts_activations;  // products quantise or round x on the fly (Exec::act_q)
     // y = x w^T + bias for w of this type as the loader leaves it.
-    void (*product)(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                    Exec &ex);
+    using Product = void (*)(float *y, const float *x, const WeightMatrix &w, const float *bias,
+                             int M, Exec &ex);
+    Product product;
 };
 // nullptr for a type this build does not run.
 const WeightKernels *weight_kernels(WeightType type);
@@ -101,6 +102,10 @@ void panel_avx512(float *y, const float *x, const float *packed, const float *bi
                   int K, int p, int np = 1);
 void panel_half_avx512(float *y, const float *x, const uint16_t *packed, bool bf16,
                        const float *bias, int M, int N, int K, int p, int np = 1);
+// AArch64 NEON (gemm_neon.cpp; call only if cpu_has_neon()): 5 x 16 blocks, each output one
+// fused multiply-add chain in k order, as the x86 FMA kernels compute it.
+void panel_neon(float *y, const float *x, const float *packed, const float *bias, int M, int N,
+                int K, int p, int np = 1);
 // bf16 (gemm_bf16.cpp; call only if use_avx512_bf16()): x as ceil(K/2) bf16 pairs per row.
 void convert_row_bf16(const float *x, int K, uint16_t *out);
 void panel_avx512bf16(float *y, const uint16_t *x, const uint16_t *packed, const float *bias, int M,

@@ -1,6 +1,6 @@
-// Stand-ins for the x86 kernels in a build without them (another architecture, or
-// BH07_AVX2_KERNELS=OFF). They are never called: cpu_has_avx2_fma(), cpu_has_avx_vnni() and
-// cpu_has_avx512*() are false in such a build, and every caller asks first.
+// Stand-ins for the kernels of another architecture, or of a build without them
+// (BH07_AVX2_KERNELS=OFF). They are never called: cpu_has_avx2_fma(), cpu_has_avx_vnni(),
+// cpu_has_avx512*() and cpu_has_neon*() are false in such a build, and every caller asks first.
 #include <cstdlib>
 
 #include "core/attention.h"
@@ -62,6 +62,24 @@ void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {
 }
 void gemm_detail::panel_avx512bf16(float *, const uint16_t *, const uint16_t *, const float *, int,
                                    int, int, int) {
+    std::abort();
+}
+#endif
+
+#if !defined(BH07_HAVE_NEON_TU)
+void gemm_detail::panel_neon(float *, const float *, const float *, const float *, int, int, int,
+                             int, int) {
+    std::abort();
+}
+#endif
+
+#if !defined(BH07_HAVE_DOTPROD_TU)
+void quant_detail::qgemm_panel_neon_dot(float *, const ActRows &, const PanelBlockS8 *,
+                                        const float *, int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_neon_dot(float *, const ActRows &, const PanelBlockQ4 *,
+                                        const float *, int, int, int) {
     std::abort();
 }
 #endif

@@ -138,20 +138,32 @@ size_t panel_q8_blocks(int N, int K) {
     return size_t((N + 15) / 16) * size_t(K / kQBlock);
 }
 
-void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out) {
+namespace {
+// q8_0 blocks into 16-column panels, each weight plus `offset` as the panel's Byte.
+template <class Byte, class Panel>
+void repack_q8_0(const BlockQ8_0 *w, int N, int K, int offset, Panel *out) {
     const int nb = K / kQBlock;
     for (int p = 0; p < (N + 15) / 16; ++p)
         for (int b = 0; b < nb; ++b) {
-            PanelBlockQ8 &o = out[size_t(p) * nb + b];
+            Panel &o = out[size_t(p) * nb + b];
             for (int j = 0; j < 16; ++j) {
                 const int n = p * 16 + j;
                 for (int i = 0; i < kQBlock; ++i) {
                     const int8_t q = n < N ? w[size_t(n) * nb + b].q[i] : int8_t(0);
-                    o.q[i / 4][j][i % 4] = uint8_t(int(q) + (1 << PanelBlockQ8::kOffsetShift));
+                    o.q[i / 4][j][i % 4] = Byte(int(q) + offset);
                 }
                 o.d[j] = n < N ? f16_to_f32(w[size_t(n) * nb + b].d) : 0.0f;
             }
         }
+}
+}  // namespace
+
+void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out) {
+    repack_q8_0<uint8_t>(w, N, K, 1 << PanelBlockQ8::kOffsetShift, out);
+}
+
+void repack_q8_0_panels_signed(const BlockQ8_0 *w, int N, int K, PanelBlockS8 *out) {
+    repack_q8_0<int8_t>(w, N, K, 0, out);
 }
 
 void repack_q4_0_panels(const BlockQ4_0 *w, int N, int K, PanelBlockQ4 *out) {

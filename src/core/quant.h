@@ -106,6 +106,15 @@ static_assert(sizeof(PanelBlockQ8) == 576, "panel block layout");
 size_t panel_q8_blocks(int N, int K);
 void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
 
+// q8_0 for the AArch64 sdot kernel, which multiplies signed by signed bytes: the same layout with
+// the int8 weights as they are (no offset to remove).
+struct PanelBlockS8 {
+    float d[16];
+    int8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
+};
+static_assert(sizeof(PanelBlockS8) == 576, "panel block layout");
+void repack_q8_0_panels_signed(const BlockQ8_0 *w, int N, int K, PanelBlockS8 *out);
+
 // q4_0: the nibbles (0..15, value = d * (n - 8)) as they are, 4-k group h in the low nibble and
 // group h + 4 in the high nibble; the -8 offset is removed the same way.
 struct PanelBlockQ4 {
@@ -137,6 +146,12 @@ void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ8 *w,
                             int M, int N, int p, int np = 1);
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w, const float *bias,
                             int M, int N, int p, int np = 1);
+// Panel p, all M rows, by AArch64 sdot (call only if cpu_has_neon_dotprod()). Each block's int32
+// sum is exact; it is added to its output as fma(float(sum), d_w * d_x, acc), blocks in order.
+void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockS8 *w, const float *bias,
+                          int M, int N, int p);
+void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+                          int M, int N, int p);
 }  // namespace quant_detail
 
 }  // namespace bh07

@@ -1,4 +1,5 @@
-# The tensor-core kernel tests built for another architecture (the portable kernel path), run
+# The tensor-core kernel tests built for another architecture (the portable path and AArch64's
+# NEON kernels), run
 # under qemu-user by tests/run_tests.sh:
 #   cmake -S tests/cross -B build-aarch64 -DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake
 #   cmake --build build-aarch64 && qemu-aarch64 build-aarch64/bh07_kernel_tests
@@ -27,4 +28,5 @@ target_include_directories(bh07_kernel_tests PRIVATE ${ROOT}/include ${ROOT}/src
 target_include_directories(bh07_kernel_tests SYSTEM PRIVATE ${EIGEN_INCLUDE})
 target_compile_options(bh07_kernel_tests PRIVATE -Wall -Wextra -Werror)
 target_link_libraries(bh07_kernel_tests PRIVATE cross_gtest)
+bh07_kernel_flags(bh07_kernel_tests ${ROOT}/ OFF)
 target_link_options(bh07_kernel_tests PRIVATE -static)

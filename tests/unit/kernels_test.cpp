@@ -149,6 +149,44 @@ TEST(Gemm, Avx512PathGivesTheAvx2PathsBits) {
     }
 }
 
+// The NEON f32 kernel (AArch64) against one std::fma chain per output in k order, then + bias:
+// its documented arithmetic, bit for bit, at every row remainder of its 5-row block (1 .. 3
+// blocks + 1), ragged and whole panels, and several depths; and near the portable loop, which
+// rounds each product.
+TEST(Gemm, NeonPathIsOneFmaChainPerOutput) {
+    if (!cpu_has_neon()) GTEST_SKIP() << "not an AArch64 build: no NEON kernel here";
+    for (int N : {1, 16, 37}) {
+        for (int K : {1, 7, 64, 131}) {
+            auto w = randn(size_t(N) * K, 190 + N + K), bias = randn(size_t(N), 191);
+            std::vector<float> panels;
+            WeightMatrix pm = packed(w, N, K, panels);
+            for (int M = 1; M <= 19; ++M) {
+                auto x = randn(size_t(M) * K, 192 + M);
+                for (const float *b : {static_cast<const float *>(nullptr),
+                                       static_cast<const float *>(bias.data())}) {
+                    std::vector<float> v(size_t(M) * N, NAN), g(size_t(M) * N, NAN);
+                    for (int p = 0; p < (N + 15) / 16; ++p) {
+                        gemm_detail::panel_neon(v.data(), x.data(), pm.packed, b, M, N, K, p);
+                        gemm_detail::panel_generic(g.data(), x.data(), pm.packed, b, M, N, K, p);
+                    }
+                    for (int m = 0; m < M; ++m)
+                        for (int n = 0; n < N; ++n) {
+                            float acc = 0.0f;
+                            for (int k = 0; k < K; ++k)
+                                acc = std::fma(x[size_t(m) * K + k], w[size_t(n) * K + k], acc);
+                            const float want = acc + (b ? b[n] : 0.0f), got = v[size_t(m) * N + n];
+                            ASSERT_EQ(std::memcmp(&want, &got, 4), 0)
+                                << M << "x" << N << "x" << K << " at " << m << "," << n << ": "
+                                << got << " != " << want;
+                            ASSERT_NEAR(got, g[size_t(m) * N + n], 1e-5 * (1 + std::sqrt(K)));
+                        }
+                }
+            }
+        }
+    }
+    std::printf("gemm path in use: %s\n", kernel_path_name());
+}
+
 TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
     for (int K : {77, 450}) {
         const int M = 29, N = 100;
@@ -418,20 +456,41 @@ TEST(Quant, Avx2ActivationQuantisationGivesTheSameBytes) {
     EXPECT_EQ(q0, q1);
 }
 
+// matmul on q8_0 and q4_0 weights as the loader leaves them (the kernels' own copy where the
+// table makes one: VNNI or sdot panels; else the ggml blocks), for 1..3 threads: the same bits,
+// and near the portable tiles.
 TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
     const int M = 19, N = 70, K = 128;
     auto x = randn(size_t(M) * K, 25), wf = randn(size_t(N) * K, 26);
+    auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
     auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
-    WeightMatrix w{q4.data(), WeightType::kQ4_0, N, K};
-    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
-    std::vector<float> ref(size_t(M) * N), y(ref.size());
-    for (int t = 1; t <= 3; ++t) {
-        ThreadPool pool(t);
-        Exec ex{pool, act.data(), act.size()};
-        matmul(t == 1 ? ref.data() : y.data(), x.data(), w, nullptr, M, ex);
-        if (t > 1) {
-            EXPECT_EQ(std::memcmp(ref.data(), y.data(), y.size() * 4), 0) << t;
+    std::vector<uint8_t> act(activation_scratch_bytes(M, K)), tile_act;
+    const ActRows a = quantize_activations(x, M, K, tile_act);
+    for (WeightType type : {WeightType::kQ8_0, WeightType::kQ4_0}) {
+        const void *data = type == WeightType::kQ8_0 ? static_cast<const void *>(q8.data())
+                                                     : static_cast<const void *>(q4.data());
+        WeightMatrix w{data, type, N, K};
+        const WeightKernels *k = weight_kernels(type);
+        ASSERT_NE(k, nullptr);
+        std::vector<uint8_t> copy(k->copy_bytes ? k->copy_bytes(N, K) : 0);
+        if (k->make_copy) {
+            k->make_copy(data, N, K, copy.data());
+            w.packed_q = copy.data();
         }
+        std::vector<float> tiles(size_t(M) * N), ref(size_t(M) * N), y(ref.size());
+        quant_detail::qgemm_tile_generic(tiles.data(), a, data, type, nullptr, M, N, 0, N);
+        for (int t = 1; t <= 3; ++t) {
+            ThreadPool pool(t);
+            Exec ex{pool, act.data(), act.size()};
+            matmul(t == 1 ? ref.data() : y.data(), x.data(), w, nullptr, M, ex);
+            if (t > 1) {
+                EXPECT_EQ(std::memcmp(ref.data(), y.data(), y.size() * 4), 0)
+                    << k->name << " " << t;
+            }
+        }
+        for (size_t i = 0; i < ref.size(); ++i)
+            ASSERT_NEAR(ref[i], tiles[i], 1e-5 * (1 + std::fabs(tiles[i]))) << k->name << " " << i;
+        std::printf("%s: %s\n", k->name, k->make_copy ? "the kernels' own copy" : "ggml blocks");
     }
 }
 
@@ -502,6 +561,66 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
                           0)
                     << (q4 ? "q4 " : "q8 ") << M << "x" << N << "x" << K;
             }
+        }
+    }
+}
+
+// AArch64's sdot kernel (4 rows x 8 columns, its own signed q8_0 panels and q4_0's) against its
+// documented arithmetic: each block's exact int32 sum added as fma(float(sum), d_w * d_x, acc),
+// blocks in order, then + bias; bit for bit, at every row remainder of the 4-row block, ragged
+// halves and panels; and near the portable tiles, which round the product before the add.
+TEST(Quant, NeonDotPanelsAreTheFusedBlockSums) {
+    if (!cpu_has_neon_dotprod()) GTEST_SKIP() << "no AArch64 dot product (sdot) on this CPU";
+    std::vector<std::tuple<int, int, int>> shapes{{1, 16, 32},  {2, 37, 96},  {7, 45, 256},
+                                                  {64, 33, 64}, {13, 8, 128}, {5, 3, 32}};
+    for (int M = 1; M <= 13; ++M) shapes.emplace_back(M, 20, 64);
+    for (auto [M, N, K] : shapes) {
+        auto x = randn(size_t(M) * K, 331 + M), wf = randn(size_t(N) * K, 332),
+             bias = randn(size_t(N), 333);
+        std::vector<uint8_t> act;
+        ActRows a = quantize_activations(x, M, K, act);
+        auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
+        auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
+        std::vector<PanelBlockS8> s8(panel_q8_blocks(N, K));
+        std::vector<PanelBlockQ4> p4(panel_q4_blocks(N, K));
+        repack_q8_0_panels_signed(q8.data(), N, K, s8.data());
+        repack_q4_0_panels(q4.data(), N, K, p4.data());
+        for (int type : {8, 2}) {
+            const void *w = type == 8 ? static_cast<const void *>(q8.data()) : q4.data();
+            std::vector<float> g(size_t(M) * N), v(size_t(M) * N, NAN);
+            quant_detail::qgemm_tile_generic(g.data(), a, w, WeightType(type), bias.data(), M, N, 0,
+                                             N);
+            for (int p = 0; p < (N + 15) / 16; ++p) {
+                if (type == 8)
+                    quant_detail::qgemm_panel_neon_dot(v.data(), a, s8.data(), bias.data(), M, N,
+                                                       p);
+                else
+                    quant_detail::qgemm_panel_neon_dot(v.data(), a, p4.data(), bias.data(), M, N,
+                                                       p);
+            }
+            const int nb = K / 32;
+            // Weight (n, block b, element i) as its integer code, read from the ggml blocks.
+            auto code = [&](int n, int b, int i) {
+                if (type == 8) return int32_t(q8[size_t(n) * nb + b].q[i]);
+                const uint8_t byte = q4[size_t(n) * nb + b].qs[i % 16];
+                return int32_t(i < 16 ? byte & 0x0f : byte >> 4) - 8;
+            };
+            for (int m = 0; m < M; ++m)
+                for (int n = 0; n < N; ++n) {
+                    float acc = 0.0f;
+                    for (int b = 0; b < nb; ++b) {
+                        const float dw = type == 8 ? f16_to_f32(q8[size_t(n) * nb + b].d)
+                                                   : f16_to_f32(q4[size_t(n) * nb + b].d);
+                        int32_t sum = 0;
+                        for (int i = 0; i < 32; ++i) sum += code(n, b, i) * a.q(m)[b * 32 + i];
+                        acc = std::fma(float(sum), dw * a.d(m)[b], acc);
+                    }
+                    const float want = acc + bias[n], got = v[size_t(m) * N + n];
+                    ASSERT_EQ(std::memcmp(&want, &got, 4), 0)
+                        << (type == 8 ? "q8_0 " : "q4_0 ") << M << "x" << N << "x" << K << " at "
+                        << m << "," << n << ": " << got << " != " << want;
+                    ASSERT_NEAR(got, g[size_t(m) * N + n], 1e-5 * (1 + std::fabs(want)));
+                }
         }
     }
 }
