@@ -8,6 +8,10 @@
 // session's arena and weights bytes, the process's peak RSS, and the cost of the control loop's
 // finiteness checks: the check itself timed over exactly the floats a push_image, a
 // forward_latents and a denoising step check (the outputs of this model), beside those phases.
+// And what a denoising step must read against what this machine can read: the action expert's
+// and action heads' stored weight bytes plus the K/V cache (step_read_bytes, an upper bound on
+// the cache part: every slot), that over step_ms (step_read_gbps), and a read-bandwidth probe
+// with the same threads over 1 GiB (mem_read_gbps): a step near the probe is bandwidth bound.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -17,6 +21,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <string>
+#include <thread>
 #include <vector>
 
 #include "bh07.h"
@@ -48,6 +54,47 @@ double finite_check_us(size_t n) {
     }
     if (!sink) std::exit(1);
     return median(runs);
+}
+
+// GB/s of `threads` threads reading 1 GiB of 64-bit words (best of 5 passes): the machine's
+// read bandwidth from memory, as the weights of a step are read.
+double read_bandwidth_gbps(int threads) {
+    const size_t n = (size_t(1) << 30) / 8;
+    std::vector<uint64_t> buf(n);
+    for (size_t i = 0; i < n; ++i) buf[i] = i * 0x9E3779B97F4A7C15ull;
+    std::vector<uint64_t> sums(size_t(threads), 0);
+    double best = 0;
+    for (int pass = 0; pass < 5; ++pass) {
+        const double t = now_ms();
+        std::vector<std::thread> pool;
+        for (int w = 0; w < threads; ++w)
+            pool.emplace_back([&, w] {
+                const size_t a = n * size_t(w) / size_t(threads),
+                             b = n * size_t(w + 1) / size_t(threads);
+                uint64_t x = 0;
+                for (size_t i = a; i < b; ++i) x ^= buf[i];
+                sums[size_t(w)] ^= x;
+            });
+        for (auto &th : pool) th.join();
+        best = std::max(best, double(n * 8) / ((now_ms() - t) * 1e6));
+    }
+    uint64_t all = 0;
+    for (uint64_t v : sums) all ^= v;
+    if (all == 1) std::printf("#\n");  // keeps the reads
+    return best;
+}
+
+// The stored bytes of the tensors a denoising step reads: the action expert (blk.N.act.*,
+// act.*) and the action heads (act_enc.*, act_dec.*).
+uint64_t step_weight_bytes(const bh07::gguf::File &file) {
+    uint64_t bytes = 0;
+    for (const auto &t : file.tensors()) {
+        const std::string_view name = t.name;
+        if (name.find(".act.") != std::string_view::npos || name.rfind("act.", 0) == 0 ||
+            name.rfind("act_", 0) == 0)
+            bytes += t.n_bytes;
+    }
+    return bytes;
 }
 
 void check(bh07_status st, const char *what) {
@@ -127,22 +174,26 @@ int main(int argc, char **argv) {
     const double check_image = finite_check_us(tpf * Hu);
     const double check_forward = finite_check_us(rows * Hu + hp.llm.act_dim);
     const double check_step = finite_check_us(TA);
+    const uint64_t step_weights = step_weight_bytes(*file);
     file.reset();
 
     bh07_memory_info mi{};
     mi.struct_size = sizeof(mi);
-    bh07_session_get_memory(s, &mi);
+    check(bh07_session_get_memory(s, &mi), "memory");
     struct rusage ru;
-    getrusage(RUSAGE_SELF, &ru);
+    getrusage(RUSAGE_SELF, &ru);  // before the probe's buffer
+    const double step_bytes = double(step_weights + mi.kv_cache_bytes);
+    const double mem_gbps = read_bandwidth_gbps(threads);
     std::printf(
         "{\"vit_frame_ms\": %.2f, \"prefix_ms\": %.2f, \"step_ms\": %.2f, \"chunk_ms\": %.2f, "
         "\"steps\": %u, \"arena_bytes\": %llu, \"weights_bytes\": %llu, \"peak_rss_bytes\": %llu, "
         "\"threads\": %d, \"reps\": %d, \"check_image_us\": %.2f, \"check_forward_us\": %.2f, "
-        "\"check_step_us\": %.3f}\n",
+        "\"check_step_us\": %.3f, \"step_read_bytes\": %.0f, \"step_read_gbps\": %.2f, "
+        "\"mem_read_gbps\": %.2f}\n",
         median(vit), median(prefix), median(step), median(chunk), info.default_steps,
         (unsigned long long)mi.arena_bytes, (unsigned long long)mi.weights_bytes,
         (unsigned long long)ru.ru_maxrss * 1024ull, threads, reps, check_image, check_forward,
-        check_step);
+        check_step, step_bytes, step_bytes / (median(step) * 1e6), mem_gbps);
     bh07_session_free(s);
     bh07_model_free(m);
     return 0;
