@@ -181,11 +181,11 @@ BH07_API void bh07_model_params_init(bh07_model_params *params);
  * truncated, inconsistent, out-of-range values), UNSUPPORTED (a feature or tensor type this
  * build lacks, a size over a BH07_MAX_*), OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0.
  * f32 weight matrices are packed once into the GEMM's panel layout (their mapped pages are then
- * released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 (widened to f32 on
- * the portable path and AArch64); q8_0/q4_0 are used as mapped, or repacked once for the VNNI or
- * sdot kernels on CPUs that have them. The kernel path is chosen once per process from the CPU; the
- * environment variable BH07_KERNEL=generic|avx2|avxvnni|avx512 (AArch64: generic|neon) narrows it
- * (see README). Load therefore takes time proportional to the weights, once. */
+ * released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 and AArch64
+ * (widened to f32 on the portable path); q8_0/q4_0 are used as mapped, or repacked once for the
+ * VNNI or sdot kernels on CPUs that have them. The kernel path is chosen once per process from the
+ * CPU; the environment variable BH07_KERNEL=generic|avx2|avxvnni|avx512 (AArch64: generic|neon)
+ * narrows it (see README). Load therefore takes time proportional to the weights, once. */
 BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
                                      bh07_model **out_model);
 

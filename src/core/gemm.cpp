@@ -305,7 +305,9 @@ const Table &table() {
                         : avx2 ? gemm_detail::panel_avx2
                         : neon ? gemm_detail::panel_neon
                                : gemm_detail::panel_generic;
-        r.k.half_panel = avx512 ? gemm_detail::panel_half_avx512 : gemm_detail::panel_half_avx2;
+        r.k.half_panel = avx512 ? gemm_detail::panel_half_avx512
+                         : neon ? gemm_detail::panel_half_neon
+                                : gemm_detail::panel_half_avx2;
         r.k.f32_panels = avx512 ? 2 : 1;
         r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
         r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
@@ -330,13 +332,14 @@ const Table &table() {
         const bool int8_copy = int8_panels != nullptr;
         r.attention_width = avx512 ? 16 : avx2 ? 8 : 1;
         r.f32 = {"f32", false, nullptr, nullptr, true, false, f32_product};
-        // f16/bf16: 16-bit panels where a kernel reads them (AVX2), else widened to f32.
-        r.f16 = avx2 ? WeightKernels{"f16", false, half_panel_bytes, make_half_panels,
+        // f16/bf16: 16-bit panels where a kernel reads them (AVX2, NEON), else widened to f32.
+        const bool half = avx2 || neon;
+        r.f16 = half ? WeightKernels{"f16", false, half_panel_bytes, make_half_panels,
                                      false, false, half_product}
                      : WeightKernels{"f16", false, nullptr, nullptr, true, false, f32_product};
         r.bf16 = bf16_dot ? WeightKernels{"bf16", false, bf16_panel_bytes, make_bf16_panels,
                                           false,  true,  bf16_product}
-                 : avx2   ? WeightKernels{"bf16", false, half_panel_bytes, make_half_panels,
+                 : half   ? WeightKernels{"bf16", false, half_panel_bytes, make_half_panels,
                                         false,  false, half_product}
                         : WeightKernels{"bf16", false, nullptr, nullptr, true, false, f32_product};
         r.q8_0 =

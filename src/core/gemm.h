@@ -106,6 +106,9 @@ void panel_half_avx512(float *y, const float *x, const uint16_t *packed, bool bf
 // fused multiply-add chain in k order, as the x86 FMA kernels compute it.
 void panel_neon(float *y, const float *x, const float *packed, const float *bias, int M, int N,
                 int K, int p, int np = 1);
+// f16/bf16 panels (pack_half_panels) widened as loaded: panel_neon's bits on the widened values.
+void panel_half_neon(float *y, const float *x, const uint16_t *packed, bool bf16, const float *bias,
+                     int M, int N, int K, int p, int np = 1);
 // bf16 (gemm_bf16.cpp; call only if use_avx512_bf16()): x as ceil(K/2) bf16 pairs per row.
 void convert_row_bf16(const float *x, int K, uint16_t *out);
 void panel_avx512bf16(float *y, const uint16_t *x, const uint16_t *packed, const float *bias, int M,

@@ -1,5 +1,5 @@
-// The row loop the SIMD f32 panel kernels share (gemm_avx2.cpp, gemm_avx512.cpp), included inside
-// each kernel file's anonymous namespace so every ISA keeps its own copy. The including file
+// The row loop the SIMD f32 panel kernels share (gemm_avx2.cpp, gemm_avx512.cpp, gemm_neon.cpp),
+// included inside each kernel file's anonymous namespace so every ISA keeps its own copy. The including file
 // defines kPanel, kMr and `template <int MR, class Panel> void block(...)`: MR rows x kPanel
 // columns in registers. Full blocks of kMr rows first; the last M % kMr rows as one block of that
 // many (not single rows).

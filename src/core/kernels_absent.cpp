@@ -71,6 +71,10 @@ void gemm_detail::panel_neon(float *, const float *, const float *, const float 
                              int, int) {
     std::abort();
 }
+void gemm_detail::panel_half_neon(float *, const float *, const uint16_t *, bool, const float *,
+                                  int, int, int, int, int) {
+    std::abort();
+}
 #endif
 
 #if !defined(BH07_HAVE_DOTPROD_TU)

@@ -75,27 +75,91 @@ TEST(Gemm, Avx2PathAgreesWithTheGenericPath) {
 }
 
 TEST(Gemm, HalfPanelsGiveTheF32ProductOfTheWidenedWeights) {
-    // f16 and bf16 weights kept in 16 bits: exactly the f32 kernel on the widened values.
-    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2/F16C on this CPU";
-    const int M = 13, N = 37, K = 70;
-    auto x = randn(size_t(M) * K, 81), w = randn(size_t(N) * K, 82), bias = randn(size_t(N), 83);
-    for (bool bf16 : {false, true}) {
-        std::vector<uint16_t> h(w.size()), panels(packed_half_count(N, K));
+    // f16 and bf16 weights kept in 16 bits: exactly the f32 kernel on the widened values, on each
+    // path that reads 16-bit panels (AVX2 and NEON; rows 1 .. 13 cover both kernels' remainders).
+    struct Path {
+        const char *name;
+        gemm_detail::PanelFn f32;
+        decltype(&gemm_detail::panel_half_avx2) half;
+    };
+    std::vector<Path> paths;
+    if (cpu_has_avx2_fma())
+        paths.push_back({"avx2", gemm_detail::panel_avx2, gemm_detail::panel_half_avx2});
+    if (cpu_has_neon())
+        paths.push_back({"neon", gemm_detail::panel_neon, gemm_detail::panel_half_neon});
+    if (paths.empty()) GTEST_SKIP() << "no AVX2/F16C or NEON on this CPU";
+    const int N = 37, K = 70;
+    auto w = randn(size_t(N) * K, 82), bias = randn(size_t(N), 83);
+    for (const Path &path : paths)
+        for (int M : {1, 4, 5, 6, 13}) {
+            auto x = randn(size_t(M) * K, 81);
+            for (bool bf16 : {false, true}) {
+                std::vector<uint16_t> h(w.size()), panels(packed_half_count(N, K));
+                std::vector<float> wide(w.size());
+                for (size_t i = 0; i < w.size(); ++i) {
+                    h[i] = bf16 ? f32_to_bf16(w[i]) : f32_to_f16(w[i]);
+                    wide[i] = bf16 ? bf16_to_f32(h[i]) : f16_to_f32(h[i]);
+                }
+                pack_half_panels(h.data(), N, K, panels.data());
+                std::vector<float> f32_panels;
+                WeightMatrix pm = packed(wide, N, K, f32_panels);
+                std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
+                for (int p = 0; p < (N + 15) / 16; ++p) {
+                    path.f32(a.data(), x.data(), pm.packed, bias.data(), M, N, K, p, 1);
+                    path.half(b.data(), x.data(), panels.data(), bf16, bias.data(), M, N, K, p, 1);
+                }
+                EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * 4), 0)
+                    << path.name << (bf16 ? " bf16 " : " f16 ") << M << " rows";
+            }
+        }
+}
+
+// f16/bf16 Linear weights as the loader leaves them (model.cpp: the kernels' own 16-bit copy
+// where the table makes one, else widened to f32 panels) through matmul, 1..3 threads: the same
+// bits for any thread count, and the f32 product of the widened values.
+TEST(Gemm, HalfMatmulThroughTheTable) {
+    const int M = 11, N = 37, K = 70;
+    auto x = randn(size_t(M) * K, 85), w = randn(size_t(N) * K, 86), bias = randn(size_t(N), 87);
+    for (WeightType type : {WeightType::kF16, WeightType::kBF16}) {
+        const bool bf16 = type == WeightType::kBF16;
+        const WeightKernels *k = weight_kernels(type);
+        ASSERT_NE(k, nullptr);
+        std::vector<uint16_t> h(w.size());
         std::vector<float> wide(w.size());
         for (size_t i = 0; i < w.size(); ++i) {
             h[i] = bf16 ? f32_to_bf16(w[i]) : f32_to_f16(w[i]);
             wide[i] = bf16 ? bf16_to_f32(h[i]) : f16_to_f32(h[i]);
         }
-        pack_half_panels(h.data(), N, K, panels.data());
         std::vector<float> f32_panels;
-        WeightMatrix pm = packed(wide, N, K, f32_panels);
-        std::vector<float> a(size_t(M) * N), b(size_t(M) * N);
-        for (int p = 0; p < (N + 15) / 16; ++p) {
-            gemm_detail::panel_avx2(a.data(), x.data(), pm.packed, bias.data(), M, N, K, p);
-            gemm_detail::panel_half_avx2(b.data(), x.data(), panels.data(), bf16, bias.data(), M, N,
-                                         K, p);
+        WeightMatrix widened = packed(wide, N, K, f32_panels), wm = widened;
+        std::vector<uint8_t> copy(k->copy_bytes ? k->copy_bytes(N, K) : 0);
+        if (!k->widen) {
+            ASSERT_NE(k->make_copy, nullptr) << k->name;
+            k->make_copy(h.data(), N, K, copy.data());
+            wm = WeightMatrix{nullptr, type, N, K};
+            wm.packed_q = copy.data();
         }
-        EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * 4), 0) << (bf16 ? "bf16" : "f16");
+        std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+        std::vector<float> ref(size_t(M) * N), y(ref.size());
+        for (int t = 1; t <= 3; ++t) {
+            ThreadPool pool(t);
+            Exec ex{pool, act.data(), act.size()};
+            matmul(t == 1 ? ref.data() : y.data(), x.data(), wm, bias.data(), M, ex);
+            if (t > 1) {
+                EXPECT_EQ(std::memcmp(ref.data(), y.data(), y.size() * 4), 0)
+                    << k->name << " " << t;
+            }
+        }
+        for (int m = 0; m < M; ++m)
+            for (int n = 0; n < N; ++n) {
+                double r = bias[n];
+                for (int kk = 0; kk < K; ++kk)
+                    r += double(x[size_t(m) * K + kk]) * wide[size_t(n) * K + kk];
+                // bf16 products on the AVX-512 BF16 path round x to bf16 too.
+                const double tol = k->converts_activations ? 2e-2 * (1 + std::fabs(r)) : 1e-4;
+                ASSERT_NEAR(ref[size_t(m) * N + n], r, tol) << k->name << " " << m << "," << n;
+            }
+        std::printf("%s: %s\n", k->name, k->widen ? "widened to f32" : "the kernels' own copy");
     }
 }
 
