@@ -43,19 +43,22 @@ namespace {
 struct RowKernels {
     decltype(&attention_detail::scores_generic) scores;
     decltype(&attention_detail::weighted_sum_generic) weighted_sum;
+    // Two queries over the same keys, the single kernels' bits (nullptr: none on this path).
+    decltype(&attention_detail::scores_pair_avx512) scores_pair;
+    decltype(&attention_detail::weighted_sum_pair_avx512) weighted_sum_pair;
 };
 // The widest kernels the table's width (core/gemm.h) allows for this head size.
 RowKernels row_kernels(int head_dim) {
     using namespace attention_detail;
     const int width = attention_row_width();
-    if (width >= 16 && head_dim % 16 == 0) return {scores_avx512, weighted_sum_avx512};
-    if (width >= 8 && head_dim % 8 == 0) return {scores_avx2, weighted_sum_avx2};
-    return {scores_generic, weighted_sum_generic};
+    if (width >= 16 && head_dim % 16 == 0)
+        return {scores_avx512, weighted_sum_avx512, scores_pair_avx512, weighted_sum_pair_avx512};
+    if (width >= 8 && head_dim % 8 == 0) return {scores_avx2, weighted_sum_avx2, nullptr, nullptr};
+    return {scores_generic, weighted_sum_generic, nullptr, nullptr};
 }
 
-// out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
-void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, const int32_t *keys,
-                          int n, const float *v, size_t vs, int head_dim) {
+// scores[0 .. n) := softmax(scores), max-subtracted, summed in key order.
+void softmax_inplace(float *scores, int n) {
     float mx = -INFINITY;
     for (int j = 0; j < n; ++j) mx = scores[j] > mx ? scores[j] : mx;
     float sum = 0.0f;
@@ -65,13 +68,19 @@ void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, con
     }
     const float inv = n > 0 ? 1.0f / sum : 0.0f;
     for (int j = 0; j < n; ++j) scores[j] *= inv;
+}
+
+// out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
+void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, const int32_t *keys,
+                          int n, const float *v, size_t vs, int head_dim) {
+    softmax_inplace(scores, n);
     rk.weighted_sum(out_h, scores, v, vs, keys, n, head_dim);
 }
 
 }  // namespace
 
 size_t attention_scratch_floats(int n_keys) {
-    return size_t(n_keys) * 2 + 16;
+    return size_t(n_keys) * 3 + 16;  // two rows of scores (a head pair), then the keys (int32)
 }
 
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
@@ -84,8 +93,8 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     const int n_slots = mask.layout().n_slots, B = mask.block();
     const RowKernels rk = row_kernels(head_dim);
     pool.parallel_for(n_q, [&](int r, int thread) {
-        float *scores = scratch + size_t(thread) * scratch_per_thread;
-        int32_t *keys = reinterpret_cast<int32_t *>(scores + n_slots);
+        float *scores = scratch + size_t(thread) * scratch_per_thread, *scores1 = scores + n_slots;
+        int32_t *keys = reinterpret_cast<int32_t *>(scores + 2 * size_t(n_slots));
         const int qs = q_slots[r];
         const int qb = qs / B;
         // The visited keys are the same for every head: gather them once.
@@ -101,10 +110,20 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
         }
         for (int h = 0; h < n_heads; ++h) {
             const float *qh = q + size_t(r) * qd + size_t(h) * head_dim;
+            float *oh = out + size_t(r) * qd + size_t(h) * head_dim;
             const size_t koff = size_t(h / group) * head_dim;
+            if (rk.scores_pair && h % group + 1 < group) {  // h and h + 1 share a kv head
+                rk.scores_pair(scores, scores1, qh, qh + head_dim, k_cache + koff, kvd, keys, n,
+                               head_dim, scale);
+                softmax_inplace(scores, n);
+                softmax_inplace(scores1, n);
+                rk.weighted_sum_pair(oh, oh + head_dim, scores, scores1, v_cache + koff, kvd, keys,
+                                     n, head_dim);
+                ++h;
+                continue;
+            }
             rk.scores(scores, qh, k_cache + koff, kvd, keys, n, head_dim, scale);
-            softmax_weighted_sum(rk, out + size_t(r) * qd + size_t(h) * head_dim, scores, keys, n,
-                                 v_cache + koff, kvd, head_dim);
+            softmax_weighted_sum(rk, oh, scores, keys, n, v_cache + koff, kvd, head_dim);
         }
     });
 }

@@ -7,6 +7,7 @@
 // dense_attention: the ViT's full attention over a fused qkv [n, 3, Hq, D] (InternViT layout),
 //   out [n, Hq*D].
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats.
+// Heads of one kv head go in pairs where the CPU has pair kernels (AVX-512): the same results.
 // Softmax: max-subtracted, accumulated in float in key order; one task per query row.
 #pragma once
 
@@ -46,6 +47,12 @@ void scores_avx512(float *scores, const float *q, const float *k, size_t ks, con
                    int n, int head_dim, float scale);
 void weighted_sum_avx512(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
                          int n, int head_dim);
+// The two for a pair of queries over the same keys (GQA: two heads of one kv head), each result
+// bit for bit the single-query kernel's, every K and V load used twice.
+void scores_pair_avx512(float *s0, float *s1, const float *q0, const float *q1, const float *k,
+                        size_t ks, const int32_t *keys, int n, int head_dim, float scale);
+void weighted_sum_pair_avx512(float *out0, float *out1, const float *p0, const float *p1,
+                              const float *v, size_t vs, const int32_t *keys, int n, int head_dim);
 }  // namespace attention_detail
 
 }  // namespace bh07

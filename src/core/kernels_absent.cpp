@@ -57,6 +57,14 @@ void attention_detail::weighted_sum_avx512(float *, const float *, const float *
                                            const int32_t *, int, int) {
     std::abort();
 }
+void attention_detail::scores_pair_avx512(float *, float *, const float *, const float *,
+                                          const float *, size_t, const int32_t *, int, int, float) {
+    std::abort();
+}
+void attention_detail::weighted_sum_pair_avx512(float *, float *, const float *, const float *,
+                                                const float *, size_t, const int32_t *, int, int) {
+    std::abort();
+}
 void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {
     std::abort();
 }

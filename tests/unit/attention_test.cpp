@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <random>
+#include <tuple>
 #include <vector>
 
 #include "core/block_mask.h"
@@ -57,8 +59,21 @@ TEST(BlockMask, BlocksMatchTheElementRule) {
     }
 }
 
+namespace {
+void masked_matches_dense_reference(int Hq, int Hkv, int D);
+}
+
+// D 8 takes the portable row kernels, 32 the widest the CPU has (on AVX-512 with heads in pairs:
+// groups of 2, and of 3 where the third head goes alone).
 TEST(Attention, MaskedMatchesDenseReference) {
-    const int S = 70, Hq = 4, Hkv = 2, D = 8;
+    for (auto [Hq, Hkv, D] :
+         std::vector<std::tuple<int, int, int>>{{4, 2, 8}, {4, 2, 32}, {6, 2, 32}})
+        masked_matches_dense_reference(Hq, Hkv, D);
+}
+
+namespace {
+void masked_matches_dense_reference(int Hq, int Hkv, int D) {
+    const int S = 70;
     MaskLayout l;
     l.n_slots = S;
     l.variable_begin = 0;
@@ -101,10 +116,12 @@ TEST(Attention, MaskedMatchesDenseReference) {
             for (int i = 0; i < D; ++i) {
                 double o = 0;
                 for (int k = 0; k < S; ++k) o += p[k] / sum * vc[(k * Hkv + kvh) * D + i];
-                EXPECT_NEAR(out[(r * Hq + h) * D + i], o, 1e-5) << "row " << r << " head " << h;
+                EXPECT_NEAR(out[(r * Hq + h) * D + i], o, 1e-5)
+                    << "row " << r << " head " << h << " of " << Hq << "/" << Hkv << ", D " << D;
             }
         }
 }
+}  // namespace
 
 namespace {
 using Scores = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int,
@@ -159,4 +176,43 @@ TEST(Attention, Avx512RowKernelsMatchADoubleReference) {
     if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
     check_row_kernels("avx512", 16, attention_detail::scores_avx512,
                       attention_detail::weighted_sum_avx512);
+}
+
+// The pair kernels (two heads of one kv head) against the single-query kernel run twice: the same
+// bits, at head sizes that reach each dim block (64, 32, 16 and the 16-dim score tail) and key
+// counts that reach each 4-key group remainder and the odd key of the weighted sums.
+TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    const int stride = 7 * 208;
+    for (int D : {16, 48, 64, 80, 128, 144, 208}) {
+        for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
+            auto q = randn(size_t(2 * D), 80 + D), k = randn(size_t(stride) * 50, 81),
+                 v = randn(size_t(stride) * 50, 82), p = randn(size_t(2 * n), 83);
+            std::vector<int32_t> keys(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
+            const size_t un = static_cast<size_t>(n), ud = static_cast<size_t>(D);
+            std::vector<float> s0(un), s1(un), t0(un), t1(un);
+            attention_detail::scores_avx512(s0.data(), q.data(), k.data(), stride, keys.data(), n,
+                                            D, 0.125f);
+            attention_detail::scores_avx512(s1.data(), q.data() + D, k.data(), stride, keys.data(),
+                                            n, D, 0.125f);
+            attention_detail::scores_pair_avx512(t0.data(), t1.data(), q.data(), q.data() + D,
+                                                 k.data(), stride, keys.data(), n, D, 0.125f);
+            ASSERT_EQ(std::memcmp(s0.data(), t0.data(), size_t(n) * 4), 0)
+                << "D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(s1.data(), t1.data(), size_t(n) * 4), 0)
+                << "D " << D << " n " << n;
+            std::vector<float> o0(ud), o1(ud), u0(ud, NAN), u1(ud, NAN);
+            attention_detail::weighted_sum_avx512(o0.data(), p.data(), v.data(), stride,
+                                                  keys.data(), n, D);
+            attention_detail::weighted_sum_avx512(o1.data(), p.data() + n, v.data(), stride,
+                                                  keys.data(), n, D);
+            attention_detail::weighted_sum_pair_avx512(u0.data(), u1.data(), p.data(), p.data() + n,
+                                                       v.data(), stride, keys.data(), n, D);
+            ASSERT_EQ(std::memcmp(o0.data(), u0.data(), size_t(D) * 4), 0)
+                << "D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(o1.data(), u1.data(), size_t(D) * 4), 0)
+                << "D " << D << " n " << n;
+        }
+    }
 }
