@@ -85,19 +85,12 @@ void block(float *y, const float *x, Panel panel, const float *bias, int N, int 
 
 void panel_neon(float *y, const float *x, const float *packed, const float *bias, int M, int N,
                 int K, int p, int np) {
-    for (int q = p; q < p + np; ++q)
-        rows(y, x, F32Panel{packed + size_t(q) * K * kPanel}, bias, M, N, K, q * kPanel);
+    f32_panels(y, x, packed, bias, M, N, K, p, np);
 }
 
 void panel_half_neon(float *y, const float *x, const uint16_t *packed, bool bf16, const float *bias,
                      int M, int N, int K, int p, int np) {
-    for (int q = p; q < p + np; ++q) {
-        const uint16_t *w = packed + size_t(q) * K * kPanel;
-        if (bf16)
-            rows(y, x, BF16Panel{w}, bias, M, N, K, q * kPanel);
-        else
-            rows(y, x, F16Panel{w}, bias, M, N, K, q * kPanel);
-    }
+    half_panels(y, x, packed, bf16, bias, M, N, K, p, np);
 }
 
 }  // namespace bh07::gemm_detail
