@@ -17,7 +17,7 @@ set_tests_properties(make_tiny_model PROPERTIES FIXTURES_SETUP tiny_model LABELS
 add_test(NAME make_tiny_f16_model
   COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_f16.gguf --seed 7 --type f16 --quiet)
 set_tests_properties(make_tiny_f16_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
-foreach(q q8_0 q4_0 bf16)
+foreach(q q8_0 q4_0 q4_k bf16)
   add_test(NAME make_tiny_${q}_model
     COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_${q}.gguf --seed 7 --type ${q} --quiet)
   set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
@@ -157,11 +157,24 @@ gtest_discover_tests(bh07_unit_tests
 # Quantisation accuracy against f32 with identical noise: the bars of the quantisation issue.
 # bf16 (on AVX-512 BF16 CPUs with activations rounded to bf16 too) measured 0.999994 on tiny; the
 # 0.9999 bar is not from the issue but guards that path.
+# tiny_q4_k is q4_0 throughout (every row of tiny is shorter than a q4_k super-block of 256).
 add_test(NAME quant_accuracy_tiny
   COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
           ${BH07_TEST_MODELS}/tiny_q4_0.gguf ${BH07_TEST_MODELS}/tiny_bf16.gguf
-          --min-cos-actions 0.999 --min-cos-actions 0.99 --min-cos-actions 0.9999)
+          ${BH07_TEST_MODELS}/tiny_q4_k.gguf
+          --min-cos-actions 0.999 --min-cos-actions 0.99 --min-cos-actions 0.9999
+          --min-cos-actions 0.99)
 set_tests_properties(quant_accuracy_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
+# q4_k on wide, where every Linear weight is q4_k, against the wide fixture (bf16, the same seed:
+# bf16 is within 1e-5 of f32 in action cosine, far inside the 0.99 bar).
+add_test(NAME make_wide_q4_k_model
+  COMMAND bh07-convert --random wide ${BH07_TEST_MODELS}/wide_q4_k.gguf --seed 7 --type q4_k --quiet)
+set_tests_properties(make_wide_q4_k_model PROPERTIES FIXTURES_SETUP wide_model LABELS "slow")
+add_test(NAME quant_accuracy_wide_q4_k
+  COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/wide.gguf ${BH07_TEST_MODELS}/wide_q4_k.gguf
+          --min-cos-actions 0.99)
+set_tests_properties(quant_accuracy_wide_q4_k PROPERTIES FIXTURES_REQUIRED wide_model
+  LABELS "slow")
 
 # The kernel and attention tests once more with the portable path forced (the path is chosen once
 # per process, so this needs its own run).

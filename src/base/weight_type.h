@@ -12,6 +12,7 @@ enum class WeightType : uint32_t {
     kF16 = 1,
     kQ4_0 = 2,
     kQ8_0 = 8,
+    kQ4_K = 12,
     kBF16 = 30,
 };
 

@@ -159,10 +159,40 @@ void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, int per, 
     });
 }
 
-// q8_0/q4_0 panels repacked at load (B8 for q8_0, PanelBlockQ4 for q4_0), by a kernel that reads
-// ActRows a panel at a time: the 256-bit VNNI one or AArch64's sdot one.
-template <class B8, void (*K8)(float *, const ActRows &, const B8 *, const float *, int, int, int),
-          void (*K4)(float *, const ActRows &, const PanelBlockQ4 *, const float *, int, int, int)>
+// The panel kernels of one instruction set that read ActRows a panel at a time, by weight type:
+// the 256-bit VNNI ones and AArch64's sdot ones. S8 is the panel type of their q8_0 copy.
+struct VnniPanels {
+    using S8 = PanelBlockQ8;
+    template <class Block>
+    static void run(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N,
+                    int p) {
+        quant_detail::qgemm_panel_avxvnni(y, x, w, bias, M, N, p);
+    }
+};
+struct NeonDotPanels {
+    using S8 = PanelBlockS8;
+    template <class Block>
+    static void run(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N,
+                    int p) {
+        quant_detail::qgemm_panel_neon_dot(y, x, w, bias, M, N, p);
+    }
+};
+
+// Calls k(panels) with the matrix's copy as the panel type of its weight type.
+template <class S8, class F>
+void with_panels(const WeightMatrix &w, F &&k) {
+    switch (w.type) {
+        case WeightType::kQ8_0:
+            return k(static_cast<const S8 *>(w.packed_q));
+        case WeightType::kQ4_K:
+            return k(static_cast<const PanelBlockQ4K *>(w.packed_q));
+        default:
+            return k(static_cast<const PanelBlockQ4 *>(w.packed_q));
+    }
+}
+
+// q8_0/q4_0/q4_k panels repacked at load, by a kernel family above.
+template <class Kernels>
 void row_panel_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
                        Exec &ex) {
     const int N = w.rows;
@@ -170,10 +200,8 @@ void row_panel_product(float *y, const ActRows &xq, const WeightMatrix &w, const
         ActRows part = xq;
         part.base += size_t(m0) * xq.row_bytes();
         float *yc = y + size_t(m0) * N;
-        if (w.type == WeightType::kQ8_0)
-            K8(yc, part, static_cast<const B8 *>(w.packed_q), bias, rows, N, p);
-        else
-            K4(yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p);
+        with_panels<typename Kernels::S8>(
+            w, [&](const auto *panels) { Kernels::run(yc, part, panels, bias, rows, N, p); });
     });
 }
 
@@ -209,29 +237,28 @@ ActRows quantize_rows(const float *x, int M, int K, Exec &ex) {
 void int8_tile_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                        Exec &ex) {
     const int N = w.rows;
+    // q4_k's tiles read its sub-block rows (BlockQ4KSub), which the loader makes.
+    const bool q4_k = w.type == WeightType::kQ4_K;
+    if (q4_k && !w.packed_q) __builtin_trap();
+    const void *blocks = q4_k ? w.packed_q : w.data;
     const ActRows xq = quantize_rows(x, M, w.cols, ex);
     const auto tile = chosen().tile;
     ex.pool.parallel_for(n_tiles(N), [&](int t, int) {
         const int n0 = t * kTileCols, n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
-        tile(y, xq, w.data, w.type, bias, M, N, n0, n1);
+        tile(y, xq, blocks, w.type, bias, M, N, n0, n1);
     });
 }
 
-// The repacked panels the loader makes on a VNNI or sdot CPU (a matrix without them, as some
-// tests build, takes the tiles).
-template <class B8, void (*K8)(float *, const ActRows &, const B8 *, const float *, int, int, int),
-          void (*K4)(float *, const ActRows &, const PanelBlockQ4 *, const float *, int, int, int)>
+// The repacked panels the loader makes on a VNNI or sdot CPU (a q8_0/q4_0 matrix without them,
+// as some tests build, takes the tiles).
+template <class Kernels>
 void int8_panel_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                         Exec &ex) {
     if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
-    row_panel_product<B8, K8, K4>(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
+    row_panel_product<Kernels>(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
 }
-constexpr auto int8_vnni_product =
-    int8_panel_product<PanelBlockQ8, quant_detail::qgemm_panel_avxvnni,
-                       quant_detail::qgemm_panel_avxvnni>;
-constexpr auto int8_neon_dot_product =
-    int8_panel_product<PanelBlockS8, quant_detail::qgemm_panel_neon_dot,
-                       quant_detail::qgemm_panel_neon_dot>;
+constexpr auto int8_vnni_product = int8_panel_product<VnniPanels>;
+constexpr auto int8_neon_dot_product = int8_panel_product<NeonDotPanels>;
 
 // The same panels by the AVX-512 VNNI kernel, x quantised into ActGroups.
 void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
@@ -248,12 +275,9 @@ void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const
         ActGroups part = xg;
         part.base = const_cast<uint8_t *>(xg.block(m0 / R, 0));
         float *yc = y + size_t(m0) * N;
-        if (w.type == WeightType::kQ8_0)
-            quant_detail::qgemm_panel_avx512vnni(
-                yc, part, static_cast<const PanelBlockQ8 *>(w.packed_q), bias, rows, N, p, np);
-        else
-            quant_detail::qgemm_panel_avx512vnni(
-                yc, part, static_cast<const PanelBlockQ4 *>(w.packed_q), bias, rows, N, p, np);
+        with_panels<PanelBlockQ8>(w, [&](const auto *panels) {
+            quant_detail::qgemm_panel_avx512vnni(yc, part, panels, bias, rows, N, p, np);
+        });
     });
 }
 
@@ -265,6 +289,12 @@ size_t s8_panel_bytes(int N, int K) {
 }
 size_t q4_panel_bytes(int N, int K) {
     return panel_q4_blocks(N, K) * sizeof(PanelBlockQ4);
+}
+size_t q4k_panel_bytes(int N, int K) {
+    return panel_q4_blocks(N, K) * sizeof(PanelBlockQ4K);
+}
+size_t q4k_row_bytes(int N, int K) {
+    return size_t(N) * size_t(K / kQBlock) * sizeof(BlockQ4KSub);
 }
 size_t half_panel_bytes(int N, int K) {
     return packed_half_count(N, K) * 2;
@@ -282,6 +312,12 @@ void make_s8_panels(const void *src, int N, int K, void *out) {
 void make_q4_panels(const void *src, int N, int K, void *out) {
     repack_q4_0_panels(static_cast<const BlockQ4_0 *>(src), N, K, static_cast<PanelBlockQ4 *>(out));
 }
+void make_q4k_panels(const void *src, int N, int K, void *out) {
+    repack_q4_k_panels(static_cast<const BlockQ4K *>(src), N, K, static_cast<PanelBlockQ4K *>(out));
+}
+void make_q4k_rows(const void *src, int N, int K, void *out) {
+    repack_q4_k_rows(static_cast<const BlockQ4K *>(src), N, K, static_cast<BlockQ4KSub *>(out));
+}
 void make_half_panels(const void *src, int N, int K, void *out) {
     pack_half_panels(static_cast<const uint16_t *>(src), N, K, static_cast<uint16_t *>(out));
 }
@@ -291,7 +327,7 @@ void make_bf16_panels(const void *src, int N, int K, void *out) {
 
 // The one place that asks the CPU (core/cpu.h) which kernels to run, once per process.
 struct Table {
-    WeightKernels f32, f16, bf16, q8_0, q4_0;
+    WeightKernels f32, f16, bf16, q8_0, q4_0, q4_k;
     Chosen k;
     int attention_width;
 };
@@ -350,6 +386,11 @@ const Table &table() {
                                            false,  true, int8_panels}
                            : WeightKernels{"q4_0", true, nullptr,          nullptr,
                                            false,  true, int8_tile_product};
+        // q4_k is never read as stored: the panels, or the tiles' sub-block rows.
+        r.q4_k = int8_copy ? WeightKernels{"q4_k", true, q4k_panel_bytes, make_q4k_panels,
+                                           false,  true, int8_panels}
+                           : WeightKernels{"q4_k", true, q4k_row_bytes,    make_q4k_rows,
+                                           false,  true, int8_tile_product};
         return r;
     }();
     return t;
@@ -378,6 +419,8 @@ const WeightKernels *weight_kernels(WeightType type) {
             return &t.q8_0;
         case WeightType::kQ4_0:
             return &t.q4_0;
+        case WeightType::kQ4_K:
+            return &t.q4_k;
     }
     return nullptr;
 }

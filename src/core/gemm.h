@@ -1,7 +1,8 @@
 // Matrix products against weight matrices stored as PyTorch Linear weights.
 //
 // Shapes: x [M, K] row-major (one token per row), w [N, K] row-major (out_features x
-// in_features) in f32, q8_0 or q4_0, bias [N] or NULL, y [M, N]:   y = x w^T + bias.
+// in_features) in f32, f16, bf16, q8_0, q4_0 or q4_k, bias [N] or NULL, y [M, N]:
+//   y = x w^T + bias.
 // f32 weights are used pre-packed in panels of 16 columns (pack_f32_panels, done once at load);
 // an unpacked f32 matrix takes a plain, slow loop.
 // Quantised weights: x is first quantised to q8_0 per row (into Exec::act_q), then each output
@@ -25,7 +26,7 @@ struct WeightMatrix {
     int rows = 0;                    // N (out features)
     int cols = 0;                    // K (in features)
     const float *packed = nullptr;   // f32 only: the same weights in 16-column panels
-    const void *packed_q = nullptr;  // f16/bf16/q8_0/q4_0: the kernels' own copy, when they
+    const void *packed_q = nullptr;  // f16/bf16/q8_0/q4_0/q4_k: the kernels' own copy, when they
                                      // read one (WeightKernels::make_copy)
     const float *f32() const { return static_cast<const float *>(data); }
 };
@@ -57,7 +58,8 @@ struct Exec {
 // read it; nothing else asks the CPU about weights.
 struct WeightKernels {
     const char *name;
-    bool quantised;  // ggml blocks of 32 with an f16 scale (the loader checks the scales)
+    bool quantised;  // ggml blocks: q8_0/q4_0 (32, f16 scale) or q4_k (256, f16 d and dmin);
+                     // the loader checks their scales
     // The kernels' own copy of a Linear weight: its bytes (nullptr: none; the kernels read the
     // stored tensor, or `widen` says they take f32 panels) and how it is made (src 2-byte
     // aligned; the matrix then points packed_q at it).

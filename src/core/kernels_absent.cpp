@@ -30,6 +30,10 @@ void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBloc
                                        const float *, int, int, int) {
     std::abort();
 }
+void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBlockQ4K *,
+                                       const float *, int, int, int) {
+    std::abort();
+}
 #endif
 
 #if !defined(BH07_HAVE_AVX512_TU)
@@ -46,6 +50,10 @@ void quant_detail::qgemm_panel_avx512vnni(float *, const ActGroups &, const Pane
     std::abort();
 }
 void quant_detail::qgemm_panel_avx512vnni(float *, const ActGroups &, const PanelBlockQ4 *,
+                                          const float *, int, int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_avx512vnni(float *, const ActGroups &, const PanelBlockQ4K *,
                                           const float *, int, int, int, int) {
     std::abort();
 }
@@ -91,6 +99,10 @@ void quant_detail::qgemm_panel_neon_dot(float *, const ActRows &, const PanelBlo
     std::abort();
 }
 void quant_detail::qgemm_panel_neon_dot(float *, const ActRows &, const PanelBlockQ4 *,
+                                        const float *, int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_neon_dot(float *, const ActRows &, const PanelBlockQ4K *,
                                         const float *, int, int, int) {
     std::abort();
 }

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include "base/half.h"
 
@@ -88,6 +89,134 @@ void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n) {
         for (int i = 0; i < kQBlock / 2; ++i)
             out[b].qs[i] = uint8_t((best_q[i] + 8) | ((best_q[i + kQBlock / 2] + 8) << 4));
     }
+}
+
+namespace {
+
+// Sub-block x (32 values) as s * n - mn, n = 0..15, mn >= 0 (ggml's q4_k keeps the min at or
+// below 0), for the least squared error: the plain fit (the range in 15 steps) and, for inverse
+// scales swept from 14 to 16 steps over the range, the codes rounded and (s, mn) refitted to them
+// by least squares (mn clamped to 0 when the fit wants it negative).
+void fit_q4_k_sub(const float *x, float *s_out, float *mn_out) {
+    float lo = 0.0f, hi = x[0];
+    for (int i = 0; i < kQBlock; ++i) lo = std::fmin(lo, x[i]), hi = std::fmax(hi, x[i]);
+    const float range = hi - lo;
+    *mn_out = -lo;
+    *s_out = range > 0.0f ? range / 15.0f : 0.0f;
+    if (!(range > 0.0f)) return;
+    auto error = [&](float s, float b, const uint8_t *n) {
+        double e = 0;
+        for (int i = 0; i < kQBlock; ++i) {
+            const double r = double(x[i]) - (double(s) * n[i] + double(b));
+            e += r * r;
+        }
+        return e;
+    };
+    uint8_t n[kQBlock];
+    auto codes = [&](float iscale) {
+        for (int i = 0; i < kQBlock; ++i) {
+            const long v = std::lrintf((x[i] - lo) * iscale);
+            n[i] = uint8_t(v < 0 ? 0 : v > 15 ? 15 : v);
+        }
+    };
+    codes(15.0f / range);
+    double best = error(*s_out, lo, n);
+    for (int t = 0; t <= 20; ++t) {
+        codes((14.0f + 0.1f * float(t)) / range);
+        double sn = 0, snn = 0, sx = 0, snx = 0;
+        for (int i = 0; i < kQBlock; ++i)
+            sn += n[i], snn += double(n[i]) * n[i], sx += x[i], snx += double(n[i]) * x[i];
+        const double det = kQBlock * snn - sn * sn;
+        if (det <= 0) continue;
+        double s = (kQBlock * snx - sn * sx) / det, b = (sx - s * sn) / kQBlock;
+        if (b > 0) b = 0, s = snx / snn;
+        if (!(s > 0)) continue;
+        const double e = error(float(s), float(b), n);
+        if (e < best) best = e, *s_out = float(s), *mn_out = float(-b);
+    }
+}
+
+// Rounds v / unit to the 6 bits of a q4_k scale or min.
+int six_bits(float v, float unit) {
+    if (!(unit > 0.0f)) return 0;
+    const long q = std::lrintf(v / unit);
+    return int(q < 0 ? 0 : q > 63 ? 63 : q);
+}
+
+// Sub-block j of b: its scale d * s_j, min dmin * m_j and the 32 nibbles in value order.
+void q4_k_sub(const BlockQ4K &b, int j, float *d, float *m, uint8_t *nib) {
+    int sc = 0, mn = 0;
+    q4_k_scale_min(b, j, &sc, &mn);
+    *d = f16_to_f32(b.d) * float(sc);
+    *m = f16_to_f32(b.dmin) * float(mn);
+    const uint8_t *qs = b.qs + 32 * (j / 2);
+    for (int i = 0; i < kQBlock; ++i) nib[i] = j % 2 ? qs[i] >> 4 : qs[i] & 0x0f;
+}
+
+}  // namespace
+
+void q4_k_scale_min(const BlockQ4K &b, int j, int *scale, int *min) {
+    const uint8_t *s = b.scales;
+    if (j < 4) {
+        *scale = s[j] & 63;
+        *min = s[j + 4] & 63;
+    } else {
+        *scale = (s[j + 4] & 0x0f) | ((s[j - 4] >> 6) << 4);
+        *min = (s[j + 4] >> 4) | ((s[j] >> 6) << 4);
+    }
+}
+
+void quantize_row_q4_k(const float *x, BlockQ4K *out, int n) {
+    constexpr int kSubs = kQ4KBlock / kQBlock;
+    for (int b = 0; b < n / kQ4KBlock; ++b) {
+        const float *xb = x + size_t(b) * kQ4KBlock;
+        float s[kSubs], mn[kSubs], max_s = 0.0f, max_m = 0.0f;
+        for (int j = 0; j < kSubs; ++j) {
+            fit_q4_k_sub(xb + j * kQBlock, &s[j], &mn[j]);
+            max_s = std::fmax(max_s, s[j]), max_m = std::fmax(max_m, mn[j]);
+        }
+        BlockQ4K &o = out[b];
+        o.d = f32_to_f16(max_s / 63.0f);
+        o.dmin = f32_to_f16(max_m / 63.0f);
+        const float d = f16_to_f32(o.d), dmin = f16_to_f32(o.dmin);
+        std::memset(o.scales, 0, sizeof(o.scales));
+        for (int j = 0; j < kSubs; ++j) {
+            const int sc = six_bits(s[j], d), m = six_bits(mn[j], dmin);
+            if (j < 4) {
+                o.scales[j] = uint8_t(sc);
+                o.scales[j + 4] = uint8_t(m);
+            } else {
+                o.scales[j + 4] = uint8_t((sc & 0x0f) | ((m & 0x0f) << 4));
+                o.scales[j - 4] |= uint8_t((sc >> 4) << 6);
+                o.scales[j] |= uint8_t((m >> 4) << 6);
+            }
+        }
+        // The codes against the scales and mins as stored.
+        uint8_t nib[kQ4KBlock];
+        for (int j = 0; j < kSubs; ++j) {
+            int sc = 0, m = 0;
+            q4_k_scale_min(o, j, &sc, &m);
+            const float ds = d * float(sc), dm = dmin * float(m);
+            for (int i = 0; i < kQBlock; ++i) {
+                const long v = ds != 0.0f ? std::lrintf((xb[j * kQBlock + i] + dm) / ds) : 0;
+                nib[j * kQBlock + i] = uint8_t(v < 0 ? 0 : v > 15 ? 15 : v);
+            }
+        }
+        for (int c = 0; c < 4; ++c)
+            for (int l = 0; l < 32; ++l)
+                o.qs[32 * c + l] = uint8_t(nib[64 * c + l] | (nib[64 * c + 32 + l] << 4));
+    }
+}
+
+void dequantize_row_q4_k(const BlockQ4K *in, float *x, int n) {
+    for (int b = 0; b < n / kQ4KBlock; ++b)
+        for (int j = 0; j < kQ4KBlock / kQBlock; ++j) {
+            float d, m;
+            uint8_t nib[kQBlock];
+            q4_k_sub(in[b], j, &d, &m, nib);
+            float *xj = x + size_t(b) * kQ4KBlock + j * kQBlock;
+            for (int i = 0; i < kQBlock; ++i) xj[i] = d * float(nib[i]) - m;
+        }
 }
 
 void dequantize_row_q8_0(const BlockQ8_0 *in, float *x, int n) {
@@ -187,6 +316,37 @@ void repack_q4_0_panels(const BlockQ4_0 *w, int N, int K, PanelBlockQ4 *out) {
         }
 }
 
+void repack_q4_k_panels(const BlockQ4K *w, int N, int K, PanelBlockQ4K *out) {
+    const int nb = K / kQBlock, nsb = K / kQ4KBlock;
+    for (int p = 0; p < (N + 15) / 16; ++p)
+        for (int b = 0; b < nb; ++b) {
+            PanelBlockQ4K &o = out[size_t(p) * nb + b];
+            for (int j = 0; j < 16; ++j) {
+                const int n = p * 16 + j;
+                uint8_t nib[kQBlock] = {};  // padding columns: all zero (scale and min 0)
+                float d = 0.0f, m = 0.0f;
+                if (n < N) q4_k_sub(w[size_t(n) * nsb + b / 8], b % 8, &d, &m, nib);
+                for (int h = 0; h < 4; ++h)
+                    for (int t = 0; t < 4; ++t)
+                        o.q.qs[h][j][t] = uint8_t(nib[4 * h + t] | (nib[4 * (h + 4) + t] << 4));
+                o.q.d[j] = d;
+                o.m[j] = m;
+            }
+        }
+}
+
+void repack_q4_k_rows(const BlockQ4K *w, int N, int K, BlockQ4KSub *out) {
+    const int nb = K / kQBlock, nsb = K / kQ4KBlock;
+    for (int n = 0; n < N; ++n)
+        for (int b = 0; b < nb; ++b) {
+            BlockQ4KSub &o = out[size_t(n) * nb + b];
+            uint8_t nib[kQBlock];
+            q4_k_sub(w[size_t(n) * nsb + b / 8], b % 8, &o.d, &o.m, nib);
+            for (int i = 0; i < kQBlock / 2; ++i)
+                o.qs[i] = uint8_t(nib[i] | (nib[i + kQBlock / 2] << 4));
+        }
+}
+
 namespace quant_detail {
 
 namespace {
@@ -204,6 +364,21 @@ int32_t block_dot(const BlockQ4_0 &w, const int8_t *x) {
     }
     return s;
 }
+int32_t block_dot(const BlockQ4KSub &w, const int8_t *x) {
+    int32_t s = 0;
+    for (int i = 0; i < kQBlock / 2; ++i) {
+        s += (w.qs[i] & 0x0f) * int32_t(x[i]);
+        s += (w.qs[i] >> 4) * int32_t(x[i + kQBlock / 2]);
+    }
+    return s;
+}
+template <class Block>
+float block_scale(const Block &w) {
+    return f16_to_f32(w.d);
+}
+float block_scale(const BlockQ4KSub &w) {
+    return w.d;
+}
 
 template <class Block>
 void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N, int n0,
@@ -211,12 +386,16 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
     const int nb = x.K / kQBlock;
     for (int m = 0; m < M; ++m) {
         const float *xd = x.d(m);
+        const int32_t *xs = x.neg_sums(m);
         const int8_t *xq = x.q(m);
         for (int n = n0; n < n1; ++n) {
             const Block *wr = w + size_t(n) * nb;
             float acc = 0.0f;
-            for (int b = 0; b < nb; ++b)
-                acc += float(block_dot(wr[b], xq + b * kQBlock)) * (f16_to_f32(wr[b].d) * xd[b]);
+            for (int b = 0; b < nb; ++b) {
+                acc += float(block_dot(wr[b], xq + b * kQBlock)) * (block_scale(wr[b]) * xd[b]);
+                if constexpr (std::is_same_v<Block, BlockQ4KSub>)  // the min: - m * sum x
+                    acc += float(xs[b]) * (wr[b].m * xd[b]);
+            }
             y[size_t(m) * N + n] = acc + (bias ? bias[n] : 0.0f);
         }
     }
@@ -227,6 +406,8 @@ void qgemm_tile_generic(float *y, const ActRows &x, const void *w, WeightType ty
                         const float *bias, int M, int N, int n0, int n1) {
     if (type == WeightType::kQ8_0)
         tile(y, x, static_cast<const BlockQ8_0 *>(w), bias, M, N, n0, n1);
+    else if (type == WeightType::kQ4_K)
+        tile(y, x, static_cast<const BlockQ4KSub *>(w), bias, M, N, n0, n1);
     else
         tile(y, x, static_cast<const BlockQ4_0 *>(w), bias, M, N, n0, n1);
 }

@@ -4,6 +4,10 @@
 //   q8_0 block (34 bytes): f16 d; int8 q[32]            x_i = d * q_i,        d = max|x| / 127
 //   q4_0 block (18 bytes): f16 d; uint8 qs[16]          x_i = d * (n_i - 8),  d = x_amax / -8
 //        n_i = low nibble of qs[i] for i < 16, high nibble of qs[i - 16] for i >= 16
+//   q4_k super-block (144 bytes, 256 values): f16 d, dmin; uint8 scales[12]; uint8 qs[128]
+//        8 sub-blocks of 32, sub-block j with a 6-bit scale s_j and min m_j (q4_k_scale_min):
+//        x_i = d * s_j * n_i - dmin * m_j, n_i 0..15; values 64c .. 64c + 31 (sub-block 2c) are
+//        the low nibbles of qs[32c .. 32c + 31], values 64c + 32 .. 64c + 63 (2c + 1) the high ones
 //
 // Activations are quantised to q8_0 per row (the same block of 32), so a block's dot product is
 // an exact int32 sum scaled once by d_w * d_x. Blocks are summed in order in float: the result
@@ -12,6 +16,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
 
 #include "base/weight_type.h"
 
@@ -27,14 +32,29 @@ struct BlockQ4_0 {
     uint16_t d;
     uint8_t qs[kQBlock / 2];
 };
+constexpr int kQ4KBlock = 256;  // values per q4_k super-block
+struct BlockQ4K {
+    uint16_t d, dmin;    // IEEE half: the scales of the sub-blocks' scales and mins
+    uint8_t scales[12];  // 8 x (6-bit scale, 6-bit min), packed
+    uint8_t qs[kQ4KBlock / 2];
+};
 static_assert(sizeof(BlockQ8_0) == 34, "ggml q8_0 layout");
 static_assert(sizeof(BlockQ4_0) == 18, "ggml q4_0 layout");
+static_assert(sizeof(BlockQ4K) == 144, "ggml q4_k layout");
 
 // n must be a multiple of 32.
 void quantize_row_q8_0(const float *x, BlockQ8_0 *out, int n);
 void quantize_row_q4_0(const float *x, BlockQ4_0 *out, int n);
 void dequantize_row_q8_0(const BlockQ8_0 *in, float *x, int n);
 void dequantize_row_q4_0(const BlockQ4_0 *in, float *x, int n);
+// n must be a multiple of 256. Each sub-block's scale and min are searched for the least squared
+// error, then the 8 are rounded to 6 bits against the super-block's d and dmin (quant.cpp).
+void quantize_row_q4_k(const float *x, BlockQ4K *out, int n);
+void dequantize_row_q4_k(const BlockQ4K *in, float *x, int n);
+// Sub-block j's (0..7) 6-bit scale and min, as ggml packs them: j < 4 in the low 6 bits of bytes j
+// and j + 4; j >= 4 in the nibbles of byte j + 4, with their top 2 bits in the top 2 bits of
+// bytes j - 4 (scale) and j (min).
+void q4_k_scale_min(const BlockQ4K &b, int j, int *scale, int *min);
 
 // Activations quantised on the fly, one row of K values: K/32 float scales, K/32 int32 negated
 // block sums of the quantised values (-sum q), then K int8 values (x_i ~= d[i/32] * q[i], d =
@@ -128,8 +148,39 @@ inline size_t panel_q4_blocks(int N, int K) {
 }
 void repack_q4_0_panels(const BlockQ4_0 *w, int N, int K, PanelBlockQ4 *out);
 
+// q4_k: the q4_0 panel of each sub-block of 32 (its scale d * s_j as the panel's d, its nibbles
+// as they are, without an offset) and the 16 columns' mins dmin * m_j. Both products are exact in
+// float (11 by 6 bits). A block adds float(sum n * q_x) * (d * d_x) and float(-sum q_x) * (min *
+// d_x) to each output: the sum of the activations is the one ActRows keeps.
+struct PanelBlockQ4K {
+    PanelBlockQ4 q;  // q.d: the sub-block scales; q.qs: nibbles 0..15
+    float m[16];
+};
+static_assert(sizeof(PanelBlockQ4K) == 384, "panel block layout");
+void repack_q4_k_panels(const BlockQ4K *w, int N, int K, PanelBlockQ4K *out);
+// What the panel kernels ask of a block type: whether it carries mins (its int32 sums then start
+// at 0, with no offset to remove) and where its 16 column scales are.
+template <class Block>
+constexpr bool kPanelHasMins = std::is_same_v<Block, PanelBlockQ4K>;
+template <class Block>
+const float *panel_scales(const Block &b) {
+    if constexpr (kPanelHasMins<Block>)
+        return b.q.d;
+    else
+        return b.d;
+}
+
+// q4_k for the block-dot-product tiles: each row's sub-blocks of 32 as scale, min and q4_0's
+// nibble order (value = d * n - m), K / 32 per row.
+struct BlockQ4KSub {
+    float d, m;
+    uint8_t qs[kQBlock / 2];
+};
+static_assert(sizeof(BlockQ4KSub) == 24, "q4_k sub-block layout");
+void repack_q4_k_rows(const BlockQ4K *w, int N, int K, BlockQ4KSub *out);
+
 // Columns [n0, n1) of y [M, N] = act x (dequantised weights w [N, K])^T + bias, for q8_0 or
-// q4_0 weights (type as ggml ids 8, 2).
+// q4_0 weights as stored (type as ggml ids 8, 2), or q4_k as BlockQ4KSub rows (type 12).
 namespace quant_detail {
 void qgemm_tile_generic(float *y, const ActRows &x, const void *w, WeightType type,
                         const float *bias, int M, int N, int n0, int n1);
@@ -141,16 +192,22 @@ void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ8 *w, cons
                          int M, int N, int p);
 void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
                          int M, int N, int p);
+void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias,
+                         int M, int N, int p);
 // Panels p .. p + np - 1 (np 1 or 2), M rows, from activations in groups (x.base at group 0).
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ8 *w, const float *bias,
                             int M, int N, int p, int np = 1);
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w, const float *bias,
+                            int M, int N, int p, int np = 1);
+void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4K *w, const float *bias,
                             int M, int N, int p, int np = 1);
 // Panel p, all M rows, by AArch64 sdot (call only if cpu_has_neon_dotprod()). Each block's int32
 // sum is exact; it is added to its output as fma(float(sum), d_w * d_x, acc), blocks in order.
 void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockS8 *w, const float *bias,
                           int M, int N, int p);
 void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+                          int M, int N, int p);
+void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias,
                           int M, int N, int p);
 }  // namespace quant_detail
 

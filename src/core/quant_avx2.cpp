@@ -6,7 +6,10 @@
 // Register block: 2 activation rows x 4 weight rows. Per 32-value block: |x| and sign(w, x) feed
 // maddubs (unsigned x signed bytes -> int16 pairs, exact since |x|, |w| <= 127), madd sums pairs to
 // 8 int32 lanes, and one FMA adds them, scaled by d_w * d_x, to a float accumulator. The 8 lanes
-// are summed in a fixed order at the end.
+// are summed in a fixed order at the end. q4_k (BlockQ4KSub rows) adds its min term per block to
+// a scalar accumulator beside them.
+#include <type_traits>
+
 #include "core/quant.h"
 
 #if defined(BH07_HAVE_AVX2_TU)
@@ -33,8 +36,23 @@ inline __m256i load_q(const BlockQ4_0 &b) {
     const __m256i both = _mm256_set_m128i(_mm_srli_epi16(packed, 4), packed);
     return _mm256_sub_epi8(_mm256_and_si256(both, _mm256_set1_epi8(0x0f)), _mm256_set1_epi8(8));
 }
-inline float scale(uint16_t h) {
-    return _cvtsh_ss(h);
+inline __m256i load_q(const BlockQ4KSub &b) {  // q4_0's nibble order, without the offset
+    const __m128i packed = _mm_loadu_si128(reinterpret_cast<const __m128i *>(b.qs));
+    const __m256i both = _mm256_set_m128i(_mm_srli_epi16(packed, 4), packed);
+    return _mm256_and_si256(both, _mm256_set1_epi8(0x0f));
+}
+template <class Block>
+inline float scale(const Block &b) {
+    return _cvtsh_ss(b.d);
+}
+inline float scale(const BlockQ4KSub &b) {
+    return b.d;
+}
+// q4_k's min term of one block, - m * sum(x) = m * neg_sum (none for q8_0/q4_0), added to the
+// scalar accumulator acc.
+template <class Block>
+inline void add_min(float &acc, const Block &b, int32_t neg_sum, float dx) {
+    if constexpr (std::is_same_v<Block, BlockQ4KSub>) acc += float(neg_sum) * (b.m * dx);
 }
 
 // 8 int32 lanes of sum(x * w) over one block, x given as |x| and its sign source.
@@ -50,12 +68,14 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
     int m = 0;
     for (; m + 2 <= M; m += 2) {
         const float *d0 = x.d(m), *d1 = x.d(m + 1);
+        const int32_t *s0 = x.neg_sums(m), *s1 = x.neg_sums(m + 1);
         const int8_t *q0 = x.q(m), *q1 = x.q(m + 1);
         int n = n0;
         for (; n + 4 <= n1; n += 4) {
             const Block *wr[4] = {w + size_t(n) * nb, w + size_t(n + 1) * nb,
                                   w + size_t(n + 2) * nb, w + size_t(n + 3) * nb};
             __m256 acc[2][4];
+            float mins[2][4] = {};
             for (int c = 0; c < 4; ++c) acc[0][c] = acc[1][c] = _mm256_setzero_ps();
             for (int b = 0; b < nb; ++b) {
                 const __m256i x0 =
@@ -65,53 +85,61 @@ void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, 
                 const __m256i a0 = _mm256_sign_epi8(x0, x0), a1 = _mm256_sign_epi8(x1, x1);
                 for (int c = 0; c < 4; ++c) {
                     const __m256i wq = load_q(wr[c][b]);
-                    const float dw = scale(wr[c][b].d);
+                    const float dw = scale(wr[c][b]);
                     acc[0][c] = _mm256_fmadd_ps(block_dot(a0, x0, wq), _mm256_set1_ps(dw * d0[b]),
                                                 acc[0][c]);
                     acc[1][c] = _mm256_fmadd_ps(block_dot(a1, x1, wq), _mm256_set1_ps(dw * d1[b]),
                                                 acc[1][c]);
+                    add_min(mins[0][c], wr[c][b], s0[b], d0[b]);
+                    add_min(mins[1][c], wr[c][b], s1[b], d1[b]);
                 }
             }
             for (int c = 0; c < 4; ++c) {
                 const float bb = bias ? bias[n + c] : 0.0f;
-                y[size_t(m) * N + n + c] = hsum(acc[0][c]) + bb;
-                y[size_t(m + 1) * N + n + c] = hsum(acc[1][c]) + bb;
+                y[size_t(m) * N + n + c] = hsum(acc[0][c]) + mins[0][c] + bb;
+                y[size_t(m + 1) * N + n + c] = hsum(acc[1][c]) + mins[1][c] + bb;
             }
         }
         for (; n < n1; ++n) {
             const Block *wr = w + size_t(n) * nb;
             __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
+            float min0 = 0.0f, min1 = 0.0f;
             for (int b = 0; b < nb; ++b) {
                 const __m256i x0 =
                     _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q0 + b * kQBlock));
                 const __m256i x1 =
                     _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q1 + b * kQBlock));
                 const __m256i wq = load_q(wr[b]);
-                const float dw = scale(wr[b].d);
+                const float dw = scale(wr[b]);
                 acc0 = _mm256_fmadd_ps(block_dot(_mm256_sign_epi8(x0, x0), x0, wq),
                                        _mm256_set1_ps(dw * d0[b]), acc0);
                 acc1 = _mm256_fmadd_ps(block_dot(_mm256_sign_epi8(x1, x1), x1, wq),
                                        _mm256_set1_ps(dw * d1[b]), acc1);
+                add_min(min0, wr[b], s0[b], d0[b]);
+                add_min(min1, wr[b], s1[b], d1[b]);
             }
             const float bb = bias ? bias[n] : 0.0f;
-            y[size_t(m) * N + n] = hsum(acc0) + bb;
-            y[size_t(m + 1) * N + n] = hsum(acc1) + bb;
+            y[size_t(m) * N + n] = hsum(acc0) + min0 + bb;
+            y[size_t(m + 1) * N + n] = hsum(acc1) + min1 + bb;
         }
     }
     for (; m < M; ++m) {  // last odd row: 1 x 4 block
         const float *d0 = x.d(m);
+        const int32_t *s0 = x.neg_sums(m);
         const int8_t *q0 = x.q(m);
         int n = n0;
         for (; n < n1; ++n) {
             const Block *wr = w + size_t(n) * nb;
             __m256 acc = _mm256_setzero_ps();
+            float min0 = 0.0f;
             for (int b = 0; b < nb; ++b) {
                 const __m256i x0 =
                     _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q0 + b * kQBlock));
                 acc = _mm256_fmadd_ps(block_dot(_mm256_sign_epi8(x0, x0), x0, load_q(wr[b])),
-                                      _mm256_set1_ps(scale(wr[b].d) * d0[b]), acc);
+                                      _mm256_set1_ps(scale(wr[b]) * d0[b]), acc);
+                add_min(min0, wr[b], s0[b], d0[b]);
             }
-            y[size_t(m) * N + n] = hsum(acc) + (bias ? bias[n] : 0.0f);
+            y[size_t(m) * N + n] = hsum(acc) + min0 + (bias ? bias[n] : 0.0f);
         }
     }
 }
@@ -156,6 +184,8 @@ void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type,
                      int M, int N, int n0, int n1) {
     if (type == WeightType::kQ8_0)
         tile(y, x, static_cast<const BlockQ8_0 *>(w), bias, M, N, n0, n1);
+    else if (type == WeightType::kQ4_K)
+        tile(y, x, static_cast<const BlockQ4KSub *>(w), bias, M, N, n0, n1);
     else
         tile(y, x, static_cast<const BlockQ4_0 *>(w), bias, M, N, n0, n1);
 }

@@ -15,7 +15,7 @@
 //
 // Numerics as in quant_vnni.cpp: exact int32 per block (accumulators start at -offset * block
 // sum), then f += float(acc) * (d_w * d_x) across blocks in k order, so results never depend on
-// threads or on how columns are grouped.
+// threads or on how columns are grouped. q4_k's blocks start at 0 and add their min term after.
 #include <cstring>
 
 #include "core/quant.h"
@@ -37,6 +37,9 @@ inline __m512i weights(const PanelBlockQ4 &pb, int g) {
     const __m512i r = _mm512_loadu_si512(pb.qs[g & 3]);
     return _mm512_and_si512(g < 4 ? r : _mm512_srli_epi16(r, 4), _mm512_set1_epi8(0x0f));
 }
+inline __m512i weights(const PanelBlockQ4K &pb, int g) {
+    return weights(pb.q, g);
+}
 
 // The first MR rows of one group (the rest, past M, are left out) x NP panels.
 template <int MR, int NP, typename Block>
@@ -54,7 +57,9 @@ void group(float *y, const uint8_t *xg, size_t nb, const Block *const *panel, co
         __m512i acc[MR][NP];
 #pragma GCC unroll 6
         for (int r = 0; r < MR; ++r) {
-            const __m512i start = _mm512_slli_epi32(_mm512_set1_epi32(xs[r]), Block::kOffsetShift);
+            __m512i start = _mm512_setzero_si512();
+            if constexpr (!kPanelHasMins<Block>)
+                start = _mm512_slli_epi32(_mm512_set1_epi32(xs[r]), Block::kOffsetShift);
 #pragma GCC unroll 2
             for (int q = 0; q < NP; ++q) acc[r][q] = start;
         }
@@ -72,16 +77,23 @@ void group(float *y, const uint8_t *xg, size_t nb, const Block *const *panel, co
                 for (int q = 0; q < NP; ++q) acc[r][q] = _mm512_dpbusd_epi32(acc[r][q], w[q], a);
             }
         }
-        __m512 dw[NP];
+        __m512 dw[NP], dm[NP];
 #pragma GCC unroll 2
-        for (int q = 0; q < NP; ++q) dw[q] = _mm512_loadu_ps(panel[q][b].d);
+        for (int q = 0; q < NP; ++q) {
+            dw[q] = _mm512_loadu_ps(panel_scales(panel[q][b]));
+            if constexpr (kPanelHasMins<Block>) dm[q] = _mm512_loadu_ps(panel[q][b].m);
+        }
 #pragma GCC unroll 6
         for (int r = 0; r < MR; ++r) {
             const __m512 dx = _mm512_set1_ps(xd[r]);
 #pragma GCC unroll 2
-            for (int q = 0; q < NP; ++q)
+            for (int q = 0; q < NP; ++q) {
                 f[r][q] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(acc[r][q]), _mm512_mul_ps(dw[q], dx),
                                           f[r][q]);
+                if constexpr (kPanelHasMins<Block>)  // - m * sum(x): m * d_x * neg_sum
+                    f[r][q] = _mm512_fmadd_ps(_mm512_set1_ps(float(xs[r])),
+                                              _mm512_mul_ps(dm[q], dx), f[r][q]);
+            }
         }
     }
 #pragma GCC unroll 2
@@ -129,6 +141,10 @@ void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ8 *w,
     panels(y, x, w, bias, M, N, p, np);
 }
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w, const float *bias,
+                            int M, int N, int p, int np) {
+    panels(y, x, w, bias, M, N, p, np);
+}
+void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4K *w, const float *bias,
                             int M, int N, int p, int np) {
     panels(y, x, w, bias, M, N, p, np);
 }

@@ -1,12 +1,13 @@
 // AArch64 sdot int8 kernel (compiled with the dot-product extension; called only when the CPU has
 // it, cpu_has_neon_dotprod). Weights are repacked at load into 16-column panels per block of 32 k
-// (quant.h: PanelBlockS8 for q8_0, PanelBlockQ4 for q4_0); activations are ActRows (q8_0 per
-// row, float scales).
+// (quant.h: PanelBlockS8 for q8_0, PanelBlockQ4 for q4_0, PanelBlockQ4K for q4_k); activations
+// are ActRows (q8_0 per row, float scales).
 //
 //   w.q[g][j][t]   weight of column j at k = 4 g + t   (g 0..7; 16 bytes = 4 columns x 4 k)
 //   xa, xb         a row's 32 activations of the block, k 0..15 and 16..31 (lane g % 4 = k 4g..)
 //   iacc[r][c]     the block's exact int32 sums: 4 rows x 8 columns (two halves of a panel)
-//   facc[r][c]     the outputs: fma(float(iacc), d_w * d_x, facc), blocks in order
+//   facc[r][c]     the outputs: fma(float(iacc), d_w * d_x, facc), blocks in order (q4_k then
+//                  adds fma(float(-sum x), m_w * d_x, facc))
 //
 // vdotq_laneq_s32(acc, w, x, lane) adds, per column i, the 4 products of w's bytes 4i..4i+3 with
 // x's bytes 4 lane..4 lane+3: one instruction per 4 columns x 4 k. A block of 4 rows x 8 columns
@@ -57,6 +58,26 @@ struct Q4Weights {
     }
     const float *d() const { return b.d + c0; }
 };
+// q4_k: q4_0's panel nibbles without the offset (0..15 are valid signed bytes), its own scales.
+struct Q4KWeights {
+    const PanelBlockQ4K &b;
+    int c0;
+    template <int G>
+    void at(int8x16_t &w0, int8x16_t &w1) const {
+        const uint8x16_t r0 = vld1q_u8(&b.q.qs[G % 4][c0][0]);
+        const uint8x16_t r1 = vld1q_u8(&b.q.qs[G % 4][c0 + 4][0]);
+        if constexpr (G < 4) {
+            const uint8x16_t lo = vdupq_n_u8(0x0f);
+            w0 = vreinterpretq_s8_u8(vandq_u8(r0, lo));
+            w1 = vreinterpretq_s8_u8(vandq_u8(r1, lo));
+        } else {
+            w0 = vreinterpretq_s8_u8(vshrq_n_u8(r0, 4));
+            w1 = vreinterpretq_s8_u8(vshrq_n_u8(r1, 4));
+        }
+    }
+    const float *d() const { return b.q.d + c0; }
+    const float *m() const { return b.m + c0; }
+};
 
 // k group G of MR rows: activations of G < 4 in xa, the rest in xb, lane G % 4.
 template <int G, int MR, class W>
@@ -105,6 +126,11 @@ void half_block(float *y, const ActRows &x, const Block *panel, const float *bia
             const float dx = x.d(m0 + r)[b];
             facc[r][0] = vfmaq_f32(facc[r][0], vcvtq_f32_s32(iacc[r][0]), vmulq_n_f32(d0, dx));
             facc[r][1] = vfmaq_f32(facc[r][1], vcvtq_f32_s32(iacc[r][1]), vmulq_n_f32(d1, dx));
+            if constexpr (kPanelHasMins<Block>) {  // - m * sum(x): m * d_x * neg_sum
+                const float32x4_t ns = vdupq_n_f32(float(x.neg_sums(m0 + r)[b]));
+                facc[r][0] = vfmaq_f32(facc[r][0], ns, vmulq_n_f32(vld1q_f32(w.m()), dx));
+                facc[r][1] = vfmaq_f32(facc[r][1], ns, vmulq_n_f32(vld1q_f32(w.m() + 4), dx));
+            }
         }
     }
     const int cols = ncols - c0 < kHalf ? ncols - c0 : kHalf;
@@ -154,6 +180,11 @@ void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockS8 *w, con
 void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
                           int M, int N, int p) {
     panel<PanelBlockQ4, Q4Weights>(y, x, w, bias, M, N, p);
+}
+
+void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias,
+                          int M, int N, int p) {
+    panel<PanelBlockQ4K, Q4KWeights>(y, x, w, bias, M, N, p);
 }
 
 }  // namespace bh07::quant_detail

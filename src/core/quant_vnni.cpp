@@ -6,8 +6,8 @@
 // 64 bytes of unsigned weights, and per row one 4-byte broadcast of its signed activations into
 // two vpdpbusd. Each block of 32 k starts its int32 accumulators at -offset * (the row's block
 // sum), so they end exact; they are converted once and added with the 16 column scales times the
-// row's scale. Exact int32 inside a block, float across blocks in k order: results never depend
-// on threads.
+// row's scale (q4_k's start at 0 and add their min term after). Exact int32 inside a block, float
+// across blocks in k order: results never depend on threads.
 #include <cstring>
 
 #include "core/quant.h"
@@ -33,6 +33,9 @@ inline void weights(const PanelBlockQ4 &pb, int g, __m256i &w0, __m256i &w1) {
     w0 = _mm256_and_si256(g < 4 ? r0 : _mm256_srli_epi16(r0, 4), low4);
     w1 = _mm256_and_si256(g < 4 ? r1 : _mm256_srli_epi16(r1, 4), low4);
 }
+inline void weights(const PanelBlockQ4K &pb, int g, __m256i &w0, __m256i &w1) {
+    weights(pb.q, g, w0, w1);
+}
 
 // MR rows starting at row m, the 16 columns of one panel.
 template <int MR, typename Block>
@@ -44,9 +47,12 @@ void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bi
     for (int b = 0; b < nb; ++b) {
         const Block &pb = panel[b];
         __m256i acc[MR][2];
-        for (int r = 0; r < MR; ++r)
-            acc[r][0] = acc[r][1] =
-                _mm256_slli_epi32(_mm256_set1_epi32(x.neg_sums(m + r)[b]), Block::kOffsetShift);
+        for (int r = 0; r < MR; ++r) {
+            acc[r][0] = acc[r][1] = _mm256_setzero_si256();
+            if constexpr (!kPanelHasMins<Block>)
+                acc[r][0] = acc[r][1] =
+                    _mm256_slli_epi32(_mm256_set1_epi32(x.neg_sums(m + r)[b]), Block::kOffsetShift);
+        }
         for (int g = 0; g < 8; ++g) {
             __m256i w0, w1;
             weights(pb, g, w0, w1);
@@ -58,13 +64,19 @@ void rows(float *y, const ActRows &x, int m, const Block *panel, const float *bi
                 acc[r][1] = _mm256_dpbusd_avx_epi32(acc[r][1], w1, a);
             }
         }
-        const __m256 dw0 = _mm256_loadu_ps(pb.d), dw1 = _mm256_loadu_ps(pb.d + 8);
+        const float *d = panel_scales(pb);
+        const __m256 dw0 = _mm256_loadu_ps(d), dw1 = _mm256_loadu_ps(d + 8);
         for (int r = 0; r < MR; ++r) {
             const __m256 s = _mm256_set1_ps(x.d(m + r)[b]);
             f[r][0] =
                 _mm256_fmadd_ps(_mm256_cvtepi32_ps(acc[r][0]), _mm256_mul_ps(dw0, s), f[r][0]);
             f[r][1] =
                 _mm256_fmadd_ps(_mm256_cvtepi32_ps(acc[r][1]), _mm256_mul_ps(dw1, s), f[r][1]);
+            if constexpr (kPanelHasMins<Block>) {  // - m * sum(x): m * d_x * neg_sum
+                const __m256 ns = _mm256_set1_ps(float(x.neg_sums(m + r)[b]));
+                f[r][0] = _mm256_fmadd_ps(ns, _mm256_mul_ps(_mm256_loadu_ps(pb.m), s), f[r][0]);
+                f[r][1] = _mm256_fmadd_ps(ns, _mm256_mul_ps(_mm256_loadu_ps(pb.m + 8), s), f[r][1]);
+            }
         }
     }
     for (int r = 0; r < MR; ++r) {
@@ -93,6 +105,10 @@ void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ8 *w, cons
     panel(y, x, w, bias, M, N, p);
 }
 void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias,
+                         int M, int N, int p) {
+    panel(y, x, w, bias, M, N, p);
+}
+void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias,
                          int M, int N, int p) {
     panel(y, x, w, bias, M, N, p);
 }

@@ -35,6 +35,7 @@ const TypeTraits kF16 = {1, 2, "f16"};
 const TypeTraits kBF16 = {1, 2, "bf16"};
 const TypeTraits kQ4_0 = {32, 18, "q4_0"};
 const TypeTraits kQ8_0 = {32, 34, "q8_0"};
+const TypeTraits kQ4_K = {256, 144, "q4_k"};
 
 size_t scalar_size(ValueType t) {
     switch (t) {
@@ -190,6 +191,8 @@ const TypeTraits *type_traits(uint32_t t) {
             return &kQ4_0;
         case GGML_Q8_0:
             return &kQ8_0;
+        case GGML_Q4_K:
+            return &kQ4_K;
         default:
             return nullptr;
     }

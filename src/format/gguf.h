@@ -45,6 +45,7 @@ enum GgmlType : uint32_t {
     GGML_F16 = 1,
     GGML_Q4_0 = 2,
     GGML_Q8_0 = 8,
+    GGML_Q4_K = 12,
     GGML_BF16 = 30,
 };
 
@@ -57,8 +58,9 @@ struct TypeTraits {
 const TypeTraits *type_traits(uint32_t ggml_type);
 
 constexpr uint32_t kMaxDims = 4;
-constexpr uint32_t kMaxNameLength = 63;       // ggml's tensor names: GGML_MAX_NAME 64 with the NUL
-constexpr uint32_t kQuantizationVersion = 2;  // general.quantization_version of ggml's q8_0/q4_0
+constexpr uint32_t kMaxNameLength = 63;  // ggml's tensor names: GGML_MAX_NAME 64 with the NUL
+constexpr uint32_t kQuantizationVersion =
+    2;  // general.quantization_version of ggml's q8_0/q4_0/q4_k
 constexpr uint32_t kDefaultAlignment = 32;
 
 // A metadata value as it lies in the file; strings and arrays point into the file's bytes.

@@ -86,6 +86,15 @@ struct LoadVisitor : TensorVisitor {
                                   name.c_str(), i);
         return Status::Ok();
     }
+    Status check_scales_q4_k(const std::string &name, const void *data, size_t n_blocks) {
+        const BlockQ4K *b = static_cast<const BlockQ4K *>(data);
+        for (size_t i = 0; i < n_blocks; ++i)
+            if (!std::isfinite(f16_to_f32(b[i].d)) || !std::isfinite(f16_to_f32(b[i].dmin)))
+                return make_error(BH07_ERR_FORMAT,
+                                  "tensor '%s' super-block %zu has a non-finite scale or min",
+                                  name.c_str(), i);
+        return Status::Ok();
+    }
 
     void tensor(const std::string &name, const std::vector<uint64_t> &official_shape, InitKind,
                 const float **slot, WeightMatrix *matrix) override {
@@ -134,7 +143,7 @@ struct LoadVisitor : TensorVisitor {
                                 name.c_str(), gguf::type_traits(ti->type)->name);
             return;
         }
-        // A Linear weight the kernels read in its own type (the table says which: q8_0/q4_0
+        // A Linear weight the kernels read in its own type (the table says which: q8_0/q4_0/q4_k
         // always, f16/bf16 where a kernel reads 16-bit panels); the rest is widened to f32 below.
         const size_t copy_bytes =
             matrix && kernels->copy_bytes ? kernels->copy_bytes(matrix->rows, matrix->cols) : 0;
@@ -143,6 +152,8 @@ struct LoadVisitor : TensorVisitor {
                 status = check_scales<BlockQ8_0>(name, ti->data, n / kQBlock);
             else if (type == WeightType::kQ4_0)
                 status = check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
+            else if (type == WeightType::kQ4_K)
+                status = check_scales_q4_k(name, ti->data, n / kQ4KBlock);
             else
                 status = check_finite_half(name, ti->data, n, type == WeightType::kBF16);
             if (!status.ok()) return;
@@ -193,7 +204,7 @@ struct LoadVisitor : TensorVisitor {
         if (m.file_->is_mapped()) release_pages(ti->data, ti->n_bytes);
     }
 
-    // ggml's block layouts are versioned; q8_0/q4_0 are those of version 2.
+    // ggml's block layouts are versioned; q8_0/q4_0/q4_k are those of version 2.
     bool quantization_version_ok() const {
         uint32_t v = 0;
         return m.file_->find("general.quantization_version") &&

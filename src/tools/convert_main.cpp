@@ -13,9 +13,11 @@
 //
 // Type policy: tensors of one dimension (norm weights, biases, layer scales) always stay f32.
 // f16/bf16 apply to every other tensor. q8_0/q4_0 apply only to Linear weight matrices whose rows
-// are a multiple of 32: embeddings (tokens, positions, CLS), the latent queries, the patch
-// convolution and the small heads (proprio_encoder_robot, action_encoder, action_decoder) stay
-// f32, as does every tensor whose (official) name contains a --keep-f32 PATTERN (repeatable).
+// are a multiple of 32, q4_k to those whose rows are a multiple of its 256-value super-block (the
+// others of a q4_k model, as llama.cpp does with rows it cannot split, take q4_0): embeddings
+// (tokens, positions, CLS), the latent queries, the patch convolution and the small heads
+// (proprio_encoder_robot, action_encoder, action_decoder) stay f32, as does every tensor whose
+// (official) name contains a --keep-f32 PATTERN (repeatable).
 //
 // Image preprocessing (--image-resize): an official checkpoint gets the official policy's
 // shorter_bicubic_crop; a random preset gets crop_bilinear. Either may be asked for explicitly.
@@ -77,7 +79,7 @@ void usage() {
         "T]\n"
         "                    [--layers N] [--llm-layers N] [--latents K] [--keep-f32 PATTERN]...\n"
         "                    [--quiet]\n"
-        "  T: f32 (default), f16, bf16, q8_0, q4_0\n"
+        "  T: f32 (default), f16, bf16, q8_0, q4_0, q4_k\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
         "                 the second for random presets)\n"
         "  --views N, --frames H: cameras and frames per view (the official config.json has\n"
@@ -269,8 +271,10 @@ int main(int argc, char **argv) {
         gtype = gguf::GGML_Q8_0;
     else if (type == "q4_0")
         gtype = gguf::GGML_Q4_0;
+    else if (type == "q4_k")
+        gtype = gguf::GGML_Q4_K;
     else {
-        std::fprintf(stderr, "bh07-convert: --type %s: f32, f16, bf16, q8_0 or q4_0\n",
+        std::fprintf(stderr, "bh07-convert: --type %s: f32, f16, bf16, q8_0, q4_0 or q4_k\n",
                      type.c_str());
         return 2;
     }
@@ -435,19 +439,24 @@ int main(int argc, char **argv) {
     write_embodiments(w, embodiments);
     w.add_string("general.source", preset.empty() ? src : "random:" + preset);
     uint64_t total = 0;
-    const bool quantising = gtype == gguf::GGML_Q8_0 || gtype == gguf::GGML_Q4_0;
+    const bool quantising =
+        gtype == gguf::GGML_Q8_0 || gtype == gguf::GGML_Q4_0 || gtype == gguf::GGML_Q4_K;
     if (quantising) w.add_u32("general.quantization_version", gguf::kQuantizationVersion);
     auto type_of = [&](const Planned &p) -> uint32_t {
         if (p.shape.size() == 1) return gguf::GGML_F32;
         if (!quantising) return gtype;
         bool matrix = p.kind == InitKind::kWeight && p.shape.size() == 2 && p.shape[1] % 32 == 0;
         for (const auto &pat : keep_f32) matrix &= p.name.find(pat) == std::string::npos;
-        return matrix ? gtype : uint32_t(gguf::GGML_F32);
+        if (!matrix) return gguf::GGML_F32;
+        if (gtype == gguf::GGML_Q4_K && p.shape[1] % kQ4KBlock != 0) return gguf::GGML_Q4_0;
+        return gtype;
     };
     std::vector<uint32_t> types;
+    size_t n_q4_0_fallback = 0;
     for (const Planned &p : plan.list) {
         uint32_t t = type_of(p);
         types.push_back(t);
+        n_q4_0_fallback += gtype == gguf::GGML_Q4_K && t == gguf::GGML_Q4_0;
         Status st = w.add_tensor(gguf_tensor_name(p.name), t, gguf_tensor_shape(p.shape));
         if (!st.ok()) return fail(st);
         total += w.tensor_bytes(w.n_tensors() - 1);
@@ -468,14 +477,17 @@ int main(int argc, char **argv) {
             random_tensor(p.kind, p.shape, seed, i, f32.data());
         if (types[i] == gguf::GGML_F32) {
             std::memcpy(dst, f32.data(), n_bytes);
-        } else if (types[i] == gguf::GGML_Q8_0 || types[i] == gguf::GGML_Q4_0) {
+        } else if (types[i] == gguf::GGML_Q8_0 || types[i] == gguf::GGML_Q4_0 ||
+                   types[i] == gguf::GGML_Q4_K) {
             const int K = int(p.shape[1]);
-            const size_t row_bytes = size_t(K / 32) * (types[i] == gguf::GGML_Q8_0 ? 34 : 18);
+            const size_t row_bytes = n_bytes / size_t(p.shape[0]);
             for (uint64_t r = 0; r < p.shape[0]; ++r) {
                 const float *src = f32.data() + r * uint64_t(K);
                 uint8_t *d = dst + r * row_bytes;
                 if (types[i] == gguf::GGML_Q8_0)
                     quantize_row_q8_0(src, reinterpret_cast<BlockQ8_0 *>(d), K);
+                else if (types[i] == gguf::GGML_Q4_K)
+                    quantize_row_q4_k(src, reinterpret_cast<BlockQ4K *>(d), K);
                 else
                     quantize_row_q4_0(src, reinterpret_cast<BlockQ4_0 *>(d), K);
             }
@@ -499,5 +511,9 @@ int main(int argc, char **argv) {
     if (!quiet)
         std::fprintf(stderr, "bh07-convert: wrote %s: %zu tensors, %.1f MiB\n", out.c_str(),
                      plan.list.size(), double(total) / (1 << 20));
+    if (!quiet && n_q4_0_fallback)
+        std::fprintf(stderr,
+                     "bh07-convert: %zu Linear weight(s) with rows not a multiple of %d are q4_0\n",
+                     n_q4_0_fallback, kQ4KBlock);
     return 0;
 }

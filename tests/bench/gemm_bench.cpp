@@ -3,7 +3,7 @@
 //
 //   bh07_gemm_bench [--threads N] [google-benchmark flags]
 //
-// Prints Google Benchmark's table (GFLOP/s as the "flops" counter; a q8_0/q4_0 multiply-add
+// Prints Google Benchmark's table (GFLOP/s as the "flops" counter; a q8_0/q4_0/q4_k multiply-add
 // counts as 2 flops like an f32 one), then a summary: per shape and M, each kernel's GFLOP/s and
 // its ratio to OpenBLAS, and a last line of geometric-mean ratios.
 #include <benchmark/benchmark.h>
@@ -52,9 +52,11 @@ struct Operands {
     std::vector<float> x, w, y, panels;
     std::vector<BlockQ8_0> q8;
     std::vector<BlockQ4_0> q4;
+    std::vector<BlockQ4K> qk;
     std::vector<uint16_t> bf16;
     std::vector<uint8_t> act;
-    std::vector<uint8_t> q8_copy, q4_copy, bf16_copy;  // as the loader leaves them on this CPU
+    std::vector<uint8_t> q8_copy, q4_copy, qk_copy,
+        bf16_copy;  // as the loader leaves them on this CPU
 };
 
 // The kernels' own copy of a stored weight, made the way the loader makes it (none if they read
@@ -77,15 +79,18 @@ Operands make(int M, int N, int K) {
     for (auto &v : o.w) v = d(g) * 0.02f;
     o.q8.resize(size_t(N) * K / 32);
     o.q4.resize(size_t(N) * K / 32);
+    o.qk.resize(size_t(N) * K / kQ4KBlock);
     for (int n = 0; n < N; ++n) {
         quantize_row_q8_0(o.w.data() + size_t(n) * K, o.q8.data() + size_t(n) * K / 32, K);
         quantize_row_q4_0(o.w.data() + size_t(n) * K, o.q4.data() + size_t(n) * K / 32, K);
+        quantize_row_q4_k(o.w.data() + size_t(n) * K, o.qk.data() + size_t(n) * K / kQ4KBlock, K);
     }
     o.bf16.resize(o.w.size());
     for (size_t i = 0; i < o.w.size(); ++i) o.bf16[i] = f32_to_bf16(o.w[i]);
     o.act.resize(activation_scratch_bytes(M, K));
     o.q8_copy = kernel_copy(o.q8.data(), 8, N, K);
     o.q4_copy = kernel_copy(o.q4.data(), 2, N, K);
+    o.qk_copy = kernel_copy(o.qk.data(), 12, N, K);
     if (weight_kernels(WeightType::kBF16)->converts_activations)  // the AVX-512 BF16 kernel
         o.bf16_copy = kernel_copy(o.bf16.data(), 30, N, K);
     o.panels.resize(packed_f32_floats(N, K));
@@ -104,13 +109,17 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
     Operands o = make(M, s.N, s.K);
     ThreadPool pool(g_threads);
     Exec ex{pool, o.act.data(), o.act.size()};
-    const void *data = type == 0   ? static_cast<const void *>(o.w.data())
-                       : type == 8 ? static_cast<const void *>(o.q8.data())
-                       : type == 2 ? static_cast<const void *>(o.q4.data())
-                                   : static_cast<const void *>(o.bf16.data());
+    const void *data = type == 0    ? static_cast<const void *>(o.w.data())
+                       : type == 8  ? static_cast<const void *>(o.q8.data())
+                       : type == 2  ? static_cast<const void *>(o.q4.data())
+                       : type == 12 ? static_cast<const void *>(o.qk.data())
+                                    : static_cast<const void *>(o.bf16.data());
     WeightMatrix w{data, WeightType(type), s.N, s.K};
     if (type == 0) w.packed = o.panels.data();  // as the loader leaves f32 weights
-    const std::vector<uint8_t> &copy = type == 8 ? o.q8_copy : type == 2 ? o.q4_copy : o.bf16_copy;
+    const std::vector<uint8_t> &copy = type == 8    ? o.q8_copy
+                                       : type == 2  ? o.q4_copy
+                                       : type == 12 ? o.qk_copy
+                                                    : o.bf16_copy;
     if (type != 0 && !copy.empty()) w.packed_q = copy.data();
     for (auto _ : st) {
         matmul(o.y.data(), o.x.data(), w, nullptr, M, ex);
@@ -194,10 +203,10 @@ int main(int argc, char **argv) {
     }
     int bargc = int(args.size());
     // bf16 runs only where it has its own kernel (elsewhere it is widened to f32 at load).
-    const char *types[] = {"f32", "q8_0", "q4_0", "bf16"};
-    const uint32_t ids[] = {0, 8, 2, 30};
+    const char *types[] = {"f32", "q8_0", "q4_0", "q4_k", "bf16"};
+    const uint32_t ids[] = {0, 8, 2, 12, 30};
     for (int s = 0; s < int(sizeof(kShapes) / sizeof(kShapes[0])); ++s) {
-        for (int t = 0; t < (use_avx512_bf16() ? 4 : 3); ++t) {
+        for (int t = 0; t < (use_avx512_bf16() ? 5 : 4); ++t) {
             auto *b = benchmark::RegisterBenchmark(
                 (std::string("bh07_") + types[t] + "/" + kShapes[s].name).c_str(),
                 [s, id = ids[t]](benchmark::State &st) { BM_bh07(st, s, id); });
@@ -220,9 +229,9 @@ int main(int argc, char **argv) {
     Collector rep;
     benchmark::RunSpecifiedBenchmarks(&rep);
 
-    std::printf("\n%-24s %5s %9s %9s %9s %9s %9s %8s %8s %8s %8s %8s %8s\n", "shape", "M",
-                "openblas", "f32", "q8_0", "q4_0", "bf16", "f32/blas", "q8/f32", "q4/f32",
-                "bf16/f32", "f32/ceil", "q8/ceil");
+    std::printf("\n%-24s %5s %9s %9s %9s %9s %9s %9s %8s %8s %8s %8s %8s %8s %8s\n", "shape", "M",
+                "openblas", "f32", "q8_0", "q4_0", "q4_k", "bf16", "f32/blas", "q8/f32", "q4/f32",
+                "q4k/f32", "bf16/f32", "f32/ceil", "q8/ceil");
     double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0;
     int n = 0, n64 = 0;
     for (const Shape &s : kShapes)
@@ -232,10 +241,11 @@ int main(int argc, char **argv) {
                                   "/min_time:0.200/real_time"];
             };
             double ob = get("openblas_f32"), f = get("bh07_f32"), q8 = get("bh07_q8_0"),
-                   q4 = get("bh07_q4_0"), bf = get("bh07_bf16");
+                   q4 = get("bh07_q4_0"), qk = get("bh07_q4_k"), bf = get("bh07_bf16");
             std::printf(
-                "%-24s %5d %9.1f %9.1f %9.1f %9.1f %9.1f %8.2f %8.2f %8.2f %8.2f %8.2f %8.2f\n",
-                s.name, m, ob, f, q8, q4, bf, f / ob, q8 / f, q4 / f, bf / f,
+                "%-24s %5d %9.1f %9.1f %9.1f %9.1f %9.1f %9.1f %8.2f %8.2f %8.2f %8.2f "
+                "%8.2f %8.2f %8.2f\n",
+                s.name, m, ob, f, q8, q4, qk, bf, f / ob, q8 / f, q4 / f, qk / f, bf / f,
                 fma1 > 0 ? f / (fma1 * g_threads) : 0.0,
                 int81 > 0 ? q8 / (int81 * g_threads) : 0.0);
             lf += std::log(f / ob);

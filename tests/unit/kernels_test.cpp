@@ -362,6 +362,12 @@ std::vector<Block> quantize_matrix(const std::vector<float> &w, int N, int K) {
     }
     return q;
 }
+std::vector<BlockQ4K> quantize_q4_k(const std::vector<float> &w, int N, int K) {
+    std::vector<BlockQ4K> q(size_t(N) * K / kQ4KBlock);
+    for (int n = 0; n < N; ++n)
+        quantize_row_q4_k(w.data() + size_t(n) * K, q.data() + size_t(n) * K / kQ4KBlock, K);
+    return q;
+}
 }  // namespace
 
 TEST(Gemm, Bf16KernelMatchesADoubleProductOfBf16Values) {
@@ -520,29 +526,36 @@ TEST(Quant, Avx2ActivationQuantisationGivesTheSameBytes) {
     EXPECT_EQ(q0, q1);
 }
 
-// matmul on q8_0 and q4_0 weights as the loader leaves them (the kernels' own copy where the
-// table makes one: VNNI or sdot panels; else the ggml blocks), for 1..3 threads: the same bits,
-// and near the portable tiles.
+// matmul on q8_0, q4_0 and q4_k weights as the loader leaves them (the kernels' own copy where
+// the table makes one: VNNI or sdot panels, q4_k's sub-block rows; else the ggml blocks), for 1..3
+// threads: the same bits, and near the portable tiles.
 TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
-    const int M = 19, N = 70, K = 128;
+    const int M = 19, N = 70, K = 256;
     auto x = randn(size_t(M) * K, 25), wf = randn(size_t(N) * K, 26);
     auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
     auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
+    auto qk = quantize_q4_k(wf, N, K);
+    std::vector<BlockQ4KSub> qk_rows(size_t(N) * K / kQBlock);
+    repack_q4_k_rows(qk.data(), N, K, qk_rows.data());
     std::vector<uint8_t> act(activation_scratch_bytes(M, K)), tile_act;
     const ActRows a = quantize_activations(x, M, K, tile_act);
-    for (WeightType type : {WeightType::kQ8_0, WeightType::kQ4_0}) {
-        const void *data = type == WeightType::kQ8_0 ? static_cast<const void *>(q8.data())
-                                                     : static_cast<const void *>(q4.data());
+    for (WeightType type : {WeightType::kQ8_0, WeightType::kQ4_0, WeightType::kQ4_K}) {
+        const void *data = type == WeightType::kQ8_0   ? static_cast<const void *>(q8.data())
+                           : type == WeightType::kQ4_0 ? static_cast<const void *>(q4.data())
+                                                       : static_cast<const void *>(qk.data());
         WeightMatrix w{data, type, N, K};
         const WeightKernels *k = weight_kernels(type);
         ASSERT_NE(k, nullptr);
+        ASSERT_TRUE(type != WeightType::kQ4_K || k->make_copy) << "q4_k is never read as stored";
         std::vector<uint8_t> copy(k->copy_bytes ? k->copy_bytes(N, K) : 0);
         if (k->make_copy) {
             k->make_copy(data, N, K, copy.data());
             w.packed_q = copy.data();
         }
         std::vector<float> tiles(size_t(M) * N), ref(size_t(M) * N), y(ref.size());
-        quant_detail::qgemm_tile_generic(tiles.data(), a, data, type, nullptr, M, N, 0, N);
+        quant_detail::qgemm_tile_generic(tiles.data(), a,
+                                         type == WeightType::kQ4_K ? qk_rows.data() : data, type,
+                                         nullptr, M, N, 0, N);
         for (int t = 1; t <= 3; ++t) {
             ThreadPool pool(t);
             Exec ex{pool, act.data(), act.size()};
@@ -687,4 +700,188 @@ TEST(Quant, NeonDotPanelsAreTheFusedBlockSums) {
                 }
         }
     }
+}
+
+// ------------------------------------------------------------------------------------- q4_k
+
+// ggml's q4_k layout from its description, on a block built by hand: the 6-bit scales and mins
+// as ggml packs them (the top two bits of sub-blocks 4..7 in the top bits of bytes 0..7) and the
+// value order (low nibbles of qs[32c ..] are values 64c .., their high nibbles 64c + 32 ..).
+TEST(Quant, Q4KLayoutIsGgmls) {
+    BlockQ4K b{};
+    b.d = f32_to_f16(0.5f);
+    b.dmin = f32_to_f16(0.25f);
+    const int sc[8] = {1, 17, 33, 63, 5, 21, 40, 62}, mn[8] = {0, 2, 63, 31, 16, 47, 9, 60};
+    for (int j = 0; j < 4; ++j) {
+        b.scales[j] = uint8_t(sc[j] | ((sc[j + 4] >> 4) << 6));
+        b.scales[j + 4] = uint8_t(mn[j] | ((mn[j + 4] >> 4) << 6));
+        b.scales[j + 8] = uint8_t((sc[j + 4] & 15) | ((mn[j + 4] & 15) << 4));
+    }
+    for (int i = 0; i < 128; ++i) b.qs[i] = uint8_t((i * 7 + 3) & 0xff);
+    for (int j = 0; j < 8; ++j) {
+        int s = -1, m = -1;
+        q4_k_scale_min(b, j, &s, &m);
+        EXPECT_EQ(s, sc[j]) << j;
+        EXPECT_EQ(m, mn[j]) << j;
+    }
+    std::vector<float> x(256);
+    dequantize_row_q4_k(&b, x.data(), 256);
+    for (int i = 0; i < 256; ++i) {
+        const int c = i / 64, l = i % 64, j = i / 32;
+        const uint8_t byte = b.qs[32 * c + l % 32];
+        const int n = l < 32 ? byte & 15 : byte >> 4;
+        EXPECT_EQ(x[i], 0.5f * float(sc[j]) * float(n) - 0.25f * float(mn[j])) << i;
+    }
+}
+
+// The quantiser against q4_0's (both 4.5 bits per weight): less squared error on normal values,
+// every value within its sub-block's range, and the corner cases finite and exact where they can
+// be (all zero; a constant negative sub-block; one sub-block 1000 times the others).
+TEST(Quant, Q4KRoundTripBeatsQ4_0) {
+    const int n = 256 * 32;
+    auto x = randn(size_t(n), 71);
+    std::vector<BlockQ4K> qk(n / 256);
+    std::vector<BlockQ4_0> q4(n / 32);
+    quantize_row_q4_k(x.data(), qk.data(), n);
+    quantize_row_q4_0(x.data(), q4.data(), n);
+    std::vector<float> yk(static_cast<size_t>(n)), y4(static_cast<size_t>(n));
+    dequantize_row_q4_k(qk.data(), yk.data(), n);
+    dequantize_row_q4_0(q4.data(), y4.data(), n);
+    double ek = 0, e4 = 0, xx = 0;
+    for (int i = 0; i < n; ++i) {
+        ek += std::pow(double(x[i]) - yk[i], 2), e4 += std::pow(double(x[i]) - y4[i], 2);
+        xx += double(x[i]) * x[i];
+    }
+    std::printf("relative squared error: q4_k %.5f, q4_0 %.5f\n", ek / xx, e4 / xx);
+    EXPECT_LT(ek, 0.9 * e4);
+    for (int b = 0; b < n / 32; ++b) {  // within a step and a half of the sub-block's range
+        float lo = 0, hi = -1e30f, step = 0;
+        for (int i = 0; i < 32; ++i) lo = std::fmin(lo, x[b * 32 + i]);
+        for (int i = 0; i < 32; ++i) hi = std::fmax(hi, x[b * 32 + i]);
+        step = (hi - lo) / 15;
+        for (int i = 0; i < 32; ++i)
+            ASSERT_LE(std::fabs(yk[b * 32 + i] - x[b * 32 + i]), 1.5f * step + 1e-6f) << b;
+    }
+    std::vector<float> z(512, 0.0f), back(512, 1.0f);
+    for (int i = 32; i < 64; ++i) z[i] = -0.75f;          // a constant negative sub-block
+    for (int i = 256; i < 512; ++i) z[i] = x[i] * 1e-3f;  // small values beside a large one
+    for (int i = 256; i < 288; ++i) z[i] = x[i];
+    quantize_row_q4_k(z.data(), qk.data(), 512);
+    dequantize_row_q4_k(qk.data(), back.data(), 512);
+    for (int i = 0; i < 32; ++i) EXPECT_EQ(back[i], 0.0f) << i;
+    for (int i = 32; i < 64; ++i) EXPECT_NEAR(back[i], -0.75f, 0.75f / 63 / 2 + 1e-6f) << i;
+    for (int i = 256; i < 512; ++i) ASSERT_TRUE(std::isfinite(back[i])) << i;
+}
+
+// Every q4_k kernel against its documented arithmetic, at every row remainder, ragged panels and
+// halves: each block's exact int32 sum S = sum n * q_x and the activations' negated sum s, then
+// acc = fma(float(S), d_w * d_x, acc); acc = fma(float(s), m_w * d_x, acc), blocks in order, +
+// bias. The VNNI (256 and 512-bit) and sdot kernels give exactly that; the tiles (portable and
+// AVX2) round differently and are compared with a double product of the dequantised values.
+TEST(Quant, Q4KKernelsAreTheFusedBlockSums) {
+    std::vector<std::tuple<int, int, int>> shapes{
+        {1, 16, 256}, {2, 37, 512}, {7, 45, 256}, {64, 33, 256}, {13, 3, 768}};
+    for (int M = 1; M <= 13; ++M) shapes.emplace_back(M, 20, 256);
+    int kernels_run = 0;
+    for (auto [M, N, K] : shapes) {
+        auto x = randn(size_t(M) * K, 431 + M), wf = randn(size_t(N) * K, 432),
+             bias = randn(size_t(N), 433);
+        for (size_t i = 0; i < wf.size(); ++i) wf[i] += 0.3f;  // off-centre: the mins matter
+        std::vector<uint8_t> act, grouped(activation_scratch_bytes(M, K), 0xAB);
+        ActRows a = quantize_activations(x, M, K, act);
+        ActGroups ag;
+        ag.base = grouped.data();
+        ag.K = K;
+        for (int m = 0; m < M; ++m)
+            quantize_group_row(ag, m, x.data() + size_t(m) * K, quantize_activation_row);
+        auto qk = quantize_q4_k(wf, N, K);
+        std::vector<PanelBlockQ4K> panels(panel_q4_blocks(N, K));
+        repack_q4_k_panels(qk.data(), N, K, panels.data());
+        std::vector<BlockQ4KSub> rows(size_t(N) * K / 32);
+        repack_q4_k_rows(qk.data(), N, K, rows.data());
+        std::vector<float> wd(wf.size());
+        for (int n = 0; n < N; ++n)
+            dequantize_row_q4_k(qk.data() + size_t(n) * K / 256, wd.data() + size_t(n) * K, K);
+        const int nb = K / 32;
+        // Sub-block (n, b) as the kernels see it, read from the ggml super-blocks.
+        auto sub = [&](int n, int b, float *d, float *m, int *code) {
+            const BlockQ4K &s = qk[size_t(n) * K / 256 + b / 8];
+            int sc, mn;
+            q4_k_scale_min(s, b % 8, &sc, &mn);
+            *d = f16_to_f32(s.d) * float(sc), *m = f16_to_f32(s.dmin) * float(mn);
+            const int c = b % 8 / 2;
+            for (int i = 0; i < 32; ++i)
+                code[i] = b % 2 ? s.qs[32 * c + i] >> 4 : s.qs[32 * c + i] & 15;
+        };
+        std::vector<float> want(size_t(M) * N), ref(size_t(M) * N), mag(size_t(M) * N);
+        for (int m = 0; m < M; ++m)
+            for (int n = 0; n < N; ++n) {
+                float acc = 0.0f;
+                double r = bias[n], g = std::fabs(bias[n]);
+                for (int b = 0; b < nb; ++b) {
+                    float d, mw;
+                    int code[32];
+                    sub(n, b, &d, &mw, code);
+                    int32_t S = 0;
+                    for (int i = 0; i < 32; ++i) S += code[i] * a.q(m)[b * 32 + i];
+                    acc = std::fma(float(S), d * a.d(m)[b], acc);
+                    acc = std::fma(float(a.neg_sums(m)[b]), mw * a.d(m)[b], acc);
+                    for (int i = 0; i < 32; ++i) {
+                        const double t =
+                            double(a.d(m)[b]) * a.q(m)[b * 32 + i] * wd[size_t(n) * K + b * 32 + i];
+                        r += t, g += std::fabs(t);
+                    }
+                }
+                want[size_t(m) * N + n] = acc + bias[n];
+                ref[size_t(m) * N + n] = float(r);
+                mag[size_t(m) * N + n] = float(g);
+            }
+        auto expect_exact = [&](const std::vector<float> &v, const char *name) {
+            ++kernels_run;
+            for (size_t i = 0; i < v.size(); ++i)
+                ASSERT_EQ(std::memcmp(&v[i], &want[i], 4), 0)
+                    << name << " " << M << "x" << N << "x" << K << " at " << i << ": " << v[i]
+                    << " != " << want[i];
+        };
+        auto expect_near = [&](const std::vector<float> &v, const char *name) {
+            ++kernels_run;
+            for (size_t i = 0; i < v.size(); ++i)
+                ASSERT_NEAR(v[i], ref[i], 1e-6 * (1 + mag[i]))
+                    << name << " " << M << "x" << N << "x" << K << " at " << i;
+        };
+        std::vector<float> v(size_t(M) * N, NAN);
+        quant_detail::qgemm_tile_generic(v.data(), a, rows.data(), WeightType::kQ4_K, bias.data(),
+                                         M, N, 0, N);
+        expect_near(v, "tile_generic");
+        if (cpu_has_avx2_fma()) {
+            std::fill(v.begin(), v.end(), NAN);
+            quant_detail::qgemm_tile_avx2(v.data(), a, rows.data(), WeightType::kQ4_K, bias.data(),
+                                          M, N, 0, N);
+            expect_near(v, "tile_avx2");
+        }
+        const int np = (N + 15) / 16;
+        if (cpu_has_avx_vnni()) {
+            std::fill(v.begin(), v.end(), NAN);
+            for (int p = 0; p < np; ++p)
+                quant_detail::qgemm_panel_avxvnni(v.data(), a, panels.data(), bias.data(), M, N, p);
+            expect_exact(v, "avxvnni");
+        }
+        if (cpu_has_avx512_vnni()) {
+            std::fill(v.begin(), v.end(), NAN);
+            for (int p = 0; p < np; p += 2)
+                quant_detail::qgemm_panel_avx512vnni(v.data(), ag, panels.data(), bias.data(), M, N,
+                                                     p, std::min(2, np - p));
+            expect_exact(v, "avx512vnni");
+        }
+        if (cpu_has_neon_dotprod()) {
+            std::fill(v.begin(), v.end(), NAN);
+            for (int p = 0; p < np; ++p)
+                quant_detail::qgemm_panel_neon_dot(v.data(), a, panels.data(), bias.data(), M, N,
+                                                   p);
+            expect_exact(v, "neon_dot");
+        }
+        for (size_t i = 0; i < want.size(); ++i)  // the documented arithmetic is the product
+            ASSERT_NEAR(want[i], ref[i], 1e-6 * (1 + mag[i])) << i;
+    }
+    std::printf("q4_k kernels checked: %d (shape x kernel)\n", kernels_run);
 }

@@ -7,7 +7,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/thread_pool.h"
@@ -244,4 +246,56 @@ TEST(Session, BeingH05TemplateOrderAndBidirectionalActions) {
         i++;
     }
     EXPECT_GT(max_diff(res[0], res[1]), 1e-4);  // the action block's mask matters
+}
+
+// q4_k end to end: the tiny model with MLPs of 256 (so its down projections are q4_k; rows of the
+// stock tiny model are all shorter than a super-block), against the same weights in f32, at 1
+// and 2 threads (the same bits); and a non-finite super-block scale or min refused at load.
+TEST(Session, Q4KModelRunsNearItsF32Original) {
+    HParams hp = tiny_hparams();
+    hp.llm.und_mlp = hp.llm.act_mlp = 256;
+    const std::string base = "/tmp/bh07_q4k_" + std::to_string(getpid());
+    ASSERT_TRUE(write_random_model(base + "_f32.gguf", hp).ok());
+    ASSERT_TRUE(write_random_model(base + "_q4k.gguf", hp, {}, {}, gguf::GGML_Q4_K).ok());
+    auto run = [&](const std::string &path, int threads) {
+        auto m = load(path);
+        std::unique_ptr<Session> s;
+        EXPECT_TRUE(Session::create(*m, threads, 0, &s).ok());
+        const int32_t ids[] = {5, 9, 200, 3};
+        EXPECT_TRUE(s->push_tokens(ids, 4).ok());
+        observe(*s, *m, 1);
+        EXPECT_TRUE(s->forward_latents().ok());
+        return actions(*s, *m, 7);
+    };
+    const auto f = run(base + "_f32.gguf", 1), q = run(base + "_q4k.gguf", 1),
+               q2 = run(base + "_q4k.gguf", 2);
+    EXPECT_EQ(q, q2);
+    double fq = 0, ff = 0, qq = 0;
+    for (size_t i = 0; i < f.size(); ++i) fq += double(f[i]) * q[i], ff += double(f[i]) * f[i];
+    for (float v : q) qq += double(v) * v;
+    const double cosine = fq / std::sqrt(ff * qq);
+    std::printf("q4_k vs f32 action cosine: %.6f\n", cosine);
+    EXPECT_GT(cosine, 0.99);
+    EXPECT_LT(cosine, 1.0);  // it did run quantised
+
+    auto bytes = read_all(base + "_q4k.gguf");
+    std::unique_ptr<gguf::File> file;
+    ASSERT_TRUE(gguf::File::parse_borrowed(bytes.data(), bytes.size(), &file).ok());
+    const gguf::TensorInfo *t = nullptr;
+    for (const auto &ti : file->tensors())
+        if (ti.type == gguf::GGML_Q4_K) t = &ti;
+    ASSERT_NE(t, nullptr);
+    const size_t at = size_t(t->data - bytes.data()) + 3 * sizeof(BlockQ4K);
+    for (auto [offset, bits] : {std::pair<size_t, uint16_t>{0, 0x7c00},     // d = inf
+                                std::pair<size_t, uint16_t>{2, 0x7e00}}) {  // dmin = NaN
+        auto bad = bytes;
+        std::memcpy(&bad[at + offset], &bits, 2);
+        std::unique_ptr<Model> m;
+        Status st = Model::load_borrowed(bad.data(), bad.size(), &m);
+        EXPECT_EQ(st.code, BH07_ERR_FORMAT) << offset;
+        EXPECT_NE(std::string(st.message).find("super-block 3 has a non-finite"), std::string::npos)
+            << st.message;
+    }
+    std::remove((base + "_f32.gguf").c_str());
+    std::remove((base + "_q4k.gguf").c_str());
 }
