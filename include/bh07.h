@@ -179,11 +179,12 @@ BH07_API void bh07_model_params_init(bh07_model_params *params);
  * anything is allocated from them; all weights must be finite.
  * Statuses: INVALID_ARGUMENT (NULL path/out), IO (cannot open/map/read), FORMAT (not a bh07 model,
  * truncated, inconsistent, out-of-range values), UNSUPPORTED (a feature or tensor type this
- * build lacks, a size over a BH07_MAX_*), OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0.
- * f32 weight matrices are packed once into the GEMM's panel layout (their mapped pages are then
- * released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 and AArch64
+ * build lacks, a size over a BH07_MAX_*), OUT_OF_MEMORY. Weight types: f32, f16, bf16, q8_0, q4_0,
+ * q4_k. f32 weight matrices are packed once into the GEMM's panel layout (their mapped pages are
+ * then released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 and AArch64
  * (widened to f32 on the portable path); q8_0/q4_0 are used as mapped, or repacked once for the
- * VNNI or sdot kernels on CPUs that have them. The kernel path is chosen once per process from the
+ * VNNI or sdot kernels on CPUs that have them; q4_k is always repacked once (into per-32 scales
+ * and mins: 6 bits per weight in memory against the file's 4.5). The kernel path is chosen once per process from the
  * CPU; the environment variable BH07_KERNEL=generic|avx2|avxvnni|avx512 (AArch64: generic|neon)
  * narrows it (see README). Load therefore takes time proportional to the weights, once. */
 BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
@@ -193,7 +194,7 @@ BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *
  * partition, a buffer read by other means. No file system is touched and nothing is copied where
  * the kernels can read the stored layout as it is: q8_0/q4_0 blocks on CPUs without VNNI and all
  * one-dimensional f32 tensors are read in place; f32 weight matrices, f16/bf16 tensors and the
- * VNNI layouts of q8_0/q4_0 are made once at load, as for a file (see above).
+ * VNNI layouts of q8_0/q4_0 and q4_k's layouts are made once at load, as for a file (see above).
  * `data` must be aligned to BH07_MODEL_MEMORY_ALIGNMENT bytes (INVALID_ARGUMENT otherwise), stay
  * readable and unchanged until the model is freed (the last session included, see
  * bh07_model_free), and is never written. params->use_mmap is ignored. Statuses as for
