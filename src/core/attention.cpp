@@ -36,29 +36,8 @@ void weighted_sum_generic(float *out, const float *p, const float *v, size_t vs,
     }
 }
 
-}  // namespace attention_detail
-
-namespace {
-
-struct RowKernels {
-    decltype(&attention_detail::scores_generic) scores;
-    decltype(&attention_detail::weighted_sum_generic) weighted_sum;
-    // Two queries over the same keys, the single kernels' bits (nullptr: none on this path).
-    decltype(&attention_detail::scores_pair_avx512) scores_pair;
-    decltype(&attention_detail::weighted_sum_pair_avx512) weighted_sum_pair;
-};
-// The widest kernels the table's width (core/gemm.h) allows for this head size.
-RowKernels row_kernels(int head_dim) {
-    using namespace attention_detail;
-    const int width = attention_row_width();
-    if (width >= 16 && head_dim % 16 == 0)
-        return {scores_avx512, weighted_sum_avx512, scores_pair_avx512, weighted_sum_pair_avx512};
-    if (width >= 8 && head_dim % 8 == 0) return {scores_avx2, weighted_sum_avx2, nullptr, nullptr};
-    return {scores_generic, weighted_sum_generic, nullptr, nullptr};
-}
-
-// scores[0 .. n) := softmax(scores), max-subtracted, summed in key order.
-void softmax_inplace(float *scores, int n) {
+// Max-subtracted, std::exp, summed in key order.
+void softmax_generic(float *scores, int n) {
     float mx = -INFINITY;
     for (int j = 0; j < n; ++j) mx = scores[j] > mx ? scores[j] : mx;
     float sum = 0.0f;
@@ -70,10 +49,36 @@ void softmax_inplace(float *scores, int n) {
     for (int j = 0; j < n; ++j) scores[j] *= inv;
 }
 
+}  // namespace attention_detail
+
+namespace {
+
+struct RowKernels {
+    decltype(&attention_detail::scores_generic) scores;
+    decltype(&attention_detail::weighted_sum_generic) weighted_sum;
+    decltype(&attention_detail::softmax_generic) softmax;
+    // Two queries over the same keys, the single kernels' bits (nullptr: none on this path).
+    decltype(&attention_detail::scores_pair_avx512) scores_pair;
+    decltype(&attention_detail::weighted_sum_pair_avx512) weighted_sum_pair;
+};
+// The widest kernels the table's width (core/gemm.h) allows for this head size.
+RowKernels row_kernels(int head_dim) {
+    using namespace attention_detail;
+    const int width = attention_row_width();
+    if (width >= 16 && head_dim % 16 == 0)
+        return {scores_avx512, weighted_sum_avx512, softmax_avx512, scores_pair_avx512,
+                weighted_sum_pair_avx512};
+    // The softmax depends on the path only (not on head_dim).
+    const auto softmax = width >= 16 ? softmax_avx512 : width >= 8 ? softmax_avx2 : softmax_generic;
+    if (width >= 8 && head_dim % 8 == 0)
+        return {scores_avx2, weighted_sum_avx2, softmax, nullptr, nullptr};
+    return {scores_generic, weighted_sum_generic, softmax, nullptr, nullptr};
+}
+
 // out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
 void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, const int32_t *keys,
                           int n, const float *v, size_t vs, int head_dim) {
-    softmax_inplace(scores, n);
+    rk.softmax(scores, n);
     rk.weighted_sum(out_h, scores, v, vs, keys, n, head_dim);
 }
 
@@ -115,8 +120,8 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
             if (rk.scores_pair && h % group + 1 < group) {  // h and h + 1 share a kv head
                 rk.scores_pair(scores, scores1, qh, qh + head_dim, k_cache + koff, kvd, keys, n,
                                head_dim, scale);
-                softmax_inplace(scores, n);
-                softmax_inplace(scores1, n);
+                rk.softmax(scores, n);
+                rk.softmax(scores1, n);
                 rk.weighted_sum_pair(oh, oh + head_dim, scores, scores1, v_cache + koff, kvd, keys,
                                      n, head_dim);
                 ++h;

@@ -8,7 +8,9 @@
 //   out [n, Hq*D].
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats.
 // Heads of one kv head go in pairs where the CPU has pair kernels (AVX-512): the same results.
-// Softmax: max-subtracted, accumulated in float in key order; one task per query row.
+// Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512:
+// exp by range reduction and a degree-7 polynomial, within 2 ulp of std::exp; the sum in 8 or 16
+// lanes, reduced in a fixed order), else std::exp summed in key order; one task per query row.
 #pragma once
 
 #include <cstddef>
@@ -42,6 +44,17 @@ void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const
                  int n, int head_dim, float scale);
 void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
                        int n, int head_dim);
+// scores[0 .. n) := softmax(scores) (max-subtracted): the portable form, and the vectorised ones
+// (call only where the CPU has them). A NaN score makes the row NaN on every path.
+void softmax_generic(float *scores, int n);
+// The vector kernels' e^x: x = n ln2 + r (ln2 in two parts, so r is exact in float), e^r by its
+// Taylor series to r^7, highest power first (Horner), times 2^n.
+constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693145751953125f,
+                kLn2Lo = 1.428606765330187045e-06f;
+constexpr float kExpTaylor[8] = {1.0f / 5040, 1.0f / 720, 1.0f / 120, 1.0f / 24,
+                                 1.0f / 6,    0.5f,       1.0f,       1.0f};
+void softmax_avx2(float *scores, int n);
+void softmax_avx512(float *scores, int n);
 // The same with AVX-512 (head_dim a multiple of 16; call only if use_avx512()).
 void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                    int n, int head_dim, float scale);

@@ -1,5 +1,7 @@
 // AVX2 + FMA forms of the attention inner loops (compiled with -mavx2 -mfma, this file only;
 // called only when the CPU has both and head_dim is a multiple of 8).
+#include <cmath>
+
 #include "core/attention.h"
 
 #if defined(BH07_HAVE_AVX2_TU)
@@ -79,10 +81,71 @@ void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, co
     }
 }
 
+namespace {
+
+// e^x for x <= 0, as exp_nonpositive in attention_avx512.cpp (the same reduction and polynomial,
+// attention.h's kExpTaylor), with 2^n made in the exponent bits: x below -87.33 (where e^x is
+// subnormal in float) gives 0. NaN passes through.
+inline __m256 exp_nonpositive(__m256 x) {
+    const __m256 tiny = _mm256_cmp_ps(x, _mm256_set1_ps(-87.33f), _CMP_LT_OQ);
+    x = _mm256_max_ps(_mm256_set1_ps(-87.33f), x);
+    const __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(kLog2e)),
+                                     _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(kLn2Hi), x);
+    r = _mm256_fnmadd_ps(n, _mm256_set1_ps(kLn2Lo), r);
+    __m256 p = _mm256_set1_ps(kExpTaylor[0]);
+    for (int i = 1; i < 8; ++i) p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kExpTaylor[i]));
+    const __m256i bits =
+        _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
+    return _mm256_andnot_ps(tiny, _mm256_mul_ps(p, _mm256_castsi256_ps(bits)));
+}
+
+inline float hmax(__m256 a) {
+    __m128 lo = _mm_max_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+    lo = _mm_max_ps(lo, _mm_movehl_ps(lo, lo));
+    lo = _mm_max_ss(lo, _mm_movehdup_ps(lo));
+    return _mm_cvtss_f32(lo);
+}
+
+}  // namespace
+
+// As softmax_avx512: three passes, 8 scores at a time and a masked tail, the sum in 8 lanes.
+void softmax_avx2(float *s, int n) {
+    const int full = n / 8 * 8;
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256i tail = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - full), lane);
+    const __m256 tailf = _mm256_castsi256_ps(tail);
+    __m256 mx = _mm256_set1_ps(-INFINITY);
+    for (int j = 0; j < full; j += 8) mx = _mm256_max_ps(mx, _mm256_loadu_ps(s + j));
+    if (full < n)
+        mx = _mm256_max_ps(mx, _mm256_blendv_ps(_mm256_set1_ps(-INFINITY),
+                                                _mm256_maskload_ps(s + full, tail), tailf));
+    const __m256 m = _mm256_set1_ps(hmax(mx));
+    __m256 sum = _mm256_setzero_ps();
+    for (int j = 0; j < full; j += 8) {
+        const __m256 e = exp_nonpositive(_mm256_sub_ps(_mm256_loadu_ps(s + j), m));
+        _mm256_storeu_ps(s + j, e);
+        sum = _mm256_add_ps(sum, e);
+    }
+    if (full < n) {
+        const __m256 e = exp_nonpositive(_mm256_sub_ps(_mm256_maskload_ps(s + full, tail), m));
+        _mm256_maskstore_ps(s + full, tail, e);
+        sum = _mm256_add_ps(sum, _mm256_and_ps(e, tailf));
+    }
+    const __m256 inv = _mm256_set1_ps(n > 0 ? 1.0f / hsum(sum) : 0.0f);
+    for (int j = 0; j < full; j += 8)
+        _mm256_storeu_ps(s + j, _mm256_mul_ps(_mm256_loadu_ps(s + j), inv));
+    if (full < n)
+        _mm256_maskstore_ps(s + full, tail, _mm256_mul_ps(_mm256_maskload_ps(s + full, tail), inv));
+}
+
 }  // namespace bh07::attention_detail
 #else
 #include <cstdlib>
 namespace bh07::attention_detail {
+void softmax_avx2(float *, int) {
+    std::abort();
+}
 // Never called: row_kernels() picks these only on the AVX2 path.
 void scores_avx2(float *, const float *, const float *, size_t, const int32_t *, int, int, float) {
     std::abort();

@@ -2,6 +2,8 @@
 // called only when the CPU has AVX-512 and head_dim is a multiple of 16). On CPUs with full-width
 // zmm units this doubles the FMA rate of the AVX2 form; both keep eight or more independent FMA
 // chains so latency never binds. Sums run in a fixed order: results never depend on threads.
+#include <cmath>
+
 #include "core/attention.h"
 
 #if defined(BH07_HAVE_AVX512_TU)
@@ -71,6 +73,54 @@ void weighted_block_pair(float *out0, float *out1, const float *p0, const float 
 }
 
 }  // namespace
+
+namespace {
+
+// e^x for x <= 0 (max-subtracted scores), as attention.h's kExpTaylor says (|r| <= ln2 / 2, so the
+// series' truncation is below 5e-9 relative), times 2^n by scalef (exact, subnormals and
+// underflow to 0 included). Below -120, e^x is 0 in float
+// either way; the clamp keeps n finite. NaN passes through (max returns its second operand).
+inline __m512 exp_nonpositive(__m512 x) {
+    x = _mm512_max_ps(_mm512_set1_ps(-120.0f), x);
+    const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(kLog2e)),
+                                          _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(kLn2Hi), x);
+    r = _mm512_fnmadd_ps(n, _mm512_set1_ps(kLn2Lo), r);
+    __m512 p = _mm512_set1_ps(kExpTaylor[0]);
+    for (int i = 1; i < 8; ++i) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kExpTaylor[i]));
+    return _mm512_scalef_ps(p, n);
+}
+
+}  // namespace
+
+// Three passes (max, exp and sum, scale), 16 scores at a time and a masked tail; the sum in 16
+// lanes, reduced in _mm512_reduce_add_ps's fixed order.
+void softmax_avx512(float *s, int n) {
+    const int full = n / 16 * 16;
+    const __mmask16 tail = __mmask16((1u << (n - full)) - 1u);
+    __m512 mx = _mm512_set1_ps(-INFINITY);
+    for (int j = 0; j < full; j += 16) mx = _mm512_max_ps(mx, _mm512_loadu_ps(s + j));
+    if (tail)
+        mx = _mm512_max_ps(mx, _mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), tail, s + full));
+    const __m512 m = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
+    __m512 sum = _mm512_setzero_ps();
+    for (int j = 0; j < full; j += 16) {
+        const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_loadu_ps(s + j), m));
+        _mm512_storeu_ps(s + j, e);
+        sum = _mm512_add_ps(sum, e);
+    }
+    if (tail) {
+        const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_maskz_loadu_ps(tail, s + full), m));
+        _mm512_mask_storeu_ps(s + full, tail, e);
+        sum = _mm512_mask_add_ps(sum, tail, sum, e);
+    }
+    const __m512 inv = _mm512_set1_ps(n > 0 ? 1.0f / _mm512_reduce_add_ps(sum) : 0.0f);
+    for (int j = 0; j < full; j += 16)
+        _mm512_storeu_ps(s + j, _mm512_mul_ps(_mm512_loadu_ps(s + j), inv));
+    if (tail)
+        _mm512_mask_storeu_ps(s + full, tail,
+                              _mm512_mul_ps(_mm512_maskz_loadu_ps(tail, s + full), inv));
+}
 
 // Four keys at a time, two chains each (32 dims per step), then a final 16 if head_dim needs it.
 void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,

@@ -65,6 +65,9 @@ void attention_detail::weighted_sum_avx512(float *, const float *, const float *
                                            const int32_t *, int, int) {
     std::abort();
 }
+void attention_detail::softmax_avx512(float *, int) {
+    std::abort();
+}
 void attention_detail::scores_pair_avx512(float *, float *, const float *, const float *,
                                           const float *, size_t, const int32_t *, int, int, float) {
     std::abort();

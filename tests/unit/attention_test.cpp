@@ -216,3 +216,66 @@ TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
         }
     }
 }
+
+// Each softmax kernel against a double softmax: rows of every length up to 40 and 1000 (each
+// tail of the 8- and 16-lane loops), scores spread over +-40, one score against a second at every
+// gap down to -110 (the polynomial's whole reduced range, the subnormal and the zero results),
+// and a NaN score, which must make its row NaN.
+TEST(Attention, SoftmaxKernelsMatchADoubleReference) {
+    struct Kernel {
+        const char *name;
+        void (*fn)(float *, int);
+        bool run;
+    };
+    const Kernel kernels[] = {{"generic", attention_detail::softmax_generic, true},
+                              {"avx2", attention_detail::softmax_avx2, cpu_has_avx2_fma()},
+                              {"avx512", attention_detail::softmax_avx512, cpu_has_avx512()}};
+    auto reference = [](const std::vector<float> &s) {
+        double mx = -INFINITY, sum = 0;
+        for (float v : s) mx = std::max(mx, double(v));
+        std::vector<double> p(s.size());
+        for (size_t j = 0; j < s.size(); ++j) sum += p[j] = std::exp(double(s[j]) - mx);
+        for (auto &v : p) v /= sum;
+        return p;
+    };
+    int checked = 0;
+    for (const Kernel &k : kernels) {
+        if (!k.run) {
+            std::printf("softmax %s: not on this CPU\n", k.name);
+            continue;
+        }
+        std::vector<int> lengths;
+        for (int n = 1; n <= 40; ++n) lengths.push_back(n);
+        lengths.push_back(1000);
+        for (int n : lengths) {
+            auto s = randn(size_t(n), 90 + n);
+            for (auto &v : s) v *= 13.0f;
+            const auto want = reference(s);
+            float mx = -INFINITY;
+            for (float v : s) mx = std::max(mx, v);
+            // Rounding s - max to float moves e^x by up to |x| * 2^-24 relative; 1e-6 covers the
+            // exp (2 ulp), the sum (at most 1000 terms in 8 or 16 lanes) and the scaling.
+            std::vector<double> tol(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j)
+                tol[size_t(j)] = want[size_t(j)] * (1e-6 + 6e-8 * std::fabs(s[size_t(j)] - mx));
+            k.fn(s.data(), n);
+            for (int j = 0; j < n; ++j)
+                ASSERT_NEAR(s[size_t(j)], want[size_t(j)], tol[size_t(j)] + 1e-37)
+                    << k.name << " n " << n << " at " << j;
+            ++checked;
+        }
+        for (float gap = 0.0f; gap > -110.0f; gap -= 0.37f) {
+            std::vector<float> s = {0.0f, gap};
+            const auto want = reference(s);
+            k.fn(s.data(), 2);
+            ASSERT_NEAR(s[1], want[1], 4e-7 * want[1] + 1.2e-38) << k.name << " gap " << gap;
+            ASSERT_NEAR(s[0], want[0], 4e-7 * want[0]) << k.name << " gap " << gap;
+        }
+        std::vector<float> s = {1.0f, 2.0f, NAN,  0.5f, 3.0f, 1.0f, 1.0f, 1.0f, 1.0f,
+                                2.0f, 1.0f, 2.0f, 1.0f, 0.5f, 3.0f, 1.0f, 1.0f, 1.0f};
+        k.fn(s.data(), int(s.size()));
+        for (float v : s) ASSERT_TRUE(std::isnan(v)) << k.name;
+        k.fn(s.data(), 0);  // nothing to do, nothing touched
+    }
+    EXPECT_GE(checked, 41);
+}
