@@ -85,7 +85,19 @@ void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, con
 }  // namespace
 
 size_t attention_scratch_floats(int n_keys) {
-    return size_t(n_keys) * 3 + 16;  // two rows of scores (a head pair), then the keys (int32)
+    return size_t(n_keys) * 2 + 16;  // one row of scores, then the keys (int32)
+}
+
+namespace {
+// Rows per masked-attention task: a task takes one kv head and up to this many query rows, so the
+// head's keys, then its values, are read from memory once and from L2 for every other row.
+constexpr int kRowsPerTask = 16;
+}  // namespace
+
+size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads) {
+    const size_t group = size_t(n_heads / (n_kv_heads > 0 ? n_kv_heads : 1));
+    // Per row of a task: its key list (int32) and the scores of the kv head's query heads.
+    return size_t(kRowsPerTask) * size_t(n_slots) * (1 + group) + 16;
 }
 
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
@@ -93,42 +105,76 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
                       float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
     const int group = n_heads / n_kv_heads;
-    const size_t qd = size_t(n_heads) * head_dim, kvd = size_t(n_kv_heads) * head_dim;
+    const size_t qd = size_t(n_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     const int n_slots = mask.layout().n_slots, B = mask.block();
+    const size_t ks = size_t(head_dim);  // a head's keys are consecutive rows of the cache
+    const size_t head_block = size_t(n_slots) * head_dim;
     const RowKernels rk = row_kernels(head_dim);
-    pool.parallel_for(n_q, [&](int r, int thread) {
-        float *scores = scratch + size_t(thread) * scratch_per_thread, *scores1 = scores + n_slots;
-        int32_t *keys = reinterpret_cast<int32_t *>(scores + 2 * size_t(n_slots));
-        const int qs = q_slots[r];
-        const int qb = qs / B;
-        // The visited keys are the same for every head: gather them once.
-        int n = 0;
-        for (int i = mask.col_begin(qb); i < mask.col_end(qb); ++i) {
-            int k0 = mask.key_block(i) * B, k1 = k0 + B < n_slots ? k0 + B : n_slots;
-            if (mask.kind(i) == BlockMask::kFull) {
-                for (int k = k0; k < k1; ++k) keys[n++] = k;
-            } else {
-                for (int k = k0; k < k1; ++k)
-                    if (key_present[k] && mask.allowed(qs, k)) keys[n++] = k;
+    const int chunks = (n_q + kRowsPerTask - 1) / kRowsPerTask;
+    // Task t: kv head t / chunks, rows [r0, r1) of chunk t % chunks. Every (row, head) output is
+    // computed whole by one task with the same kernels as one row at a time: the grouping changes
+    // no value, and the threads none either.
+    pool.parallel_for(chunks * n_kv_heads, [&](int t, int thread) {
+        const int g = t / chunks, r0 = t % chunks * kRowsPerTask;
+        const int rows = n_q - r0 < kRowsPerTask ? n_q - r0 : kRowsPerTask;
+        float *base = scratch + size_t(thread) * scratch_per_thread;
+        int32_t *keys = reinterpret_cast<int32_t *>(base);      // [rows][n_slots]
+        float *scores = base + size_t(kRowsPerTask) * n_slots;  // [rows][group][n_slots]
+        int n_keys[kRowsPerTask];
+        for (int i = 0; i < rows; ++i) {
+            const int qs = q_slots[r0 + i], qb = qs / B;
+            int32_t *kl = keys + size_t(i) * n_slots;
+            int n = 0;
+            for (int c = mask.col_begin(qb); c < mask.col_end(qb); ++c) {
+                const int k0 = mask.key_block(c) * B, k1 = k0 + B < n_slots ? k0 + B : n_slots;
+                if (mask.kind(c) == BlockMask::kFull) {
+                    for (int k = k0; k < k1; ++k) kl[n++] = k;
+                } else {
+                    for (int k = k0; k < k1; ++k)
+                        if (key_present[k] && mask.allowed(qs, k)) kl[n++] = k;
+                }
+            }
+            n_keys[i] = n;
+        }
+        const float *kg = k_cache + size_t(g) * head_block, *vg = v_cache + size_t(g) * head_block;
+        auto row_scores = [&](int i, int j) { return scores + (size_t(i) * group + j) * n_slots; };
+        auto q_of = [&](int i, int j) {
+            return q + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
+        };
+        // The scores and softmax of every row and head (the head's keys stay in L2)...
+        for (int i = 0; i < rows; ++i) {
+            const int32_t *kl = keys + size_t(i) * n_slots;
+            const int n = n_keys[i];
+            for (int j = 0; j < group; ++j) {
+                if (rk.scores_pair && j + 1 < group) {  // two query heads of the kv head at once
+                    rk.scores_pair(row_scores(i, j), row_scores(i, j + 1), q_of(i, j),
+                                   q_of(i, j + 1), kg, ks, kl, n, head_dim, scale);
+                    rk.softmax(row_scores(i, j), n);
+                    rk.softmax(row_scores(i, j + 1), n);
+                    ++j;
+                    continue;
+                }
+                rk.scores(row_scores(i, j), q_of(i, j), kg, ks, kl, n, head_dim, scale);
+                rk.softmax(row_scores(i, j), n);
             }
         }
-        for (int h = 0; h < n_heads; ++h) {
-            const float *qh = q + size_t(r) * qd + size_t(h) * head_dim;
-            float *oh = out + size_t(r) * qd + size_t(h) * head_dim;
-            const size_t koff = size_t(h / group) * head_dim;
-            if (rk.scores_pair && h % group + 1 < group) {  // h and h + 1 share a kv head
-                rk.scores_pair(scores, scores1, qh, qh + head_dim, k_cache + koff, kvd, keys, n,
-                               head_dim, scale);
-                rk.softmax(scores, n);
-                rk.softmax(scores1, n);
-                rk.weighted_sum_pair(oh, oh + head_dim, scores, scores1, v_cache + koff, kvd, keys,
-                                     n, head_dim);
-                ++h;
-                continue;
+        // ...then their weighted sums of the values (which then stay in L2).
+        for (int i = 0; i < rows; ++i) {
+            const int32_t *kl = keys + size_t(i) * n_slots;
+            const int n = n_keys[i];
+            float *o = out + size_t(r0 + i) * qd + size_t(g * group) * head_dim;
+            for (int j = 0; j < group; ++j) {
+                if (rk.weighted_sum_pair && j + 1 < group) {
+                    rk.weighted_sum_pair(o + size_t(j) * head_dim, o + size_t(j + 1) * head_dim,
+                                         row_scores(i, j), row_scores(i, j + 1), vg, ks, kl, n,
+                                         head_dim);
+                    ++j;
+                    continue;
+                }
+                rk.weighted_sum(o + size_t(j) * head_dim, row_scores(i, j), vg, ks, kl, n,
+                                head_dim);
             }
-            rk.scores(scores, qh, k_cache + koff, kvd, keys, n, head_dim, scale);
-            softmax_weighted_sum(rk, oh, scores, keys, n, v_cache + koff, kvd, head_dim);
         }
     });
 }

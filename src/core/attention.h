@@ -2,11 +2,13 @@
 // head h reads kv head h / (Hq / Hkv)).
 //
 // masked_attention: queries q [n_q, Hq*D] at slots q_slots[n_q]; keys/values in a slot-indexed
-//   cache k_cache, v_cache [n_slots, Hkv*D]; only the blocks the BlockMask stores are visited,
-//   PARTIAL blocks check the rule and key_present[slot]. out [n_q, Hq*D].
+//   cache k_cache, v_cache [Hkv, n_slots, D] (head-major); only the blocks the BlockMask stores are
+//   visited, PARTIAL blocks check the rule and key_present[slot]. out [n_q, Hq*D].
 // dense_attention: the ViT's full attention over a fused qkv [n, 3, Hq, D] (InternViT layout),
 //   out [n, Hq*D].
-// scratch: per thread, `attention_scratch_floats(n_keys)` floats.
+// scratch: per thread, `attention_scratch_floats(n_keys)` floats (dense) or
+//   `masked_attention_scratch_floats(n_slots, Hq, Hkv)` (masked: a task is one kv head and up to 16
+//   query rows, the head's keys and values read once per task).
 // Heads of one kv head go in pairs where the CPU has pair kernels (AVX-512): the same results.
 // Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512:
 // exp by range reduction and a degree-7 polynomial, within 2 ulp of std::exp; the sum in 8 or 16
@@ -21,7 +23,9 @@ namespace bh07 {
 class ThreadPool;
 class BlockMask;
 
+// Per-thread scratch of dense_attention over n_keys keys, and of masked_attention.
 size_t attention_scratch_floats(int n_keys);
+size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads);
 
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,

@@ -46,13 +46,17 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
     rms_norm(e.k, e.k, l.k_norm, rows * Hkv, Dh, p.rms_eps, ex.pool);
     float *kc = kv.k_layer(layer), *vc = kv.v_layer(layer);
     const int half = Dh / 2;
+    const size_t head = size_t(kv.n_slots) * Dh;  // one kv head's block of the layer's cache
     for (int r = 0; r < rows; ++r) {
         const int pos = ctx.positions[slots[r]];
         const float *c = ctx.rope_cos + size_t(pos) * half, *s = ctx.rope_sin + size_t(pos) * half;
         rope_apply(e.q + size_t(r) * qd, Hq, Dh, c, s);
         rope_apply(e.k + size_t(r) * kvd, Hkv, Dh, c, s);
-        std::memcpy(kc + size_t(slots[r]) * kvd, e.k + size_t(r) * kvd, sizeof(float) * kvd);
-        std::memcpy(vc + size_t(slots[r]) * kvd, e.v + size_t(r) * kvd, sizeof(float) * kvd);
+        for (int g = 0; g < Hkv; ++g) {
+            const size_t at = size_t(g) * head + size_t(slots[r]) * Dh;
+            std::memcpy(kc + at, e.k + size_t(r) * kvd + size_t(g) * Dh, sizeof(float) * Dh);
+            std::memcpy(vc + at, e.v + size_t(r) * kvd + size_t(g) * Dh, sizeof(float) * Dh);
+        }
     }
 }
 
@@ -78,7 +82,8 @@ void MotScratch::plan(Arena &arena, const HParams &hp, int max_und_rows, int max
                 first + kMotUndOut, first + kMotUndMlp);
     plan_expert(arena, act, max_act_rows, int(p.act_dim), int(p.act_mlp), qd, kvd, first,
                 first + kMotActOut, first + kMotActMlp);
-    attn_scratch_per_thread = attention_scratch_floats(n_slots);
+    attn_scratch_per_thread =
+        masked_attention_scratch_floats(n_slots, int(p.n_heads), int(p.n_kv_heads));
     attn_scratch = arena.take_scratch<float>(attn_scratch_per_thread * size_t(n_threads),
                                              first + kMotAttend, first + kMotAttend);
 }

@@ -22,7 +22,10 @@ class ThreadPool;
 class BlockMask;
 
 struct KvCache {
-    float *k = nullptr, *v = nullptr;  // [n_layers, n_slots, kvd]
+    // [n_layers, n_kv_heads, n_slots, head_dim]: one kv head's keys (and values) are contiguous,
+    // so attention streams through them; slot-major rows (kvd floats apart) map every key of a
+    // head to the same few cache sets, and a head's 640 KB on `wide` did not stay in L2.
+    float *k = nullptr, *v = nullptr;
     int n_slots = 0;
     size_t kvd = 0;
     void plan(Arena &arena, const HParams &hp, int slots);

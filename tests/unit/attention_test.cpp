@@ -90,7 +90,7 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
     auto q = randn(slots.size() * Hq * D, 14);
     std::vector<float> out(q.size());
     ThreadPool pool(2);
-    size_t per = attention_scratch_floats(S);
+    size_t per = masked_attention_scratch_floats(S, Hq, Hkv);
     std::vector<float> scratch(per * 2);
     masked_attention(out.data(), q.data(), int(slots.size()), slots.data(), kc.data(), vc.data(),
                      Hq, Hkv, D, m, present.data(), scratch.data(), per, pool);
@@ -104,7 +104,7 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
                 if (!ok) continue;
                 double d = 0;
                 for (int i = 0; i < D; ++i)
-                    d += double(q[(r * Hq + h) * D + i]) * kc[(k * Hkv + kvh) * D + i];
+                    d += double(q[(r * Hq + h) * D + i]) * kc[(kvh * S + k) * D + i];
                 p[k] = d / std::sqrt(double(D));
                 mx = std::max(mx, p[k]);
             }
@@ -115,7 +115,7 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
             }
             for (int i = 0; i < D; ++i) {
                 double o = 0;
-                for (int k = 0; k < S; ++k) o += p[k] / sum * vc[(k * Hkv + kvh) * D + i];
+                for (int k = 0; k < S; ++k) o += p[k] / sum * vc[(kvh * S + k) * D + i];
                 EXPECT_NEAR(out[(r * Hq + h) * D + i], o, 1e-5)
                     << "row " << r << " head " << h << " of " << Hq << "/" << Hkv << ", D " << D;
             }
