@@ -86,14 +86,22 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
     std::vector<uint8_t> present(S, 1);
     for (int i = 6; i < 10; ++i) present[i] = 0;
     auto kc = randn(size_t(S) * Hkv * D, 12), vc = randn(size_t(S) * Hkv * D, 13);
+    // 37 query rows: three tasks' worth of rows per kv head (16, 16, 5), out of slot order.
     std::vector<int32_t> slots = {0, 5, 10, 31, 59, 60, 65, 69};
+    for (int s = 11; slots.size() < 37; s += 2) slots.push_back(s);
     auto q = randn(slots.size() * Hq * D, 14);
-    std::vector<float> out(q.size());
-    ThreadPool pool(2);
+    std::vector<float> out(q.size()), again(q.size());
     size_t per = masked_attention_scratch_floats(S, Hq, Hkv);
-    std::vector<float> scratch(per * 2);
-    masked_attention(out.data(), q.data(), int(slots.size()), slots.data(), kc.data(), vc.data(),
-                     Hq, Hkv, D, m, present.data(), scratch.data(), per, pool);
+    for (int threads : {2, 1, 3}) {  // the same bits for any thread count
+        ThreadPool pool(threads);
+        std::vector<float> scratch(per * size_t(threads));
+        masked_attention(threads == 2 ? out.data() : again.data(), q.data(), int(slots.size()),
+                         slots.data(), kc.data(), vc.data(), Hq, Hkv, D, m, present.data(),
+                         scratch.data(), per, pool);
+        if (threads != 2) {
+            ASSERT_EQ(std::memcmp(out.data(), again.data(), out.size() * 4), 0) << threads;
+        }
+    }
     for (size_t r = 0; r < slots.size(); ++r)
         for (int h = 0; h < Hq; ++h) {
             int kvh = h / (Hq / Hkv);
