@@ -1,5 +1,6 @@
 #include "core/attention.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -89,8 +90,10 @@ size_t attention_scratch_floats(int n_keys) {
 }
 
 namespace {
-// Rows per masked-attention task: a task takes one kv head and up to this many query rows, so the
-// head's keys, then its values, are read from memory once and from L2 for every other row.
+// Rows per masked-attention task at most: a task takes one kv head and up to this many query rows,
+// so the head's keys, then its values, are read from memory once and from L2 for every other row.
+// Fewer rows per task when that leaves threads without two tasks each (a 20-row denoising step
+// over 8 kv heads on 16 threads); the grouping changes no output.
 constexpr int kRowsPerTask = 16;
 }  // namespace
 
@@ -111,13 +114,15 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     const size_t ks = size_t(head_dim);  // a head's keys are consecutive rows of the cache
     const size_t head_block = size_t(n_slots) * head_dim;
     const RowKernels rk = row_kernels(head_dim);
-    const int chunks = (n_q + kRowsPerTask - 1) / kRowsPerTask;
-    // Task t: kv head t / chunks, rows [r0, r1) of chunk t % chunks. Every (row, head) output is
-    // computed whole by one task with the same kernels as one row at a time: the grouping changes
-    // no value, and the threads none either.
+    const int want_tasks = 2 * pool.size();
+    const int per = std::max(1, std::min(kRowsPerTask, n_q * n_kv_heads / want_tasks));
+    const int chunks = (n_q + per - 1) / per;
+    // Task t: kv head t / chunks, rows [r0, r0 + rows) of chunk t % chunks. Every (row, head)
+    // output is computed whole by one task with the same kernels as one row at a time: the
+    // grouping changes no value, and the threads none either.
     pool.parallel_for(chunks * n_kv_heads, [&](int t, int thread) {
-        const int g = t / chunks, r0 = t % chunks * kRowsPerTask;
-        const int rows = n_q - r0 < kRowsPerTask ? n_q - r0 : kRowsPerTask;
+        const int g = t / chunks, r0 = t % chunks * per;
+        const int rows = n_q - r0 < per ? n_q - r0 : per;
         float *base = scratch + size_t(thread) * scratch_per_thread;
         int32_t *keys = reinterpret_cast<int32_t *>(base);      // [rows][n_slots]
         float *scores = base + size_t(kRowsPerTask) * n_slots;  // [rows][group][n_slots]

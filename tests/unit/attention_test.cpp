@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -92,9 +93,10 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
     auto q = randn(slots.size() * Hq * D, 14);
     std::vector<float> out(q.size()), again(q.size());
     size_t per = masked_attention_scratch_floats(S, Hq, Hkv);
-    for (int threads : {2, 1, 3}) {  // the same bits for any thread count
+    for (int threads : {2, 1, 3, 8}) {  // the same bits for any thread count (and rows per task)
         ThreadPool pool(threads);
         std::vector<float> scratch(per * size_t(threads));
+        std::fill(again.begin(), again.end(), NAN);  // every output must be written each time
         masked_attention(threads == 2 ? out.data() : again.data(), q.data(), int(slots.size()),
                          slots.data(), kc.data(), vc.data(), Hq, Hkv, D, m, present.data(),
                          scratch.data(), per, pool);
