@@ -72,7 +72,7 @@ RowKernels row_kernels(int head_dim) {
     // The softmax depends on the path only (not on head_dim).
     const auto softmax = width >= 16 ? softmax_avx512 : width >= 8 ? softmax_avx2 : softmax_generic;
     if (width >= 8 && head_dim % 8 == 0)
-        return {scores_avx2, weighted_sum_avx2, softmax, nullptr, nullptr};
+        return {scores_avx2, weighted_sum_avx2, softmax, scores_pair_avx2, weighted_sum_pair_avx2};
     return {scores_generic, weighted_sum_generic, softmax, nullptr, nullptr};
 }
 

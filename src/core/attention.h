@@ -9,7 +9,8 @@
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats (dense) or
 //   `masked_attention_scratch_floats(n_slots, Hq, Hkv)` (masked: a task is one kv head and up to 16
 //   query rows, the head's keys and values read once per task).
-// Heads of one kv head go in pairs where the CPU has pair kernels (AVX-512): the same results.
+// Heads of one kv head go in pairs where the path has pair kernels (AVX2, AVX-512): the same
+// results.
 // Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512:
 // exp by range reduction and a degree-7 polynomial, within 2 ulp of std::exp; the sum in 8 or 16
 // lanes, reduced in a fixed order), else std::exp summed in key order; one task per query row.
@@ -59,6 +60,12 @@ constexpr float kExpTaylor[8] = {1.0f / 5040, 1.0f / 720, 1.0f / 120, 1.0f / 24,
                                  1.0f / 6,    0.5f,       1.0f,       1.0f};
 void softmax_avx2(float *scores, int n);
 void softmax_avx512(float *scores, int n);
+// Their forms for a pair of queries over the same keys (GQA: two heads of one kv head), each result
+// bit for bit the single-query kernel's, every K and V load used twice.
+void scores_pair_avx2(float *s0, float *s1, const float *q0, const float *q1, const float *k,
+                      size_t ks, const int32_t *keys, int n, int head_dim, float scale);
+void weighted_sum_pair_avx2(float *out0, float *out1, const float *p0, const float *p1,
+                            const float *v, size_t vs, const int32_t *keys, int n, int head_dim);
 // The same with AVX-512 (head_dim a multiple of 16; call only if use_avx512()).
 void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                    int n, int head_dim, float scale);

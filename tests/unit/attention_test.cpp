@@ -189,42 +189,60 @@ TEST(Attention, Avx512RowKernelsMatchADoubleReference) {
 }
 
 // The pair kernels (two heads of one kv head) against the single-query kernel run twice: the same
-// bits, at head sizes that reach each dim block (64, 32, 16 and the 16-dim score tail) and key
-// counts that reach each 4-key group remainder and the odd key of the weighted sums.
-TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
-    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+// bits, on each path that has them, at head sizes that reach each dim block (64, 32, 16 and 8
+// dims, the score tails) and key counts that reach each key-group remainder and the odd key of
+// the weighted sums.
+namespace {
+using PairScores = void (*)(float *, float *, const float *, const float *, const float *, size_t,
+                            const int32_t *, int, int, float);
+using PairSum = void (*)(float *, float *, const float *, const float *, const float *, size_t,
+                         const int32_t *, int, int);
+void check_pair_kernels(const char *name, int width, Scores scores, Sum sum, PairScores pair_scores,
+                        PairSum pair_sum) {
     const int stride = 7 * 208;
-    for (int D : {16, 48, 64, 80, 128, 144, 208}) {
+    for (int D : {8, 16, 24, 48, 64, 80, 128, 144, 208}) {
+        if (D % width) continue;
         for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
             auto q = randn(size_t(2 * D), 80 + D), k = randn(size_t(stride) * 50, 81),
                  v = randn(size_t(stride) * 50, 82), p = randn(size_t(2 * n), 83);
             std::vector<int32_t> keys(static_cast<size_t>(n));
             for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
             const size_t un = static_cast<size_t>(n), ud = static_cast<size_t>(D);
-            std::vector<float> s0(un), s1(un), t0(un), t1(un);
-            attention_detail::scores_avx512(s0.data(), q.data(), k.data(), stride, keys.data(), n,
-                                            D, 0.125f);
-            attention_detail::scores_avx512(s1.data(), q.data() + D, k.data(), stride, keys.data(),
-                                            n, D, 0.125f);
-            attention_detail::scores_pair_avx512(t0.data(), t1.data(), q.data(), q.data() + D,
-                                                 k.data(), stride, keys.data(), n, D, 0.125f);
-            ASSERT_EQ(std::memcmp(s0.data(), t0.data(), size_t(n) * 4), 0)
-                << "D " << D << " n " << n;
-            ASSERT_EQ(std::memcmp(s1.data(), t1.data(), size_t(n) * 4), 0)
-                << "D " << D << " n " << n;
+            std::vector<float> s0(un), s1(un), t0(un, NAN), t1(un, NAN);
+            scores(s0.data(), q.data(), k.data(), stride, keys.data(), n, D, 0.125f);
+            scores(s1.data(), q.data() + D, k.data(), stride, keys.data(), n, D, 0.125f);
+            pair_scores(t0.data(), t1.data(), q.data(), q.data() + D, k.data(), stride, keys.data(),
+                        n, D, 0.125f);
+            ASSERT_EQ(std::memcmp(s0.data(), t0.data(), un * 4), 0)
+                << name << " D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(s1.data(), t1.data(), un * 4), 0)
+                << name << " D " << D << " n " << n;
             std::vector<float> o0(ud), o1(ud), u0(ud, NAN), u1(ud, NAN);
-            attention_detail::weighted_sum_avx512(o0.data(), p.data(), v.data(), stride,
-                                                  keys.data(), n, D);
-            attention_detail::weighted_sum_avx512(o1.data(), p.data() + n, v.data(), stride,
-                                                  keys.data(), n, D);
-            attention_detail::weighted_sum_pair_avx512(u0.data(), u1.data(), p.data(), p.data() + n,
-                                                       v.data(), stride, keys.data(), n, D);
-            ASSERT_EQ(std::memcmp(o0.data(), u0.data(), size_t(D) * 4), 0)
-                << "D " << D << " n " << n;
-            ASSERT_EQ(std::memcmp(o1.data(), u1.data(), size_t(D) * 4), 0)
-                << "D " << D << " n " << n;
+            sum(o0.data(), p.data(), v.data(), stride, keys.data(), n, D);
+            sum(o1.data(), p.data() + n, v.data(), stride, keys.data(), n, D);
+            pair_sum(u0.data(), u1.data(), p.data(), p.data() + n, v.data(), stride, keys.data(), n,
+                     D);
+            ASSERT_EQ(std::memcmp(o0.data(), u0.data(), ud * 4), 0)
+                << name << " D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(o1.data(), u1.data(), ud * 4), 0)
+                << name << " D " << D << " n " << n;
         }
     }
+}
+}  // namespace
+
+TEST(Attention, Avx2PairKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2+FMA on this CPU";
+    check_pair_kernels("avx2", 8, attention_detail::scores_avx2,
+                       attention_detail::weighted_sum_avx2, attention_detail::scores_pair_avx2,
+                       attention_detail::weighted_sum_pair_avx2);
+}
+
+TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    check_pair_kernels("avx512", 16, attention_detail::scores_avx512,
+                       attention_detail::weighted_sum_avx512, attention_detail::scores_pair_avx512,
+                       attention_detail::weighted_sum_pair_avx512);
 }
 
 // Each softmax kernel against a double softmax: rows of every length up to 40 and 1000 (each
