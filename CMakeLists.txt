@@ -55,9 +55,6 @@ include(cmake/kernel_sources.cmake)
 set(BH07_SOURCES
   ${BH07_KERNEL_SOURCES}
   src/format/gguf.cpp
-  src/core/attention.cpp
-  src/core/attention_avx2.cpp
-  src/core/attention_avx512.cpp
   src/core/block_mask.cpp
   src/text/utf8.cpp
   src/text/pretokenize.cpp

@@ -1,5 +1,5 @@
-# The core kernels (matrix products, quantisation, element-wise ops, the pool and the CPU path
-# choice), relative to the repository root. Both the library (CMakeLists.txt) and the kernel tests
+# The core kernels (matrix products, quantisation, attention's row loops, element-wise ops, the pool
+# and the CPU path choice), relative to the repository root. Both the library (CMakeLists.txt) and the kernel tests
 # cross-built for other architectures (tests/cross) take their list from here.
 set(BH07_KERNEL_SOURCES
   src/core/thread_pool.cpp
@@ -15,6 +15,10 @@ set(BH07_KERNEL_SOURCES
   src/core/quant_vnni.cpp
   src/core/quant_avx512.cpp
   src/core/quant_neon.cpp
+  src/core/attention.cpp
+  src/core/attention_avx2.cpp
+  src/core/attention_avx512.cpp
+  src/core/attention_neon.cpp
   src/core/kernels_absent.cpp
   src/core/ops.cpp
   src/core/rope3d.cpp

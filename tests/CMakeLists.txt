@@ -130,6 +130,7 @@ add_executable(bh07_unit_tests
   unit/gguf_test.cpp
   unit/kernels_test.cpp
   unit/attention_test.cpp
+  unit/attention_kernels_test.cpp
   unit/model_file_test.cpp
   unit/session_test.cpp
   unit/hostile_input_test.cpp

@@ -66,6 +66,12 @@ struct RowKernels {
 RowKernels row_kernels(int head_dim) {
     using namespace attention_detail;
     const int width = attention_row_width();
+    if (width == 4) {  // the NEON path
+        if (head_dim % 4 == 0)
+            return {scores_neon, weighted_sum_neon, softmax_neon, scores_pair_neon,
+                    weighted_sum_pair_neon};
+        return {scores_generic, weighted_sum_generic, softmax_neon, nullptr, nullptr};
+    }
     if (width >= 16 && head_dim % 16 == 0)
         return {scores_avx512, weighted_sum_avx512, softmax_avx512, scores_pair_avx512,
                 weighted_sum_pair_avx512};

@@ -9,9 +9,10 @@
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats (dense) or
 //   `masked_attention_scratch_floats(n_slots, Hq, Hkv)` (masked: a task is one kv head and up to 16
 //   query rows, the head's keys and values read once per task).
-// Heads of one kv head go in pairs where the path has pair kernels (AVX2, AVX-512): the same
+// Heads of one kv head go in pairs where the path has pair kernels (AVX2, AVX-512, NEON): the same
 // results.
-// Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512:
+// Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512,
+// NEON:
 // exp by range reduction and a degree-7 polynomial, within 2 ulp of std::exp; the sum in 8 or 16
 // lanes, reduced in a fixed order), else std::exp summed in key order; one task per query row.
 #pragma once
@@ -66,6 +67,16 @@ void scores_pair_avx2(float *s0, float *s1, const float *q0, const float *q1, co
                       size_t ks, const int32_t *keys, int n, int head_dim, float scale);
 void weighted_sum_pair_avx2(float *out0, float *out1, const float *p0, const float *p1,
                             const float *v, size_t vs, const int32_t *keys, int n, int head_dim);
+// The same four on AArch64 NEON (head_dim a multiple of 4; call only if cpu_has_neon()).
+void scores_neon(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
+                 int n, int head_dim, float scale);
+void weighted_sum_neon(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
+                       int n, int head_dim);
+void scores_pair_neon(float *s0, float *s1, const float *q0, const float *q1, const float *k,
+                      size_t ks, const int32_t *keys, int n, int head_dim, float scale);
+void weighted_sum_pair_neon(float *out0, float *out1, const float *p0, const float *p1,
+                            const float *v, size_t vs, const int32_t *keys, int n, int head_dim);
+void softmax_neon(float *scores, int n);
 // The same with AVX-512 (head_dim a multiple of 16; call only if use_avx512()).
 void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                    int n, int head_dim, float scale);

@@ -366,7 +366,7 @@ const Table &table() {
                 break;
         }
         const bool int8_copy = int8_panels != nullptr;
-        r.attention_width = avx512 ? 16 : avx2 ? 8 : 1;
+        r.attention_width = avx512 ? 16 : avx2 ? 8 : neon ? 4 : 1;
         r.f32 = {"f32", false, nullptr, nullptr, true, false, f32_product};
         // f16/bf16: 16-bit panels where a kernel reads them (AVX2, NEON), else widened to f32.
         const bool half = avx2 || neon;

@@ -76,7 +76,8 @@ struct WeightKernels {
 const WeightKernels *weight_kernels(WeightType type);
 
 // The same table's vector width for attention's row kernels (core/attention.cpp): 16 (AVX-512),
-// 8 (AVX2) or 1 (the portable loops); a head takes the widest that divides its dimension.
+// 8 (AVX2), 4 (NEON) or 1 (the portable loops); a head takes the widest that divides its
+// dimension.
 int attention_row_width();
 
 size_t activation_scratch_bytes(int max_rows, int max_cols);

@@ -94,6 +94,25 @@ void gemm_detail::panel_half_neon(float *, const float *, const uint16_t *, bool
                                   int, int, int, int, int) {
     std::abort();
 }
+void attention_detail::scores_neon(float *, const float *, const float *, size_t, const int32_t *,
+                                   int, int, float) {
+    std::abort();
+}
+void attention_detail::weighted_sum_neon(float *, const float *, const float *, size_t,
+                                         const int32_t *, int, int) {
+    std::abort();
+}
+void attention_detail::scores_pair_neon(float *, float *, const float *, const float *,
+                                        const float *, size_t, const int32_t *, int, int, float) {
+    std::abort();
+}
+void attention_detail::weighted_sum_pair_neon(float *, float *, const float *, const float *,
+                                              const float *, size_t, const int32_t *, int, int) {
+    std::abort();
+}
+void attention_detail::softmax_neon(float *, int) {
+    std::abort();
+}
 #endif
 
 #if !defined(BH07_HAVE_DOTPROD_TU)

@@ -23,7 +23,8 @@ target_link_libraries(cross_gtest PUBLIC Threads::Threads)
 
 include(${ROOT}/cmake/kernel_sources.cmake)
 list(TRANSFORM BH07_KERNEL_SOURCES PREPEND ${ROOT}/)
-add_executable(bh07_kernel_tests ${ROOT}/tests/unit/kernels_test.cpp ${BH07_KERNEL_SOURCES})
+add_executable(bh07_kernel_tests ${ROOT}/tests/unit/kernels_test.cpp
+  ${ROOT}/tests/unit/attention_kernels_test.cpp ${BH07_KERNEL_SOURCES})
 target_include_directories(bh07_kernel_tests PRIVATE ${ROOT}/include ${ROOT}/src)
 target_include_directories(bh07_kernel_tests SYSTEM PRIVATE ${EIGEN_INCLUDE})
 target_compile_options(bh07_kernel_tests PRIVATE -Wall -Wextra -Werror)

@@ -1,0 +1,205 @@
+// Attention's row kernels (scores, weighted sums, softmax) on every path the CPU has, against a
+// double reference and against each other. Built into the unit tests and into the cross-built
+// kernel tests (tests/cross), so the NEON forms run under qemu-aarch64.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "core/attention.h"
+#include "core/cpu.h"
+#include "random.h"
+
+using namespace bh07;
+using bh07::test::randn;
+
+namespace {
+using Scores = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int,
+                        float);
+using Sum = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int);
+
+// One SIMD path's inner loops against double sums, on head sizes (multiples of the path's
+// width) and key counts that reach every block and remainder (4-key groups, 128/64/32/16-dim
+// blocks, odd key counts).
+void check_row_kernels(const char *name, int multiple, Scores scores, Sum sum) {
+    const int stride = 7 * 208;  // rows wider than one head, as in the KV cache
+    for (int D : {4, 8, 12, 16, 20, 24, 36, 48, 52, 64, 80, 128, 144, 208}) {
+        if (D % multiple) continue;
+        for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
+            auto q = randn(size_t(D), 70 + D), k = randn(size_t(stride) * 50, 71),
+                 v = randn(size_t(stride) * 50, 72), p = randn(size_t(n), 73);
+            std::vector<int32_t> keys(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
+            std::vector<float> s(static_cast<size_t>(n)), o(static_cast<size_t>(D));
+            scores(s.data(), q.data(), k.data(), stride, keys.data(), n, D, 0.5f);
+            sum(o.data(), p.data(), v.data(), stride, keys.data(), n, D);
+            for (int j = 0; j < n; ++j) {
+                double ref = 0, mag = 0;
+                for (int i = 0; i < D; ++i) {
+                    const double t = double(q[i]) * k[size_t(keys[j]) * stride + i];
+                    ref += t;
+                    mag += std::fabs(t);
+                }
+                ASSERT_NEAR(s[j], 0.5 * ref, 1e-6 * (1 + mag)) << name << " D " << D;
+            }
+            for (int d = 0; d < D; ++d) {
+                double ref = 0, mag = 0;
+                for (int j = 0; j < n; ++j) {
+                    const double t = double(p[j]) * v[size_t(keys[j]) * stride + d];
+                    ref += t;
+                    mag += std::fabs(t);
+                }
+                ASSERT_NEAR(o[d], ref, 1e-6 * (1 + mag)) << name << " D " << D << " n " << n;
+            }
+        }
+    }
+}
+}  // namespace
+
+TEST(Attention, Avx2RowKernelsMatchADoubleReference) {
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2+FMA on this CPU";
+    check_row_kernels("avx2", 8, attention_detail::scores_avx2,
+                      attention_detail::weighted_sum_avx2);
+}
+
+TEST(Attention, NeonRowKernelsMatchADoubleReference) {
+    if (!cpu_has_neon()) GTEST_SKIP() << "no AArch64 NEON on this CPU";
+    check_row_kernels("neon", 4, attention_detail::scores_neon,
+                      attention_detail::weighted_sum_neon);
+}
+
+TEST(Attention, Avx512RowKernelsMatchADoubleReference) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    check_row_kernels("avx512", 16, attention_detail::scores_avx512,
+                      attention_detail::weighted_sum_avx512);
+}
+
+// The pair kernels (two heads of one kv head) against the single-query kernel run twice: the same
+// bits, on each path that has them, at head sizes that reach each dim block (64, 32, 16 and 8
+// dims, the score tails) and key counts that reach each key-group remainder and the odd key of
+// the weighted sums.
+namespace {
+using PairScores = void (*)(float *, float *, const float *, const float *, const float *, size_t,
+                            const int32_t *, int, int, float);
+using PairSum = void (*)(float *, float *, const float *, const float *, const float *, size_t,
+                         const int32_t *, int, int);
+void check_pair_kernels(const char *name, int width, Scores scores, Sum sum, PairScores pair_scores,
+                        PairSum pair_sum) {
+    const int stride = 7 * 208;
+    for (int D : {4, 8, 12, 16, 20, 24, 36, 48, 52, 64, 80, 128, 144, 208}) {
+        if (D % width) continue;
+        for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
+            auto q = randn(size_t(2 * D), 80 + D), k = randn(size_t(stride) * 50, 81),
+                 v = randn(size_t(stride) * 50, 82), p = randn(size_t(2 * n), 83);
+            std::vector<int32_t> keys(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
+            const size_t un = static_cast<size_t>(n), ud = static_cast<size_t>(D);
+            std::vector<float> s0(un), s1(un), t0(un, NAN), t1(un, NAN);
+            scores(s0.data(), q.data(), k.data(), stride, keys.data(), n, D, 0.125f);
+            scores(s1.data(), q.data() + D, k.data(), stride, keys.data(), n, D, 0.125f);
+            pair_scores(t0.data(), t1.data(), q.data(), q.data() + D, k.data(), stride, keys.data(),
+                        n, D, 0.125f);
+            ASSERT_EQ(std::memcmp(s0.data(), t0.data(), un * 4), 0)
+                << name << " D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(s1.data(), t1.data(), un * 4), 0)
+                << name << " D " << D << " n " << n;
+            std::vector<float> o0(ud), o1(ud), u0(ud, NAN), u1(ud, NAN);
+            sum(o0.data(), p.data(), v.data(), stride, keys.data(), n, D);
+            sum(o1.data(), p.data() + n, v.data(), stride, keys.data(), n, D);
+            pair_sum(u0.data(), u1.data(), p.data(), p.data() + n, v.data(), stride, keys.data(), n,
+                     D);
+            ASSERT_EQ(std::memcmp(o0.data(), u0.data(), ud * 4), 0)
+                << name << " D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(o1.data(), u1.data(), ud * 4), 0)
+                << name << " D " << D << " n " << n;
+        }
+    }
+}
+}  // namespace
+
+TEST(Attention, Avx2PairKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2+FMA on this CPU";
+    check_pair_kernels("avx2", 8, attention_detail::scores_avx2,
+                       attention_detail::weighted_sum_avx2, attention_detail::scores_pair_avx2,
+                       attention_detail::weighted_sum_pair_avx2);
+}
+
+TEST(Attention, NeonPairKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_neon()) GTEST_SKIP() << "no AArch64 NEON on this CPU";
+    check_pair_kernels("neon", 4, attention_detail::scores_neon,
+                       attention_detail::weighted_sum_neon, attention_detail::scores_pair_neon,
+                       attention_detail::weighted_sum_pair_neon);
+}
+
+TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    check_pair_kernels("avx512", 16, attention_detail::scores_avx512,
+                       attention_detail::weighted_sum_avx512, attention_detail::scores_pair_avx512,
+                       attention_detail::weighted_sum_pair_avx512);
+}
+
+// Each softmax kernel against a double softmax: rows of every length up to 40 and 1000 (each
+// tail of the 8- and 16-lane loops), scores spread over +-40, one score against a second at every
+// gap down to -110 (the polynomial's whole reduced range, the subnormal and the zero results),
+// and a NaN score, which must make its row NaN.
+TEST(Attention, SoftmaxKernelsMatchADoubleReference) {
+    struct Kernel {
+        const char *name;
+        void (*fn)(float *, int);
+        bool run;
+    };
+    const Kernel kernels[] = {{"generic", attention_detail::softmax_generic, true},
+                              {"avx2", attention_detail::softmax_avx2, cpu_has_avx2_fma()},
+                              {"avx512", attention_detail::softmax_avx512, cpu_has_avx512()},
+                              {"neon", attention_detail::softmax_neon, cpu_has_neon()}};
+    auto reference = [](const std::vector<float> &s) {
+        double mx = -INFINITY, sum = 0;
+        for (float v : s) mx = std::max(mx, double(v));
+        std::vector<double> p(s.size());
+        for (size_t j = 0; j < s.size(); ++j) sum += p[j] = std::exp(double(s[j]) - mx);
+        for (auto &v : p) v /= sum;
+        return p;
+    };
+    int checked = 0;
+    for (const Kernel &k : kernels) {
+        if (!k.run) {
+            std::printf("softmax %s: not on this CPU\n", k.name);
+            continue;
+        }
+        std::vector<int> lengths;
+        for (int n = 1; n <= 40; ++n) lengths.push_back(n);
+        lengths.push_back(1000);
+        for (int n : lengths) {
+            auto s = randn(size_t(n), 90 + n);
+            for (auto &v : s) v *= 13.0f;
+            const auto want = reference(s);
+            float mx = -INFINITY;
+            for (float v : s) mx = std::max(mx, v);
+            // Rounding s - max to float moves e^x by up to |x| * 2^-24 relative; 1e-6 covers the
+            // exp (2 ulp), the sum (at most 1000 terms in 8 or 16 lanes) and the scaling.
+            std::vector<double> tol(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j)
+                tol[size_t(j)] = want[size_t(j)] * (1e-6 + 6e-8 * std::fabs(s[size_t(j)] - mx));
+            k.fn(s.data(), n);
+            for (int j = 0; j < n; ++j)
+                ASSERT_NEAR(s[size_t(j)], want[size_t(j)], tol[size_t(j)] + 1e-37)
+                    << k.name << " n " << n << " at " << j;
+            ++checked;
+        }
+        for (float gap = 0.0f; gap > -110.0f; gap -= 0.37f) {
+            std::vector<float> s = {0.0f, gap};
+            const auto want = reference(s);
+            k.fn(s.data(), 2);
+            ASSERT_NEAR(s[1], want[1], 4e-7 * want[1] + 1.2e-38) << k.name << " gap " << gap;
+            ASSERT_NEAR(s[0], want[0], 4e-7 * want[0]) << k.name << " gap " << gap;
+        }
+        std::vector<float> s = {1.0f, 2.0f, NAN,  0.5f, 3.0f, 1.0f, 1.0f, 1.0f, 1.0f,
+                                2.0f, 1.0f, 2.0f, 1.0f, 0.5f, 3.0f, 1.0f, 1.0f, 1.0f};
+        k.fn(s.data(), int(s.size()));
+        for (float v : s) ASSERT_TRUE(std::isnan(v)) << k.name;
+        k.fn(s.data(), 0);  // nothing to do, nothing touched
+    }
+    EXPECT_GE(checked, 41);
+}
