@@ -66,17 +66,16 @@ struct RowKernels {
 RowKernels row_kernels(int head_dim) {
     using namespace attention_detail;
     const int width = attention_row_width();
-    if (width == 4) {  // the NEON path
-        if (head_dim % 4 == 0)
-            return {scores_neon, weighted_sum_neon, softmax_neon, scores_pair_neon,
-                    weighted_sum_pair_neon};
-        return {scores_generic, weighted_sum_generic, softmax_neon, nullptr, nullptr};
-    }
-    if (width >= 16 && head_dim % 16 == 0)
-        return {scores_avx512, weighted_sum_avx512, softmax_avx512, scores_pair_avx512,
-                weighted_sum_pair_avx512};
     // The softmax depends on the path only (not on head_dim).
-    const auto softmax = width >= 16 ? softmax_avx512 : width >= 8 ? softmax_avx2 : softmax_generic;
+    const auto softmax = width >= 16  ? softmax_avx512
+                         : width >= 8 ? softmax_avx2
+                         : width == 4 ? softmax_neon
+                                      : softmax_generic;
+    if (width == 4 && head_dim % 4 == 0)  // the NEON path
+        return {scores_neon, weighted_sum_neon, softmax, scores_pair_neon, weighted_sum_pair_neon};
+    if (width >= 16 && head_dim % 16 == 0)
+        return {scores_avx512, weighted_sum_avx512, softmax, scores_pair_avx512,
+                weighted_sum_pair_avx512};
     if (width >= 8 && head_dim % 8 == 0)
         return {scores_avx2, weighted_sum_avx2, softmax, scores_pair_avx2, weighted_sum_pair_avx2};
     return {scores_generic, weighted_sum_generic, softmax, nullptr, nullptr};
@@ -96,6 +95,23 @@ size_t attention_scratch_floats(int n_keys) {
 }
 
 namespace {
+// The keys query slot qs visits, into keys (at most n_slots); returns how many. They are the same
+// for every head.
+int gather_keys(const BlockMask &mask, const uint8_t *key_present, int qs, int32_t *keys) {
+    const int n_slots = mask.layout().n_slots, B = mask.block(), qb = qs / B;
+    int n = 0;
+    for (int c = mask.col_begin(qb); c < mask.col_end(qb); ++c) {
+        const int k0 = mask.key_block(c) * B, k1 = k0 + B < n_slots ? k0 + B : n_slots;
+        if (mask.kind(c) == BlockMask::kFull) {
+            for (int k = k0; k < k1; ++k) keys[n++] = k;
+        } else {
+            for (int k = k0; k < k1; ++k)
+                if (key_present[k] && mask.allowed(qs, k)) keys[n++] = k;
+        }
+    }
+    return n;
+}
+
 // Rows per masked-attention task at most: a task takes one kv head and up to this many query rows,
 // so the head's keys, then its values, are read from memory once and from L2 for every other row.
 // Fewer rows per task when that leaves threads without two tasks each (a 20-row denoising step
@@ -116,7 +132,7 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     const int group = n_heads / n_kv_heads;
     const size_t qd = size_t(n_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
-    const int n_slots = mask.layout().n_slots, B = mask.block();
+    const int n_slots = mask.layout().n_slots;
     const size_t ks = size_t(head_dim);  // a head's keys are consecutive rows of the cache
     const size_t head_block = size_t(n_slots) * head_dim;
     const RowKernels rk = row_kernels(head_dim);
@@ -133,21 +149,8 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
         int32_t *keys = reinterpret_cast<int32_t *>(base);      // [rows][n_slots]
         float *scores = base + size_t(kRowsPerTask) * n_slots;  // [rows][group][n_slots]
         int n_keys[kRowsPerTask];
-        for (int i = 0; i < rows; ++i) {
-            const int qs = q_slots[r0 + i], qb = qs / B;
-            int32_t *kl = keys + size_t(i) * n_slots;
-            int n = 0;
-            for (int c = mask.col_begin(qb); c < mask.col_end(qb); ++c) {
-                const int k0 = mask.key_block(c) * B, k1 = k0 + B < n_slots ? k0 + B : n_slots;
-                if (mask.kind(c) == BlockMask::kFull) {
-                    for (int k = k0; k < k1; ++k) kl[n++] = k;
-                } else {
-                    for (int k = k0; k < k1; ++k)
-                        if (key_present[k] && mask.allowed(qs, k)) kl[n++] = k;
-                }
-            }
-            n_keys[i] = n;
-        }
+        for (int i = 0; i < rows; ++i)
+            n_keys[i] = gather_keys(mask, key_present, q_slots[r0 + i], keys + size_t(i) * n_slots);
         const float *kg = k_cache + size_t(g) * head_block, *vg = v_cache + size_t(g) * head_block;
         auto row_scores = [&](int i, int j) { return scores + (size_t(i) * group + j) * n_slots; };
         auto q_of = [&](int i, int j) {

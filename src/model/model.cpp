@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <type_traits>
 
 #include "base/half.h"
 #include "core/quant.h"
@@ -77,24 +78,24 @@ struct LoadVisitor : TensorVisitor {
     }
 
     // Quantised blocks: every scale must be finite (the int8 payload cannot be).
+    // Every block's f16 scale (q4_k: and min) finite.
+    static bool scales_finite(const BlockQ8_0 &b) { return std::isfinite(f16_to_f32(b.d)); }
+    static bool scales_finite(const BlockQ4_0 &b) { return std::isfinite(f16_to_f32(b.d)); }
+    static bool scales_finite(const BlockQ4K &b) {
+        return std::isfinite(f16_to_f32(b.d)) && std::isfinite(f16_to_f32(b.dmin));
+    }
     template <class Block>
     Status check_scales(const std::string &name, const void *data, size_t n_blocks) {
         const Block *b = static_cast<const Block *>(data);
         for (size_t i = 0; i < n_blocks; ++i)
-            if (!std::isfinite(f16_to_f32(b[i].d)))
-                return make_error(BH07_ERR_FORMAT, "tensor '%s' block %zu has a non-finite scale",
-                                  name.c_str(), i);
+            if (!scales_finite(b[i]))
+                return make_error(BH07_ERR_FORMAT, "tensor '%s' %s %zu has a non-finite scale%s",
+                                  name.c_str(), kQ4K<Block> ? "super-block" : "block", i,
+                                  kQ4K<Block> ? " or min" : "");
         return Status::Ok();
     }
-    Status check_scales_q4_k(const std::string &name, const void *data, size_t n_blocks) {
-        const BlockQ4K *b = static_cast<const BlockQ4K *>(data);
-        for (size_t i = 0; i < n_blocks; ++i)
-            if (!std::isfinite(f16_to_f32(b[i].d)) || !std::isfinite(f16_to_f32(b[i].dmin)))
-                return make_error(BH07_ERR_FORMAT,
-                                  "tensor '%s' super-block %zu has a non-finite scale or min",
-                                  name.c_str(), i);
-        return Status::Ok();
-    }
+    template <class Block>
+    static constexpr bool kQ4K = std::is_same_v<Block, BlockQ4K>;
 
     void tensor(const std::string &name, const std::vector<uint64_t> &official_shape, InitKind,
                 const float **slot, WeightMatrix *matrix) override {
@@ -153,7 +154,7 @@ struct LoadVisitor : TensorVisitor {
             else if (type == WeightType::kQ4_0)
                 status = check_scales<BlockQ4_0>(name, ti->data, n / kQBlock);
             else if (type == WeightType::kQ4_K)
-                status = check_scales_q4_k(name, ti->data, n / kQ4KBlock);
+                status = check_scales<BlockQ4K>(name, ti->data, n / kQ4KBlock);
             else
                 status = check_finite_half(name, ti->data, n, type == WeightType::kBF16);
             if (!status.ok()) return;
