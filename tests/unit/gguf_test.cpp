@@ -210,3 +210,37 @@ TEST(Half, ConversionsRoundTrip) {
     EXPECT_TRUE(std::isinf(f16_to_f32(f32_to_f16(1e6f))));
     EXPECT_TRUE(std::isnan(f16_to_f32(f32_to_f16(NAN))));
 }
+
+// A q4_k tensor's rows must be whole super-blocks of 256: the writer refuses 288 (a multiple of
+// q4_0's 32, not of 256), and a file whose row was edited to 288 or 128 is a format error; a good
+// one gets 144 bytes per super-block.
+TEST(Gguf, Q4KRowsMustBeWholeSuperBlocks) {
+    {
+        gguf::Writer w;
+        EXPECT_FALSE(w.add_tensor("bad", gguf::GGML_Q4_K, {2, 288}).ok());
+    }
+    gguf::Writer w;
+    w.add_string("general.architecture", "test");
+    ASSERT_TRUE(w.add_tensor("q", gguf::GGML_Q4_K, {2, 512}).ok());
+    const std::string p = tmp_path("q4k.gguf");
+    ASSERT_TRUE(w.write(p, [](size_t, uint8_t *dst, size_t n) {
+                     std::memset(dst, 0, n);
+                     return Status::Ok();
+                 }).ok());
+    auto good = read_all(p);
+    std::remove(p.c_str());
+    std::unique_ptr<gguf::File> f;
+    ASSERT_TRUE(gguf::File::parse_borrowed(good.data(), good.size(), &f).ok());
+    ASSERT_EQ(f->tensor("q")->n_bytes, 2u * 2u * 144u);
+    const uint8_t pat[] = {1, 0, 0, 0, 0, 0, 0, 0, 'q'};
+    auto it = std::search(good.begin(), good.end(), std::begin(pat), std::end(pat));
+    ASSERT_NE(it, good.end());
+    const size_t ne0 = size_t(it - good.begin()) + sizeof(pat) + 4;  // after n_dims
+    for (uint64_t row : {uint64_t(288), uint64_t(128), uint64_t(1) << 41}) {
+        auto bad = good;
+        std::memcpy(&bad[ne0], &row, 8);
+        Status st = parse(bad);
+        EXPECT_EQ(st.code, BH07_ERR_FORMAT) << row;
+        EXPECT_NE(st.message[0], 0);
+    }
+}
