@@ -269,8 +269,13 @@ void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const
     xg.base = ex.act_q;
     xg.K = K;
     const auto quantize = chosen().quantize;
-    ex.pool.parallel_for(
-        M, [&](int m, int) { quantize_group_row(xg, m, x + size_t(m) * K, quantize); });
+    // One task per group: a group's six rows share cache lines (each block interleaves them), so
+    // rows of one group quantised on different cores would fight over those lines (at 2 threads
+    // that made the quantisation about 10x slower, a third of a 64-row product's time).
+    ex.pool.parallel_for(ActGroups::groups(M), [&](int g, int) {
+        for (int m = g * R; m < std::min(M, g * R + R); ++m)
+            quantize_group_row(xg, m, x + size_t(m) * K, quantize);
+    });
     over_row_chunks(ex.pool, M, N, xg.group_bytes() / R, 2, [&](int p, int np, int m0, int rows) {
         ActGroups part = xg;
         part.base = const_cast<uint8_t *>(xg.block(m0 / R, 0));
