@@ -40,7 +40,11 @@
  *  - A bh07_model is immutable after load and may be shared by any number of sessions and threads.
  *    It lives until its handle and every session made from it are freed, in any order.
  *  - A bh07_session is used by one thread at a time (no internal locking). Its calls run on a
- *    thread pool of n_threads owned by the session (the calling thread is one of them).
+ *    thread pool of n_threads owned by the session (the calling thread is one of them). Inside a
+ *    call the threads spin for up to 0.1 ms between parallel regions rather than sleep (a wake-up
+ *    costs 15-20 us, a region a few hundred); 0.1 ms after a call returns, its workers sleep. A
+ *    pool of more threads than the process's cores never spins. Sessions used at the same time
+ *    run best when their n_threads add up to at most the cores.
  *  - Results are bitwise identical for any n_threads on the same machine and build.
  *
  * Memory:
@@ -263,7 +267,8 @@ BH07_API bh07_status bh07_tokenize(const bh07_model *model, const char *text, si
 
 typedef struct bh07_session_params {
     uint32_t struct_size;     /* sizeof(bh07_session_params), set by _init             */
-    int32_t n_threads;        /* 0: one per core; >0 exactly that many; <0 invalid     */
+    int32_t n_threads;        /* 0: one per core the process may use (its CPU affinity);
+                                 >0 exactly that many; <0 invalid                     */
     uint32_t max_text_tokens; /* 0: the model's default (bh07_model_info.max_text_tokens) */
 } bh07_session_params;
 #define BH07_SESSION_PARAMS_MIN_SIZE \

@@ -43,7 +43,7 @@ typedef struct bh07_trainer bh07_trainer;
 /* How to train. Zeros in the "0:" fields mean the default written beside them. */
 typedef struct bh07_train_params {
     uint32_t struct_size;
-    int32_t n_threads;    /* 0: the hardware's                                            */
+    int32_t n_threads;    /* 0: one per core the process may use (its CPU affinity)      */
     uint64_t seed;        /* noise, times, R_rank's projections, the resampler's init    */
     uint64_t total_steps; /* the schedule's length (1 .. 2^32-1); default 1000           */
     /* AdamW and its schedule (the official defaults): lr 1e-4, betas 0.9 / 0.999, eps 1e-8,

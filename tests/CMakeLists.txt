@@ -151,7 +151,7 @@ target_compile_definitions(bh07_unit_tests
   PRIVATE BH07_FIXTURES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 target_compile_options(bh07_unit_tests PRIVATE ${BH07_WARNINGS})
 gtest_discover_tests(bh07_unit_tests
-  PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
+  PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit" TIMEOUT 600
   ENVIRONMENT "BH07_TEST_MODELS=${BH07_TEST_MODELS}"
   DISCOVERY_TIMEOUT 60)
 

@@ -3,10 +3,18 @@
 // run(n_tasks, fn) calls fn(task, thread) for every task in [0, n_tasks); task t always runs on
 // thread t % size(). Callers make every task write its own outputs, so results never depend on
 // the number of threads. The calling thread is thread 0. run() allocates nothing.
+//
+// Waking a sleeping thread costs about 15-20 us on a virtual machine (futex wake plus reschedule),
+// and a denoising step makes dozens of parallel regions a few hundred microseconds long. So after
+// each region the workers, and the caller waiting for them, spin for up to kSpin on an atomic
+// before sleeping on a condition variable. No spinning when the pool has more threads than the
+// machine has cores: a spinning thread would then take a core from one doing the work.
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
+#include <cstdint>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -15,12 +23,17 @@ namespace bh07 {
 
 class ThreadPool {
   public:
+    static constexpr std::chrono::microseconds kSpin{100};
+
     explicit ThreadPool(int n_threads);
     ~ThreadPool();
     ThreadPool(const ThreadPool &) = delete;
     ThreadPool &operator=(const ThreadPool &) = delete;
 
     int size() const { return n_threads_; }
+    // The cores this process may run on (its CPU affinity, so taskset and cgroup cpusets count;
+    // at least 1): what n_threads = 0 means, and the most a pool spins with.
+    static int usable_cores();
 
     using TaskFn = void (*)(void *ctx, int task, int thread);
     void run(int n_tasks, TaskFn fn, void *ctx);
@@ -38,13 +51,20 @@ class ThreadPool {
   private:
     void worker(int index);
     void run_share(int thread);
+    // Polls done() for up to spin_; true once it holds.
+    template <class Done>
+    bool spin_until(Done done) const;
 
     int n_threads_;
+    std::chrono::microseconds spin_;
     std::vector<std::thread> workers_;
     std::mutex mu_;
     std::condition_variable start_cv_, done_cv_;
-    uint64_t generation_ = 0;
-    int pending_ = 0;
+    // A new region is published by incrementing generation_ (release) after fn_, ctx_, n_tasks_
+    // and stop_ are written; the workers count pending_ down (acq_rel) when their share is done.
+    std::atomic<uint64_t> generation_{0};
+    std::atomic<int> pending_{0};
+    int sleepers_ = 0;  // workers waiting on start_cv_, under mu_
     bool stop_ = false;
     TaskFn fn_ = nullptr;
     void *ctx_ = nullptr;

@@ -3,13 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <thread>
 
 #include "core/cpu.h"
 #include "core/finite.h"
 #include "core/gemm.h"
 #include "core/ops.h"
 #include "core/rng.h"
+#include "core/thread_pool.h"
 #include "model/image_preprocess.h"
 
 namespace bh07 {
@@ -44,8 +44,7 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
         return make_error(BH07_ERR_INVALID_ARGUMENT, "n_threads %d (0 .. %d)", n_threads,
                           BH07_MAX_THREADS);
     if (n_threads == 0) {
-        n_threads = int(std::thread::hardware_concurrency());
-        if (n_threads <= 0) n_threads = 1;
+        n_threads = ThreadPool::usable_cores();
         if (n_threads > BH07_MAX_THREADS) n_threads = BH07_MAX_THREADS;
     }
     if (max_text_tokens > BH07_MAX_TEXT_TOKENS)

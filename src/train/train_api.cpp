@@ -7,7 +7,6 @@
 #include <memory>
 #include <new>
 #include <string>
-#include <thread>
 
 #include "api/struct_io.h"
 #include "base/half.h"
@@ -204,8 +203,8 @@ void plan_inputs(bh07_trainer *t, Arena &a) {
 
 // Everything but the tensors: pool, losses, optimiser, the preprocessing scratch, the plans.
 Status finish_setup(bh07_trainer *t, const bh07_train_params &p) {
-    int threads = p.n_threads ? p.n_threads : int(std::thread::hardware_concurrency());
-    t->pool.reset(new ThreadPool(threads > 0 ? std::min(threads, BH07_MAX_THREADS) : 1));
+    const int threads = p.n_threads ? p.n_threads : ThreadPool::usable_cores();
+    t->pool.reset(new ThreadPool(std::min(threads, BH07_MAX_THREADS)));
     t->seed = p.seed;
     t->rtc_max_delay = p.rtc_max_delay, t->rtc_uniform = p.rtc_uniform;
     // The model then knows it was trained to be inpainted (its exports tell the chunker).

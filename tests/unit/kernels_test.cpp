@@ -6,7 +6,12 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <thread>
 #include <vector>
+
+#if defined(__linux__)
+#include <sched.h>
+#endif
 
 #include "base/half.h"
 #include "core/cpu.h"
@@ -334,6 +339,54 @@ TEST(ThreadPool, RunsEveryTaskOnce) {
         for (int h : hits) ASSERT_EQ(h, 50);
     }
 }
+
+// Regions back to back (the workers still spinning), and after pauses past the spin (the workers
+// asleep on the condition variable), on pools that spin and on one with more threads than cores
+// (which never spins): every task once, on thread task % size. A lost wake-up hangs here.
+TEST(ThreadPool, RunsEveryRegionWhetherTheWorkersSpinOrSleep) {
+    const int sizes[] = {2, 3, ThreadPool::usable_cores() + 2};
+    for (int t : sizes) {
+        ThreadPool pool(t);
+        std::vector<int> hits(97, 0), ran_on(97, -1);
+        int regions = 0;
+        for (int rep = 0; rep < 60; ++rep) {
+            const int n = 1 + rep % 97;
+            pool.parallel_for(n, [&](int i, int thread) {
+                hits[size_t(i)]++;
+                ran_on[size_t(i)] = thread;
+            });
+            ++regions;
+            for (int i = 0; i < n; ++i) ASSERT_EQ(ran_on[size_t(i)], i % t) << t << " threads";
+            if (rep % 3 == 1) std::this_thread::sleep_for(3 * ThreadPool::kSpin);
+        }
+        int total = 0;
+        for (int h : hits) total += h;
+        int expected = 0;
+        for (int rep = 0; rep < regions; ++rep) expected += 1 + rep % 97;
+        EXPECT_EQ(total, expected) << t << " threads";
+    }
+}
+
+#if defined(__linux__)
+// n_threads = 0 means one thread per core this process may use: a thread pinned to one CPU (as
+// taskset or a cgroup cpuset would) sees one.
+TEST(ThreadPool, UsableCoresFollowTheAffinity) {
+    cpu_set_t all;
+    ASSERT_EQ(sched_getaffinity(0, sizeof(all), &all), 0);
+    EXPECT_EQ(ThreadPool::usable_cores(), CPU_COUNT(&all));
+    int first = 0;
+    while (!CPU_ISSET(first, &all)) ++first;
+    int seen = -1;
+    std::thread pinned([&] {
+        cpu_set_t one;
+        CPU_ZERO(&one);
+        CPU_SET(first, &one);
+        if (sched_setaffinity(0, sizeof(one), &one) == 0) seen = ThreadPool::usable_cores();
+    });
+    pinned.join();
+    EXPECT_EQ(seen, 1);
+}
+#endif
 
 // ------------------------------------------------------------------------- quantised weights
 

@@ -3,12 +3,15 @@
 #include "session/session.h"
 
 #include <gtest/gtest.h>
+#include <sched.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -214,6 +217,35 @@ TEST(Session, CapacityOfTheInstruction) {
     observe(*s, *m, 0);
     EXPECT_TRUE(s->forward_latents().ok());
 }
+
+#if defined(__linux__)
+// n_threads = 0 is one thread per core the process may use (its affinity), not per core the
+// machine has: a robot stack that pins the controller to two cores gets two threads.
+TEST(Session, DefaultThreadsAreTheCoresItMayUse) {
+    auto m = load(model_path("tiny.gguf"));
+    cpu_set_t all;
+    ASSERT_EQ(sched_getaffinity(0, sizeof(all), &all), 0);
+    int first = 0;
+    while (!CPU_ISSET(first, &all)) ++first;
+    int pinned_threads = -1, plan_threads = -1;
+    std::thread pinned([&] {
+        cpu_set_t one;
+        CPU_ZERO(&one);
+        CPU_SET(first, &one);
+        if (sched_setaffinity(0, sizeof(one), &one) != 0) return;
+        std::unique_ptr<Session> s;
+        if (Session::create(*m, 0, 0, &s).ok()) pinned_threads = s->n_threads();
+        SessionPlan plan;
+        if (Session::estimate(*m, 0, 0, &plan).ok()) plan_threads = plan.n_threads;
+    });
+    pinned.join();
+    EXPECT_EQ(pinned_threads, 1);
+    EXPECT_EQ(plan_threads, 1);
+    std::unique_ptr<Session> s;
+    ASSERT_TRUE(Session::create(*m, 0, 0, &s).ok());
+    EXPECT_EQ(s->n_threads(), std::min(CPU_COUNT(&all), int(BH07_MAX_THREADS)));
+}
+#endif
 
 TEST(Session, BeingH05TemplateOrderAndBidirectionalActions) {
     HParams hp = tiny_hparams();
