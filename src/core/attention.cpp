@@ -125,6 +125,17 @@ size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads)
     return size_t(kRowsPerTask) * size_t(n_slots) * (1 + group) + 16;
 }
 
+AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads) {
+    const int want_tasks = 2 * std::max(1, threads);
+    const int most = std::max(1, std::min(kRowsPerTask, n_q * n_kv_heads / want_tasks));
+    // Spread evenly: 20 rows in chunks of at most 16 are two of 10, not 16 and 4 (with two
+    // threads the tasks of the 16-row chunks all fell to one thread: 80 % of the work).
+    AttentionChunks c;
+    c.chunks = (n_q + most - 1) / most;
+    c.per = c.chunks > 0 ? (n_q + c.chunks - 1) / c.chunks : 0;  // no rows: no chunks
+    return c;
+}
+
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
@@ -136,9 +147,8 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     const size_t ks = size_t(head_dim);  // a head's keys are consecutive rows of the cache
     const size_t head_block = size_t(n_slots) * head_dim;
     const RowKernels rk = row_kernels(head_dim);
-    const int want_tasks = 2 * pool.size();
-    const int per = std::max(1, std::min(kRowsPerTask, n_q * n_kv_heads / want_tasks));
-    const int chunks = (n_q + per - 1) / per;
+    const AttentionChunks split = attention_chunks(n_q, n_kv_heads, pool.size());
+    const int chunks = split.chunks, per = split.per;
     // Task t: kv head t / chunks, rows [r0, r0 + rows) of chunk t % chunks. Every (row, head)
     // output is computed whole by one task with the same kernels as one row at a time: the
     // grouping changes no value, and the threads none either.

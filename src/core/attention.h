@@ -29,6 +29,14 @@ class BlockMask;
 size_t attention_scratch_floats(int n_keys);
 size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads);
 
+// How masked_attention splits n_q query rows into chunks (a task is one kv head x one chunk, task
+// t on thread t % threads): at most 16 rows each, fewer when threads would lack two tasks each,
+// and spread evenly (every chunk has `per` rows but the last, which has the rest).
+struct AttentionChunks {
+    int chunks = 0, per = 0;
+};
+AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads);
+
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,

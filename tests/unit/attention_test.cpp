@@ -66,6 +66,36 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D);
 
 // D 8 takes the portable row kernels, 32 the widest the CPU has (on AVX-512 with heads in pairs:
 // groups of 2, and of 3 where the third head goes alone).
+// The rows each thread attends, tasks dealt as masked_attention deals them (kv head-major, task t
+// on thread t % threads): near equal, so no thread waits on another. Chunks of 16 and 4 for a
+// 20-row denoising step over 8 kv heads gave one of two threads 80 % of the rows.
+TEST(Attention, ChunksShareTheRowsEvenlyAmongThreads) {
+    struct Case {
+        int n_q, n_kv, threads;
+    };
+    const Case cases[] = {{20, 8, 2},   {20, 8, 4}, {20, 8, 16}, {50, 8, 2},  {37, 2, 3},
+                          {1250, 8, 2}, {64, 4, 2}, {21, 1, 2},  {100, 8, 3}, {300, 2, 2}};
+    for (const Case &c : cases) {
+        const AttentionChunks split = attention_chunks(c.n_q, c.n_kv, c.threads);
+        ASSERT_GE(split.chunks, 1);
+        ASSERT_GE(split.per, 1);
+        EXPECT_LE(split.per, 16);
+        EXPECT_GE(split.chunks * split.per, c.n_q);        // every row in a chunk
+        EXPECT_LT((split.chunks - 1) * split.per, c.n_q);  // and no chunk empty
+        std::vector<int> rows(size_t(c.threads), 0);
+        for (int t = 0; t < split.chunks * c.n_kv; ++t) {
+            const int r0 = t % split.chunks * split.per;
+            rows[size_t(t % c.threads)] += std::min(split.per, c.n_q - r0);
+        }
+        const int most = *std::max_element(rows.begin(), rows.end());
+        const int least = *std::min_element(rows.begin(), rows.end());
+        EXPECT_LE(most, least + least / 4 + 2)
+            << c.n_q << " rows, " << c.n_kv << " kv heads, " << c.threads << " threads";
+    }
+    EXPECT_EQ(attention_chunks(0, 8, 2).chunks, 0);  // no rows: nothing to split
+    EXPECT_EQ(attention_chunks(20, 8, 2).per, 10);
+}
+
 TEST(Attention, MaskedMatchesDenseReference) {
     for (auto [Hq, Hkv, D] :
          std::vector<std::tuple<int, int, int>>{{4, 2, 8}, {4, 2, 32}, {6, 2, 32}})
