@@ -205,7 +205,7 @@ impl Model {
         &self.info
     }
 
-    /// A session with `n_threads` threads (0: one per core).
+    /// A session with `n_threads` threads (0: one per core the process may use, its CPU affinity).
     pub fn session(&self, n_threads: i32) -> Result<Session> {
         if n_threads < 0 {
             return Err(invalid(format!("n_threads {} is negative", n_threads)));
