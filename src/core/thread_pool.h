@@ -8,7 +8,7 @@
 // and a denoising step makes dozens of parallel regions a few hundred microseconds long. So after
 // each region the workers, and the caller waiting for them, spin for up to kSpin on an atomic
 // before sleeping on a condition variable. No spinning when the pool has more threads than the
-// machine has cores: a spinning thread would then take a core from one doing the work.
+// process may use cores (usable_cores): a spinning thread would take a core from one working.
 #pragma once
 
 #include <atomic>
