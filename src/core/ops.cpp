@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <unsupported/Eigen/SpecialFunctions>
 
 #include "core/thread_pool.h"
 
@@ -72,11 +73,12 @@ void over_chunks(size_t n, ThreadPool &pool, F &&fn) {
 }
 }  // namespace
 
+// Exact GELU with Eigen's vectorised erf (a rational fit, within a couple of ulp on [-4, 4] and
+// +-1 beyond). std::erf one element at a time was about a sixth of a ViT frame.
 void gelu_inplace(float *x, size_t n, ThreadPool &pool) {
     over_chunks(n, pool, [&](size_t b, size_t c) {
         Arr a(x + b, idx(c));
-        a = a.unaryExpr(
-            [](float v) { return 0.5f * v * (1.0f + std::erf(v * 0.70710678118654752f)); });
+        a = 0.5f * a * (1.0f + (a * 0.70710678118654752f).erf());
     });
 }
 void silu_inplace(float *x, size_t n, ThreadPool &pool) {

@@ -3,7 +3,9 @@
 // (tests/cross: aarch64 under qemu-user).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <random>
 #include <thread>
@@ -338,6 +340,32 @@ TEST(ThreadPool, RunsEveryTaskOnce) {
             pool.parallel_for(1000, [&](int i, int) { hits[size_t(i)]++; });
         for (int h : hits) ASSERT_EQ(h, 50);
     }
+}
+
+// Exact GELU, x/2 (1 + erf(x / sqrt 2)), against a double reference over the activations' range.
+// The bound is 8 float ulps of erf, carried through the product (|x| / 2 of them where 1 + erf
+// cancels, x below about -3): Eigen's vectorised erf is a rational fit documented "a couple of
+// ulp" on [-4, 4]; measured, it overshoots -1 by 4 ulps near x / sqrt 2 = -4, so GELU(-5.65) is
+// +6.7e-7 instead of -4.5e-8 (std::erf, used before, was within 2).
+TEST(Ops, GeluIsTheErfFormWithinAFewUlp) {
+    ThreadPool pool(2);
+    std::vector<float> x;
+    for (int i = -12000; i <= 12000; ++i) x.push_back(float(i) * 1e-3f);  // -12 .. 12
+    for (float v : {0.0f, -0.0f, 1e-30f, -1e-30f, 3e4f, -3e4f}) x.push_back(v);
+    const size_t n = x.size();
+    x.push_back(std::nanf(""));
+    std::vector<float> y = x;
+    gelu_inplace(y.data(), y.size(), pool);
+    double worst = 0;
+    for (size_t i = 0; i < n; ++i) {
+        const double v = x[i], ref = 0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)));
+        const double err = std::fabs(double(y[i]) - ref);
+        const double bound = 8.0 * 6e-8 * (std::fabs(ref) + 0.5 * std::fabs(v)) + 1e-38;
+        worst = std::max(worst, err / bound);
+        ASSERT_LE(err, bound) << "x = " << v << ": " << y[i] << " against " << ref;
+    }
+    EXPECT_TRUE(std::isnan(y[n]));  // NaN stays NaN
+    std::printf("[gelu] worst error %.2f of the bound\n", worst);
 }
 
 // Regions back to back (the workers still spinning), and after pauses past the spin (the workers
