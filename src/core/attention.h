@@ -29,9 +29,10 @@ class BlockMask;
 size_t attention_scratch_floats(int n_keys);
 size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads);
 
-// How masked_attention splits n_q query rows into chunks (a task is one kv head x one chunk, task
-// t on thread t % threads): at most 16 rows each, fewer when threads would lack two tasks each,
-// and spread evenly (every chunk has `per` rows but the last, which has the rest).
+// How masked_attention splits n_q query rows into chunks (a task is one kv head x one chunk): at
+// most 16 rows each, fewer when threads would lack two tasks each, and spread evenly (every chunk
+// has `per` rows but the last, which has the rest), so tasks cost about the same and the threads
+// taking them as they come free finish together.
 struct AttentionChunks {
     int chunks = 0, per = 0;
 };

@@ -60,7 +60,11 @@ bool ThreadPool::spin_until(Done done) const {
 }
 
 void ThreadPool::run_share(int thread) {
-    for (int t = thread; t < n_tasks_; t += n_threads_) fn_(ctx_, t, thread);
+    if (every_thread_) return fn_(ctx_, thread, thread);
+    // Relaxed: fn_, ctx_ and n_tasks_ were published with the generation; a claim only needs
+    // each task number handed out once.
+    for (int t; (t = next_.fetch_add(1, std::memory_order_relaxed)) < n_tasks_;)
+        fn_(ctx_, t, thread);
 }
 
 void ThreadPool::run(int n_tasks, TaskFn fn, void *ctx) {
@@ -69,12 +73,23 @@ void ThreadPool::run(int n_tasks, TaskFn fn, void *ctx) {
         for (int t = 0; t < n_tasks; ++t) fn(ctx, t, 0);
         return;
     }
+    start(n_tasks, fn, ctx, false);
+}
+
+void ThreadPool::run_on_every_thread(TaskFn fn, void *ctx) {
+    if (n_threads_ == 1) return fn(ctx, 0, 0);
+    start(n_threads_, fn, ctx, true);
+}
+
+void ThreadPool::start(int n_tasks, TaskFn fn, void *ctx, bool every_thread) {
     bool wake;
     {
         std::lock_guard<std::mutex> lk(mu_);
         fn_ = fn;
         ctx_ = ctx;
         n_tasks_ = n_tasks;
+        every_thread_ = every_thread;
+        next_.store(0, std::memory_order_relaxed);
         pending_.store(n_threads_ - 1, std::memory_order_relaxed);
         generation_.fetch_add(1, std::memory_order_release);
         wake = sleepers_ > 0;

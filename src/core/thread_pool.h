@@ -1,8 +1,12 @@
-// A fixed pool of worker threads with static work partitioning.
+// A fixed pool of worker threads that share each region's tasks as they come free.
 //
-// run(n_tasks, fn) calls fn(task, thread) for every task in [0, n_tasks); task t always runs on
-// thread t % size(). Callers make every task write its own outputs, so results never depend on
-// the number of threads. The calling thread is thread 0. run() allocates nothing.
+// run(n_tasks, fn) calls fn(task, thread) once for every task in [0, n_tasks). Each thread takes
+// the next untaken task when it finishes one, so a thread that starts late or runs slower (a busy
+// core, a noisy virtual machine) takes fewer, rather than the others waiting for it. Which thread
+// runs a task therefore varies from call to call: `thread` (in [0, size()), never two running
+// tasks with the same one) may only pick the thread's own scratch. Callers make every task write
+// its own outputs, so results never depend on the threads. The calling thread is thread 0. run()
+// allocates nothing.
 //
 // Waking a sleeping thread costs about 15-20 us on a virtual machine (futex wake plus reschedule),
 // and a denoising step makes dozens of parallel regions a few hundred microseconds long. So after
@@ -37,6 +41,9 @@ class ThreadPool {
 
     using TaskFn = void (*)(void *ctx, int task, int thread);
     void run(int n_tasks, TaskFn fn, void *ctx);
+    // Calls fn(ctx, thread, thread) once on each of the pool's threads: per-thread set-up, such as
+    // thread-local scratch made before a loop that must not allocate.
+    void run_on_every_thread(TaskFn fn, void *ctx);
 
     // Convenience over run() for a lambda taking (task, thread); no allocation.
     template <class F>
@@ -48,7 +55,14 @@ class ThreadPool {
         run(n_tasks, tramp, &f);
     }
 
+    template <class F>
+    void on_every_thread(F &&f) {
+        auto tramp = [](void *ctx, int, int thread) { (*static_cast<F *>(ctx))(thread); };
+        run_on_every_thread(tramp, &f);
+    }
+
   private:
+    void start(int n_tasks, TaskFn fn, void *ctx, bool every_thread);
     void worker(int index);
     void run_share(int thread);
     // Polls done() for up to spin_; true once it holds.
@@ -64,11 +78,14 @@ class ThreadPool {
     // and stop_ are written; the workers count pending_ down (acq_rel) when their share is done.
     std::atomic<uint64_t> generation_{0};
     std::atomic<int> pending_{0};
+    // The next task to take; on its own cache line, which every claim writes.
+    alignas(64) std::atomic<int> next_{0};
     int sleepers_ = 0;  // workers waiting on start_cv_, under mu_
     bool stop_ = false;
     TaskFn fn_ = nullptr;
     void *ctx_ = nullptr;
     int n_tasks_ = 0;
+    bool every_thread_ = false;  // run_on_every_thread's region: one call per thread, no claims
 };
 
 }  // namespace bh07

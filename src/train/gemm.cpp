@@ -30,7 +30,7 @@ float *gemm_thread_scratch() {
 
 void reserve_gemm_scratch(ThreadPool &pool) {
     gemm_thread_scratch();
-    pool.parallel_for(pool.size(), [](int, int) { gemm_thread_scratch(); });
+    pool.on_every_thread([](int) { gemm_thread_scratch(); });
 }
 
 size_t gemm_scratch_bytes(int n_threads) {

@@ -66,9 +66,10 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D);
 
 // D 8 takes the portable row kernels, 32 the widest the CPU has (on AVX-512 with heads in pairs:
 // groups of 2, and of 3 where the third head goes alone).
-// The rows each thread attends, tasks dealt as masked_attention deals them (kv head-major, task t
-// on thread t % threads): near equal, so no thread waits on another. Chunks of 16 and 4 for a
-// 20-row denoising step over 8 kv heads gave one of two threads 80 % of the rows.
+// The rows each thread attends with the tasks dealt in turn (kv head-major, task t to thread
+// t % threads, the order the pool hands them out when every task takes the same time): near
+// equal, so no thread waits on another. Chunks of 16 and 4 for a 20-row denoising step over 8 kv
+// heads gave one of two threads 80 % of the rows when the pool dealt tasks that way.
 TEST(Attention, ChunksShareTheRowsEvenlyAmongThreads) {
     struct Case {
         int n_q, n_kv, threads;

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -370,28 +372,78 @@ TEST(Ops, GeluIsTheErfFormWithinAFewUlp) {
 
 // Regions back to back (the workers still spinning), and after pauses past the spin (the workers
 // asleep on the condition variable), on pools that spin and on one with more threads than cores
-// (which never spins): every task once, on thread task % size. A lost wake-up hangs here.
+// (which never spins): every task once, its thread index in range and never running two tasks at
+// once (a task's scratch is its thread's). A lost wake-up hangs here.
 TEST(ThreadPool, RunsEveryRegionWhetherTheWorkersSpinOrSleep) {
     const int sizes[] = {2, 3, ThreadPool::usable_cores() + 2};
     for (int t : sizes) {
         ThreadPool pool(t);
-        std::vector<int> hits(97, 0), ran_on(97, -1);
-        int regions = 0;
+        std::vector<std::atomic<int>> hits(97);
+        std::vector<std::atomic<int>> busy(static_cast<size_t>(t));
+        for (auto &h : hits) h = 0;
+        for (auto &b : busy) b = 0;
+        std::atomic<int> bad_thread{0}, shared_thread{0};
+        long expected = 0;
         for (int rep = 0; rep < 60; ++rep) {
             const int n = 1 + rep % 97;
             pool.parallel_for(n, [&](int i, int thread) {
+                if (thread < 0 || thread >= t) {
+                    ++bad_thread;
+                    return;
+                }
+                if (busy[size_t(thread)].fetch_add(1) != 0) ++shared_thread;
+                for (volatile int spin = 0; spin < 200 * (i % 7); ++spin) {
+                }
                 hits[size_t(i)]++;
-                ran_on[size_t(i)] = thread;
+                busy[size_t(thread)].fetch_sub(1);
             });
-            ++regions;
-            for (int i = 0; i < n; ++i) ASSERT_EQ(ran_on[size_t(i)], i % t) << t << " threads";
+            expected += n;
             if (rep % 3 == 1) std::this_thread::sleep_for(3 * ThreadPool::kSpin);
         }
-        int total = 0;
-        for (int h : hits) total += h;
-        int expected = 0;
-        for (int rep = 0; rep < regions; ++rep) expected += 1 + rep % 97;
+        EXPECT_EQ(bad_thread.load(), 0) << t << " threads";
+        EXPECT_EQ(shared_thread.load(), 0) << t << " threads";
+        long total = 0;
+        for (auto &h : hits) total += h;
         EXPECT_EQ(total, expected) << t << " threads";
+    }
+}
+
+// A thread that is held up does not hold the region up by its share: the others take the tasks
+// it has not started. Here thread 0 (the caller) sleeps 200 ms in its first task while the rest
+// run; with each thread's tasks fixed in advance, thread 0 would run a 1/size share of them.
+TEST(ThreadPool, ThreadsTakeTheTasksAHeldUpThreadHasNotStarted) {
+    ThreadPool pool(3);
+    std::vector<int> ran_on(60, -1);
+    std::atomic<bool> held{false};
+    pool.parallel_for(60, [&](int i, int thread) {
+        ran_on[size_t(i)] = thread;
+        if (thread == 0 && !held.exchange(true))
+            std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    });
+    const int by_caller = int(std::count(ran_on.begin(), ran_on.end(), 0));
+    EXPECT_GE(by_caller, 1);
+    EXPECT_LE(by_caller, 5) << "the caller slept 200 ms in its first task";
+    EXPECT_EQ(std::count(ran_on.begin(), ran_on.end(), -1), 0);
+}
+
+// Per-thread set-up (the trainer's thread-local GEMM scratch) reaches every thread once, each
+// on its own OS thread, however the tasks of other regions were shared.
+TEST(ThreadPool, OnEveryThreadCallsEachThreadOnce) {
+    for (int t : {1, 2, 3, 5}) {
+        ThreadPool pool(t);
+        for (int rep = 0; rep < 20; ++rep) {
+            pool.parallel_for(7, [](int, int) {});
+            std::vector<std::thread::id> ids(static_cast<size_t>(t));
+            std::vector<int> calls(static_cast<size_t>(t), 0);
+            pool.on_every_thread([&](int thread) {
+                calls[size_t(thread)]++;
+                ids[size_t(thread)] = std::this_thread::get_id();
+            });
+            for (int i = 0; i < t; ++i) ASSERT_EQ(calls[size_t(i)], 1) << t << " threads";
+            std::sort(ids.begin(), ids.end());
+            EXPECT_EQ(std::unique(ids.begin(), ids.end()), ids.end()) << t << " threads";
+            EXPECT_EQ(ids.size(), size_t(t));
+        }
     }
 }
 
