@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "core/cpu.h"
+#include "core/ops.h"
 #include "core/quant.h"
 #include "core/thread_pool.h"
 
@@ -96,67 +97,115 @@ struct Chosen {
 };
 const Chosen &chosen();
 
-// Runs fn(first panel, panel count) over the panels of N columns, chosen().f32_panels per task.
-// Each output is computed whole by one task, so the grouping does not change any value.
-template <class F>
-void over_panel_groups(ThreadPool &pool, int N, F &&fn) {
-    const int panels = n_tiles(N), per = chosen().f32_panels;
-    pool.parallel_for((panels + per - 1) / per,
-                      [&](int t, int) { fn(t * per, std::min(per, panels - t * per)); });
+// ------------------------------------------------------------------------- the cut into tasks
+
+// `per` panels per task. Rows are cut in chunks where the kernels read converted activations of
+// row_bytes each (0: every task takes all M rows): a chunk (whole 12-row blocks, so whole
+// ActGroups too) stays in L2 while every panel passes over it, rather than all M rows streaming
+// from L3 once per panel; each panel's weights are then read once per chunk. 512 KiB is half a
+// typical 1-2 MiB L2, the rest left for the panel being read (larger chunks mean fewer weight
+// passes: tried 192, 384, 640 and 1024 KiB, differences within this machine's noise).
+ProductSplit cut(int M, int N, int per, size_t row_bytes) {
+    constexpr size_t kChunkBytes = 512 << 10;
+    static_assert(12 % ActGroups::kRows == 0, "chunks start at a group");
+    ProductSplit s;
+    s.per = per;
+    s.panels = n_tiles(N);
+    s.groups = (s.panels + per - 1) / per;
+    s.chunk = row_bytes == 0 ? M : std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
+    s.chunks = (M + s.chunk - 1) / s.chunk;
+    return s;
 }
 
-void f32_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                 Exec &ex) {
+// ------------------------------------------------------------------------- f32, f16, bf16
+
+ProductSplit f32_split(const WeightMatrix &w, int M) {
+    return cut(M, w.rows, w.packed ? chosen().f32_panels : 1, 0);
+}
+void f32_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int,
+             const ProductTask &t, Exec &) {
     const int N = w.rows, K = w.cols;
-    if (w.packed) {
-        gemm_detail::PanelFn fn = chosen().f32_panel;
-        over_panel_groups(ex.pool, N,
-                          [&](int p, int np) { fn(y, x, w.packed, bias, M, N, K, p, np); });
-        return;
-    }
-    const float *wf = w.f32();  // unpacked: plain loops, one column tile per task
-    ex.pool.parallel_for(n_tiles(N), [&](int t, int) {
-        const int n0 = t * kTileCols, n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
-        for (int m = 0; m < M; ++m)
-            for (int n = n0; n < n1; ++n) {
-                float acc = 0.0f;
-                for (int k = 0; k < K; ++k) acc += x[size_t(m) * K + k] * wf[size_t(n) * K + k];
-                y[size_t(m) * N + n] = acc + (bias ? bias[n] : 0.0f);
-            }
-    });
+    y += size_t(t.m0) * N;
+    x += size_t(t.m0) * K;
+    if (w.packed) return chosen().f32_panel(y, x, w.packed, bias, t.rows, N, K, t.p, t.np);
+    const float *wf = w.f32();  // unpacked: plain loops
+    const int n0 = t.p * kTileCols, n1 = std::min(N, (t.p + t.np) * kTileCols);
+    for (int m = 0; m < t.rows; ++m)
+        for (int n = n0; n < n1; ++n) {
+            float acc = 0.0f;
+            for (int k = 0; k < K; ++k) acc += x[size_t(m) * K + k] * wf[size_t(n) * K + k];
+            y[size_t(m) * N + n] = acc + (bias ? bias[n] : 0.0f);
+        }
 }
 
 // f16/bf16 in 16-bit panels, widened as loaded.
-void half_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                  Exec &ex) {
+ProductSplit half_split(const WeightMatrix &w, int M) {
+    return cut(M, w.rows, chosen().f32_panels, 0);
+}
+void half_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int,
+              const ProductTask &t, Exec &) {
     if (!w.packed_q) __builtin_trap();  // the loader made the panels
-    const int N = w.rows, K = w.cols;
-    const auto *panels = static_cast<const uint16_t *>(w.packed_q);
-    const bool bf16 = w.type == WeightType::kBF16;
-    const auto fn = chosen().half_panel;
-    over_panel_groups(ex.pool, N,
-                      [&](int p, int np) { fn(y, x, panels, bf16, bias, M, N, K, p, np); });
+    chosen().half_panel(y + size_t(t.m0) * w.rows, x + size_t(t.m0) * w.cols,
+                        static_cast<const uint16_t *>(w.packed_q), w.type == WeightType::kBF16,
+                        bias, t.rows, w.rows, w.cols, t.p, t.np);
 }
 
-// Runs fn(panel, panels, m0, rows) over every group of `per` panels of 16 columns (the last may
-// have fewer) and every chunk of rows (whole 12-row blocks, so whole ActGroups too). A chunk's
-// converted activations (row_bytes each) stay in L2 while every panel passes over them, rather
-// than all M rows streaming from L3 once per panel; each panel's weights are then read once per
-// chunk. 512 KiB is half a typical 1-2 MiB L2, the rest left for the panel being read (larger
-// chunks mean fewer weight passes: tried 192, 384, 640 and 1024 KiB, differences within this
-// machine's noise). A row's result does not depend on the rows it is grouped with, so neither the
-// chunking nor the threads change any output.
-template <class F>
-void over_row_chunks(ThreadPool &pool, int M, int N, size_t row_bytes, int per, F &&fn) {
-    constexpr size_t kChunkBytes = 512 << 10;
-    static_assert(12 % ActGroups::kRows == 0, "chunks start at a group");
-    const int panels = n_tiles(N), groups = (panels + per - 1) / per;
-    const int chunk = std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
-    const int chunks = (M + chunk - 1) / chunk;
-    pool.parallel_for(chunks * groups, [&](int t, int) {
-        const int m0 = t / groups * chunk, p = t % groups * per;
-        fn(p, std::min(per, panels - p), m0, std::min(chunk, M - m0));
+// bf16 panels, by the AVX-512 BF16 kernel: activations converted to bf16 pairs first.
+size_t bf16_row_bytes(int K) {
+    return size_t((K + 1) / 2) * 4;
+}
+void bf16_convert(const float *x, const WeightMatrix &w, int M, Exec &ex) {
+    const int K = w.cols;
+    auto *xb = reinterpret_cast<uint16_t *>(ex.act_q);
+    ex.pool.parallel_for(M, [&](int m, int) {
+        gemm_detail::convert_row_bf16(x + size_t(m) * K, K, xb + size_t(m) * bf16_row_bytes(K) / 2);
     });
+}
+ProductSplit bf16_split(const WeightMatrix &w, int M) {
+    return cut(M, w.rows, 1, bf16_row_bytes(w.cols));
+}
+void bf16_run(float *y, const float *, const WeightMatrix &w, const float *bias, int,
+              const ProductTask &t, Exec &ex) {
+    if (!w.packed_q) __builtin_trap();
+    const int N = w.rows, K = w.cols;
+    const auto *xb = reinterpret_cast<const uint16_t *>(ex.act_q);
+    gemm_detail::panel_avx512bf16(y + size_t(t.m0) * N, xb + size_t(t.m0) * bf16_row_bytes(K) / 2,
+                                  static_cast<const uint16_t *>(w.packed_q), bias, t.rows, N, K,
+                                  t.p);
+}
+
+// ------------------------------------------------------------------------- int8
+
+// q8_0/q4_0/q4_k: x quantised to q8_0 rows first (ActRows), then the stored blocks (tiles) or the
+// repacked panels of the 256-bit VNNI or sdot kernels. A matrix without panels (some tests build
+// them) takes the tiles on every path.
+// x's converted rows (ActRows or ActGroups) for w's products, where convert put them.
+template <class Act = ActRows>
+Act converted(const WeightMatrix &w, Exec &ex) {
+    Act a;
+    a.base = ex.act_q;
+    a.K = w.cols;
+    return a;
+}
+void rows_convert(const float *x, const WeightMatrix &w, int M, Exec &ex) {
+    const ActRows xq = converted(w, ex);
+    const auto quantize = chosen().quantize;
+    ex.pool.parallel_for(M, [&](int m, int) {
+        quantize(x + size_t(m) * xq.K, xq.K, const_cast<float *>(xq.d(m)),
+                 const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)), 1, kQBlock);
+    });
+}
+ProductSplit tile_split(const WeightMatrix &w, int M) {
+    return cut(M, w.rows, 1, 0);
+}
+// tile_split never cuts the rows: a task is one tile of columns for all M rows.
+void tile_run(float *y, const float *, const WeightMatrix &w, const float *bias, int M,
+              const ProductTask &t, Exec &ex) {
+    // q4_k's tiles read its sub-block rows (BlockQ4KSub), which the loader makes.
+    const bool q4_k = w.type == WeightType::kQ4_K;
+    if (q4_k && !w.packed_q) __builtin_trap();
+    const int N = w.rows, n0 = t.p * kTileCols, n1 = std::min(N, n0 + kTileCols);
+    chosen().tile(y, converted(w, ex), q4_k ? w.packed_q : w.data, w.type, bias, M, N, n0, n1);
 }
 
 // The panel kernels of one instruction set that read ActRows a panel at a time, by weight type:
@@ -191,83 +240,31 @@ void with_panels(const WeightMatrix &w, F &&k) {
     }
 }
 
-// q8_0/q4_0/q4_k panels repacked at load, by a kernel family above.
+size_t act_row_bytes(int K) {
+    ActRows a;
+    a.K = K;
+    return a.row_bytes();
+}
 template <class Kernels>
-void row_panel_product(float *y, const ActRows &xq, const WeightMatrix &w, const float *bias, int M,
-                       Exec &ex) {
-    const int N = w.rows;
-    over_row_chunks(ex.pool, M, N, xq.row_bytes(), 1, [&](int p, int, int m0, int rows) {
-        ActRows part = xq;
-        part.base += size_t(m0) * xq.row_bytes();
-        float *yc = y + size_t(m0) * N;
-        with_panels<typename Kernels::S8>(
-            w, [&](const auto *panels) { Kernels::run(yc, part, panels, bias, rows, N, p); });
-    });
+ProductSplit row_panel_split(const WeightMatrix &w, int M) {
+    return w.packed_q ? cut(M, w.rows, 1, act_row_bytes(w.cols)) : tile_split(w, M);
 }
-
-// bf16 panels, by the AVX-512 BF16 kernel: activations converted to bf16 pairs first.
-void bf16_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                  Exec &ex) {
-    if (!w.packed_q) __builtin_trap();
-    const int N = w.rows, K = w.cols, K2 = (K + 1) / 2;
-    auto *xb = reinterpret_cast<uint16_t *>(ex.act_q);
-    ex.pool.parallel_for(M, [&](int m, int) {
-        gemm_detail::convert_row_bf16(x + size_t(m) * K, K, xb + size_t(m) * K2 * 2);
-    });
-    const auto *panels = static_cast<const uint16_t *>(w.packed_q);
-    over_row_chunks(ex.pool, M, N, size_t(K2) * 4, 1, [&](int p, int, int m0, int rows) {
-        gemm_detail::panel_avx512bf16(y + size_t(m0) * N, xb + size_t(m0) * K2 * 2, panels, bias,
-                                      rows, N, K, p);
-    });
-}
-
-// q8_0/q4_0: x quantised to q8_0 rows first, then the repacked panels (VNNI) or the stored
-// blocks (tiles).
-ActRows quantize_rows(const float *x, int M, int K, Exec &ex) {
-    ActRows xq;
-    xq.base = ex.act_q;
-    xq.K = K;
-    const auto quantize = chosen().quantize;
-    ex.pool.parallel_for(M, [&](int m, int) {
-        quantize(x + size_t(m) * K, K, const_cast<float *>(xq.d(m)),
-                 const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)), 1, kQBlock);
-    });
-    return xq;
-}
-void int8_tile_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                       Exec &ex) {
-    const int N = w.rows;
-    // q4_k's tiles read its sub-block rows (BlockQ4KSub), which the loader makes.
-    const bool q4_k = w.type == WeightType::kQ4_K;
-    if (q4_k && !w.packed_q) __builtin_trap();
-    const void *blocks = q4_k ? w.packed_q : w.data;
-    const ActRows xq = quantize_rows(x, M, w.cols, ex);
-    const auto tile = chosen().tile;
-    ex.pool.parallel_for(n_tiles(N), [&](int t, int) {
-        const int n0 = t * kTileCols, n1 = n0 + kTileCols < N ? n0 + kTileCols : N;
-        tile(y, xq, blocks, w.type, bias, M, N, n0, n1);
-    });
-}
-
-// The repacked panels the loader makes on a VNNI or sdot CPU (a q8_0/q4_0 matrix without them,
-// as some tests build, takes the tiles).
 template <class Kernels>
-void int8_panel_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                        Exec &ex) {
-    if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
-    row_panel_product<Kernels>(y, quantize_rows(x, M, w.cols, ex), w, bias, M, ex);
+void row_panel_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                   const ProductTask &t, Exec &ex) {
+    if (!w.packed_q) return tile_run(y, x, w, bias, M, t, ex);
+    ActRows part = converted(w, ex);
+    part.base += size_t(t.m0) * part.row_bytes();
+    float *yc = y + size_t(t.m0) * w.rows;
+    with_panels<typename Kernels::S8>(
+        w, [&](const auto *panels) { Kernels::run(yc, part, panels, bias, t.rows, w.rows, t.p); });
 }
-constexpr auto int8_vnni_product = int8_panel_product<VnniPanels>;
-constexpr auto int8_neon_dot_product = int8_panel_product<NeonDotPanels>;
 
 // The same panels by the AVX-512 VNNI kernel, x quantised into ActGroups.
-void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
-                          Exec &ex) {
-    if (!w.packed_q) return int8_tile_product(y, x, w, bias, M, ex);
-    const int N = w.rows, K = w.cols, R = ActGroups::kRows;
-    ActGroups xg;
-    xg.base = ex.act_q;
-    xg.K = K;
+void groups_convert(const float *x, const WeightMatrix &w, int M, Exec &ex) {
+    if (!w.packed_q) return rows_convert(x, w, M, ex);
+    const ActGroups xg = converted<ActGroups>(w, ex);
+    const int R = ActGroups::kRows, K = w.cols;
     const auto quantize = chosen().quantize;
     // One task per group: a group's six rows share cache lines (each block interleaves them), so
     // rows of one group quantised on different cores would fight over those lines (at 2 threads
@@ -276,13 +273,21 @@ void int8_vnni512_product(float *y, const float *x, const WeightMatrix &w, const
         for (int m = g * R; m < std::min(M, g * R + R); ++m)
             quantize_group_row(xg, m, x + size_t(m) * K, quantize);
     });
-    over_row_chunks(ex.pool, M, N, xg.group_bytes() / R, 2, [&](int p, int np, int m0, int rows) {
-        ActGroups part = xg;
-        part.base = const_cast<uint8_t *>(xg.block(m0 / R, 0));
-        float *yc = y + size_t(m0) * N;
-        with_panels<PanelBlockQ8>(w, [&](const auto *panels) {
-            quant_detail::qgemm_panel_avx512vnni(yc, part, panels, bias, rows, N, p, np);
-        });
+}
+ProductSplit groups_split(const WeightMatrix &w, int M) {
+    if (!w.packed_q) return tile_split(w, M);
+    ActGroups xg;
+    xg.K = w.cols;
+    return cut(M, w.rows, 2, xg.group_bytes() / ActGroups::kRows);
+}
+void groups_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                const ProductTask &t, Exec &ex) {
+    if (!w.packed_q) return tile_run(y, x, w, bias, M, t, ex);
+    ActGroups part = converted<ActGroups>(w, ex);
+    part.base = const_cast<uint8_t *>(part.block(t.m0 / ActGroups::kRows, 0));
+    float *yc = y + size_t(t.m0) * w.rows;
+    with_panels<PanelBlockQ8>(w, [&](const auto *panels) {
+        quant_detail::qgemm_panel_avx512vnni(yc, part, panels, bias, t.rows, w.rows, t.p, t.np);
     });
 }
 
@@ -330,11 +335,24 @@ void make_bf16_panels(const void *src, int N, int K, void *out) {
     pack_bf16_panels(static_cast<const uint16_t *>(src), N, K, static_cast<uint16_t *>(out));
 }
 
+// A product's three parts (WeightKernels), and a table row made of them.
+struct Product {
+    decltype(WeightKernels::convert) convert;
+    decltype(WeightKernels::split) split;
+    decltype(WeightKernels::run) run;
+};
+WeightKernels row(const char *name, bool quantised, size_t (*copy_bytes)(int, int),
+                  void (*make_copy)(const void *, int, int, void *), bool widen, bool converts,
+                  const Product &p) {
+    return {name, quantised, copy_bytes, make_copy, widen, converts, p.convert, p.split, p.run};
+}
+
 // The one place that asks the CPU (core/cpu.h) which kernels to run, once per process.
 struct Table {
     WeightKernels f32, f16, bf16, q8_0, q4_0, q4_k;
     Chosen k;
     int attention_width;
+    SiluMulFn silu_mul;
 };
 const Table &table() {
     static const Table t = [] {
@@ -352,50 +370,52 @@ const Table &table() {
         r.k.f32_panels = avx512 ? 2 : 1;
         r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
         r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
-        // The int8 kernel that reads panels, and the panels it reads for q8_0 (nullptr: tiles).
-        WeightKernels::Product int8_panels = nullptr;
+        // The int8 kernel that reads panels, and the panels it reads for q8_0 (none: tiles).
+        Product int8_panels{};
         size_t (*q8_bytes)(int, int) = q8_panel_bytes;
         void (*q8_copy)(const void *, int, int, void *) = make_q8_panels;
         switch (int8_path()) {
             case Int8Path::kAvx512Vnni:
-                int8_panels = int8_vnni512_product;
+                int8_panels = {groups_convert, groups_split, groups_run};
                 break;
             case Int8Path::kAvxVnni:
-                int8_panels = int8_vnni_product;
+                int8_panels = {rows_convert, row_panel_split<VnniPanels>,
+                               row_panel_run<VnniPanels>};
                 break;
             case Int8Path::kNeonDot:
-                int8_panels = int8_neon_dot_product;
+                int8_panels = {rows_convert, row_panel_split<NeonDotPanels>,
+                               row_panel_run<NeonDotPanels>};
                 q8_bytes = s8_panel_bytes, q8_copy = make_s8_panels;
                 break;
             case Int8Path::kTile:
                 break;
         }
-        const bool int8_copy = int8_panels != nullptr;
+        const bool int8_copy = int8_panels.run != nullptr;
+        const Product f32 = {nullptr, f32_split, f32_run};
+        const Product half16 = {nullptr, half_split, half_run};
+        const Product bf16_pairs = {bf16_convert, bf16_split, bf16_run};
+        const Product tiles = {rows_convert, tile_split, tile_run};
         r.attention_width = avx512 ? 16 : avx2 ? 8 : neon ? 4 : 1;
-        r.f32 = {"f32", false, nullptr, nullptr, true, false, f32_product};
+        r.f32 = row("f32", false, nullptr, nullptr, true, false, f32);
         // f16/bf16: 16-bit panels where a kernel reads them (AVX2, NEON), else widened to f32.
         const bool half = avx2 || neon;
-        r.f16 = half ? WeightKernels{"f16", false, half_panel_bytes, make_half_panels,
-                                     false, false, half_product}
-                     : WeightKernels{"f16", false, nullptr, nullptr, true, false, f32_product};
-        r.bf16 = bf16_dot ? WeightKernels{"bf16", false, bf16_panel_bytes, make_bf16_panels,
-                                          false,  true,  bf16_product}
-                 : half   ? WeightKernels{"bf16", false, half_panel_bytes, make_half_panels,
-                                        false,  false, half_product}
-                        : WeightKernels{"bf16", false, nullptr, nullptr, true, false, f32_product};
-        r.q8_0 =
-            int8_copy
-                ? WeightKernels{"q8_0", true, q8_bytes, q8_copy, false, true, int8_panels}
-                : WeightKernels{"q8_0", true, nullptr, nullptr, false, true, int8_tile_product};
-        r.q4_0 = int8_copy ? WeightKernels{"q4_0", true, q4_panel_bytes, make_q4_panels,
-                                           false,  true, int8_panels}
-                           : WeightKernels{"q4_0", true, nullptr,          nullptr,
-                                           false,  true, int8_tile_product};
+        r.f16 = half ? row("f16", false, half_panel_bytes, make_half_panels, false, false, half16)
+                     : row("f16", false, nullptr, nullptr, true, false, f32);
+        r.bf16 =
+            bf16_dot
+                ? row("bf16", false, bf16_panel_bytes, make_bf16_panels, false, true, bf16_pairs)
+            : half ? row("bf16", false, half_panel_bytes, make_half_panels, false, false, half16)
+                   : row("bf16", false, nullptr, nullptr, true, false, f32);
+        r.q8_0 = int8_copy ? row("q8_0", true, q8_bytes, q8_copy, false, true, int8_panels)
+                           : row("q8_0", true, nullptr, nullptr, false, true, tiles);
+        r.q4_0 = int8_copy
+                     ? row("q4_0", true, q4_panel_bytes, make_q4_panels, false, true, int8_panels)
+                     : row("q4_0", true, nullptr, nullptr, false, true, tiles);
         // q4_k is never read as stored: the panels, or the tiles' sub-block rows.
-        r.q4_k = int8_copy ? WeightKernels{"q4_k", true, q4k_panel_bytes, make_q4k_panels,
-                                           false,  true, int8_panels}
-                           : WeightKernels{"q4_k", true, q4k_row_bytes,    make_q4k_rows,
-                                           false,  true, int8_tile_product};
+        r.q4_k = int8_copy
+                     ? row("q4_k", true, q4k_panel_bytes, make_q4k_panels, false, true, int8_panels)
+                     : row("q4_k", true, q4k_row_bytes, make_q4k_rows, false, true, tiles);
+        r.silu_mul = ops_detail::silu_mul_generic;
         return r;
     }();
     return t;
@@ -430,14 +450,90 @@ const WeightKernels *weight_kernels(WeightType type) {
     return nullptr;
 }
 
-void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex) {
-    if (M <= 0 || w.rows <= 0) return;
+ProductTask ProductSplit::task(int t, int M) const {
+    ProductTask r;
+    r.p = t % groups * per;
+    r.np = std::min(per, panels - r.p);
+    r.m0 = t / groups * chunk;
+    r.rows = std::min(chunk, M - r.m0);
+    return r;
+}
+
+SiluMulFn silu_mul_kernel() {
+    return table().silu_mul;
+}
+
+namespace {
+// w's row of the table, checked as every product needs: the loader admits no other types, and the
+// session sizes act_q for its largest product.
+const WeightKernels &checked(const WeightMatrix &w, int M, const Exec &ex) {
     const WeightKernels *k = weight_kernels(w.type);
-    // The loader admits no other types; the session sizes act_q for its largest product.
     if (!k) __builtin_trap();
     if (k->converts_activations && activation_scratch_bytes(M, w.cols) > ex.act_q_bytes)
         __builtin_trap();
-    k->product(y, x, w, bias, M, ex);
+    return *k;
+}
+// Whether one conversion of x serves both matrices' kernels (WeightKernels::convert).
+bool same_conversion(const WeightMatrix &a, const WeightMatrix &b) {
+    return a.type == b.type && a.cols == b.cols && (a.packed == nullptr) == (b.packed == nullptr) &&
+           (a.packed_q == nullptr) == (b.packed_q == nullptr);
+}
+}  // namespace
+
+void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex) {
+    if (M <= 0 || w.rows <= 0) return;
+    const WeightKernels &k = checked(w, M, ex);
+    if (k.convert) k.convert(x, w, M, ex);
+    const ProductSplit s = k.split(w, M);
+    ex.pool.parallel_for(s.tasks(), [&](int t, int) { k.run(y, x, w, bias, M, s.task(t, M), ex); });
+}
+
+void matmul_shared_x(const MatmulOut *outs, int n, const float *x, int M, Exec &ex) {
+    constexpr int kMost = 4;
+    bool shared = n <= kMost;
+    for (int i = 1; i < n && shared; ++i) shared = same_conversion(*outs[0].w, *outs[i].w);
+    if (!shared || M <= 0) {
+        for (int i = 0; i < n; ++i) matmul(outs[i].y, x, *outs[i].w, outs[i].bias, M, ex);
+        return;
+    }
+    const WeightKernels &k = checked(*outs[0].w, M, ex);
+    ProductSplit split[kMost];
+    int first[kMost + 1] = {0};  // the products' tasks, one after another
+    for (int i = 0; i < n; ++i) {
+        split[i] = outs[i].w->rows > 0 ? k.split(*outs[i].w, M) : ProductSplit{};
+        first[i + 1] = first[i] + split[i].tasks();
+    }
+    if (k.convert) k.convert(x, *outs[0].w, M, ex);
+    ex.pool.parallel_for(first[n], [&](int t, int) {
+        int i = 0;
+        while (t >= first[i + 1]) ++i;
+        const MatmulOut &o = outs[i];
+        k.run(o.y, x, *o.w, o.bias, M, split[i].task(t - first[i], M), ex);
+    });
+}
+
+void matmul_swiglu(float *gate, float *up, const float *x, const WeightMatrix &w_gate,
+                   const WeightMatrix &w_up, int M, Exec &ex) {
+    const int N = w_gate.rows;
+    if (M <= 0 || N <= 0) return;
+    if (!same_conversion(w_gate, w_up) || w_up.rows != N) {
+        matmul(gate, x, w_gate, nullptr, M, ex);
+        matmul(up, x, w_up, nullptr, M, ex);
+        silu_mul_inplace(gate, up, size_t(M) * N, ex.pool);
+        return;
+    }
+    const WeightKernels &k = checked(w_gate, M, ex);
+    const SiluMulFn silu_mul = silu_mul_kernel();
+    if (k.convert) k.convert(x, w_gate, M, ex);
+    const ProductSplit s = k.split(w_gate, M);  // w_up's too: the same type, shape and copy
+    ex.pool.parallel_for(s.tasks(), [&](int i, int) {
+        const ProductTask t = s.task(i, M);
+        k.run(gate, x, w_gate, nullptr, M, t, ex);
+        k.run(up, x, w_up, nullptr, M, t, ex);
+        const int n0 = t.p * kTileCols, n1 = std::min(N, (t.p + t.np) * kTileCols);
+        for (int m = t.m0; m < t.m0 + t.rows; ++m)
+            silu_mul(gate + size_t(m) * N + n0, up + size_t(m) * N + n0, size_t(n1 - n0));
+    });
 }
 
 }  // namespace bh07

@@ -53,6 +53,20 @@ struct Exec {
     size_t act_q_bytes = 0;
 };
 
+// One task of a product: panels [p, p + np) of 16 output columns (the last may be partial) and rows
+// [m0, m0 + rows). Each output is computed whole by one task.
+struct ProductTask {
+    int p = 0, np = 0, m0 = 0, rows = 0;
+};
+// How a product's work is cut: `groups` groups of `per` panels, times `chunks` chunks of `chunk`
+// rows (task t: chunk t / groups, group t % groups). A row's result does not depend on the rows
+// or columns it is grouped with, so neither the cut nor the threads change any value.
+struct ProductSplit {
+    int per = 1, panels = 0, groups = 0, chunk = 0, chunks = 0;
+    int tasks() const { return groups * chunks; }
+    ProductTask task(int t, int M) const;
+};
+
 // One table decides the kernels: a row per stored weight type, chosen once per process from the
 // CPU's paths (core/cpu.h), as ggml-cpu's type_traits are. The loader, matmul and the benchmarks
 // read it; nothing else asks the CPU about weights.
@@ -67,10 +81,15 @@ struct WeightKernels {
     void (*make_copy)(const void *src, int N, int K, void *out);
     bool widen;  // the loader widens the tensor to f32 (f32 panels for a Linear weight)
     bool converts_activations;  // products quantise or round x on the fly (Exec::act_q)
-    // y = x w^T + bias for w of this type as the loader leaves it.
-    using Product = void (*)(float *y, const float *x, const WeightMatrix &w, const float *bias,
-                             int M, Exec &ex);
-    Product product;
+    // y = x w^T + bias for w of this type as the loader leaves it, in three parts: x [M, K]
+    // converted into Exec::act_q as w's kernels read it (nullptr where they read x itself; the
+    // result depends on w's type, K and whether it has its copy, never on its values), the cut of
+    // the work, and one task of it. matmul runs them; so do the fused products below, which
+    // convert x once for several matrices.
+    void (*convert)(const float *x, const WeightMatrix &w, int M, Exec &ex);
+    ProductSplit (*split)(const WeightMatrix &w, int M);
+    void (*run)(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
+                const ProductTask &t, Exec &ex);
 };
 // nullptr for a type this build does not run.
 const WeightKernels *weight_kernels(WeightType type);
@@ -83,6 +102,30 @@ int attention_row_width();
 size_t activation_scratch_bytes(int max_rows, int max_cols);
 
 void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, int M, Exec &ex);
+
+// Several products of one x, y_i = x w_i^T + bias_i (q, k and v of one layer): x converted once
+// and every product's tasks in one parallel region. The results are matmul's, bit for bit. Where
+// the matrices differ in type, K or whether they have their copy, it is n matmul calls.
+struct MatmulOut {
+    float *y;
+    const WeightMatrix *w;
+    const float *bias;
+};
+void matmul_shared_x(const MatmulOut *outs, int n, const float *x, int M, Exec &ex);
+
+// The SwiGLU of an MLP, gate := silu(x w_gate^T) * (x w_up^T) (up is scratch, left holding
+// x w_up^T): x converted once, and each task computes one block of both products and then that
+// block's SwiGLU, while it is in L1, instead of a third region passing over both. The results are
+// matmul, matmul, silu_mul_inplace's, bit for bit (and are computed so where the two matrices
+// differ in type, shape or copy).
+void matmul_swiglu(float *gate, float *up, const float *x, const WeightMatrix &w_gate,
+                   const WeightMatrix &w_up, int M, Exec &ex);
+
+// The same table's element-wise kernel for SwiGLU: gate[i] = silu(gate[i]) * up[i] for i < n,
+// each result a function of its two inputs only (not of i or n), so silu_mul_inplace's fixed
+// chunks and matmul_swiglu's blocks give the same bits.
+using SiluMulFn = void (*)(float *gate, const float *up, size_t n);
+SiluMulFn silu_mul_kernel();
 
 namespace gemm_detail {
 // Computes the columns of packed panels p .. p + np - 1 of y (16 each) for all M rows. A task

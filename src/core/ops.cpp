@@ -5,6 +5,7 @@
 #include <cmath>
 #include <unsupported/Eigen/SpecialFunctions>
 
+#include "core/gemm.h"
 #include "core/thread_pool.h"
 
 namespace bh07 {
@@ -88,10 +89,23 @@ void silu_inplace(float *x, size_t n, ThreadPool &pool) {
     });
 }
 void silu_mul_inplace(float *gate, const float *up, size_t n, ThreadPool &pool) {
-    over_chunks(n, pool, [&](size_t b, size_t c) {
-        Arr g(gate + b, idx(c));
-        g = g / (1.0f + (-g).exp()) * ConstArr(up + b, idx(c));
-    });
+    const SiluMulFn kernel = silu_mul_kernel();
+    over_chunks(n, pool, [&](size_t b, size_t c) { kernel(gate + b, up + b, c); });
+}
+
+// 16 values at a time through local (aligned) fixed-size arrays, so Eigen evaluates every value in
+// whole packets: no scalar peel for alignment and no scalar tail, which would use std::exp instead
+// and make a value's result depend on where it sits. The last block is zero-padded.
+void ops_detail::silu_mul_generic(float *gate, const float *up, size_t n) {
+    using Block = Eigen::Array<float, 16, 1>;
+    for (size_t i = 0; i < n; i += 16) {
+        const size_t c = std::min<size_t>(16, n - i);
+        Block g = Block::Zero(), u = Block::Zero();
+        std::copy(gate + i, gate + i + c, g.data());
+        std::copy(up + i, up + i + c, u.data());
+        g = g / (1.0f + (-g).exp()) * u;
+        std::copy(g.data(), g.data() + c, gate + i);
+    }
 }
 void relu_inplace(float *x, size_t n) {
     Arr a(x, idx(n));

@@ -20,12 +20,20 @@ void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float
 // chunking, so results are the same for any thread count).
 void gelu_inplace(float *x, size_t n, ThreadPool &pool);  // exact (erf) GELU
 void silu_inplace(float *x, size_t n, ThreadPool &pool);  // x * sigmoid(x), a.k.a. swish
-// gate = silu(gate) * up: SwiGLU in one pass over memory instead of two.
+// gate = silu(gate) * up: SwiGLU in one pass over memory instead of two (the kernel of the table
+// in core/gemm.h, silu_mul_kernel; matmul_swiglu fuses it into the products).
 void silu_mul_inplace(float *gate, const float *up, size_t n, ThreadPool &pool);
 void relu_inplace(float *x, size_t n);
 void add_inplace(float *y, const float *x, size_t n);  // y += x
 void scale_add_inplace(float *y, const float *s, const float *x, int rows,
                        int dim);  // y += s*x per row
+
+namespace ops_detail {
+// gate[i] = silu(gate[i]) * up[i], i < n: the portable form (Eigen's vector exp on 16 values at a
+// time, the last ones padded, so a value's result never depends on where it sits).
+// silu(x) = x / (1 + e^-x).
+void silu_mul_generic(float *gate, const float *up, size_t n);
+}  // namespace ops_detail
 
 // Rotary embedding table: cos/sin [n_pos, head_dim/2], angle = pos * theta^(-2i/head_dim),
 // computed in double and rounded once.

@@ -39,9 +39,9 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
     const int Dh = int(p.head_dim), Hq = int(p.n_heads), Hkv = int(p.n_kv_heads);
     const int qd = Hq * Dh, kvd = Hkv * Dh;
     rms_norm(e.h, x, l.in_norm, rows, dim, p.rms_eps, ex.pool);
-    matmul(e.q, e.h, l.q.w, nullptr, rows, ex);
-    matmul(e.k, e.h, l.k.w, nullptr, rows, ex);
-    matmul(e.v, e.h, l.v.w, nullptr, rows, ex);
+    const MatmulOut qkv[] = {
+        {e.q, &l.q.w, nullptr}, {e.k, &l.k.w, nullptr}, {e.v, &l.v.w, nullptr}};
+    matmul_shared_x(qkv, 3, e.h, rows, ex);  // h quantised once, one region for the three
     rms_norm(e.q, e.q, l.q_norm, rows * Hq, Dh, p.rms_eps, ex.pool);
     rms_norm(e.k, e.k, l.k_norm, rows * Hkv, Dh, p.rms_eps, ex.pool);
     float *kc = kv.k_layer(layer), *vc = kv.v_layer(layer);
@@ -61,14 +61,12 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
 }
 
 // Everything after attention for one expert's rows: output projection, MLP, residuals.
-void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, int dim, int mlp,
+void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, int dim,
                   const LlmParams &p, Exec &ex) {
     matmul(e.h, e.att, l.o.w, nullptr, rows, ex);
     add_inplace(x, e.h, size_t(rows) * dim);
     rms_norm(e.h, x, l.post_norm, rows, dim, p.rms_eps, ex.pool);
-    matmul(e.gate, e.h, l.gate.w, nullptr, rows, ex);
-    matmul(e.up, e.h, l.up.w, nullptr, rows, ex);
-    silu_mul_inplace(e.gate, e.up, size_t(rows) * mlp, ex.pool);
+    matmul_swiglu(e.gate, e.up, e.h, l.gate.w, l.up.w, rows, ex);
     matmul(e.h, e.gate, l.down.w, nullptr, rows, ex);
     add_inplace(x, e.h, size_t(rows) * dim);
 }
@@ -111,10 +109,8 @@ void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &c
             masked_attention(s.act.att, s.act.q, pass.n_act, pass.act_slots, kv.k_layer(l),
                              kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
                              s.attn_scratch_per_thread, ex.pool);
-        if (pass.n_und)
-            finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, int(p.und_mlp), p, ex);
-        if (pass.n_act)
-            finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, int(p.act_mlp), p, ex);
+        if (pass.n_und) finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, p, ex);
+        if (pass.n_act) finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, p, ex);
     }
     if (pass.n_und)
         rms_norm(pass.x_und, pass.x_und, m.w().norm_und, pass.n_und, Hu, p.rms_eps, ex.pool);

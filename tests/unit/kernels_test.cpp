@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <limits>
+#include <memory>
 #include <random>
 #include <thread>
 #include <vector>
@@ -1017,4 +1019,224 @@ TEST(Quant, Q4KKernelsAreTheFusedBlockSums) {
             ASSERT_NEAR(want[i], ref[i], 1e-6 * (1 + mag[i])) << i;
     }
     std::printf("q4_k kernels checked: %d (shape x kernel)\n", kernels_run);
+}
+
+// ------------------------------------------------------------------------- fused products
+
+namespace {
+// Every form a Linear weight takes after loading, over the same values.
+enum class Form { kF32Panels, kF32Plain, kF16, kBF16, kQ8_0, kQ8_0Tiles, kQ4_0, kQ4_K };
+const Form kForms[] = {Form::kF32Panels, Form::kF32Plain,  Form::kF16,  Form::kBF16,
+                       Form::kQ8_0,      Form::kQ8_0Tiles, Form::kQ4_0, Form::kQ4_K};
+const char *form_name(Form f) {
+    const char *names[] = {"f32 panels", "f32 plain",  "f16",  "bf16",
+                           "q8_0",       "q8_0 tiles", "q4_0", "q4_k"};
+    return names[int(f)];
+}
+// A matrix in `form` as the loader leaves it (the table's copy where it makes one; f16/bf16
+// widened to f32 panels where the table says so). The storage keeps it alive: not copyable.
+struct LoadedWeights {
+    std::vector<float> f32, panels;
+    std::vector<uint16_t> half;
+    std::vector<BlockQ8_0> q8;
+    std::vector<BlockQ4_0> q4;
+    std::vector<BlockQ4K> qk;
+    std::vector<uint8_t> copy;
+    WeightMatrix m;
+    LoadedWeights(Form form, const std::vector<float> &w, int N, int K) {
+        const void *data = nullptr;
+        WeightType type = WeightType::kF32;
+        switch (form) {
+            case Form::kF32Panels:
+            case Form::kF32Plain:
+                f32 = w;
+                m = form == Form::kF32Panels ? packed(f32, N, K, panels)
+                                             : WeightMatrix{f32.data(), WeightType::kF32, N, K};
+                return;
+            case Form::kF16:
+            case Form::kBF16: {
+                const bool bf16 = form == Form::kBF16;
+                type = bf16 ? WeightType::kBF16 : WeightType::kF16;
+                half.resize(w.size());
+                f32.resize(w.size());
+                for (size_t i = 0; i < w.size(); ++i) {
+                    half[i] = bf16 ? f32_to_bf16(w[i]) : f32_to_f16(w[i]);
+                    f32[i] = bf16 ? bf16_to_f32(half[i]) : f16_to_f32(half[i]);
+                }
+                if (weight_kernels(type)->widen) {
+                    m = packed(f32, N, K, panels);
+                    return;
+                }
+                data = half.data();
+                break;
+            }
+            case Form::kQ8_0:
+            case Form::kQ8_0Tiles:
+                q8 = quantize_matrix<BlockQ8_0>(w, N, K);
+                data = q8.data();
+                type = WeightType::kQ8_0;
+                break;
+            case Form::kQ4_0:
+                q4 = quantize_matrix<BlockQ4_0>(w, N, K);
+                data = q4.data();
+                type = WeightType::kQ4_0;
+                break;
+            case Form::kQ4_K:
+                qk = quantize_q4_k(w, N, K);
+                data = qk.data();
+                type = WeightType::kQ4_K;
+                break;
+        }
+        m = WeightMatrix{data, type, N, K};
+        const WeightKernels *k = weight_kernels(type);
+        if (k->make_copy && form != Form::kQ8_0Tiles) {
+            copy.resize(k->copy_bytes(N, K));
+            k->make_copy(data, N, K, copy.data());
+            m.packed_q = copy.data();
+        }
+    }
+    LoadedWeights(const LoadedWeights &) = delete;
+};
+}  // namespace
+
+// q, k and v of a layer from one conversion of x in one region: matmul's bits for every weight
+// form, with outputs of different widths (a partial panel, an odd panel, whole pairs), row counts
+// across the kernels' row blocks, and 1-3 threads.
+TEST(Gemm, SharedInputProductsGiveMatmulsBits) {
+    const int K = 256, widths[3] = {37, 64, 16};
+    for (Form form : kForms) {
+        std::vector<std::unique_ptr<LoadedWeights>> w;
+        std::vector<std::vector<float>> bias;
+        for (int i = 0; i < 3; ++i) {
+            w.push_back(std::make_unique<LoadedWeights>(
+                form, randn(size_t(widths[i]) * K, 300 + uint64_t(i)), widths[i], K));
+            bias.push_back(randn(size_t(widths[i]), 310 + uint64_t(i)));
+        }
+        for (int M : {1, 7, 20, 67}) {
+            const auto x = randn(size_t(M) * K, 320 + uint64_t(M));
+            std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+            for (int t = 1; t <= 3; ++t) {
+                ThreadPool pool(t);
+                Exec ex{pool, act.data(), act.size()};
+                std::vector<float> ref[3], y[3];
+                for (int i = 0; i < 3; ++i) {
+                    ref[i].assign(size_t(M) * widths[i], 0.0f);
+                    y[i].assign(ref[i].size(), -1.0f);
+                    matmul(ref[i].data(), x.data(), w[size_t(i)]->m, bias[size_t(i)].data(), M, ex);
+                }
+                const MatmulOut outs[3] = {{y[0].data(), &w[0]->m, bias[0].data()},
+                                           {y[1].data(), &w[1]->m, bias[1].data()},
+                                           {y[2].data(), &w[2]->m, nullptr}};
+                matmul_shared_x(outs, 3, x.data(), M, ex);
+                for (int i = 0; i < 2; ++i)
+                    ASSERT_EQ(std::memcmp(ref[i].data(), y[i].data(), ref[i].size() * 4), 0)
+                        << form_name(form) << " M " << M << " output " << i << ", " << t
+                        << " threads";
+                matmul(ref[2].data(), x.data(), w[2]->m, nullptr, M, ex);  // the one without bias
+                ASSERT_EQ(std::memcmp(ref[2].data(), y[2].data(), ref[2].size() * 4), 0)
+                    << form_name(form) << " M " << M << " output 2, " << t << " threads";
+            }
+        }
+    }
+}
+
+// The fused SwiGLU against its three steps done apart, bit for bit: every weight form, a partial
+// last panel, one row to several row chunks (M = 200 at K = 4096 cuts the int8 panel products'
+// rows in chunks), 1-3 threads.
+TEST(Gemm, SwiGluIsTheTwoProductsAndSiluMulBitwise) {
+    struct Shape {
+        int M, N, K;
+    };
+    const Shape shapes[] = {{1, 70, 256}, {20, 70, 256}, {67, 37, 512}, {200, 40, 4096}};
+    for (Form form : kForms)
+        for (const Shape &s : shapes) {
+            if (s.K > 512 && form != Form::kQ8_0 && form != Form::kF32Panels) continue;
+            LoadedWeights wg(form, randn(size_t(s.N) * s.K, 340), s.N, s.K);
+            LoadedWeights wu(form, randn(size_t(s.N) * s.K, 341), s.N, s.K);
+            const auto x = randn(size_t(s.M) * s.K, 342);
+            std::vector<uint8_t> act(activation_scratch_bytes(s.M, s.K));
+            const size_t n = size_t(s.M) * s.N;
+            for (int t = 1; t <= 3; ++t) {
+                ThreadPool pool(t);
+                Exec ex{pool, act.data(), act.size()};
+                std::vector<float> ref_g(n), ref_u(n), g(n, -1.0f), u(n, -1.0f);
+                matmul(ref_g.data(), x.data(), wg.m, nullptr, s.M, ex);
+                matmul(ref_u.data(), x.data(), wu.m, nullptr, s.M, ex);
+                silu_mul_inplace(ref_g.data(), ref_u.data(), n, pool);
+                matmul_swiglu(g.data(), u.data(), x.data(), wg.m, wu.m, s.M, ex);
+                ASSERT_EQ(std::memcmp(ref_g.data(), g.data(), n * 4), 0)
+                    << form_name(form) << " M " << s.M << " K " << s.K << ", " << t << " threads";
+                ASSERT_EQ(std::memcmp(ref_u.data(), u.data(), n * 4), 0) << form_name(form);
+            }
+        }
+}
+
+// Matrices that cannot share one conversion of x (q8_0 and f32 panels) take the steps apart, with
+// the same results.
+TEST(Gemm, FusedProductsOfMismatchedMatricesAreTheStepsApart) {
+    const int M = 9, N = 40, K = 256;
+    LoadedWeights a(Form::kQ8_0, randn(size_t(N) * K, 330), N, K);
+    LoadedWeights b(Form::kF32Panels, randn(size_t(N) * K, 331), N, K);
+    const auto x = randn(size_t(M) * K, 332);
+    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+    ThreadPool pool(2);
+    Exec ex{pool, act.data(), act.size()};
+    const size_t n = size_t(M) * N;
+    std::vector<float> ra(n), rb(n), ya(n), yb(n);
+    matmul(ra.data(), x.data(), a.m, nullptr, M, ex);
+    matmul(rb.data(), x.data(), b.m, nullptr, M, ex);
+    const MatmulOut outs[2] = {{ya.data(), &a.m, nullptr}, {yb.data(), &b.m, nullptr}};
+    matmul_shared_x(outs, 2, x.data(), M, ex);
+    EXPECT_EQ(std::memcmp(ra.data(), ya.data(), n * 4), 0);
+    EXPECT_EQ(std::memcmp(rb.data(), yb.data(), n * 4), 0);
+    silu_mul_inplace(ra.data(), rb.data(), n, pool);
+    matmul_swiglu(ya.data(), yb.data(), x.data(), a.m, b.m, M, ex);
+    EXPECT_EQ(std::memcmp(ra.data(), ya.data(), n * 4), 0);
+}
+
+namespace {
+// gate := silu(gate) * up by `kernel` against a double reference, on the range activations take
+// and past it (exp overflowing or underflowing), within 6 float ulps of the result or 1e-30 (below
+// g = -88, e^-g overflows in float and the portable form gives -0 for about -1e-37); NaN stays NaN.
+// And every value's result is the same at any position and in any length of call, the property
+// that lets matmul_swiglu's blocks give silu_mul_inplace's bits.
+void check_silu_mul(SiluMulFn kernel, const char *name) {
+    std::vector<float> g;
+    for (int i = -3000; i <= 3000; ++i) g.push_back(float(i) * 1e-2f);  // -30 .. 30
+    for (float v : {0.0f, -0.0f, 1e-30f, -1e-30f, 87.0f, -87.0f, 89.0f, -89.0f, 100.0f, -100.0f,
+                    1e4f, -1e4f, 1e30f, -1e30f})
+        g.push_back(v);
+    const size_t n = g.size();
+    const auto u = randn(n, 360);
+    std::vector<float> y = g;
+    y.push_back(std::numeric_limits<float>::quiet_NaN());
+    std::vector<float> up = u;
+    up.push_back(1.0f);
+    kernel(y.data(), up.data(), n + 1);
+    double worst = 0;
+    for (size_t i = 0; i < n; ++i) {
+        const double v = g[i], ref = v / (1.0 + std::exp(-v)) * u[i];
+        const double err = std::fabs(double(y[i]) - ref), bound = 6 * 6e-8 * std::fabs(ref) + 1e-30;
+        worst = std::max(worst, err / bound);
+        ASSERT_LE(err, bound) << name << ": g = " << v << ", u = " << u[i] << ": " << y[i]
+                              << " against " << ref;
+    }
+    EXPECT_TRUE(std::isnan(y[n])) << name;
+    // The same values one at a time, at other alignments, and in calls of every length to 40.
+    for (size_t i = 0; i < n; i += 97) {
+        float one[3] = {0, g[i], 0}, u1[3] = {0, u[i], 0};
+        kernel(one + 1, u1 + 1, 1);
+        ASSERT_EQ(std::memcmp(&one[1], &y[i], 4), 0) << name << " at " << i;
+    }
+    for (size_t len = 1; len <= 40; ++len) {
+        std::vector<float> part(g.begin() + 1001, g.begin() + 1001 + long(len));
+        kernel(part.data(), up.data() + 1001, len);
+        ASSERT_EQ(std::memcmp(part.data(), y.data() + 1001, len * 4), 0) << name << " " << len;
+    }
+    std::printf("[%s] worst error %.2f of the bound\n", name, worst);
+}
+}  // namespace
+
+TEST(Ops, SiluMulPortableKernelMatchesADoubleReference) {
+    check_silu_mul(ops_detail::silu_mul_generic, "portable");
 }
