@@ -21,6 +21,8 @@ set(BH07_KERNEL_SOURCES
   src/core/attention_neon.cpp
   src/core/kernels_absent.cpp
   src/core/ops.cpp
+  src/core/ops_avx2.cpp
+  src/core/ops_avx512.cpp
   src/core/rope3d.cpp
   src/core/arena.cpp
   src/core/rng.cpp
@@ -37,11 +39,13 @@ function(bh07_kernel_flags target prefix x86)
     endif()
     set(avx2 "-mavx2;-mfma;-mf16c;-ffp-contract=fast")
     set_source_files_properties(${prefix}src/core/gemm_avx2.cpp ${prefix}src/core/quant_avx2.cpp
-      ${prefix}src/core/attention_avx2.cpp PROPERTIES COMPILE_OPTIONS "${avx2}")
+      ${prefix}src/core/attention_avx2.cpp ${prefix}src/core/ops_avx2.cpp PROPERTIES
+      COMPILE_OPTIONS "${avx2}")
     set_source_files_properties(${prefix}src/core/quant_vnni.cpp PROPERTIES
       COMPILE_OPTIONS "${avx2};-mavxvnni")
     set_source_files_properties(${prefix}src/core/quant_avx512.cpp ${prefix}src/core/gemm_bf16.cpp
-      ${prefix}src/core/gemm_avx512.cpp ${prefix}src/core/attention_avx512.cpp PROPERTIES
+      ${prefix}src/core/gemm_avx512.cpp ${prefix}src/core/attention_avx512.cpp
+      ${prefix}src/core/ops_avx512.cpp PROPERTIES
       COMPILE_OPTIONS "${avx2};-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mavx512vnni;-mavx512bf16")
     target_compile_definitions(${target} PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU
       BH07_HAVE_AVX512_TU)

@@ -7,6 +7,8 @@
 #if defined(BH07_HAVE_AVX2_TU)
 #include <immintrin.h>
 
+#include "core/exp_avx2.h"
+
 namespace bh07::attention_detail {
 
 namespace {
@@ -159,23 +161,6 @@ void weighted_sum_pair_avx2(float *out0, float *out1, const float *p0, const flo
 
 namespace {
 
-// e^x for x <= 0, as exp_nonpositive in attention_avx512.cpp (the same reduction and polynomial,
-// attention.h's kExpTaylor), with 2^n made in the exponent bits: x below -87.33 (where e^x is
-// subnormal in float) gives 0. NaN passes through.
-inline __m256 exp_nonpositive(__m256 x) {
-    const __m256 tiny = _mm256_cmp_ps(x, _mm256_set1_ps(-87.33f), _CMP_LT_OQ);
-    x = _mm256_max_ps(_mm256_set1_ps(-87.33f), x);
-    const __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(kLog2e)),
-                                     _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(kLn2Hi), x);
-    r = _mm256_fnmadd_ps(n, _mm256_set1_ps(kLn2Lo), r);
-    __m256 p = _mm256_set1_ps(kExpTaylor[0]);
-    for (int i = 1; i < 8; ++i) p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kExpTaylor[i]));
-    const __m256i bits =
-        _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
-    return _mm256_andnot_ps(tiny, _mm256_mul_ps(p, _mm256_castsi256_ps(bits)));
-}
-
 inline float hmax(__m256 a) {
     __m128 lo = _mm_max_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
     lo = _mm_max_ps(lo, _mm_movehl_ps(lo, lo));
@@ -199,12 +184,12 @@ void softmax_avx2(float *s, int n) {
     const __m256 m = _mm256_set1_ps(hmax(mx));
     __m256 sum = _mm256_setzero_ps();
     for (int j = 0; j < full; j += 8) {
-        const __m256 e = exp_nonpositive(_mm256_sub_ps(_mm256_loadu_ps(s + j), m));
+        const __m256 e = exp_nonpositive_avx2(_mm256_sub_ps(_mm256_loadu_ps(s + j), m));
         _mm256_storeu_ps(s + j, e);
         sum = _mm256_add_ps(sum, e);
     }
     if (full < n) {
-        const __m256 e = exp_nonpositive(_mm256_sub_ps(_mm256_maskload_ps(s + full, tail), m));
+        const __m256 e = exp_nonpositive_avx2(_mm256_sub_ps(_mm256_maskload_ps(s + full, tail), m));
         _mm256_maskstore_ps(s + full, tail, e);
         sum = _mm256_add_ps(sum, _mm256_and_ps(e, tailf));
     }

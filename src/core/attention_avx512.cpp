@@ -8,6 +8,7 @@
 
 #if defined(BH07_HAVE_AVX512_TU)
 #include "core/avx512_intrin.h"
+#include "core/exp_avx512.h"
 
 namespace bh07::attention_detail {
 
@@ -74,25 +75,6 @@ void weighted_block_pair(float *out0, float *out1, const float *p0, const float 
 
 }  // namespace
 
-namespace {
-
-// e^x for x <= 0 (max-subtracted scores), as attention.h's kExpTaylor says (|r| <= ln2 / 2, so the
-// series' truncation is below 5e-9 relative), times 2^n by scalef (exact, subnormals and
-// underflow to 0 included). Below -120, e^x is 0 in float
-// either way; the clamp keeps n finite. NaN passes through (max returns its second operand).
-inline __m512 exp_nonpositive(__m512 x) {
-    x = _mm512_max_ps(_mm512_set1_ps(-120.0f), x);
-    const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(kLog2e)),
-                                          _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(kLn2Hi), x);
-    r = _mm512_fnmadd_ps(n, _mm512_set1_ps(kLn2Lo), r);
-    __m512 p = _mm512_set1_ps(kExpTaylor[0]);
-    for (int i = 1; i < 8; ++i) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kExpTaylor[i]));
-    return _mm512_scalef_ps(p, n);
-}
-
-}  // namespace
-
 // Three passes (max, exp and sum, scale), 16 scores at a time and a masked tail; the sum in 16
 // lanes, reduced in _mm512_reduce_add_ps's fixed order.
 void softmax_avx512(float *s, int n) {
@@ -105,12 +87,13 @@ void softmax_avx512(float *s, int n) {
     const __m512 m = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
     __m512 sum = _mm512_setzero_ps();
     for (int j = 0; j < full; j += 16) {
-        const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_loadu_ps(s + j), m));
+        const __m512 e = exp_nonpositive_avx512(_mm512_sub_ps(_mm512_loadu_ps(s + j), m));
         _mm512_storeu_ps(s + j, e);
         sum = _mm512_add_ps(sum, e);
     }
     if (tail) {
-        const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_maskz_loadu_ps(tail, s + full), m));
+        const __m512 e =
+            exp_nonpositive_avx512(_mm512_sub_ps(_mm512_maskz_loadu_ps(tail, s + full), m));
         _mm512_mask_storeu_ps(s + full, tail, e);
         sum = _mm512_mask_add_ps(sum, tail, sum, e);
     }

@@ -415,7 +415,9 @@ const Table &table() {
         r.q4_k = int8_copy
                      ? row("q4_k", true, q4k_panel_bytes, make_q4k_panels, false, true, int8_panels)
                      : row("q4_k", true, q4k_row_bytes, make_q4k_rows, false, true, tiles);
-        r.silu_mul = ops_detail::silu_mul_generic;
+        r.silu_mul = avx512 ? ops_detail::silu_mul_avx512
+                     : avx2 ? ops_detail::silu_mul_avx2
+                            : ops_detail::silu_mul_generic;
         return r;
     }();
     return t;

@@ -5,6 +5,7 @@
 
 #include "core/attention.h"
 #include "core/gemm.h"
+#include "core/ops.h"
 #include "core/quant.h"
 
 namespace bh07 {
@@ -17,6 +18,9 @@ void gemm_detail::panel_avx2(float *y, const float *x, const float *packed, cons
 }
 void gemm_detail::panel_half_avx2(float *, const float *, const uint16_t *, bool, const float *,
                                   int, int, int, int, int) {
+    std::abort();
+}
+void ops_detail::silu_mul_avx2(float *, const float *, size_t) {
     std::abort();
 }
 #endif
@@ -32,6 +36,12 @@ void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBloc
 }
 void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBlockQ4K *,
                                        const float *, int, int, int) {
+    std::abort();
+}
+#endif
+
+#if !defined(BH07_HAVE_AVX512_TU)
+void ops_detail::silu_mul_avx512(float *, const float *, size_t) {
     std::abort();
 }
 #endif

@@ -30,9 +30,12 @@ void scale_add_inplace(float *y, const float *s, const float *x, int rows,
 
 namespace ops_detail {
 // gate[i] = silu(gate[i]) * up[i], i < n: the portable form (Eigen's vector exp on 16 values at a
-// time, the last ones padded, so a value's result never depends on where it sits).
-// silu(x) = x / (1 + e^-x).
+// time, the last ones padded, so a value's result never depends on where it sits), the AVX2 one
+// (call only if cpu_has_avx2_fma()) and the AVX-512 one (only if use_avx512()); the vector ones
+// take e^x from softmax's kernels. silu(x) = x / (1 + e^-x).
 void silu_mul_generic(float *gate, const float *up, size_t n);
+void silu_mul_avx2(float *gate, const float *up, size_t n);
+void silu_mul_avx512(float *gate, const float *up, size_t n);
 }  // namespace ops_detail
 
 // Rotary embedding table: cos/sin [n_pos, head_dim/2], angle = pos * theta^(-2i/head_dim),

@@ -1228,10 +1228,12 @@ void check_silu_mul(SiluMulFn kernel, const char *name) {
         kernel(one + 1, u1 + 1, 1);
         ASSERT_EQ(std::memcmp(&one[1], &y[i], 4), 0) << name << " at " << i;
     }
-    for (size_t len = 1; len <= 40; ++len) {
-        std::vector<float> part(g.begin() + 1001, g.begin() + 1001 + long(len));
+    for (size_t len = 1; len <= 40; ++len) {  // and nothing written past the end
+        std::vector<float> part(g.begin() + 1001, g.begin() + 1001 + long(len) + 1);
+        part[len] = 7.0f;
         kernel(part.data(), up.data() + 1001, len);
         ASSERT_EQ(std::memcmp(part.data(), y.data() + 1001, len * 4), 0) << name << " " << len;
+        ASSERT_EQ(part[len], 7.0f) << name << ": wrote past " << len << " values";
     }
     std::printf("[%s] worst error %.2f of the bound\n", name, worst);
 }
@@ -1239,4 +1241,15 @@ void check_silu_mul(SiluMulFn kernel, const char *name) {
 
 TEST(Ops, SiluMulPortableKernelMatchesADoubleReference) {
     check_silu_mul(ops_detail::silu_mul_generic, "portable");
+}
+
+TEST(Ops, SiluMulAvx2KernelMatchesADoubleReference) {
+    if (kernel_path() != KernelPath::kAvx2)
+        GTEST_SKIP() << "this CPU (or BH07_KERNEL) has no AVX2 path";
+    check_silu_mul(ops_detail::silu_mul_avx2, "avx2");
+}
+
+TEST(Ops, SiluMulAvx512KernelMatchesADoubleReference) {
+    if (!use_avx512()) GTEST_SKIP() << "this CPU (or BH07_KERNEL) has no AVX-512 path";
+    check_silu_mul(ops_detail::silu_mul_avx512, "avx512");
 }
