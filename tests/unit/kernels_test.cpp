@@ -26,6 +26,7 @@
 #include "core/quant.h"
 #include "core/rng.h"
 #include "core/thread_pool.h"
+#include "pinned_thread.h"
 #include "random.h"
 
 using namespace bh07;
@@ -456,16 +457,8 @@ TEST(ThreadPool, UsableCoresFollowTheAffinity) {
     cpu_set_t all;
     ASSERT_EQ(sched_getaffinity(0, sizeof(all), &all), 0);
     EXPECT_EQ(ThreadPool::usable_cores(), CPU_COUNT(&all));
-    int first = 0;
-    while (!CPU_ISSET(first, &all)) ++first;
     int seen = -1;
-    std::thread pinned([&] {
-        cpu_set_t one;
-        CPU_ZERO(&one);
-        CPU_SET(first, &one);
-        if (sched_setaffinity(0, sizeof(one), &one) == 0) seen = ThreadPool::usable_cores();
-    });
-    pinned.join();
+    ASSERT_TRUE(test::run_pinned_to_one_cpu([&] { seen = ThreadPool::usable_cores(); }));
     EXPECT_EQ(seen, 1);
 }
 #endif

@@ -19,6 +19,7 @@
 #include "model/image_preprocess.h"
 #include "model/model.h"
 #include "model/vision.h"
+#include "pinned_thread.h"
 #include "test_util.h"
 
 using namespace bh07;
@@ -225,20 +226,13 @@ TEST(Session, DefaultThreadsAreTheCoresItMayUse) {
     auto m = load(model_path("tiny.gguf"));
     cpu_set_t all;
     ASSERT_EQ(sched_getaffinity(0, sizeof(all), &all), 0);
-    int first = 0;
-    while (!CPU_ISSET(first, &all)) ++first;
     int pinned_threads = -1, plan_threads = -1;
-    std::thread pinned([&] {
-        cpu_set_t one;
-        CPU_ZERO(&one);
-        CPU_SET(first, &one);
-        if (sched_setaffinity(0, sizeof(one), &one) != 0) return;
+    ASSERT_TRUE(test::run_pinned_to_one_cpu([&] {
         std::unique_ptr<Session> s;
         if (Session::create(*m, 0, 0, &s).ok()) pinned_threads = s->n_threads();
         SessionPlan plan;
         if (Session::estimate(*m, 0, 0, &plan).ok()) plan_threads = plan.n_threads;
-    });
-    pinned.join();
+    }));
     EXPECT_EQ(pinned_threads, 1);
     EXPECT_EQ(plan_threads, 1);
     std::unique_ptr<Session> s;
