@@ -492,6 +492,7 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
 
 void matmul_shared_x(const MatmulOut *outs, int n, const float *x, int M, Exec &ex) {
     constexpr int kMost = 4;
+    if (n <= 0) return;
     bool shared = n <= kMost;
     for (int i = 1; i < n && shared; ++i) shared = same_conversion(*outs[0].w, *outs[i].w);
     if (!shared || M <= 0) {

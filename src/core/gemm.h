@@ -105,7 +105,8 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
 
 // Several products of one x, y_i = x w_i^T + bias_i (q, k and v of one layer): x converted once
 // and every product's tasks in one parallel region. The results are matmul's, bit for bit. Where
-// the matrices differ in type, K or whether they have their copy, it is n matmul calls.
+// the matrices differ in type, K or whether they have their copy, or n is over 4, it is n matmul
+// calls.
 struct MatmulOut {
     float *y;
     const WeightMatrix *w;

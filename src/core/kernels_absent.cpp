@@ -44,9 +44,6 @@ void quant_detail::qgemm_panel_avxvnni(float *, const ActRows &, const PanelBloc
 void ops_detail::silu_mul_avx512(float *, const float *, size_t) {
     std::abort();
 }
-#endif
-
-#if !defined(BH07_HAVE_AVX512_TU)
 void gemm_detail::panel_avx512(float *, const float *, const float *, const float *, int, int, int,
                                int, int) {
     std::abort();

@@ -423,8 +423,8 @@ TEST(ThreadPool, ThreadsTakeTheTasksAHeldUpThreadHasNotStarted) {
         if (thread == 0 && !held.exchange(true))
             std::this_thread::sleep_for(std::chrono::milliseconds(200));
     });
+    // (0 where the workers took every task before the caller claimed one.)
     const int by_caller = int(std::count(ran_on.begin(), ran_on.end(), 0));
-    EXPECT_GE(by_caller, 1);
     EXPECT_LE(by_caller, 5) << "the caller slept 200 ms in its first task";
     EXPECT_EQ(std::count(ran_on.begin(), ran_on.end(), -1), 0);
 }
@@ -1135,7 +1135,7 @@ TEST(Gemm, SharedInputProductsGiveMatmulsBits) {
 
 // The fused SwiGLU against its three steps done apart, bit for bit: every weight form, a partial
 // last panel, one row to several row chunks (M = 200 at K = 4096 cuts the int8 panel products'
-// rows in chunks), 1-3 threads.
+// rows in chunks; that shape for q8_0 and f32 panels only, to keep the test short), 1-3 threads.
 TEST(Gemm, SwiGluIsTheTwoProductsAndSiluMulBitwise) {
     struct Shape {
         int M, N, K;
