@@ -112,7 +112,8 @@ ProductSplit cut(int M, int N, int per, size_t row_bytes) {
     s.per = per;
     s.panels = n_tiles(N);
     s.groups = (s.panels + per - 1) / per;
-    s.chunk = row_bytes == 0 ? M : std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
+    s.chunk =
+        row_bytes == 0 ? std::max(M, 1) : std::max(12, int(kChunkBytes / row_bytes) / 12 * 12);
     s.chunks = (M + s.chunk - 1) / s.chunk;
     return s;
 }
@@ -245,7 +246,6 @@ size_t act_row_bytes(int K) {
     a.K = K;
     return a.row_bytes();
 }
-template <class Kernels>
 ProductSplit row_panel_split(const WeightMatrix &w, int M) {
     return w.packed_q ? cut(M, w.rows, 1, act_row_bytes(w.cols)) : tile_split(w, M);
 }
@@ -379,12 +379,10 @@ const Table &table() {
                 int8_panels = {groups_convert, groups_split, groups_run};
                 break;
             case Int8Path::kAvxVnni:
-                int8_panels = {rows_convert, row_panel_split<VnniPanels>,
-                               row_panel_run<VnniPanels>};
+                int8_panels = {rows_convert, row_panel_split, row_panel_run<VnniPanels>};
                 break;
             case Int8Path::kNeonDot:
-                int8_panels = {rows_convert, row_panel_split<NeonDotPanels>,
-                               row_panel_run<NeonDotPanels>};
+                int8_panels = {rows_convert, row_panel_split, row_panel_run<NeonDotPanels>};
                 q8_bytes = s8_panel_bytes, q8_copy = make_s8_panels;
                 break;
             case Int8Path::kTile:
