@@ -1187,6 +1187,37 @@ TEST(Gemm, FusedProductsOfMismatchedMatricesAreTheStepsApart) {
     EXPECT_EQ(std::memcmp(ra.data(), ya.data(), n * 4), 0);
 }
 
+// The counts a caller passes at their edges: no matrices (outs not read), more than the four that
+// share a region (each its own matmul, the same bits), and no rows (nothing written).
+TEST(Gemm, FusedProductsTakeEdgeCounts) {
+    const int M = 6, N = 24, K = 64;
+    std::vector<std::unique_ptr<LoadedWeights>> w;
+    for (int i = 0; i < 5; ++i)
+        w.push_back(
+            std::make_unique<LoadedWeights>(Form::kQ8_0, randn(size_t(N) * K, 370 + i), N, K));
+    const auto x = randn(size_t(M) * K, 380);
+    std::vector<uint8_t> act(activation_scratch_bytes(M, K));
+    ThreadPool pool(2);
+    Exec ex{pool, act.data(), act.size()};
+    matmul_shared_x(nullptr, 0, x.data(), M, ex);
+    std::vector<std::vector<float>> ref(5, std::vector<float>(size_t(M) * N)), y = ref;
+    std::vector<MatmulOut> outs;
+    for (int i = 0; i < 5; ++i) {
+        matmul(ref[size_t(i)].data(), x.data(), w[size_t(i)]->m, nullptr, M, ex);
+        outs.push_back({y[size_t(i)].data(), &w[size_t(i)]->m, nullptr});
+    }
+    matmul_shared_x(outs.data(), 5, x.data(), M, ex);
+    for (int i = 0; i < 5; ++i)
+        EXPECT_EQ(std::memcmp(ref[size_t(i)].data(), y[size_t(i)].data(), ref[0].size() * 4), 0)
+            << "output " << i;
+    std::vector<float> untouched(size_t(M) * N, 3.0f), g = untouched, u = untouched;
+    for (auto &o : outs) o.y = g.data();
+    matmul_shared_x(outs.data(), 3, x.data(), 0, ex);
+    matmul_swiglu(g.data(), u.data(), x.data(), w[0]->m, w[1]->m, 0, ex);
+    EXPECT_EQ(g, untouched);
+    EXPECT_EQ(u, untouched);
+}
+
 namespace {
 // gate := silu(gate) * up by `kernel` against a double reference, on the range activations take
 // and past it (exp overflowing or underflowing), within 6 float ulps of the result or 1e-30 (below
