@@ -27,10 +27,9 @@ void scores_generic(float *scores, const float *q, const float *k, size_t ks, co
     }
 }
 
-// out = sum_j p[j] * v row keys[j], rows of stride vs.
+// out += sum_j p[j] * v row keys[j], rows of stride vs.
 void weighted_sum_generic(float *out, const float *p, const float *v, size_t vs,
                           const int32_t *keys, int n, int head_dim) {
-    for (int d = 0; d < head_dim; ++d) out[d] = 0.0f;
     for (int j = 0; j < n; ++j) {
         const float *vr = v + size_t(keys[j]) * vs;
         for (int d = 0; d < head_dim; ++d) out[d] += p[j] * vr[d];
@@ -85,13 +84,14 @@ RowKernels row_kernels(int head_dim) {
 void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, const int32_t *keys,
                           int n, const float *v, size_t vs, int head_dim) {
     rk.softmax(scores, n);
+    std::fill(out_h, out_h + head_dim, 0.0f);
     rk.weighted_sum(out_h, scores, v, vs, keys, n, head_dim);
 }
 
 }  // namespace
 
 size_t attention_scratch_floats(int n_keys) {
-    return size_t(n_keys) * 2 + 16;  // one row of scores, then the keys (int32)
+    return size_t(n_keys) * 3 + 16;  // two rows of scores, then the keys (int32)
 }
 
 namespace {
@@ -117,6 +117,15 @@ int gather_keys(const BlockMask &mask, const uint8_t *key_present, int qs, int32
 // Fewer rows per task when that leaves threads without two tasks each (a 20-row denoising step
 // over 8 kv heads on 16 threads); the grouping changes no output.
 constexpr int kRowsPerTask = 16;
+// A task walks the slots in spans whose key (then value) rows fill this many bytes, and gives
+// every row and head its share of a span before the next: the span's rows are read from L2 once
+// and from L1 for each other query. One query at a time over all keys read every K and V row
+// from L2 per query head pair: 64 bytes a cycle, L2's rate, for AVX-512's two FMAs a cycle (a
+// 20-row step at 0.27 of the FMA ceiling on a Zen 5 EPYC).
+constexpr int kSpanBytes = 16384;
+int span_slots(int head_dim) {
+    return std::max(16, kSpanBytes / (4 * std::max(1, head_dim)));
+}
 }  // namespace
 
 size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads) {
@@ -148,17 +157,18 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
     const size_t head_block = size_t(n_slots) * head_dim;
     const RowKernels rk = row_kernels(head_dim);
     const AttentionChunks split = attention_chunks(n_q, n_kv_heads, pool.size());
-    const int chunks = split.chunks, per = split.per;
+    const int chunks = split.chunks, per = split.per, span = span_slots(head_dim);
     // Task t: kv head t / chunks, rows [r0, r0 + rows) of chunk t % chunks. Every (row, head)
-    // output is computed whole by one task with the same kernels as one row at a time: the
-    // grouping changes no value, and the threads none either.
+    // output is computed whole by one task, over the same spans of its key list (spans are fixed
+    // slot ranges, so they depend on neither the rows beside it nor the threads): the grouping
+    // changes no value, and the threads none either.
     pool.parallel_for(chunks * n_kv_heads, [&](int t, int thread) {
         const int g = t / chunks, r0 = t % chunks * per;
         const int rows = n_q - r0 < per ? n_q - r0 : per;
         float *base = scratch + size_t(thread) * scratch_per_thread;
         int32_t *keys = reinterpret_cast<int32_t *>(base);      // [rows][n_slots]
         float *scores = base + size_t(kRowsPerTask) * n_slots;  // [rows][group][n_slots]
-        int n_keys[kRowsPerTask];
+        int n_keys[kRowsPerTask], at[kRowsPerTask];
         for (int i = 0; i < rows; ++i)
             n_keys[i] = gather_keys(mask, key_present, q_slots[r0 + i], keys + size_t(i) * n_slots);
         const float *kg = k_cache + size_t(g) * head_block, *vg = v_cache + size_t(g) * head_block;
@@ -166,40 +176,51 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
         auto q_of = [&](int i, int j) {
             return q + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
         };
-        // The scores and softmax of every row and head (the head's keys stay in L2)...
-        for (int i = 0; i < rows; ++i) {
-            const int32_t *kl = keys + size_t(i) * n_slots;
-            const int n = n_keys[i];
+        auto out_of = [&](int i, int j) {
+            return out + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
+        };
+        // Calls visit(i, c, keys, n) for each row i and span, in slot order: the row's n keys in
+        // the span, at positions [c, c + n) of its list (which is in slot order).
+        auto each_span = [&](auto &&visit) {
+            for (int i = 0; i < rows; ++i) at[i] = 0;
+            for (int s0 = 0; s0 < n_slots; s0 += span)
+                for (int i = 0; i < rows; ++i) {
+                    const int32_t *kl = keys + size_t(i) * n_slots;
+                    const int c = at[i];
+                    const int e = int(std::lower_bound(kl + c, kl + n_keys[i], s0 + span) - kl);
+                    if (e > c) visit(i, c, kl + c, e - c);
+                    at[i] = e;
+                }
+        };
+        // The scores of every row and head, span by span...
+        each_span([&](int i, int c, const int32_t *kl, int n) {
             for (int j = 0; j < group; ++j) {
-                if (rk.scores_pair && j + 1 < group) {  // two query heads of the kv head at once
-                    rk.scores_pair(row_scores(i, j), row_scores(i, j + 1), q_of(i, j),
+                if (rk.scores_pair && j + 1 < group) {  // two query heads of the kv head
+                    rk.scores_pair(row_scores(i, j) + c, row_scores(i, j + 1) + c, q_of(i, j),
                                    q_of(i, j + 1), kg, ks, kl, n, head_dim, scale);
-                    rk.softmax(row_scores(i, j), n);
-                    rk.softmax(row_scores(i, j + 1), n);
                     ++j;
                     continue;
                 }
-                rk.scores(row_scores(i, j), q_of(i, j), kg, ks, kl, n, head_dim, scale);
-                rk.softmax(row_scores(i, j), n);
+                rk.scores(row_scores(i, j) + c, q_of(i, j), kg, ks, kl, n, head_dim, scale);
             }
-        }
-        // ...then their weighted sums of the values (which then stay in L2).
-        for (int i = 0; i < rows; ++i) {
-            const int32_t *kl = keys + size_t(i) * n_slots;
-            const int n = n_keys[i];
-            float *o = out + size_t(r0 + i) * qd + size_t(g * group) * head_dim;
+        });
+        for (int i = 0; i < rows; ++i)
+            for (int j = 0; j < group; ++j) rk.softmax(row_scores(i, j), n_keys[i]);
+        // ...then their weighted sums of the values, span by span, each added to the last (the
+        // kernels add to out; a row without keys keeps the zeros).
+        for (int i = 0; i < rows; ++i)
+            std::fill(out_of(i, 0), out_of(i, 0) + size_t(group) * head_dim, 0.0f);
+        each_span([&](int i, int c, const int32_t *kl, int n) {
             for (int j = 0; j < group; ++j) {
                 if (rk.weighted_sum_pair && j + 1 < group) {
-                    rk.weighted_sum_pair(o + size_t(j) * head_dim, o + size_t(j + 1) * head_dim,
-                                         row_scores(i, j), row_scores(i, j + 1), vg, ks, kl, n,
-                                         head_dim);
+                    rk.weighted_sum_pair(out_of(i, j), out_of(i, j + 1), row_scores(i, j) + c,
+                                         row_scores(i, j + 1) + c, vg, ks, kl, n, head_dim);
                     ++j;
                     continue;
                 }
-                rk.weighted_sum(o + size_t(j) * head_dim, row_scores(i, j), vg, ks, kl, n,
-                                head_dim);
+                rk.weighted_sum(out_of(i, j), row_scores(i, j) + c, vg, ks, kl, n, head_dim);
             }
-        }
+        });
     });
 }
 
@@ -208,16 +229,30 @@ void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_
     const size_t d = size_t(n_heads) * head_dim, row = 3 * d;
     const RowKernels rk = row_kernels(head_dim);
     const float scale = 1.0f / std::sqrt(float(head_dim));
-    pool.parallel_for(n, [&](int r, int thread) {
-        float *scores = scratch + size_t(thread) * scratch_per_thread;
-        int32_t *keys = reinterpret_cast<int32_t *>(scores + n);
+    // Every row sees every key, so two rows go through the pair kernels together (each K and V
+    // load feeds both; the pair kernels give the single ones' bits, so the pairing changes no
+    // output). Task t: rows 2t and 2t + 1 (the last alone when n is odd).
+    const int pair = rk.scores_pair ? 2 : 1;
+    pool.parallel_for((n + pair - 1) / pair, [&](int t, int thread) {
+        const int r = t * pair, rows = n - r < pair ? n - r : pair;
+        float *s0 = scratch + size_t(thread) * scratch_per_thread, *s1 = s0 + n;
+        int32_t *keys = reinterpret_cast<int32_t *>(s1 + n);
         for (int j = 0; j < n; ++j) keys[j] = j;
         for (int h = 0; h < n_heads; ++h) {
-            const float *qh = qkv + size_t(r) * row + size_t(h) * head_dim;
-            const float *kh = qkv + d + size_t(h) * head_dim;
-            rk.scores(scores, qh, kh, row, keys, n, head_dim, scale);
-            softmax_weighted_sum(rk, out + size_t(r) * d + size_t(h) * head_dim, scores, keys, n,
-                                 qkv + 2 * d + size_t(h) * head_dim, row, head_dim);
+            const float *q0 = qkv + size_t(r) * row + size_t(h) * head_dim, *q1 = q0 + row;
+            const float *kh = qkv + d + size_t(h) * head_dim, *vh = kh + d;
+            float *o0 = out + size_t(r) * d + size_t(h) * head_dim, *o1 = o0 + d;
+            if (rows == 2) {
+                rk.scores_pair(s0, s1, q0, q1, kh, row, keys, n, head_dim, scale);
+                rk.softmax(s0, n);
+                rk.softmax(s1, n);
+                std::fill(o0, o0 + head_dim, 0.0f);
+                std::fill(o1, o1 + head_dim, 0.0f);
+                rk.weighted_sum_pair(o0, o1, s0, s1, vh, row, keys, n, head_dim);
+            } else {
+                rk.scores(s0, q0, kh, row, keys, n, head_dim, scale);
+                softmax_weighted_sum(rk, o0, s0, keys, n, vh, row, head_dim);
+            }
         }
     });
 }

@@ -5,16 +5,18 @@
 //   cache k_cache, v_cache [Hkv, n_slots, D] (head-major); only the blocks the BlockMask stores are
 //   visited, PARTIAL blocks check the rule and key_present[slot]. out [n_q, Hq*D].
 // dense_attention: the ViT's full attention over a fused qkv [n, 3, Hq, D] (InternViT layout),
-//   out [n, Hq*D].
+//   out [n, Hq*D]; a task is two query rows through the pair kernels where the path has them.
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats (dense) or
-//   `masked_attention_scratch_floats(n_slots, Hq, Hkv)` (masked: a task is one kv head and up to 16
-//   query rows, the head's keys and values read once per task).
+//   `masked_attention_scratch_floats(n_slots, Hq, Hkv)` (masked: a task is one kv head and up to
+//   16 query rows; it walks the slots in spans of 16 KiB of key rows, then of value rows, giving
+//   each of its queries its keys in the span before the next, so a span is read from L2 once;
+//   the weighted sums add span after span, which on every path gives one call's bits).
 // Heads of one kv head go in pairs where the path has pair kernels (AVX2, AVX-512, NEON): the same
 // results.
 // Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512,
 // NEON:
 // exp by range reduction and a degree-7 polynomial, within 2 ulp of std::exp; the sum in 8 or 16
-// lanes, reduced in a fixed order), else std::exp summed in key order; one task per query row.
+// lanes, reduced in a fixed order), else std::exp summed in key order.
 #pragma once
 
 #include <cstddef>
@@ -48,13 +50,15 @@ void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_
 
 namespace attention_detail {
 // The two inner loops of attention over rows keys[j] of stride ks / vs: scores[j] = scale *
-// <q, k_j>, and out = sum_j p[j] v_j. The portable forms (any head_dim):
+// <q, k_j>, and out += sum_j p[j] v_j (every path: one chain per output dim, started from out and
+// run over the keys in order, so summing a key list in consecutive pieces gives the bits of one
+// call over all of it). The portable forms (any head_dim):
 void scores_generic(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                     int n, int head_dim, float scale);
 void weighted_sum_generic(float *out, const float *p, const float *v, size_t vs,
                           const int32_t *keys, int n, int head_dim);
 // AVX2 forms of the two inner loops (head_dim a multiple of 8): scores[j] = scale * <q, k_j>, and
-// out = sum_j p[j] v_j, over rows keys[j] of stride ks / vs.
+// out += sum_j p[j] v_j, over rows keys[j] of stride ks / vs.
 void scores_avx2(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                  int n, int head_dim, float scale);
 void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
@@ -86,7 +90,9 @@ void scores_pair_neon(float *s0, float *s1, const float *q0, const float *q1, co
 void weighted_sum_pair_neon(float *out0, float *out1, const float *p0, const float *p1,
                             const float *v, size_t vs, const int32_t *keys, int n, int head_dim);
 void softmax_neon(float *scores, int n);
-// The same with AVX-512 (head_dim a multiple of 16; call only if use_avx512()).
+// The same with AVX-512 (head_dim a multiple of 16; call only if use_avx512()). Their scores do not
+// depend on the key's place in the list or on the keys beside it (16 lanes summed in one fixed
+// tree, for every key).
 void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                    int n, int head_dim, float scale);
 void weighted_sum_avx512(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,

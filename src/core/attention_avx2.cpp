@@ -106,7 +106,7 @@ void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, co
     int d = 0;
     for (; d + 64 <= head_dim; d += 64) {
         __m256 a[8];
-        for (int t = 0; t < 8; ++t) a[t] = _mm256_setzero_ps();
+        for (int t = 0; t < 8; ++t) a[t] = _mm256_loadu_ps(out + d + 8 * t);
         for (int j = 0; j < n; ++j) {
             const float *vr = v + size_t(keys[j]) * vs + d;
             const __m256 pj = _mm256_set1_ps(p[j]);
@@ -116,7 +116,7 @@ void weighted_sum_avx2(float *out, const float *p, const float *v, size_t vs, co
         for (int t = 0; t < 8; ++t) _mm256_storeu_ps(out + d + 8 * t, a[t]);
     }
     for (; d < head_dim; d += 8) {
-        __m256 a = _mm256_setzero_ps();
+        __m256 a = _mm256_loadu_ps(out + d);
         for (int j = 0; j < n; ++j)
             a = _mm256_fmadd_ps(_mm256_set1_ps(p[j]), _mm256_loadu_ps(v + size_t(keys[j]) * vs + d),
                                 a);
@@ -132,7 +132,10 @@ void weighted_sum_pair_avx2(float *out0, float *out1, const float *p0, const flo
     int d = 0;
     for (; d + 32 <= head_dim; d += 32) {
         __m256 a0[4], a1[4];
-        for (int t = 0; t < 4; ++t) a0[t] = a1[t] = _mm256_setzero_ps();
+        for (int t = 0; t < 4; ++t) {
+            a0[t] = _mm256_loadu_ps(out0 + d + 8 * t);
+            a1[t] = _mm256_loadu_ps(out1 + d + 8 * t);
+        }
         for (int j = 0; j < n; ++j) {
             const float *vr = v + size_t(keys[j]) * vs + d;
             const __m256 pa = _mm256_set1_ps(p0[j]), pb = _mm256_set1_ps(p1[j]);
@@ -148,7 +151,7 @@ void weighted_sum_pair_avx2(float *out0, float *out1, const float *p0, const flo
         }
     }
     for (; d < head_dim; d += 8) {
-        __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps();
+        __m256 a0 = _mm256_loadu_ps(out0 + d), a1 = _mm256_loadu_ps(out1 + d);
         for (int j = 0; j < n; ++j) {
             const __m256 x = _mm256_loadu_ps(v + size_t(keys[j]) * vs + d);
             a0 = _mm256_fmadd_ps(_mm256_set1_ps(p0[j]), x, a0);

@@ -1,7 +1,16 @@
 // AVX-512 forms of the attention inner loops (compiled with -mavx512f and friends, this file only;
 // called only when the CPU has AVX-512 and head_dim is a multiple of 16). On CPUs with full-width
-// zmm units this doubles the FMA rate of the AVX2 form; both keep eight or more independent FMA
-// chains so latency never binds. Sums run in a fixed order: results never depend on threads.
+// zmm units this doubles the FMA rate of the AVX2 form.
+//
+// A score is one FMA chain over the dims, 16 at a time, whose 16 lanes are then summed in a fixed
+// tree (tree_sum). Reducing each score alone cost as many instructions as its dot product
+// (extracts, shuffles, adds and a scalar store per score), so the kernels run 16 chains at once
+// (16 keys, or 8 keys of two queries) and sum them together with sum16's shuffle network, 45
+// instructions for 16 scores, which gives every lane tree_sum's bits. So a score depends on
+// neither its neighbours nor its place in the key list, in any of the kernels.
+// A weighted sum is one FMA chain per dim over the keys in order, started from out: a sum over a
+// key list in pieces, in order, has the bits of one call over the whole list. Results never
+// depend on threads.
 #include <cmath>
 
 #include "core/attention.h"
@@ -14,63 +23,93 @@ namespace bh07::attention_detail {
 
 namespace {
 
-// out[0 .. 16V) = sum_j p[j] v_j: even and odd keys in separate accumulators (2V chains), added
-// at the end.
-template <int V>
-void weighted_block(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
-                    int n) {
-    __m512 a[V], b[V];
-    for (int t = 0; t < V; ++t) a[t] = b[t] = _mm512_setzero_ps();
-    int j = 0;
-    for (; j + 2 <= n; j += 2) {
-        const float *v0 = v + size_t(keys[j]) * vs, *v1 = v + size_t(keys[j + 1]) * vs;
-        const __m512 p0 = _mm512_set1_ps(p[j]), p1 = _mm512_set1_ps(p[j + 1]);
-        for (int t = 0; t < V; ++t) {
-            a[t] = _mm512_fmadd_ps(p0, _mm512_loadu_ps(v0 + 16 * t), a[t]);
-            b[t] = _mm512_fmadd_ps(p1, _mm512_loadu_ps(v1 + 16 * t), b[t]);
-        }
-    }
-    if (j < n) {
-        const float *v0 = v + size_t(keys[j]) * vs;
-        const __m512 p0 = _mm512_set1_ps(p[j]);
-        for (int t = 0; t < V; ++t) a[t] = _mm512_fmadd_ps(p0, _mm512_loadu_ps(v0 + 16 * t), a[t]);
-    }
-    for (int t = 0; t < V; ++t) _mm512_storeu_ps(out + 16 * t, _mm512_add_ps(a[t], b[t]));
+// a's 16 lanes summed: lanes l and l + 8, then l and l + 4, l and l + 2, l and l + 1.
+inline float tree_sum(__m512 a) {
+    const __m256 hi = _mm256_castpd_ps(_mm512_extractf64x4_pd(_mm512_castps_pd(a), 1));
+    const __m256 h = _mm256_add_ps(_mm512_castps512_ps256(a), hi);
+    const __m128 f = _mm_add_ps(_mm256_castps256_ps128(h), _mm256_extractf128_ps(h, 1));
+    const __m128 t = _mm_add_ps(f, _mm_movehl_ps(f, f));
+    return _mm_cvtss_f32(_mm_add_ss(t, _mm_movehdup_ps(t)));
 }
 
-// weighted_block for two queries over the same keys (p0, p1: their weights): each output the
-// same two chains as weighted_block's, so the same bits; every V load feeds both queries.
-template <int V>
-void weighted_block_pair(float *out0, float *out1, const float *p0, const float *p1, const float *v,
-                         size_t vs, const int32_t *keys, int n) {
-    __m512 a0[V], b0[V], a1[V], b1[V];
-    for (int t = 0; t < V; ++t) a0[t] = b0[t] = a1[t] = b1[t] = _mm512_setzero_ps();
-    int j = 0;
-    for (; j + 2 <= n; j += 2) {
-        const float *v0 = v + size_t(keys[j]) * vs, *v1 = v + size_t(keys[j + 1]) * vs;
-        const __m512 p00 = _mm512_set1_ps(p0[j]), p01 = _mm512_set1_ps(p0[j + 1]);
-        const __m512 p10 = _mm512_set1_ps(p1[j]), p11 = _mm512_set1_ps(p1[j + 1]);
+// Lane s of the result is tree_sum(x[s]): the same pairs added at each level, 16 vectors at a
+// time (two shuffles and an add per pair of vectors). The last level leaves lane 4c + t holding
+// the sum of its input 4t + c, so the inputs go in transposed.
+inline __m512 sum16(const __m512 *x) {
+    __m512 c[8], e[4], g[2];
+    for (int k = 0; k < 8; ++k) {  // l + (l + 8): 128-bit chunks 0 + 2 and 1 + 3
+        const __m512 a = x[(2 * k) % 4 * 4 + (2 * k) / 4],
+                     b = x[(2 * k + 1) % 4 * 4 + (2 * k + 1) / 4];
+        c[k] = _mm512_add_ps(_mm512_shuffle_f32x4(a, b, 0x44), _mm512_shuffle_f32x4(a, b, 0xee));
+    }
+    for (int m = 0; m < 4; ++m)  // l + (l + 4): chunks 0 + 1
+        e[m] = _mm512_add_ps(_mm512_shuffle_f32x4(c[2 * m], c[2 * m + 1], 0x88),
+                             _mm512_shuffle_f32x4(c[2 * m], c[2 * m + 1], 0xdd));
+    for (int p = 0; p < 2; ++p)  // l + (l + 2) within each chunk
+        g[p] = _mm512_add_ps(_mm512_shuffle_ps(e[2 * p], e[2 * p + 1], 0x44),
+                             _mm512_shuffle_ps(e[2 * p], e[2 * p + 1], 0xee));
+    return _mm512_add_ps(_mm512_shuffle_ps(g[0], g[1], 0x88),  // l + (l + 1)
+                         _mm512_shuffle_ps(g[0], g[1], 0xdd));
+}
+
+// A 512-bit load kept in a register. GCC otherwise folds a load into every FMA that uses it, and
+// this Zen 5 EPYC loads one zmm a cycle: a V row feeding two queries' FMAs from memory ran at half
+// the FMA rate (3.3 against 6.1 G FMA a second on one core, /tmp microbenchmark).
+inline __m512 load_once(const float *p) {
+    __m512 x = _mm512_loadu_ps(p);
+    __asm__("" : "+v"(x));
+    return x;
+}
+
+// One score's chain: sum over i of q[i .. i + 16) * k[i .. i + 16), in dim order.
+inline __m512 dot_chain(const float *q, const float *k, int head_dim) {
+    __m512 a = _mm512_setzero_ps();
+    for (int i = 0; i < head_dim; i += 16)
+        a = _mm512_fmadd_ps(_mm512_loadu_ps(q + i), _mm512_loadu_ps(k + i), a);
+    return a;
+}
+
+// out[0 .. 16V) += sum_j p[j] v_j for NQ queries over the same keys: 16V x NQ chains, each
+// started from out and running over the keys in order; every V load feeds every query.
+template <int V, int NQ>
+void weighted_block(float *const *out, const float *const *p, const float *v, size_t vs,
+                    const int32_t *keys, int n) {
+    __m512 a[NQ][V];
+    for (int r = 0; r < NQ; ++r)
+        for (int t = 0; t < V; ++t) a[r][t] = _mm512_loadu_ps(out[r] + 16 * t);
+    for (int j = 0; j < n; ++j) {
+        const float *vr = v + size_t(keys[j]) * vs;
+        __m512 pj[NQ];
+        for (int r = 0; r < NQ; ++r) pj[r] = _mm512_set1_ps(p[r][j]);
         for (int t = 0; t < V; ++t) {
-            const __m512 x0 = _mm512_loadu_ps(v0 + 16 * t), x1 = _mm512_loadu_ps(v1 + 16 * t);
-            a0[t] = _mm512_fmadd_ps(p00, x0, a0[t]);
-            b0[t] = _mm512_fmadd_ps(p01, x1, b0[t]);
-            a1[t] = _mm512_fmadd_ps(p10, x0, a1[t]);
-            b1[t] = _mm512_fmadd_ps(p11, x1, b1[t]);
+            const __m512 x = NQ > 1 ? load_once(vr + 16 * t) : _mm512_loadu_ps(vr + 16 * t);
+            for (int r = 0; r < NQ; ++r) a[r][t] = _mm512_fmadd_ps(pj[r], x, a[r][t]);
         }
     }
-    if (j < n) {
-        const float *v0 = v + size_t(keys[j]) * vs;
-        const __m512 p00 = _mm512_set1_ps(p0[j]), p10 = _mm512_set1_ps(p1[j]);
-        for (int t = 0; t < V; ++t) {
-            const __m512 x0 = _mm512_loadu_ps(v0 + 16 * t);
-            a0[t] = _mm512_fmadd_ps(p00, x0, a0[t]);
-            a1[t] = _mm512_fmadd_ps(p10, x0, a1[t]);
-        }
+    for (int r = 0; r < NQ; ++r)
+        for (int t = 0; t < V; ++t) _mm512_storeu_ps(out[r] + 16 * t, a[r][t]);
+}
+
+// weighted_block over a whole head: 128 dims per pass, then 64, 32 and 16.
+template <int NQ>
+void weighted_rows(float *const *out, const float *const *p, const float *v, size_t vs,
+                   const int32_t *keys, int n, int head_dim) {
+    float *o[NQ];
+    int d = 0;
+    auto at = [&](int dd) {
+        for (int r = 0; r < NQ; ++r) o[r] = out[r] + dd;
+        return o;
+    };
+    for (; d + 128 <= head_dim; d += 128) weighted_block<8, NQ>(at(d), p, v + d, vs, keys, n);
+    if (d + 64 <= head_dim) {
+        weighted_block<4, NQ>(at(d), p, v + d, vs, keys, n);
+        d += 64;
     }
-    for (int t = 0; t < V; ++t) {
-        _mm512_storeu_ps(out0 + 16 * t, _mm512_add_ps(a0[t], b0[t]));
-        _mm512_storeu_ps(out1 + 16 * t, _mm512_add_ps(a1[t], b1[t]));
+    if (d + 32 <= head_dim) {
+        weighted_block<2, NQ>(at(d), p, v + d, vs, keys, n);
+        d += 32;
     }
+    if (d < head_dim) weighted_block<1, NQ>(at(d), p, v + d, vs, keys, n);
 }
 
 }  // namespace
@@ -105,114 +144,69 @@ void softmax_avx512(float *s, int n) {
                               _mm512_mul_ps(_mm512_maskz_loadu_ps(tail, s + full), inv));
 }
 
-// Four keys at a time, two chains each (32 dims per step), then a final 16 if head_dim needs it.
+// 16 keys at a time (16 chains, summed by sum16), then one at a time.
 void scores_avx512(float *scores, const float *q, const float *k, size_t ks, const int32_t *keys,
                    int n, int head_dim, float scale) {
+    const __m512 sc = _mm512_set1_ps(scale);
     int j = 0;
-    for (; j + 4 <= n; j += 4) {
-        const float *kr[4];
-        for (int t = 0; t < 4; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
-        __m512 a[4], b[4];
-        for (int t = 0; t < 4; ++t) a[t] = b[t] = _mm512_setzero_ps();
-        int i = 0;
-        for (; i + 32 <= head_dim; i += 32) {
-            const __m512 q0 = _mm512_loadu_ps(q + i), q1 = _mm512_loadu_ps(q + i + 16);
-            for (int t = 0; t < 4; ++t) {
-                a[t] = _mm512_fmadd_ps(q0, _mm512_loadu_ps(kr[t] + i), a[t]);
-                b[t] = _mm512_fmadd_ps(q1, _mm512_loadu_ps(kr[t] + i + 16), b[t]);
-            }
+    for (; j + 16 <= n; j += 16) {
+        const float *kr[16];
+        for (int t = 0; t < 16; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
+        __m512 a[16];
+        for (int t = 0; t < 16; ++t) a[t] = _mm512_setzero_ps();
+        for (int i = 0; i < head_dim; i += 16) {
+            const __m512 qv = _mm512_loadu_ps(q + i);
+            for (int t = 0; t < 16; ++t)
+                a[t] = _mm512_fmadd_ps(qv, _mm512_loadu_ps(kr[t] + i), a[t]);
         }
-        if (i < head_dim) {
-            const __m512 q0 = _mm512_loadu_ps(q + i);
-            for (int t = 0; t < 4; ++t)
-                a[t] = _mm512_fmadd_ps(q0, _mm512_loadu_ps(kr[t] + i), a[t]);
-        }
-        for (int t = 0; t < 4; ++t)
-            scores[j + t] = _mm512_reduce_add_ps(_mm512_add_ps(a[t], b[t])) * scale;
+        _mm512_storeu_ps(scores + j, _mm512_mul_ps(sum16(a), sc));
     }
-    for (; j < n; ++j) {
-        const float *kr = k + size_t(keys[j]) * ks;
-        __m512 a = _mm512_setzero_ps();
-        for (int i = 0; i < head_dim; i += 16)
-            a = _mm512_fmadd_ps(_mm512_loadu_ps(q + i), _mm512_loadu_ps(kr + i), a);
-        scores[j] = _mm512_reduce_add_ps(a) * scale;
-    }
+    for (; j < n; ++j)
+        scores[j] = tree_sum(dot_chain(q, k + size_t(keys[j]) * ks, head_dim)) * scale;
 }
 
 void weighted_sum_avx512(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
                          int n, int head_dim) {
-    int d = 0;
-    for (; d + 128 <= head_dim; d += 128) weighted_block<8>(out + d, p, v + d, vs, keys, n);
-    if (d + 64 <= head_dim) {
-        weighted_block<4>(out + d, p, v + d, vs, keys, n);
-        d += 64;
-    }
-    if (d + 32 <= head_dim) {
-        weighted_block<2>(out + d, p, v + d, vs, keys, n);
-        d += 32;
-    }
-    if (d < head_dim) weighted_block<1>(out + d, p, v + d, vs, keys, n);
+    weighted_rows<1>(&out, &p, v, vs, keys, n, head_dim);
 }
 
-// scores_avx512 for two queries: the same keys in the same 4-key groups and tail, each score the
-// same chains, so the same bits; every K load feeds both queries.
+// scores_avx512 for two queries: 8 keys of both at a time (16 chains, one sum16), then one key at
+// a time; every K load feeds both queries.
 void scores_pair_avx512(float *s0, float *s1, const float *q0, const float *q1, const float *k,
                         size_t ks, const int32_t *keys, int n, int head_dim, float scale) {
+    const __m512 sc = _mm512_set1_ps(scale);
     int j = 0;
-    for (; j + 4 <= n; j += 4) {
-        const float *kr[4];
-        for (int t = 0; t < 4; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
-        __m512 a0[4], b0[4], a1[4], b1[4];
-        for (int t = 0; t < 4; ++t) a0[t] = b0[t] = a1[t] = b1[t] = _mm512_setzero_ps();
-        int i = 0;
-        for (; i + 32 <= head_dim; i += 32) {
-            const __m512 q00 = _mm512_loadu_ps(q0 + i), q01 = _mm512_loadu_ps(q0 + i + 16);
-            const __m512 q10 = _mm512_loadu_ps(q1 + i), q11 = _mm512_loadu_ps(q1 + i + 16);
-            for (int t = 0; t < 4; ++t) {
-                const __m512 k0 = _mm512_loadu_ps(kr[t] + i), k1 = _mm512_loadu_ps(kr[t] + i + 16);
-                a0[t] = _mm512_fmadd_ps(q00, k0, a0[t]);
-                b0[t] = _mm512_fmadd_ps(q01, k1, b0[t]);
-                a1[t] = _mm512_fmadd_ps(q10, k0, a1[t]);
-                b1[t] = _mm512_fmadd_ps(q11, k1, b1[t]);
+    for (; j + 8 <= n; j += 8) {
+        const float *kr[8];
+        for (int t = 0; t < 8; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
+        __m512 a[16];  // query 0's eight keys, then query 1's
+        for (int t = 0; t < 16; ++t) a[t] = _mm512_setzero_ps();
+        for (int i = 0; i < head_dim; i += 16) {
+            const __m512 x0 = _mm512_loadu_ps(q0 + i), x1 = _mm512_loadu_ps(q1 + i);
+            for (int t = 0; t < 8; ++t) {
+                const __m512 kv = load_once(kr[t] + i);
+                a[t] = _mm512_fmadd_ps(x0, kv, a[t]);
+                a[8 + t] = _mm512_fmadd_ps(x1, kv, a[8 + t]);
             }
         }
-        if (i < head_dim) {
-            const __m512 q00 = _mm512_loadu_ps(q0 + i), q10 = _mm512_loadu_ps(q1 + i);
-            for (int t = 0; t < 4; ++t) {
-                const __m512 k0 = _mm512_loadu_ps(kr[t] + i);
-                a0[t] = _mm512_fmadd_ps(q00, k0, a0[t]);
-                a1[t] = _mm512_fmadd_ps(q10, k0, a1[t]);
-            }
-        }
-        for (int t = 0; t < 4; ++t) {
-            s0[j + t] = _mm512_reduce_add_ps(_mm512_add_ps(a0[t], b0[t])) * scale;
-            s1[j + t] = _mm512_reduce_add_ps(_mm512_add_ps(a1[t], b1[t])) * scale;
-        }
+        const __m512 r = _mm512_mul_ps(sum16(a), sc);
+        _mm256_storeu_ps(s0 + j, _mm512_castps512_ps256(r));
+        _mm256_storeu_ps(s1 + j, _mm256_castpd_ps(_mm512_extractf64x4_pd(_mm512_castps_pd(r), 1)));
     }
     for (; j < n; ++j) {
         const float *kr = k + size_t(keys[j]) * ks;
-        __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps();
-        for (int i = 0; i < head_dim; i += 16) {
-            const __m512 k0 = _mm512_loadu_ps(kr + i);
-            a0 = _mm512_fmadd_ps(_mm512_loadu_ps(q0 + i), k0, a0);
-            a1 = _mm512_fmadd_ps(_mm512_loadu_ps(q1 + i), k0, a1);
-        }
-        s0[j] = _mm512_reduce_add_ps(a0) * scale;
-        s1[j] = _mm512_reduce_add_ps(a1) * scale;
+        s0[j] = tree_sum(dot_chain(q0, kr, head_dim)) * scale;
+        s1[j] = tree_sum(dot_chain(q1, kr, head_dim)) * scale;
     }
 }
 
-// 64 dims per pass (two queries' four chains of four vectors in 16 registers), then 32 and 16.
+// weighted_sum_avx512 for two queries: each output the same chain, so the same bits; every V load
+// feeds both.
 void weighted_sum_pair_avx512(float *out0, float *out1, const float *p0, const float *p1,
                               const float *v, size_t vs, const int32_t *keys, int n, int head_dim) {
-    int d = 0;
-    for (; d + 64 <= head_dim; d += 64)
-        weighted_block_pair<4>(out0 + d, out1 + d, p0, p1, v + d, vs, keys, n);
-    if (d + 32 <= head_dim) {
-        weighted_block_pair<2>(out0 + d, out1 + d, p0, p1, v + d, vs, keys, n);
-        d += 32;
-    }
-    if (d < head_dim) weighted_block_pair<1>(out0 + d, out1 + d, p0, p1, v + d, vs, keys, n);
+    float *const out[2] = {out0, out1};
+    const float *const p[2] = {p0, p1};
+    weighted_rows<2>(out, p, v, vs, keys, n, head_dim);
 }
 
 }  // namespace bh07::attention_detail

@@ -93,7 +93,7 @@ void weighted_sum_neon(float *out, const float *p, const float *v, size_t vs, co
     int d = 0;
     for (; d + 32 <= head_dim; d += 32) {
         float32x4_t a[8];
-        for (int t = 0; t < 8; ++t) a[t] = vdupq_n_f32(0.0f);
+        for (int t = 0; t < 8; ++t) a[t] = vld1q_f32(out + d + 4 * t);
         for (int j = 0; j < n; ++j) {
             const float *vr = v + size_t(keys[j]) * vs + d;
             const float32x4_t pj = vdupq_n_f32(p[j]);
@@ -102,7 +102,7 @@ void weighted_sum_neon(float *out, const float *p, const float *v, size_t vs, co
         for (int t = 0; t < 8; ++t) vst1q_f32(out + d + 4 * t, a[t]);
     }
     for (; d < head_dim; d += 4) {
-        float32x4_t a = vdupq_n_f32(0.0f);
+        float32x4_t a = vld1q_f32(out + d);
         for (int j = 0; j < n; ++j)
             a = vfmaq_f32(a, vdupq_n_f32(p[j]), vld1q_f32(v + size_t(keys[j]) * vs + d));
         vst1q_f32(out + d, a);
@@ -116,7 +116,10 @@ void weighted_sum_pair_neon(float *out0, float *out1, const float *p0, const flo
     int d = 0;
     for (; d + 16 <= head_dim; d += 16) {
         float32x4_t a0[4], a1[4];
-        for (int t = 0; t < 4; ++t) a0[t] = a1[t] = vdupq_n_f32(0.0f);
+        for (int t = 0; t < 4; ++t) {
+            a0[t] = vld1q_f32(out0 + d + 4 * t);
+            a1[t] = vld1q_f32(out1 + d + 4 * t);
+        }
         for (int j = 0; j < n; ++j) {
             const float *vr = v + size_t(keys[j]) * vs + d;
             const float32x4_t pa = vdupq_n_f32(p0[j]), pb = vdupq_n_f32(p1[j]);
@@ -132,7 +135,7 @@ void weighted_sum_pair_neon(float *out0, float *out1, const float *p0, const flo
         }
     }
     for (; d < head_dim; d += 4) {
-        float32x4_t a0 = vdupq_n_f32(0.0f), a1 = vdupq_n_f32(0.0f);
+        float32x4_t a0 = vld1q_f32(out0 + d), a1 = vld1q_f32(out1 + d);
         for (int j = 0; j < n; ++j) {
             const float32x4_t x = vld1q_f32(v + size_t(keys[j]) * vs + d);
             a0 = vfmaq_f32(a0, vdupq_n_f32(p0[j]), x);

@@ -20,19 +20,21 @@ using Scores = void (*)(float *, const float *, const float *, size_t, const int
                         float);
 using Sum = void (*)(float *, const float *, const float *, size_t, const int32_t *, int, int);
 
-// One SIMD path's inner loops against double sums, on head sizes (multiples of the path's
-// width) and key counts that reach every block and remainder (4-key groups, 128/64/32/16-dim
-// blocks, odd key counts).
+// One SIMD path's inner loops against double sums (the weighted sum added to what out held), on
+// head sizes (multiples of the path's width) and key counts that reach every block and remainder
+// (4-, 8- and 16-key groups, 128/64/32/16-dim blocks, odd key counts).
 void check_row_kernels(const char *name, int multiple, Scores scores, Sum sum) {
     const int stride = 7 * 208;  // rows wider than one head, as in the KV cache
     for (int D : {4, 8, 12, 16, 20, 24, 36, 48, 52, 64, 80, 128, 144, 208}) {
         if (D % multiple) continue;
-        for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
+        for (int n : {1, 2, 3, 4, 5, 7, 8, 9, 16, 17, 37}) {
             auto q = randn(size_t(D), 70 + D), k = randn(size_t(stride) * 50, 71),
                  v = randn(size_t(stride) * 50, 72), p = randn(size_t(n), 73);
             std::vector<int32_t> keys(static_cast<size_t>(n));
             for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
-            std::vector<float> s(static_cast<size_t>(n)), o(static_cast<size_t>(D));
+            std::vector<float> s(static_cast<size_t>(n));
+            const std::vector<float> start = randn(size_t(D), 74);  // the sums add to out
+            std::vector<float> o = start;
             scores(s.data(), q.data(), k.data(), stride, keys.data(), n, D, 0.5f);
             sum(o.data(), p.data(), v.data(), stride, keys.data(), n, D);
             for (int j = 0; j < n; ++j) {
@@ -45,7 +47,7 @@ void check_row_kernels(const char *name, int multiple, Scores scores, Sum sum) {
                 ASSERT_NEAR(s[j], 0.5 * ref, 1e-6 * (1 + mag)) << name << " D " << D;
             }
             for (int d = 0; d < D; ++d) {
-                double ref = 0, mag = 0;
+                double ref = start[size_t(d)], mag = std::fabs(ref);
                 for (int j = 0; j < n; ++j) {
                     const double t = double(p[j]) * v[size_t(keys[j]) * stride + d];
                     ref += t;
@@ -90,7 +92,7 @@ void check_pair_kernels(const char *name, int width, Scores scores, Sum sum, Pai
     const int stride = 7 * 208;
     for (int D : {4, 8, 12, 16, 20, 24, 36, 48, 52, 64, 80, 128, 144, 208}) {
         if (D % width) continue;
-        for (int n : {1, 2, 3, 4, 5, 7, 9, 37}) {
+        for (int n : {1, 2, 3, 4, 5, 7, 8, 9, 16, 17, 37}) {
             auto q = randn(size_t(2 * D), 80 + D), k = randn(size_t(stride) * 50, 81),
                  v = randn(size_t(stride) * 50, 82), p = randn(size_t(2 * n), 83);
             std::vector<int32_t> keys(static_cast<size_t>(n));
@@ -105,7 +107,10 @@ void check_pair_kernels(const char *name, int width, Scores scores, Sum sum, Pai
                 << name << " D " << D << " n " << n;
             ASSERT_EQ(std::memcmp(s1.data(), t1.data(), un * 4), 0)
                 << name << " D " << D << " n " << n;
-            std::vector<float> o0(ud), o1(ud), u0(ud, NAN), u1(ud, NAN);
+            const std::vector<float> start = randn(2 * ud, 84);  // the sums add to out
+            std::vector<float> o0(start.begin(), start.begin() + D),
+                o1(start.begin() + D, start.end());
+            std::vector<float> u0 = o0, u1 = o1;
             sum(o0.data(), p.data(), v.data(), stride, keys.data(), n, D);
             sum(o1.data(), p.data() + n, v.data(), stride, keys.data(), n, D);
             pair_sum(u0.data(), u1.data(), p.data(), p.data() + n, v.data(), stride, keys.data(), n,
@@ -138,6 +143,89 @@ TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
     check_pair_kernels("avx512", 16, attention_detail::scores_avx512,
                        attention_detail::weighted_sum_avx512, attention_detail::scores_pair_avx512,
                        attention_detail::weighted_sum_pair_avx512);
+}
+
+// masked_attention sums a row's values span by span, so a weighted sum over a key list in
+// consecutive pieces must give one call's bits, on every path and in the pair kernels. Pieces of
+// 1, 7, 16 and the rest (37 keys), at head sizes that reach each dim block.
+TEST(Attention, WeightedSumsInPiecesGiveOneCallsBits) {
+    struct Path {
+        const char *name;
+        int width;
+        Sum sum;
+        PairSum pair;
+        bool run;
+    };
+    const Path paths[] = {{"generic", 1, attention_detail::weighted_sum_generic, nullptr, true},
+                          {"avx2", 8, attention_detail::weighted_sum_avx2,
+                           attention_detail::weighted_sum_pair_avx2, cpu_has_avx2_fma()},
+                          {"avx512", 16, attention_detail::weighted_sum_avx512,
+                           attention_detail::weighted_sum_pair_avx512, cpu_has_avx512()},
+                          {"neon", 4, attention_detail::weighted_sum_neon,
+                           attention_detail::weighted_sum_pair_neon, cpu_has_neon()}};
+    const int stride = 7 * 208, n = 37, cuts[] = {0, 1, 8, 24, n};
+    int checked = 0;
+    for (const Path &path : paths) {
+        if (!path.run) {
+            std::printf("weighted sums %s: not on this CPU\n", path.name);
+            continue;
+        }
+        for (int D : {4, 8, 16, 48, 64, 80, 128, 144, 208}) {
+            if (D % path.width) continue;
+            auto v = randn(size_t(stride) * 50, 91), p = randn(size_t(2 * n), 92);
+            std::vector<int32_t> keys(static_cast<size_t>(n));
+            for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
+            const std::vector<float> start = randn(size_t(2 * D), 93);
+            std::vector<float> whole = start, pieces = start;
+            path.sum(whole.data(), p.data(), v.data(), stride, keys.data(), n, D);
+            for (int c = 0; c + 1 < 5; ++c)
+                path.sum(pieces.data(), p.data() + cuts[c], v.data(), stride, keys.data() + cuts[c],
+                         cuts[c + 1] - cuts[c], D);
+            ASSERT_EQ(std::memcmp(whole.data(), pieces.data(), size_t(D) * 4), 0)
+                << path.name << " D " << D;
+            if (path.pair) {
+                whole = pieces = start;
+                path.pair(whole.data(), whole.data() + D, p.data(), p.data() + n, v.data(), stride,
+                          keys.data(), n, D);
+                for (int c = 0; c + 1 < 5; ++c)
+                    path.pair(pieces.data(), pieces.data() + D, p.data() + cuts[c],
+                              p.data() + n + cuts[c], v.data(), stride, keys.data() + cuts[c],
+                              cuts[c + 1] - cuts[c], D);
+                ASSERT_EQ(std::memcmp(whole.data(), pieces.data(), size_t(2 * D) * 4), 0)
+                    << path.name << " pair D " << D;
+            }
+            ++checked;
+        }
+    }
+    EXPECT_GE(checked, 9);
+}
+
+// The AVX-512 scores sum 16 lanes in one fixed tree whether a key comes in a group of 16 or 8
+// (sum16) or alone: each score of a 37-key list, in the single and the pair kernel, has the bits of
+// that key scored alone.
+TEST(Attention, Avx512ScoresDoNotDependOnTheirPlaceInTheList) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    const int stride = 7 * 208, n = 37;
+    for (int D : {16, 48, 64, 128, 208}) {
+        auto q = randn(size_t(2 * D), 94), k = randn(size_t(stride) * 50, 95);
+        std::vector<int32_t> keys(static_cast<size_t>(n));
+        for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 29 + 5) % 50;
+        std::vector<float> s(static_cast<size_t>(n)), t0(s), t1(s);
+        attention_detail::scores_avx512(s.data(), q.data(), k.data(), stride, keys.data(), n, D,
+                                        0.3f);
+        attention_detail::scores_pair_avx512(t0.data(), t1.data(), q.data(), q.data() + D, k.data(),
+                                             stride, keys.data(), n, D, 0.3f);
+        for (int j = 0; j < n; ++j) {
+            float alone0 = NAN, alone1 = NAN;
+            attention_detail::scores_avx512(&alone0, q.data(), k.data(), stride, &keys[size_t(j)],
+                                            1, D, 0.3f);
+            attention_detail::scores_avx512(&alone1, q.data() + D, k.data(), stride,
+                                            &keys[size_t(j)], 1, D, 0.3f);
+            ASSERT_EQ(std::memcmp(&s[size_t(j)], &alone0, 4), 0) << "D " << D << " key " << j;
+            ASSERT_EQ(std::memcmp(&t0[size_t(j)], &alone0, 4), 0) << "D " << D << " key " << j;
+            ASSERT_EQ(std::memcmp(&t1[size_t(j)], &alone1, 4), 0) << "D " << D << " key " << j;
+        }
+    }
 }
 
 // Each softmax kernel against a double softmax: rows of every length up to 40 and 1000 (each

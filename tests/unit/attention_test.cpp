@@ -65,7 +65,9 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D);
 }
 
 // D 8 takes the portable row kernels, 32 the widest the CPU has (on AVX-512 with heads in pairs:
-// groups of 2, and of 3 where the third head goes alone).
+// groups of 2, and of 3 where the third head goes alone). At D 128, 132 (portable on x86) and 256
+// the 70 slots are 3, 3 and 5 spans of 16 KiB of key rows, so each row's scores and sums are
+// made in pieces.
 // The rows each thread attends with the tasks dealt in turn (kv head-major, task t to thread
 // t % threads, the order the pool hands them out when every task takes the same time): near
 // equal, so no thread waits on another. Chunks of 16 and 4 for a 20-row denoising step over 8 kv
@@ -98,8 +100,8 @@ TEST(Attention, ChunksShareTheRowsEvenlyAmongThreads) {
 }
 
 TEST(Attention, MaskedMatchesDenseReference) {
-    for (auto [Hq, Hkv, D] :
-         std::vector<std::tuple<int, int, int>>{{4, 2, 8}, {4, 2, 32}, {6, 2, 32}})
+    for (auto [Hq, Hkv, D] : std::vector<std::tuple<int, int, int>>{
+             {4, 2, 8}, {4, 2, 32}, {6, 2, 32}, {4, 2, 128}, {2, 1, 132}, {3, 1, 256}})
         masked_matches_dense_reference(Hq, Hkv, D);
 }
 
@@ -163,3 +165,50 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
         }
 }
 }  // namespace
+
+// The ViT's attention: every row over every key of a fused qkv [n, 3, H, D], rows two at a time
+// through the pair kernels (the last alone at odd n), against a double softmax; the same bits for
+// any thread count. D 8 takes the portable kernels, 64 the widest the CPU has.
+TEST(Attention, DenseMatchesADoubleReference) {
+    for (int D : {8, 64})
+        for (int n : {1, 2, 7, 40}) {
+            const int H = 3;
+            const size_t d = size_t(H) * D, row = 3 * d;
+            auto qkv = randn(size_t(n) * row, 20 + n);
+            std::vector<float> out(size_t(n) * d), again(out.size());
+            const size_t per = attention_scratch_floats(n);
+            for (int threads : {2, 1, 3}) {
+                ThreadPool pool(threads);
+                std::vector<float> scratch(per * size_t(threads), NAN);
+                std::fill(again.begin(), again.end(), NAN);  // every output written each time
+                dense_attention(threads == 2 ? out.data() : again.data(), qkv.data(), n, H, D,
+                                scratch.data(), per, pool);
+                if (threads != 2) {
+                    ASSERT_EQ(std::memcmp(out.data(), again.data(), out.size() * 4), 0)
+                        << threads << " threads, D " << D << ", n " << n;
+                }
+            }
+            for (int r = 0; r < n; ++r)
+                for (int h = 0; h < H; ++h) {
+                    std::vector<double> p(static_cast<size_t>(n));
+                    double mx = -1e300, sum = 0;
+                    for (int k = 0; k < n; ++k) {
+                        double s = 0;
+                        for (int i = 0; i < D; ++i)
+                            s += double(qkv[size_t(r) * row + size_t(h) * D + i]) *
+                                 qkv[size_t(k) * row + d + size_t(h) * D + i];
+                        p[size_t(k)] = s / std::sqrt(double(D));
+                        mx = std::max(mx, p[size_t(k)]);
+                    }
+                    for (auto &v : p) sum += v = std::exp(v - mx);
+                    for (int i = 0; i < D; ++i) {
+                        double o = 0;
+                        for (int k = 0; k < n; ++k)
+                            o += p[size_t(k)] / sum *
+                                 qkv[size_t(k) * row + 2 * d + size_t(h) * D + i];
+                        ASSERT_NEAR(out[size_t(r) * d + size_t(h) * D + i], o, 1e-5)
+                            << "row " << r << " head " << h << ", D " << D << ", n " << n;
+                    }
+                }
+        }
+}
