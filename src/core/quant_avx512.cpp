@@ -5,8 +5,10 @@
 // Shapes: x in ActGroups (6 rows per group, quant.h), panels [P][K / 32] blocks, y [M, N].
 // Register block: one group of 6 rows x 2 panels: 12 int32 block accumulators and 12 float
 // accumulators. One zmm holds a whole 16-column group of 4 k, so each row's 4 activation bytes
-// feed vpdpbusd straight from memory (an embedded broadcast), and per block of 32 k that is 96
-// vpdpbusd for 16 weight loads and 48 broadcasts. Every operand of a block is one pointer plus a
+// are one broadcast (GCC makes it a register the two panels share), and per block of 32 k that is
+// 96 vpdpbusd for 16 weight loads and 48 broadcasts. The broadcast inside vpdpbusd instead (an
+// embedded {1to16} memory operand, by inline asm: one instruction fewer per two vpdpbusd) ran
+// 5-15 % slower on this Zen 5, back to back. Every operand of a block is one pointer plus a
 // constant (the 12-row, one-panel block before this read ActRows through a pointer per row, more
 // than x86 has registers for). On a Zen 5 EPYC at M >= 64, back to back: 0.38-0.56 of the
 // vpdpbusd ceiling before, 0.46-0.63 now (geomean 1.15x; K = 6144 is 10 % slower, as each weight
