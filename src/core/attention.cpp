@@ -57,9 +57,12 @@ struct RowKernels {
     decltype(&attention_detail::scores_generic) scores;
     decltype(&attention_detail::weighted_sum_generic) weighted_sum;
     decltype(&attention_detail::softmax_generic) softmax;
-    // Two queries over the same keys, the single kernels' bits (nullptr: none on this path).
+    // Two or four queries over the same keys, the single kernels' bits (nullptr: none on this
+    // path).
     decltype(&attention_detail::scores_pair_avx512) scores_pair;
     decltype(&attention_detail::weighted_sum_pair_avx512) weighted_sum_pair;
+    decltype(&attention_detail::scores_quad_avx512) scores_quad = nullptr;
+    decltype(&attention_detail::weighted_sum_quad_avx512) weighted_sum_quad = nullptr;
 };
 // The widest kernels the table's width (core/gemm.h) allows for this head size.
 RowKernels row_kernels(int head_dim) {
@@ -73,25 +76,18 @@ RowKernels row_kernels(int head_dim) {
     if (width == 4 && head_dim % 4 == 0)  // the NEON path
         return {scores_neon, weighted_sum_neon, softmax, scores_pair_neon, weighted_sum_pair_neon};
     if (width >= 16 && head_dim % 16 == 0)
-        return {scores_avx512, weighted_sum_avx512, softmax, scores_pair_avx512,
-                weighted_sum_pair_avx512};
+        return {scores_avx512,           weighted_sum_avx512,      softmax,
+                scores_pair_avx512,      weighted_sum_pair_avx512, scores_quad_avx512,
+                weighted_sum_quad_avx512};
     if (width >= 8 && head_dim % 8 == 0)
         return {scores_avx2, weighted_sum_avx2, softmax, scores_pair_avx2, weighted_sum_pair_avx2};
     return {scores_generic, weighted_sum_generic, softmax, nullptr, nullptr};
 }
 
-// out_h = sum_j softmax(scores)_j * v(key_j); keys[j] is a row index into v with stride vs.
-void softmax_weighted_sum(const RowKernels &rk, float *out_h, float *scores, const int32_t *keys,
-                          int n, const float *v, size_t vs, int head_dim) {
-    rk.softmax(scores, n);
-    std::fill(out_h, out_h + head_dim, 0.0f);
-    rk.weighted_sum(out_h, scores, v, vs, keys, n, head_dim);
-}
-
 }  // namespace
 
 size_t attention_scratch_floats(int n_keys) {
-    return size_t(n_keys) * 3 + 16;  // two rows of scores, then the keys (int32)
+    return size_t(n_keys) * 5 + 16;  // four rows of scores, then the keys (int32)
 }
 
 namespace {
@@ -229,29 +225,45 @@ void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_
     const size_t d = size_t(n_heads) * head_dim, row = 3 * d;
     const RowKernels rk = row_kernels(head_dim);
     const float scale = 1.0f / std::sqrt(float(head_dim));
-    // Every row sees every key, so two rows go through the pair kernels together (each K and V
-    // load feeds both; the pair kernels give the single ones' bits, so the pairing changes no
-    // output). Task t: rows 2t and 2t + 1 (the last alone when n is odd).
-    const int pair = rk.scores_pair ? 2 : 1;
-    pool.parallel_for((n + pair - 1) / pair, [&](int t, int thread) {
-        const int r = t * pair, rows = n - r < pair ? n - r : pair;
-        float *s0 = scratch + size_t(thread) * scratch_per_thread, *s1 = s0 + n;
-        int32_t *keys = reinterpret_cast<int32_t *>(s1 + n);
+    // Every row sees every key, so rows go through the quad or pair kernels together (each K and
+    // V load feeds all of them; those kernels give the single ones' bits, so the grouping changes
+    // no output). Task t: rows [per t, per t + per), the last task the rest.
+    const int per = rk.scores_quad ? 4 : rk.scores_pair ? 2 : 1;
+    pool.parallel_for((n + per - 1) / per, [&](int t, int thread) {
+        const int r0 = t * per, rows = n - r0 < per ? n - r0 : per;
+        float *sc = scratch + size_t(thread) * scratch_per_thread;  // [4][n] scores
+        int32_t *keys = reinterpret_cast<int32_t *>(sc + 4 * size_t(n));
         for (int j = 0; j < n; ++j) keys[j] = j;
         for (int h = 0; h < n_heads; ++h) {
-            const float *q0 = qkv + size_t(r) * row + size_t(h) * head_dim, *q1 = q0 + row;
             const float *kh = qkv + d + size_t(h) * head_dim, *vh = kh + d;
-            float *o0 = out + size_t(r) * d + size_t(h) * head_dim, *o1 = o0 + d;
-            if (rows == 2) {
-                rk.scores_pair(s0, s1, q0, q1, kh, row, keys, n, head_dim, scale);
-                rk.softmax(s0, n);
-                rk.softmax(s1, n);
-                std::fill(o0, o0 + head_dim, 0.0f);
-                std::fill(o1, o1 + head_dim, 0.0f);
-                rk.weighted_sum_pair(o0, o1, s0, s1, vh, row, keys, n, head_dim);
-            } else {
-                rk.scores(s0, q0, kh, row, keys, n, head_dim, scale);
-                softmax_weighted_sum(rk, o0, s0, keys, n, vh, row, head_dim);
+            const float *q[4];
+            float *o[4], *s[4];
+            for (int i = 0; i < rows; ++i) {
+                q[i] = qkv + size_t(r0 + i) * row + size_t(h) * head_dim;
+                o[i] = out + size_t(r0 + i) * d + size_t(h) * head_dim;
+                s[i] = sc + size_t(i) * n;
+                std::fill(o[i], o[i] + head_dim, 0.0f);
+            }
+            for (int i = 0; i < rows;) {
+                const int take = rows - i >= 4 && rk.scores_quad   ? 4
+                                 : rows - i >= 2 && rk.scores_pair ? 2
+                                                                   : 1;
+                if (take == 4)
+                    rk.scores_quad(s + i, q + i, kh, row, keys, n, head_dim, scale);
+                else if (take == 2)
+                    rk.scores_pair(s[i], s[i + 1], q[i], q[i + 1], kh, row, keys, n, head_dim,
+                                   scale);
+                else
+                    rk.scores(s[i], q[i], kh, row, keys, n, head_dim, scale);
+                for (int u = i; u < i + take; ++u) rk.softmax(s[u], n);
+                if (take == 4)
+                    rk.weighted_sum_quad(o + i, s + i, vh, row, keys, n, head_dim);
+                else if (take == 2)
+                    rk.weighted_sum_pair(o[i], o[i + 1], s[i], s[i + 1], vh, row, keys, n,
+                                         head_dim);
+                else
+                    rk.weighted_sum(o[i], s[i], vh, row, keys, n, head_dim);
+                i += take;
             }
         }
     });

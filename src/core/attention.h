@@ -103,6 +103,12 @@ void scores_pair_avx512(float *s0, float *s1, const float *q0, const float *q1, 
                         size_t ks, const int32_t *keys, int n, int head_dim, float scale);
 void weighted_sum_pair_avx512(float *out0, float *out1, const float *p0, const float *p1,
                               const float *v, size_t vs, const int32_t *keys, int n, int head_dim);
+// And for four queries over the same keys (rows of the ViT, which all see every key): the single
+// kernels' bits, every K and V load used four times. out, p, s and q: four pointers each.
+void scores_quad_avx512(float *const *s, const float *const *q, const float *k, size_t ks,
+                        const int32_t *keys, int n, int head_dim, float scale);
+void weighted_sum_quad_avx512(float *const *out, const float *const *p, const float *v, size_t vs,
+                              const int32_t *keys, int n, int head_dim);
 }  // namespace attention_detail
 
 }  // namespace bh07

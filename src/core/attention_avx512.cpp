@@ -90,26 +90,17 @@ void weighted_block(float *const *out, const float *const *p, const float *v, si
         for (int t = 0; t < V; ++t) _mm512_storeu_ps(out[r] + 16 * t, a[r][t]);
 }
 
-// weighted_block over a whole head: 128 dims per pass, then 64, 32 and 16.
-template <int NQ>
+// weighted_block over a whole head from dim d: passes of 16V dims, then of half as many, down to
+// 16 (at most 16 chains: 128 dims for one or two queries, 64 for four).
+template <int V, int NQ>
 void weighted_rows(float *const *out, const float *const *p, const float *v, size_t vs,
-                   const int32_t *keys, int n, int head_dim) {
+                   const int32_t *keys, int n, int d, int head_dim) {
     float *o[NQ];
-    int d = 0;
-    auto at = [&](int dd) {
-        for (int r = 0; r < NQ; ++r) o[r] = out[r] + dd;
-        return o;
-    };
-    for (; d + 128 <= head_dim; d += 128) weighted_block<8, NQ>(at(d), p, v + d, vs, keys, n);
-    if (d + 64 <= head_dim) {
-        weighted_block<4, NQ>(at(d), p, v + d, vs, keys, n);
-        d += 64;
+    for (; d + 16 * V <= head_dim; d += 16 * V) {
+        for (int r = 0; r < NQ; ++r) o[r] = out[r] + d;
+        weighted_block<V, NQ>(o, p, v + d, vs, keys, n);
     }
-    if (d + 32 <= head_dim) {
-        weighted_block<2, NQ>(at(d), p, v + d, vs, keys, n);
-        d += 32;
-    }
-    if (d < head_dim) weighted_block<1, NQ>(at(d), p, v + d, vs, keys, n);
+    if constexpr (V > 1) weighted_rows<V / 2, NQ>(out, p, v, vs, keys, n, d, head_dim);
 }
 
 }  // namespace
@@ -167,7 +158,7 @@ void scores_avx512(float *scores, const float *q, const float *k, size_t ks, con
 
 void weighted_sum_avx512(float *out, const float *p, const float *v, size_t vs, const int32_t *keys,
                          int n, int head_dim) {
-    weighted_rows<1>(&out, &p, v, vs, keys, n, head_dim);
+    weighted_rows<8, 1>(&out, &p, v, vs, keys, n, 0, head_dim);
 }
 
 // scores_avx512 for two queries: 8 keys of both at a time (16 chains, one sum16), then one key at
@@ -206,7 +197,41 @@ void weighted_sum_pair_avx512(float *out0, float *out1, const float *p0, const f
                               const float *v, size_t vs, const int32_t *keys, int n, int head_dim) {
     float *const out[2] = {out0, out1};
     const float *const p[2] = {p0, p1};
-    weighted_rows<2>(out, p, v, vs, keys, n, head_dim);
+    weighted_rows<8, 2>(out, p, v, vs, keys, n, 0, head_dim);
+}
+
+// scores_avx512 for four queries: 4 keys of all four at a time (16 chains, one sum16), then one key
+// at a time; every K and q load feeds four FMAs.
+void scores_quad_avx512(float *const *s, const float *const *q, const float *k, size_t ks,
+                        const int32_t *keys, int n, int head_dim, float scale) {
+    const __m512 sc = _mm512_set1_ps(scale);
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {
+        const float *kr[4];
+        for (int t = 0; t < 4; ++t) kr[t] = k + size_t(keys[j + t]) * ks;
+        __m512 a[16];  // query r's four keys at 4r
+        for (int t = 0; t < 16; ++t) a[t] = _mm512_setzero_ps();
+        for (int i = 0; i < head_dim; i += 16) {
+            __m512 kv[4];
+            for (int t = 0; t < 4; ++t) kv[t] = load_once(kr[t] + i);
+            for (int r = 0; r < 4; ++r) {
+                const __m512 x = load_once(q[r] + i);
+                for (int t = 0; t < 4; ++t) a[4 * r + t] = _mm512_fmadd_ps(x, kv[t], a[4 * r + t]);
+            }
+        }
+        const __m512 sum = _mm512_mul_ps(sum16(a), sc);
+        for (int r = 0; r < 4; ++r) _mm_storeu_ps(s[r] + j, _mm512_extractf32x4_ps(sum, r));
+    }
+    for (; j < n; ++j)
+        for (int r = 0; r < 4; ++r)
+            s[r][j] = tree_sum(dot_chain(q[r], k + size_t(keys[j]) * ks, head_dim)) * scale;
+}
+
+// weighted_sum_avx512 for four queries: each output the same chain, so the same bits; every V load
+// feeds four.
+void weighted_sum_quad_avx512(float *const *out, const float *const *p, const float *v, size_t vs,
+                              const int32_t *keys, int n, int head_dim) {
+    weighted_rows<4, 4>(out, p, v, vs, keys, n, 0, head_dim);
 }
 
 }  // namespace bh07::attention_detail

@@ -83,6 +83,14 @@ void attention_detail::weighted_sum_pair_avx512(float *, float *, const float *,
                                                 const float *, size_t, const int32_t *, int, int) {
     std::abort();
 }
+void attention_detail::scores_quad_avx512(float *const *, const float *const *, const float *,
+                                          size_t, const int32_t *, int, int, float) {
+    std::abort();
+}
+void attention_detail::weighted_sum_quad_avx512(float *const *, const float *const *, const float *,
+                                                size_t, const int32_t *, int, int) {
+    std::abort();
+}
 void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {
     std::abort();
 }

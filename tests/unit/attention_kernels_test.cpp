@@ -145,6 +145,41 @@ TEST(Attention, Avx512PairKernelsGiveTheSingleKernelsBits) {
                        attention_detail::weighted_sum_pair_avx512);
 }
 
+// The quad kernels (four ViT rows over the same keys) against the single kernels: the same bits,
+// at head sizes that reach each dim block and key counts that reach the 4-key groups' tails.
+TEST(Attention, Avx512QuadKernelsGiveTheSingleKernelsBits) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    const int stride = 7 * 208;
+    for (int D : {16, 32, 48, 64, 80, 128, 144, 208})
+        for (int n : {1, 3, 4, 5, 8, 9, 37}) {
+            const size_t un = static_cast<size_t>(n), ud = static_cast<size_t>(D);
+            auto q = randn(4 * ud, 100 + D), k = randn(size_t(stride) * 50, 101),
+                 v = randn(size_t(stride) * 50, 102), p = randn(4 * un, 103);
+            std::vector<int32_t> keys(un);
+            for (int j = 0; j < n; ++j) keys[size_t(j)] = (j * 17 + 3) % 50;
+            std::vector<float> s1(4 * un), s4(4 * un, NAN);
+            const std::vector<float> start = randn(4 * ud, 104);
+            std::vector<float> o1 = start, o4 = start;
+            const float *qs[4];
+            float *ss[4], *os[4];
+            const float *ps[4];
+            for (int r = 0; r < 4; ++r) {
+                attention_detail::scores_avx512(s1.data() + r * un, q.data() + r * ud, k.data(),
+                                                stride, keys.data(), n, D, 0.2f);
+                attention_detail::weighted_sum_avx512(o1.data() + r * ud, p.data() + r * un,
+                                                      v.data(), stride, keys.data(), n, D);
+                qs[r] = q.data() + r * ud;
+                ss[r] = s4.data() + r * un;
+                os[r] = o4.data() + r * ud;
+                ps[r] = p.data() + r * un;
+            }
+            attention_detail::scores_quad_avx512(ss, qs, k.data(), stride, keys.data(), n, D, 0.2f);
+            attention_detail::weighted_sum_quad_avx512(os, ps, v.data(), stride, keys.data(), n, D);
+            ASSERT_EQ(std::memcmp(s1.data(), s4.data(), 4 * un * 4), 0) << "D " << D << " n " << n;
+            ASSERT_EQ(std::memcmp(o1.data(), o4.data(), 4 * ud * 4), 0) << "D " << D << " n " << n;
+        }
+}
+
 // masked_attention sums a row's values span by span, so a weighted sum over a key list in
 // consecutive pieces must give one call's bits, on every path and in the pair kernels. Pieces of
 // 1, 7, 16 and the rest (37 keys), at head sizes that reach each dim block.
