@@ -17,17 +17,36 @@ int row_tasks(int rows) {
 }
 }  // namespace
 
+namespace {
+// The sum over i < n of term(x[i]) in double: eight partial sums (i mod 8) added in a fixed tree,
+// then the tail. One chain of double adds ran at an add's latency per value (the norms were 2.5 %
+// of a denoising step); eight chains run at the adder's rate, and the compiler may vectorise them.
+// The order depends on n alone, never on where the row lies or on the threads.
+template <class Term>
+double sum8(const float *x, int n, Term term) {
+    double s[8] = {};
+    int i = 0;
+    for (; i + 8 <= n; i += 8)
+        for (int l = 0; l < 8; ++l) s[l] += term(x[i + l]);
+    double r = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+    for (; i < n; ++i) r += term(x[i]);
+    return r;
+}
+}  // namespace
+
 void layer_norm(float *y, const float *x, const float *w, const float *b, int rows, int dim,
                 float eps, ThreadPool &pool) {
     pool.parallel_for(row_tasks(rows), [&](int t, int) {
         for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r) {
             const float *xr = x + size_t(r) * dim;
             float *yr = y + size_t(r) * dim;
-            double mean = 0, var = 0;
-            for (int i = 0; i < dim; ++i) mean += xr[i];
-            mean /= dim;
-            for (int i = 0; i < dim; ++i) var += (xr[i] - mean) * (xr[i] - mean);
-            var /= dim;
+            const double mean = sum8(xr, dim, [](float v) { return double(v); }) / dim;
+            const double var = sum8(xr, dim,
+                                    [mean](float v) {
+                                        const double d = v - mean;
+                                        return d * d;
+                                    }) /
+                               dim;
             float inv = float(1.0 / std::sqrt(var + double(eps)));
             float m = float(mean);
             if (w)
@@ -44,8 +63,7 @@ void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float
         for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r) {
             const float *xr = x + size_t(r) * dim;
             float *yr = y + size_t(r) * dim;
-            double ss = 0;
-            for (int i = 0; i < dim; ++i) ss += double(xr[i]) * xr[i];
+            const double ss = sum8(xr, dim, [](float v) { return double(v) * v; });
             float inv = float(1.0 / std::sqrt(ss / dim + double(eps)));
             for (int i = 0; i < dim; ++i) yr[i] = xr[i] * inv * w[i];
         }
