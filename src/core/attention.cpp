@@ -115,9 +115,9 @@ int gather_keys(const BlockMask &mask, const uint8_t *key_present, int qs, int32
 constexpr int kRowsPerTask = 16;
 // A task walks the slots in spans whose key (then value) rows fill this many bytes, and gives
 // every row and head its share of a span before the next: the span's rows are read from L2 once
-// and from L1 for each other query. One query at a time over all keys read every K and V row
-// from L2 per query head pair: 64 bytes a cycle, L2's rate, for AVX-512's two FMAs a cycle (a
-// 20-row step at 0.27 of the FMA ceiling on a Zen 5 EPYC).
+// and from L1 for each other query, where one row at a time over all its keys read every K and V
+// row from L2 once per row. Alone, this took one layer of a 20-row step over 557 keys (one
+// thread, a Zen 5 EPYC) from 1.82 to 1.63 ms; the kernels' register use did the rest.
 constexpr int kSpanBytes = 16384;
 int span_slots(int head_dim) {
     return std::max(16, kSpanBytes / (4 * std::max(1, head_dim)));

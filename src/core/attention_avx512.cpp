@@ -5,8 +5,8 @@
 // A score is one FMA chain over the dims, 16 at a time, whose 16 lanes are then summed in a fixed
 // tree (tree_sum). Reducing each score alone cost as many instructions as its dot product
 // (extracts, shuffles, adds and a scalar store per score), so the kernels run 16 chains at once
-// (16 keys, or 8 keys of two queries) and sum them together with sum16's shuffle network, 45
-// instructions for 16 scores, which gives every lane tree_sum's bits. So a score depends on
+// (16 keys of one query, 8 of two or 4 of four) and sum them together with sum16's shuffle network,
+// 45 instructions for 16 scores, which gives every lane tree_sum's bits. So a score depends on
 // neither its neighbours nor its place in the key list, in any of the kernels.
 // A weighted sum is one FMA chain per dim over the keys in order, started from out: a sum over a
 // key list in pieces, in order, has the bits of one call over the whole list. Results never
