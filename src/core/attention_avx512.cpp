@@ -220,7 +220,10 @@ void scores_quad_avx512(float *const *s, const float *const *q, const float *k, 
             }
         }
         const __m512 sum = _mm512_mul_ps(sum16(a), sc);
-        for (int r = 0; r < 4; ++r) _mm_storeu_ps(s[r] + j, _mm512_extractf32x4_ps(sum, r));
+        _mm_storeu_ps(s[0] + j, _mm512_castps512_ps128(sum));  // constant lanes: an immediate
+        _mm_storeu_ps(s[1] + j, _mm512_extractf32x4_ps(sum, 1));
+        _mm_storeu_ps(s[2] + j, _mm512_extractf32x4_ps(sum, 2));
+        _mm_storeu_ps(s[3] + j, _mm512_extractf32x4_ps(sum, 3));
     }
     for (; j < n; ++j)
         for (int r = 0; r < 4; ++r)
