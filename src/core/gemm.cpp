@@ -120,7 +120,7 @@ ProductSplit cut(int M, int N, int per, size_t row_bytes) {
 
 // ------------------------------------------------------------------------- f32, f16, bf16
 
-ProductSplit f32_split(const WeightMatrix &w, int M) {
+ProductSplit f32_split(const WeightMatrix &w, int M, int) {
     return cut(M, w.rows, w.packed ? chosen().f32_panels : 1, 0);
 }
 void f32_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int,
@@ -140,7 +140,7 @@ void f32_run(float *y, const float *x, const WeightMatrix &w, const float *bias,
 }
 
 // f16/bf16 in 16-bit panels, widened as loaded.
-ProductSplit half_split(const WeightMatrix &w, int M) {
+ProductSplit half_split(const WeightMatrix &w, int M, int) {
     return cut(M, w.rows, chosen().f32_panels, 0);
 }
 void half_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int,
@@ -162,7 +162,7 @@ void bf16_convert(const float *x, const WeightMatrix &w, int M, Exec &ex) {
         gemm_detail::convert_row_bf16(x + size_t(m) * K, K, xb + size_t(m) * bf16_row_bytes(K) / 2);
     });
 }
-ProductSplit bf16_split(const WeightMatrix &w, int M) {
+ProductSplit bf16_split(const WeightMatrix &w, int M, int) {
     return cut(M, w.rows, 1, bf16_row_bytes(w.cols));
 }
 void bf16_run(float *y, const float *, const WeightMatrix &w, const float *bias, int,
@@ -196,7 +196,7 @@ void rows_convert(const float *x, const WeightMatrix &w, int M, Exec &ex) {
                  const_cast<int32_t *>(xq.neg_sums(m)), const_cast<int8_t *>(xq.q(m)), 1, kQBlock);
     });
 }
-ProductSplit tile_split(const WeightMatrix &w, int M) {
+ProductSplit tile_split(const WeightMatrix &w, int M, int) {
     return cut(M, w.rows, 1, 0);
 }
 // tile_split never cuts the rows: a task is one tile of columns for all M rows.
@@ -246,8 +246,8 @@ size_t act_row_bytes(int K) {
     a.K = K;
     return a.row_bytes();
 }
-ProductSplit row_panel_split(const WeightMatrix &w, int M) {
-    return w.packed_q ? cut(M, w.rows, 1, act_row_bytes(w.cols)) : tile_split(w, M);
+ProductSplit row_panel_split(const WeightMatrix &w, int M, int) {
+    return w.packed_q ? cut(M, w.rows, 1, act_row_bytes(w.cols)) : tile_split(w, M, 1);
 }
 template <class Kernels>
 void row_panel_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
@@ -274,11 +274,21 @@ void groups_convert(const float *x, const WeightMatrix &w, int M, Exec &ex) {
             quantize_group_row(xg, m, x + size_t(m) * K, quantize);
     });
 }
-ProductSplit groups_split(const WeightMatrix &w, int M) {
-    if (!w.packed_q) return tile_split(w, M);
+// A task is a run of panel pairs, about kRunsPerThread runs per thread, rather than one pair: the
+// kernel asks for the next pair's weights while a pair's later row groups read it from L2 (memory
+// is idle then), so only a run's first pair waits on memory. On a 20-row denoising step, whose
+// weights come from memory, that took a 3072 x 1024 product from 0.20-0.22 to 0.14-0.15 ms (2
+// threads, a Zen 5 EPYC; 64 rows: 0.45 to 0.36-0.38 ms); with the weights in cache it changes
+// little. More runs balance threads of uneven speed better, fewer wait on memory less often:
+// 12, 6 and 3 runs per thread took 0.168, 0.161 and 0.154 ms there.
+constexpr int kRunsPerThread = 3;
+ProductSplit groups_split(const WeightMatrix &w, int M, int threads) {
+    if (!w.packed_q) return tile_split(w, M, 1);
     ActGroups xg;
     xg.K = w.cols;
-    return cut(M, w.rows, 2, xg.group_bytes() / ActGroups::kRows);
+    const int pairs = (n_tiles(w.rows) + 1) / 2;
+    const int run = std::max(1, pairs / (kRunsPerThread * std::max(1, threads)));
+    return cut(M, w.rows, 2 * run, xg.group_bytes() / ActGroups::kRows);
 }
 void groups_run(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                 const ProductTask &t, Exec &ex) {
@@ -484,7 +494,7 @@ void matmul(float *y, const float *x, const WeightMatrix &w, const float *bias, 
     if (M <= 0 || w.rows <= 0) return;
     const WeightKernels &k = checked(w, M, ex);
     if (k.convert) k.convert(x, w, M, ex);
-    const ProductSplit s = k.split(w, M);
+    const ProductSplit s = k.split(w, M, ex.pool.size());
     ex.pool.parallel_for(s.tasks(), [&](int t, int) { k.run(y, x, w, bias, M, s.task(t, M), ex); });
 }
 
@@ -501,7 +511,7 @@ void matmul_shared_x(const MatmulOut *outs, int n, const float *x, int M, Exec &
     ProductSplit split[kMost];
     int first[kMost + 1] = {0};  // the products' tasks, one after another
     for (int i = 0; i < n; ++i) {
-        split[i] = outs[i].w->rows > 0 ? k.split(*outs[i].w, M) : ProductSplit{};
+        split[i] = outs[i].w->rows > 0 ? k.split(*outs[i].w, M, ex.pool.size()) : ProductSplit{};
         first[i + 1] = first[i] + split[i].tasks();
     }
     if (k.convert) k.convert(x, *outs[0].w, M, ex);
@@ -526,7 +536,8 @@ void matmul_swiglu(float *gate, float *up, const float *x, const WeightMatrix &w
     const WeightKernels &k = checked(w_gate, M, ex);
     const SiluMulFn silu_mul = silu_mul_kernel();
     if (k.convert) k.convert(x, w_gate, M, ex);
-    const ProductSplit s = k.split(w_gate, M);  // w_up's too: the same type, shape and copy
+    // w_up's too: the same type, shape and copy.
+    const ProductSplit s = k.split(w_gate, M, ex.pool.size());
     ex.pool.parallel_for(s.tasks(), [&](int i, int) {
         const ProductTask t = s.task(i, M);
         k.run(gate, x, w_gate, nullptr, M, t, ex);

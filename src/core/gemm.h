@@ -84,10 +84,10 @@ struct WeightKernels {
     // y = x w^T + bias for w of this type as the loader leaves it, in three parts: x [M, K]
     // converted into Exec::act_q as w's kernels read it (nullptr where they read x itself; the
     // result depends on w's type, K and whether it has its copy, never on its values), the cut of
-    // the work, and one task of it. matmul runs them; so do the fused products below, which
-    // convert x once for several matrices.
+    // the work (sized for the pool's threads; it changes no value), and one task of it. matmul runs
+    // them; so do the fused products below, which convert x once for several matrices.
     void (*convert)(const float *x, const WeightMatrix &w, int M, Exec &ex);
-    ProductSplit (*split)(const WeightMatrix &w, int M);
+    ProductSplit (*split)(const WeightMatrix &w, int M, int threads);
     void (*run)(float *y, const float *x, const WeightMatrix &w, const float *bias, int M,
                 const ProductTask &t, Exec &ex);
 };

@@ -194,7 +194,7 @@ void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4 *w, cons
                          int M, int N, int p);
 void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias,
                          int M, int N, int p);
-// Panels p .. p + np - 1 (np 1 or 2), M rows, from activations in groups (x.base at group 0).
+// Panels p .. p + np - 1 (any np >= 1), M rows, from activations in groups (x.base at group 0).
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ8 *w, const float *bias,
                             int M, int N, int p, int np = 1);
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w, const float *bias,

@@ -15,6 +15,10 @@
 // load now feeds 6 rows, not 12). 12 rows x 1 panel on the groups was slower than both. A last
 // group of fewer rows runs as a block of that many.
 //
+// A call takes a run of panel pairs (gemm.cpp sizes the runs) and asks for each pair's successor
+// while the pair runs: its first row group reads it from memory, the others from L2, and memory
+// would otherwise sit idle while they do.
+//
 // Numerics as in quant_vnni.cpp: exact int32 per block (accumulators start at -offset * block
 // sum), then f += float(acc) * (d_w * d_x) across blocks in k order, so results never depend on
 // threads or on how columns are grouped. q4_k's blocks start at 0 and add their min term after.
@@ -43,10 +47,18 @@ inline __m512i weights(const PanelBlockQ4K &pb, int g) {
     return weights(pb.q, g);
 }
 
+// The weights of the pair after the one running, asked for a few lines per block over all of
+// the pair's row groups, so they come from memory while the later groups read the running pair
+// from L2.
+struct NextPair {
+    const char *at = nullptr, *end = nullptr;  // the lines not yet asked for
+    size_t per_block = 0;                      // bytes to ask for per block
+};
+
 // The first MR rows of one group (the rest, past M, are left out) x NP panels.
 template <int MR, int NP, typename Block>
 void group(float *y, const uint8_t *xg, size_t nb, const Block *const *panel, const float *bias,
-           int N, const int *n0, const __mmask16 *keep) {
+           int N, const int *n0, const __mmask16 *keep, NextPair &next) {
     __m512 f[MR][NP];
 #pragma GCC unroll 6
     for (int r = 0; r < MR; ++r)
@@ -57,6 +69,8 @@ void group(float *y, const uint8_t *xg, size_t nb, const Block *const *panel, co
         const int32_t *xs = reinterpret_cast<const int32_t *>(xg + 4 * kR);
         const uint8_t *xq = xg + 8 * kR;
         __m512i acc[MR][NP];
+        for (size_t l = 0; l < next.per_block && next.at < next.end; l += 64, next.at += 64)
+            _mm_prefetch(next.at, _MM_HINT_T0);
 #pragma GCC unroll 6
         for (int r = 0; r < MR; ++r) {
             __m512i start = _mm512_setzero_si512();
@@ -109,30 +123,44 @@ void group(float *y, const uint8_t *xg, size_t nb, const Block *const *panel, co
 // The last group's `rows` (1 .. kR) as a block of that many.
 template <int MR, int NP, typename Block>
 void last_group(int rows, float *y, const uint8_t *xg, size_t nb, const Block *const *panel,
-                const float *bias, int N, const int *n0, const __mmask16 *keep) {
-    if (rows == MR) return group<MR, NP>(y, xg, nb, panel, bias, N, n0, keep);
-    if constexpr (MR > 1) last_group<MR - 1, NP>(rows, y, xg, nb, panel, bias, N, n0, keep);
+                const float *bias, int N, const int *n0, const __mmask16 *keep, NextPair &next) {
+    if (rows == MR) return group<MR, NP>(y, xg, nb, panel, bias, N, n0, keep, next);
+    if constexpr (MR > 1) last_group<MR - 1, NP>(rows, y, xg, nb, panel, bias, N, n0, keep, next);
 }
 
+// Panels [p0, p0 + np) two at a time (the last alone if np is odd), every row group of each pair
+// before the next pair.
 template <typename Block>
-void panels(float *y, const ActGroups &x, const Block *w, const float *bias, int M, int N, int p,
+void panels(float *y, const ActGroups &x, const Block *w, const float *bias, int M, int N, int p0,
             int np) {
     const size_t nb = x.blocks();
-    const Block *pan[2];
-    int n0[2];
-    __mmask16 keep[2];
-    for (int q = 0; q < np; ++q) {
-        pan[q] = w + size_t(p + q) * nb;
-        n0[q] = (p + q) * 16;
-        keep[q] = __mmask16((1u << (N - n0[q] < 16 ? N - n0[q] : 16)) - 1u);
-    }
-    for (int g = 0; g < ActGroups::groups(M); ++g) {
-        float *yg = y + size_t(g) * kR * N;
-        const int rows = M - g * kR < kR ? M - g * kR : kR;
-        if (np == 2)
-            last_group<kR, 2>(rows, yg, x.block(g, 0), nb, pan, bias, N, n0, keep);
-        else
-            last_group<kR, 1>(rows, yg, x.block(g, 0), nb, pan, bias, N, n0, keep);
+    const int groups = ActGroups::groups(M), p_end = p0 + np;
+    for (int p = p0; p < p_end; p += 2) {
+        const int pair = p_end - p < 2 ? p_end - p : 2;
+        const Block *pan[2];
+        int n0[2];
+        __mmask16 keep[2];
+        for (int q = 0; q < pair; ++q) {
+            pan[q] = w + size_t(p + q) * nb;
+            n0[q] = (p + q) * 16;
+            keep[q] = __mmask16((1u << (N - n0[q] < 16 ? N - n0[q] : 16)) - 1u);
+        }
+        NextPair next;
+        if (p + 2 < p_end) {
+            const int after = p_end - p - 2 < 2 ? p_end - p - 2 : 2;
+            next.at = reinterpret_cast<const char *>(w + size_t(p + 2) * nb);
+            next.end = next.at + size_t(after) * nb * sizeof(Block);
+            const size_t lines = size_t(next.end - next.at) / 64, blocks = size_t(groups) * nb;
+            next.per_block = (lines + blocks - 1) / blocks * 64;
+        }
+        for (int g = 0; g < groups; ++g) {
+            float *yg = y + size_t(g) * kR * N;
+            const int rows = M - g * kR < kR ? M - g * kR : kR;
+            if (pair == 2)
+                last_group<kR, 2>(rows, yg, x.block(g, 0), nb, pan, bias, N, n0, keep, next);
+            else
+                last_group<kR, 1>(rows, yg, x.block(g, 0), nb, pan, bias, N, n0, keep, next);
+        }
     }
 }
 

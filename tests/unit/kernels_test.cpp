@@ -654,11 +654,8 @@ TEST(Quant, Avx2ActivationQuantisationGivesTheSameBytes) {
     EXPECT_EQ(q0, q1);
 }
 
-// matmul on q8_0, q4_0 and q4_k weights as the loader leaves them (the kernels' own copy where
-// the table makes one: VNNI or sdot panels, q4_k's sub-block rows; else the ggml blocks), for 1..3
-// threads: the same bits, and near the portable tiles.
-TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
-    const int M = 19, N = 70, K = 256;
+void matmul_thread_invariance(int N) {
+    const int M = 19, K = 256;
     auto x = randn(size_t(M) * K, 25), wf = randn(size_t(N) * K, 26);
     auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
     auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
@@ -699,16 +696,26 @@ TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
     }
 }
 
+// matmul on q8_0, q4_0 and q4_k weights as the loader leaves them (the kernels' own copy where
+// the table makes one: VNNI or sdot panels, q4_k's sub-block rows; else the ggml blocks), for 1..3
+// threads: the same bits, and near the portable tiles.
+TEST(Quant, MatmulIsBitwiseIdenticalForAnyThreadCount) {
+    // N = 600: 38 panels, cut into runs of 12, 6 and 4 panels for 1, 2 and 3 threads.
+    for (const int N : {70, 600}) matmul_thread_invariance(N);
+}
+
 TEST(Quant, VnniPanelsMatchThePortablePath) {
     // Every VNNI kernel this CPU has, whatever BH07_KERNEL chose. Shapes cover each row remainder
     // of the 6-row AVX-512 group and of the 3-row AVX-VNNI block, a ragged panel, an odd panel
-    // left alone by the AVX-512 kernel's pairs (N = 37) and pairs of whole panels (N = 64). The
+    // left alone by the AVX-512 kernel's pairs (N = 37), pairs of whole panels (N = 64) and, for
+    // one call over a run of panels, odd and even runs (N = 150: ten panels, 96: six). The
     // AVX-512 kernel reads ActGroups, the same quantised bytes regrouped, and does the same
     // arithmetic in the same order as the 256-bit one: where both run, their bits agree.
     const bool avx = cpu_has_avx_vnni(), avx512 = cpu_has_avx512_vnni();
     if (!avx && !avx512) GTEST_SKIP() << "no AVX-VNNI or AVX-512 VNNI on this CPU";
-    std::vector<std::tuple<int, int, int>> shapes{{1, 16, 32},  {2, 37, 96},   {7, 45, 256},
-                                                  {64, 33, 64}, {600, 16, 64}, {13, 64, 128}};
+    std::vector<std::tuple<int, int, int>> shapes{{1, 16, 32},   {2, 37, 96},   {7, 45, 256},
+                                                  {64, 33, 64},  {600, 16, 64}, {13, 64, 128},
+                                                  {20, 150, 64}, {1, 96, 64}};
     for (int M = 3; M <= 25; ++M) shapes.emplace_back(M, 20, 64);
     for (auto [M, N, K] : shapes) {
         auto x = randn(size_t(M) * K, 31 + M), wf = randn(size_t(N) * K, 32),
@@ -759,6 +766,17 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
                     << name << " q8 " << M << "x" << N << "x" << K << " at " << i;
             by_path[wide][0] = v;
             by_path[wide][1] = v4;
+            if (wide) {  // one call over all the panels, as matmul's runs are: the pairs' bits
+                std::vector<float> run(size_t(M) * N, NAN), run4(size_t(M) * N, NAN);
+                quant_detail::qgemm_panel_avx512vnni(run.data(), ag, panels.data(), bias.data(), M,
+                                                     N, 0, panels_n);
+                quant_detail::qgemm_panel_avx512vnni(run4.data(), ag, panels4.data(), bias.data(),
+                                                     M, N, 0, panels_n);
+                ASSERT_EQ(std::memcmp(run.data(), v.data(), v.size() * 4), 0)
+                    << "q8 run " << M << "x" << N << "x" << K;
+                ASSERT_EQ(std::memcmp(run4.data(), v4.data(), v4.size() * 4), 0)
+                    << "q4 run " << M << "x" << N << "x" << K;
+            }
         }
         if (avx && avx512) {
             for (int q4 = 0; q4 < 2; ++q4) {
