@@ -122,6 +122,17 @@ constexpr int kSpanBytes = 16384;
 int span_slots(int head_dim) {
     return std::max(16, kSpanBytes / (4 * std::max(1, head_dim)));
 }
+// Asks the caches for rows [s0, s1) of a head's cache (rows of `stride` floats): a task does so for
+// the span after the one it is on, so the next span comes from memory while this one is used. The
+// denoising step reads the K/V cache from memory (the layers' weights push it out of L3): on one
+// layer of a 20-row step over 557 keys, with the cache in memory, 2 threads, a Zen 5 EPYC, that
+// took masked_attention from 804-833 to 730-741 us (in cache: 654 to 640 us).
+void prefetch_rows(const float *rows, size_t stride, int s0, int s1) {
+    if (s0 >= s1) return;  // past the last span: no pointer past the cache is made
+    const char *at = reinterpret_cast<const char *>(rows + size_t(s0) * stride),
+               *end = reinterpret_cast<const char *>(rows + size_t(s1) * stride);
+    for (; at < end; at += 64) __builtin_prefetch(at);
+}
 }  // namespace
 
 size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads) {
@@ -177,9 +188,10 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
         };
         // Calls visit(i, c, keys, n) for each row i and span, in slot order: the row's n keys in
         // the span, at positions [c, c + n) of its list (which is in slot order).
-        auto each_span = [&](auto &&visit) {
+        auto each_span = [&](const float *cache, auto &&visit) {
             for (int i = 0; i < rows; ++i) at[i] = 0;
-            for (int s0 = 0; s0 < n_slots; s0 += span)
+            for (int s0 = 0; s0 < n_slots; s0 += span) {
+                prefetch_rows(cache, ks, s0 + span, std::min(n_slots, s0 + 2 * span));
                 for (int i = 0; i < rows; ++i) {
                     const int32_t *kl = keys + size_t(i) * n_slots;
                     const int c = at[i];
@@ -187,9 +199,10 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
                     if (e > c) visit(i, c, kl + c, e - c);
                     at[i] = e;
                 }
+            }
         };
         // The scores of every row and head, span by span...
-        each_span([&](int i, int c, const int32_t *kl, int n) {
+        each_span(kg, [&](int i, int c, const int32_t *kl, int n) {
             for (int j = 0; j < group; ++j) {
                 if (rk.scores_pair && j + 1 < group) {  // two query heads of the kv head
                     rk.scores_pair(row_scores(i, j) + c, row_scores(i, j + 1) + c, q_of(i, j),
@@ -206,7 +219,7 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
         // kernels add to out; a row without keys keeps the zeros).
         for (int i = 0; i < rows; ++i)
             std::fill(out_of(i, 0), out_of(i, 0) + size_t(group) * head_dim, 0.0f);
-        each_span([&](int i, int c, const int32_t *kl, int n) {
+        each_span(vg, [&](int i, int c, const int32_t *kl, int n) {
             for (int j = 0; j < group; ++j) {
                 if (rk.weighted_sum_pair && j + 1 < group) {
                     rk.weighted_sum_pair(out_of(i, j), out_of(i, j + 1), row_scores(i, j) + c,
