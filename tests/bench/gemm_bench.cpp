@@ -5,7 +5,8 @@
 //
 // Prints Google Benchmark's table (GFLOP/s as the "flops" counter; a q8_0/q4_0/q4_k multiply-add
 // counts as 2 flops like an f32 one), then a summary: per shape and M, each kernel's GFLOP/s and
-// its ratio to OpenBLAS, and a last line of geometric-mean ratios.
+// its ratio to OpenBLAS and to the ceilings of N threads (measured on N cores at once), and last
+// lines of geometric-mean ratios.
 #include <benchmark/benchmark.h>
 #include <cblas.h>
 
@@ -18,6 +19,7 @@
 #include <map>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "base/half.h"
@@ -153,37 +155,59 @@ struct Collector : benchmark::ConsoleReporter {
     }
 };
 
-// Giga-operations per second of one probe on one core.
-double probe(double (*loop)(int64_t), double ops_per_round) {
+// Giga-operations per second of one probe run on `threads` cores at once (each its own copy of
+// the loop; wall time), the best of five: a ceiling is what the machine sustains, and a run the
+// VM slowed (this one's speed drifts by 15-40 %) would put it too low and every ratio too high.
+double probe(double (*loop)(int64_t), double ops_per_round, int threads) {
     const int64_t iters = 20000000;
-    auto t0 = std::chrono::steady_clock::now();
-    volatile double sink = loop(iters);
-    (void)sink;
-    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return double(iters) * ops_per_round / s / 1e9;
+    double best = 0;
+    for (int rep = 0; rep < 5; ++rep) {
+        std::vector<std::thread> others;
+        std::vector<double> sinks(size_t(threads), 0.0);
+        auto t0 = std::chrono::steady_clock::now();
+        for (int t = 1; t < threads; ++t)
+            others.emplace_back([&, t] { sinks[size_t(t)] = loop(iters); });
+        sinks[0] = loop(iters);
+        for (auto &o : others) o.join();
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        volatile double sink = sinks[0];
+        (void)sink;
+        best = std::max(best, double(threads) * double(iters) * ops_per_round / s / 1e9);
+    }
+    return best;
 }
 
-// The machine's ceilings per core: the best f32 FMA, int8 dot and bf16 dot rates it sustains.
+// The machine's ceilings: the best f32 FMA, int8 dot and bf16 dot rates it sustains.
 struct Ceilings {
     double f32 = 0, int8 = 0, bf16 = 0;
+    double int8_one = 0;  // int8 on one core
 };
 
-Ceilings probe_ceilings() {
+// On `threads` cores at once (one core's are printed for reference when threads > 1).
+Ceilings probe_ceilings(int threads) {
     Ceilings c;
     if (!cpu_has_avx2_fma()) return c;
-    const double fma256 = probe(bh07_bench::fma256_loop, 12 * 16);
-    const double maddubs = probe(bh07_bench::maddubs_loop, 12 * 64);
-    const double vnni256 = cpu_has_avx_vnni() ? probe(bh07_bench::vnni256_loop, 12 * 64) : 0;
-    const double fma512 = cpu_has_avx512_vnni() ? probe(bh07_bench::fma512_loop, 12 * 32) : 0;
-    const double vnni512 = cpu_has_avx512_vnni() ? probe(bh07_bench::vnni512_loop, 12 * 128) : 0;
-    const double bf16 = cpu_has_avx512_bf16() ? probe(bh07_bench::bf16_512_loop, 12 * 64) : 0;
-    std::printf(
-        "ceiling probe, one core (G op/s): FMA ymm %.1f, FMA zmm %.1f; int8 maddubs %.1f, "
-        "vpdpbusd ymm %.1f, vpdpbusd zmm %.1f; bf16 vdpbf16ps zmm %.1f (0: not on this CPU)\n",
-        fma256, fma512, maddubs, vnni256, vnni512, bf16);
-    c.f32 = std::max(fma256, fma512);
-    c.int8 = std::max(maddubs, std::max(vnni256, vnni512));
-    c.bf16 = bf16;
+    const bool vnni = cpu_has_avx_vnni(), avx512 = cpu_has_avx512_vnni(),
+               bf16 = cpu_has_avx512_bf16();
+    for (int n : {1, threads}) {
+        const double fma256 = probe(bh07_bench::fma256_loop, 12 * 16, n);
+        const double maddubs = probe(bh07_bench::maddubs_loop, 12 * 64, n);
+        const double vnni256 = vnni ? probe(bh07_bench::vnni256_loop, 12 * 64, n) : 0;
+        const double fma512 = avx512 ? probe(bh07_bench::fma512_loop, 12 * 32, n) : 0;
+        const double vnni512 = avx512 ? probe(bh07_bench::vnni512_loop, 12 * 128, n) : 0;
+        const double dot16 = bf16 ? probe(bh07_bench::bf16_512_loop, 12 * 64, n) : 0;
+        std::printf(
+            "ceiling probe, %d core%s at once, best of 5 (G op/s): FMA ymm %.1f, FMA zmm %.1f; "
+            "int8 maddubs %.1f, vpdpbusd ymm %.1f, vpdpbusd zmm %.1f; bf16 vdpbf16ps zmm %.1f (0: "
+            "not on this CPU)\n",
+            n, n > 1 ? "s" : "", fma256, fma512, maddubs, vnni256, vnni512, dot16);
+        c.f32 = std::max(fma256, fma512);
+        c.int8 = std::max(maddubs, std::max(vnni256, vnni512));
+        c.bf16 = dot16;
+        if (n == 1) c.int8_one = c.int8;
+        if (threads == 1) break;
+    }
     return c;
 }
 
@@ -222,17 +246,18 @@ int main(int argc, char **argv) {
     benchmark::Initialize(&bargc, args.data());
     std::printf("machine: kernel path %s, %d threads; OpenBLAS: %s\n", kernel_path_name(),
                 g_threads, openblas_get_config());
-    const Ceilings ceil = probe_ceilings();
-    const double fma1 = ceil.f32, int81 = ceil.int8;
-    std::printf("ceilings x%d threads: f32 %.1f GFLOP/s, int8 %.1f GOP/s, bf16 %.1f GFLOP/s\n",
-                g_threads, fma1 * g_threads, int81 * g_threads, ceil.bf16 * g_threads);
+    const Ceilings ceil = probe_ceilings(g_threads);
+    std::printf(
+        "ceilings of %d threads (the ratios' denominators): f32 %.1f GFLOP/s, int8 %.1f GOP/s, "
+        "bf16 %.1f GFLOP/s\n",
+        g_threads, ceil.f32, ceil.int8, ceil.bf16);
     Collector rep;
     benchmark::RunSpecifiedBenchmarks(&rep);
 
     std::printf("\n%-24s %5s %9s %9s %9s %9s %9s %9s %8s %8s %8s %8s %8s %8s %8s\n", "shape", "M",
                 "openblas", "f32", "q8_0", "q4_0", "q4_k", "bf16", "f32/blas", "q8/f32", "q4/f32",
                 "q4k/f32", "bf16/f32", "f32/ceil", "q8/ceil");
-    double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0;
+    double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0, lc8_64 = 0;
     int n = 0, n64 = 0;
     for (const Shape &s : kShapes)
         for (int m : kRows) {
@@ -246,14 +271,14 @@ int main(int argc, char **argv) {
                 "%-24s %5d %9.1f %9.1f %9.1f %9.1f %9.1f %9.1f %8.2f %8.2f %8.2f %8.2f "
                 "%8.2f %8.2f %8.2f\n",
                 s.name, m, ob, f, q8, q4, qk, bf, f / ob, q8 / f, q4 / f, qk / f, bf / f,
-                fma1 > 0 ? f / (fma1 * g_threads) : 0.0,
-                int81 > 0 ? q8 / (int81 * g_threads) : 0.0);
+                ceil.f32 > 0 ? f / ceil.f32 : 0.0, ceil.int8 > 0 ? q8 / ceil.int8 : 0.0);
             lf += std::log(f / ob);
             lq8 += std::log(q8 / f);
             ++n;
             if (m >= 64) {
                 lf64 += std::log(f / ob);
                 lq8_64 += std::log(q8 / f);
+                lc8_64 += ceil.int8 > 0 ? std::log(q8 / ceil.int8) : 0.0;
                 ++n64;
             }
         }
@@ -261,5 +286,11 @@ int main(int argc, char **argv) {
         "ratios (geomean): f32/openblas all M %.2fx, M>=64 %.2fx; q8_0/f32 all M %.2fx, M>=64 "
         "%.2fx\n",
         std::exp(lf / n), std::exp(lf64 / n64), std::exp(lq8 / n), std::exp(lq8_64 / n64));
+    if (ceil.int8 > 0)
+        std::printf(
+            "q8_0 / int8 ceiling at M>=64 (geomean): %.2f of %d cores at once, %.2f of one core's "
+            "x %d\n",
+            std::exp(lc8_64 / n64), g_threads,
+            std::exp(lc8_64 / n64) * ceil.int8 / (ceil.int8_one * g_threads), g_threads);
     return 0;
 }
