@@ -13,7 +13,10 @@
 // than x86 has registers for). On a Zen 5 EPYC at M >= 64, back to back: 0.38-0.56 of the
 // vpdpbusd ceiling before, 0.46-0.63 now (geomean 1.15x; K = 6144 is 10 % slower, as each weight
 // load now feeds 6 rows, not 12). 12 rows x 1 panel on the groups was slower than both. A last
-// group of fewer rows runs as a block of that many.
+// group of fewer rows runs as a block of that many. What bounds it is the scale step: on Zen 5 the
+// multiply of the two scales and the FMA share the two vector pipes vpdpbusd runs on (leaving the
+// multiply out, for timing only, made the kernel 15 % faster), so two of them per 8 vpdpbusd cap it
+// near 0.8 of the vpdpbusd ceiling.
 //
 // A call takes a run of panel pairs (gemm.cpp sizes the runs) and asks for each pair's successor
 // while the pair runs: its first row group reads it from memory, the others from L2, and memory
