@@ -149,11 +149,12 @@ void panels(float *y, const ActGroups &x, const Block *w, const float *bias, int
             keep[q] = __mmask16((1u << (N - n0[q] < 16 ? N - n0[q] : 16)) - 1u);
         }
         NextPair next;
-        if (p + 2 < p_end) {
+        const size_t blocks = size_t(groups) * nb;  // the pair's block steps
+        if (p + 2 < p_end && blocks > 0) {
             const int after = p_end - p - 2 < 2 ? p_end - p - 2 : 2;
             next.at = reinterpret_cast<const char *>(w + size_t(p + 2) * nb);
             next.end = next.at + size_t(after) * nb * sizeof(Block);
-            const size_t lines = size_t(next.end - next.at) / 64, blocks = size_t(groups) * nb;
+            const size_t lines = size_t(next.end - next.at) / 64;
             next.per_block = (lines + blocks - 1) / blocks * 64;
         }
         for (int g = 0; g < groups; ++g) {

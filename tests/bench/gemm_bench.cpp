@@ -171,7 +171,9 @@ double probe(double (*loop)(int64_t), double ops_per_round, int threads) {
         for (auto &o : others) o.join();
         const double s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        volatile double sink = sinks[0];
+        double sum = 0;
+        for (double v : sinks) sum += v;
+        volatile double sink = sum;  // every thread's loop is consumed
         (void)sink;
         best = std::max(best, double(threads) * double(iters) * ops_per_round / s / 1e9);
     }
