@@ -5,8 +5,8 @@
 //
 // Prints Google Benchmark's table (GFLOP/s as the "flops" counter; a q8_0/q4_0/q4_k multiply-add
 // counts as 2 flops like an f32 one), then a summary: per shape and M, each kernel's GFLOP/s and
-// its ratio to OpenBLAS and to the ceilings of N threads (measured on N cores at once), and last
-// lines of geometric-mean ratios.
+// its ratio to OpenBLAS and to the ceilings of N threads (measured on N cores at once, right after
+// each f32 and q8_0 product), and last lines of geometric-mean ratios.
 #include <benchmark/benchmark.h>
 #include <cblas.h>
 
@@ -105,6 +105,12 @@ void set_flops(benchmark::State &st, int M, int N, int K) {
         benchmark::Counter(2.0 * M * N * K, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The f32 FMA and int8 dot ceilings of `threads` cores at once, measured again right after each
+// f32 and q8_0 product (this VM's vector rate moves by up to 30 % within minutes, so a ceiling
+// measured once, minutes away, does not describe the product's minute).
+double f32_ceiling(int threads);
+double int8_ceiling(int threads);
+
 void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
     const Shape &s = kShapes[shape];
     const int M = int(st.range(0));
@@ -128,6 +134,8 @@ void BM_bh07(benchmark::State &st, int shape, uint32_t type) {
         benchmark::DoNotOptimize(o.y.data());
     }
     set_flops(st, M, s.N, s.K);
+    if (type == 0) st.counters["ceiling"] = f32_ceiling(g_threads);
+    if (type == 8) st.counters["ceiling"] = int8_ceiling(g_threads);
 }
 
 void BM_openblas(benchmark::State &st, int shape) {
@@ -145,11 +153,13 @@ void BM_openblas(benchmark::State &st, int shape) {
 
 // Collects every run's rate for the summary.
 struct Collector : benchmark::ConsoleReporter {
-    std::map<std::string, double> gflops;
+    std::map<std::string, double> gflops, ceiling;  // G op/s; ceiling: measured right after
     void ReportRuns(const std::vector<Run> &runs) override {
         for (const Run &r : runs) {
             auto it = r.counters.find("flops");
             if (it != r.counters.end()) gflops[r.benchmark_name()] = it->second.value / 1e9;
+            auto c = r.counters.find("ceiling");
+            if (c != r.counters.end()) ceiling[r.benchmark_name()] = c->second.value;
         }
         ConsoleReporter::ReportRuns(runs);
     }
@@ -213,6 +223,23 @@ Ceilings probe_ceilings(int threads) {
     return c;
 }
 
+double f32_ceiling(int threads) {
+    if (!cpu_has_avx2_fma()) return 0;
+    const double fma256 = probe(bh07_bench::fma256_loop, 12 * 16, threads);
+    return cpu_has_avx512_vnni()
+               ? std::max(fma256, probe(bh07_bench::fma512_loop, 12 * 32, threads))
+               : fma256;
+}
+double int8_ceiling(int threads) {
+    if (!cpu_has_avx2_fma()) return 0;
+    double best = probe(bh07_bench::maddubs_loop, 12 * 64, threads);
+    if (cpu_has_avx_vnni())
+        best = std::max(best, probe(bh07_bench::vnni256_loop, 12 * 64, threads));
+    if (cpu_has_avx512_vnni())
+        best = std::max(best, probe(bh07_bench::vnni512_loop, 12 * 128, threads));
+    return best;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -250,7 +277,7 @@ int main(int argc, char **argv) {
                 g_threads, openblas_get_config());
     const Ceilings ceil = probe_ceilings(g_threads);
     std::printf(
-        "ceilings of %d threads (the ratios' denominators): f32 %.1f GFLOP/s, int8 %.1f GOP/s, "
+        "ceilings of %d threads at the start: f32 %.1f GFLOP/s, int8 %.1f GOP/s, "
         "bf16 %.1f GFLOP/s\n",
         g_threads, ceil.f32, ceil.int8, ceil.bf16);
     Collector rep;
@@ -259,7 +286,7 @@ int main(int argc, char **argv) {
     std::printf("\n%-24s %5s %9s %9s %9s %9s %9s %9s %8s %8s %8s %8s %8s %8s %8s\n", "shape", "M",
                 "openblas", "f32", "q8_0", "q4_0", "q4_k", "bf16", "f32/blas", "q8/f32", "q4/f32",
                 "q4k/f32", "bf16/f32", "f32/ceil", "q8/ceil");
-    double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0, lc8_64 = 0;
+    double lf = 0, lq8 = 0, lq8_64 = 0, lf64 = 0, lc8_64 = 0, lc8s_64 = 0;
     int n = 0, n64 = 0;
     for (const Shape &s : kShapes)
         for (int m : kRows) {
@@ -269,18 +296,24 @@ int main(int argc, char **argv) {
             };
             double ob = get("openblas_f32"), f = get("bh07_f32"), q8 = get("bh07_q8_0"),
                    q4 = get("bh07_q4_0"), qk = get("bh07_q4_k"), bf = get("bh07_bf16");
+            auto ceiling_of = [&](const std::string &p) {
+                return rep.ceiling[p + "/" + s.name + "/" + std::to_string(m) +
+                                   "/min_time:0.200/real_time"];
+            };
+            const double cf = ceiling_of("bh07_f32"), c8 = ceiling_of("bh07_q8_0");
             std::printf(
                 "%-24s %5d %9.1f %9.1f %9.1f %9.1f %9.1f %9.1f %8.2f %8.2f %8.2f %8.2f "
                 "%8.2f %8.2f %8.2f\n",
                 s.name, m, ob, f, q8, q4, qk, bf, f / ob, q8 / f, q4 / f, qk / f, bf / f,
-                ceil.f32 > 0 ? f / ceil.f32 : 0.0, ceil.int8 > 0 ? q8 / ceil.int8 : 0.0);
+                cf > 0 ? f / cf : 0.0, c8 > 0 ? q8 / c8 : 0.0);
             lf += std::log(f / ob);
             lq8 += std::log(q8 / f);
             ++n;
             if (m >= 64) {
                 lf64 += std::log(f / ob);
                 lq8_64 += std::log(q8 / f);
-                lc8_64 += ceil.int8 > 0 ? std::log(q8 / ceil.int8) : 0.0;
+                lc8_64 += c8 > 0 ? std::log(q8 / c8) : 0.0;
+                lc8s_64 += ceil.int8 > 0 ? std::log(q8 / ceil.int8) : 0.0;
                 ++n64;
             }
         }
@@ -290,9 +323,10 @@ int main(int argc, char **argv) {
         std::exp(lf / n), std::exp(lf64 / n64), std::exp(lq8 / n), std::exp(lq8_64 / n64));
     if (ceil.int8 > 0)
         std::printf(
-            "q8_0 / int8 ceiling at M>=64 (geomean): %.2f of %d cores at once, %.2f of one core's "
-            "x %d\n",
-            std::exp(lc8_64 / n64), g_threads,
-            std::exp(lc8_64 / n64) * ceil.int8 / (ceil.int8_one * g_threads), g_threads);
+            "q8_0 / int8 ceiling of %d cores at M>=64 (geomean): %.2f against the ceiling measured "
+            "right after each product; against the start's: %.2f (%d cores at once), %.2f (one "
+            "core's x %d)\n",
+            g_threads, std::exp(lc8_64 / n64), std::exp(lc8s_64 / n64), g_threads,
+            std::exp(lc8s_64 / n64) * ceil.int8 / (ceil.int8_one * g_threads), g_threads);
     return 0;
 }
