@@ -63,6 +63,10 @@ struct RowKernels {
     decltype(&attention_detail::weighted_sum_pair_avx512) weighted_sum_pair;
     decltype(&attention_detail::scores_quad_avx512) scores_quad = nullptr;
     decltype(&attention_detail::weighted_sum_quad_avx512) weighted_sum_quad = nullptr;
+    // Masked attention's lane kernels (nullptr: it goes a row at a time).
+    decltype(&attention_detail::lane_scores_avx512) lane_scores = nullptr;
+    decltype(&attention_detail::lane_softmax_avx512) lane_softmax = nullptr;
+    decltype(&attention_detail::lane_weighted_sum_avx512) lane_weighted_sum = nullptr;
 };
 // The widest kernels the table's width (core/gemm.h) allows for this head size.
 RowKernels row_kernels(int head_dim) {
@@ -75,10 +79,17 @@ RowKernels row_kernels(int head_dim) {
                                       : softmax_generic;
     if (width == 4 && head_dim % 4 == 0)  // the NEON path
         return {scores_neon, weighted_sum_neon, softmax, scores_pair_neon, weighted_sum_pair_neon};
-    if (width >= 16 && head_dim % 16 == 0)
-        return {scores_avx512,           weighted_sum_avx512,      softmax,
-                scores_pair_avx512,      weighted_sum_pair_avx512, scores_quad_avx512,
-                weighted_sum_quad_avx512};
+    if (width >= 16 && head_dim % 16 == 0) {
+        RowKernels rk = {scores_avx512,           weighted_sum_avx512,      softmax,
+                         scores_pair_avx512,      weighted_sum_pair_avx512, scores_quad_avx512,
+                         weighted_sum_quad_avx512};
+        if (lane_scores_compiled(head_dim)) {
+            rk.lane_scores = lane_scores_avx512;
+            rk.lane_softmax = lane_softmax_avx512;
+            rk.lane_weighted_sum = lane_weighted_sum_avx512;
+        }
+        return rk;
+    }
     if (width >= 8 && head_dim % 8 == 0)
         return {scores_avx2, weighted_sum_avx2, softmax, scores_pair_avx2, weighted_sum_pair_avx2};
     return {scores_generic, weighted_sum_generic, softmax, nullptr, nullptr};
@@ -91,20 +102,25 @@ size_t attention_scratch_floats(int n_keys) {
 }
 
 namespace {
-// The keys query slot qs visits, into keys (at most n_slots); returns how many. They are the same
-// for every head.
-int gather_keys(const BlockMask &mask, const uint8_t *key_present, int qs, int32_t *keys) {
+// Calls visit(k) for each key query slot qs sees, in slot order (the same for every head).
+template <class Visit>
+void each_key(const BlockMask &mask, const uint8_t *key_present, int qs, Visit &&visit) {
     const int n_slots = mask.layout().n_slots, B = mask.block(), qb = qs / B;
-    int n = 0;
     for (int c = mask.col_begin(qb); c < mask.col_end(qb); ++c) {
         const int k0 = mask.key_block(c) * B, k1 = k0 + B < n_slots ? k0 + B : n_slots;
         if (mask.kind(c) == BlockMask::kFull) {
-            for (int k = k0; k < k1; ++k) keys[n++] = k;
+            for (int k = k0; k < k1; ++k) visit(k);
         } else {
             for (int k = k0; k < k1; ++k)
-                if (key_present[k] && mask.allowed(qs, k)) keys[n++] = k;
+                if (key_present[k] && mask.allowed(qs, k)) visit(k);
         }
     }
+}
+
+// The keys query slot qs sees, into keys (at most n_slots); returns how many.
+int gather_keys(const BlockMask &mask, const uint8_t *key_present, int qs, int32_t *keys) {
+    int n = 0;
+    each_key(mask, key_present, qs, [&](int k) { keys[n++] = k; });
     return n;
 }
 
@@ -133,12 +149,24 @@ void prefetch_rows(const float *rows, size_t stride, int s0, int s1) {
                *end = reinterpret_cast<const char *>(rows + size_t(s1) * stride);
     for (; at < end; at += 64) __builtin_prefetch(at);
 }
+// Lane chunks per kv head at most for masked attention to fetch the head's key and value rows
+// ahead. With few (a denoising step: 20 rows, 3), each row is read once or twice per call, from
+// memory: the layers' weights push the cache out of L3. The lane kernels ask for the block or span
+// after the next, a line per FMA group, so the requests are spread over the work (the same lines
+// asked for at once at a span's start were mostly lost, and the step's attention took as long as
+// with the slower pair kernels). With many (the prefix: 533 rows, 67), the rows come from cache
+// and the requests only cost time (10 % of the prefix's attention).
+constexpr int kFewChunks = 4;
 }  // namespace
 
-size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads) {
+size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads, int head_dim) {
     const size_t group = size_t(n_heads / (n_kv_heads > 0 ? n_kv_heads : 1));
-    // Per row of a task: its key list (int32) and the scores of the kv head's query heads.
-    return size_t(kRowsPerTask) * size_t(n_slots) * (1 + group) + 16;
+    // A row at a time: per row of a task, its key list (int32) and the scores of the kv head's
+    // query heads. In lanes: the scores [n_slots][16], the queries and the outputs [head_dim][16],
+    // and each slot's lane bits (uint16).
+    const size_t rows = size_t(kRowsPerTask) * size_t(n_slots) * (1 + group) + 16;
+    const size_t lanes = 16 * size_t(n_slots) + 32 * size_t(head_dim) + size_t(n_slots) / 2 + 16;
+    return std::max(rows, lanes);
 }
 
 AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads) {
@@ -152,11 +180,86 @@ AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads) {
     return c;
 }
 
+AttentionChunks lane_chunks(int n_q, int group) {
+    const int most = std::max(1, 16 / std::max(1, group));
+    AttentionChunks c;  // spread evenly, as attention_chunks does
+    c.chunks = (n_q + most - 1) / most;
+    c.per = c.chunks > 0 ? (n_q + c.chunks - 1) / c.chunks : 0;
+    return c;
+}
+
+namespace {
+// masked_attention through the lane kernels. Task t: kv head t / chunks and the rows of chunk
+// t % chunks, whose query heads fill up to 16 lanes (lane i * group + j: row i, head j). The task
+// computes the scores of every 16-slot block in which one of its lanes has a key (the last block
+// ends at the last slot), and a lane keeps only its own keys' (lane bits per slot): its results
+// do not depend on the rows beside it, so the grouping and the threads change no value.
+void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *q_slots,
+                            const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
+                            int head_dim, const BlockMask &mask, const uint8_t *key_present,
+                            float *scratch, size_t scratch_per_thread, ThreadPool &pool,
+                            const RowKernels &rk) {
+    const int group = n_heads / n_kv_heads, n_slots = mask.layout().n_slots;
+    const size_t qd = size_t(n_heads) * head_dim, head_block = size_t(n_slots) * head_dim;
+    const float scale = 1.0f / std::sqrt(float(head_dim));
+    const AttentionChunks split = lane_chunks(n_q, group);
+    const int chunks = split.chunks, per = split.per, span = span_slots(head_dim);
+    const bool ahead = chunks <= kFewChunks;
+    pool.parallel_for(chunks * n_kv_heads, [&](int t, int thread) {
+        const int g = t / chunks, r0 = t % chunks * per, rows = std::min(per, n_q - r0);
+        float *scores = scratch + size_t(thread) * scratch_per_thread;  // [n_slots][16]
+        float *qt = scores + 16 * size_t(n_slots), *out_t = qt + 16 * size_t(head_dim);
+        uint16_t *lanes = reinterpret_cast<uint16_t *>(out_t + 16 * size_t(head_dim));
+        std::fill(lanes, lanes + n_slots, uint16_t(0));
+        std::fill(qt, qt + 16 * size_t(head_dim), 0.0f);
+        for (int i = 0; i < rows; ++i) {
+            const auto bits = uint16_t(((1u << group) - 1u) << (i * group));
+            each_key(mask, key_present, q_slots[r0 + i], [&](int k) { lanes[k] |= bits; });
+            for (int j = 0; j < group; ++j) {
+                const float *qr = q + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
+                for (int d = 0; d < head_dim; ++d) qt[16 * d + i * group + j] = qr[d];
+            }
+        }
+        const float *kg = k_cache + size_t(g) * head_block, *vg = v_cache + size_t(g) * head_block;
+        if (ahead) prefetch_rows(kg, size_t(head_dim), 0, std::min(n_slots, 32));
+        for (int b0 = 0; b0 < n_slots; b0 += 16) {
+            const int b1 = std::min(n_slots, b0 + 16);
+            if (std::all_of(lanes + b0, lanes + b1, [](uint16_t b) { return b == 0; })) continue;
+            const int s0 = std::min(b0, n_slots - 16);       // n_slots >= 16 (masked_attention)
+            const bool whole = ahead && b0 + 48 <= n_slots;  // the block two on, inside the cache
+            rk.lane_scores(scores + 16 * size_t(s0), qt, kg + size_t(s0) * head_dim, head_dim,
+                           scale, whole ? kg + size_t(b0 + 32) * head_dim : nullptr);
+        }
+        rk.lane_softmax(scores, lanes, n_slots);
+        std::fill(out_t, out_t + 16 * size_t(head_dim), 0.0f);
+        if (ahead) prefetch_rows(vg, size_t(head_dim), 0, std::min(n_slots, span));
+        for (int s0 = 0; s0 < n_slots; s0 += span) {  // a span of value rows stays in L1
+            const int n = std::min(span, n_slots - s0), a0 = std::min(n_slots, s0 + span);
+            const int a1 = ahead ? std::min(n_slots, s0 + 2 * span) : a0;
+            rk.lane_weighted_sum(out_t, scores + 16 * size_t(s0), vg + size_t(s0) * head_dim,
+                                 lanes + s0, n, head_dim, vg + size_t(a0) * head_dim, a1 - a0);
+        }
+        for (int i = 0; i < rows; ++i)
+            for (int j = 0; j < group; ++j) {
+                float *o = out + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
+                for (int d = 0; d < head_dim; ++d) o[d] = out_t[16 * d + i * group + j];
+            }
+    });
+}
+}  // namespace
+
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
                       float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
     const int group = n_heads / n_kv_heads;
+    {
+        const RowKernels rk = row_kernels(head_dim);
+        if (rk.lane_scores && group <= 16 && mask.layout().n_slots >= 16)
+            return masked_attention_lanes(out, q, n_q, q_slots, k_cache, v_cache, n_heads,
+                                          n_kv_heads, head_dim, mask, key_present, scratch,
+                                          scratch_per_thread, pool, rk);
+    }
     const size_t qd = size_t(n_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     const int n_slots = mask.layout().n_slots;

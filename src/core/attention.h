@@ -7,10 +7,14 @@
 // dense_attention: the ViT's full attention over a fused qkv [n, 3, Hq, D] (InternViT layout),
 //   out [n, Hq*D]; a task is two query rows through the pair kernels where the path has them.
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats (dense) or
-//   `masked_attention_scratch_floats(n_slots, Hq, Hkv)` (masked: a task is one kv head and up to
-//   16 query rows; it walks the slots in spans of 16 KiB of key rows, then of value rows, giving
-//   each of its queries its keys in the span before the next, so a span is read from L2 once;
-//   the weighted sums add span after span, which on every path gives one call's bits).
+//   `masked_attention_scratch_floats(n_slots, Hq, Hkv, D)` (masked). With AVX-512 and D 16, 32,
+//   64, 128 or 256, masked attention runs in lanes: a task is one kv head and the query heads of
+//   up to 16 / (Hq / Hkv) rows (lane_chunks), 16 queries as a zmm's lanes, over blocks of 16 key
+//   rows, then spans of value rows. Elsewhere a task is one kv head and up to 16 query rows; it
+//   walks the slots in spans of 16 KiB of key rows, then of value rows, giving each of its queries
+//   its keys in the span before the next, so a span is read from L2 once; the weighted sums add
+//   span after span, which on every path gives one call's bits. Either way a row's outputs do not
+//   depend on the rows beside it or on the threads.
 // Heads of one kv head go in pairs where the path has pair kernels (AVX2, AVX-512, NEON): the same
 // results.
 // Softmax: max-subtracted; exp and the sum vectorised where the path has a kernel (AVX2, AVX-512,
@@ -29,7 +33,7 @@ class BlockMask;
 
 // Per-thread scratch of dense_attention over n_keys keys, and of masked_attention.
 size_t attention_scratch_floats(int n_keys);
-size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads);
+size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads, int head_dim);
 
 // How masked_attention splits n_q query rows into chunks (a task is one kv head x one chunk): at
 // most 16 rows each, fewer when threads would lack two tasks each, and spread evenly (every chunk
@@ -39,6 +43,9 @@ struct AttentionChunks {
     int chunks = 0, per = 0;
 };
 AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads);
+// The split where masked_attention runs in lanes (AVX-512): as many rows as fill 16 lanes with
+// their group query heads (of one kv head), spread evenly.
+AttentionChunks lane_chunks(int n_q, int group);
 
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
@@ -109,6 +116,20 @@ void scores_quad_avx512(float *const *s, const float *const *q, const float *k, 
                         const int32_t *keys, int n, int head_dim, float scale);
 void weighted_sum_quad_avx512(float *const *out, const float *const *p, const float *v, size_t vs,
                               const int32_t *keys, int n, int head_dim);
+// The lane kernels (AVX-512; call only if use_avx512()): up to 16 queries of one kv head as the
+// lanes of a zmm, keys broadcast. qt [head_dim][16]: lane l's query dim d at qt[16 d + l]; rows
+// of head_dim floats, consecutive. lane_scores: s[16 t + l] = scale * <q_l, row t of k> for the
+// 16 rows from k. lane_softmax: over n slots of s [n][16], only lanes whose bit is set in
+// lanes[j] (others become 0; a lane with no slot stays 0). lane_weighted_sum: out_t [head_dim][16]
+// += sum over the n slots of p[j][l] * row j of v, slots with lanes[j] == 0 skipped. Each lane's
+// result is one chain in dim order (scores) or slot order (sums): it depends on no other lane and
+// on no slot outside its own set. Which head_dims have their own compiled loops:
+bool lane_scores_compiled(int head_dim);
+void lane_scores_avx512(float *s, const float *qt, const float *k, int head_dim, float scale,
+                        const float *ahead);
+void lane_softmax_avx512(float *s, const uint16_t *lanes, int n);
+void lane_weighted_sum_avx512(float *out_t, const float *p, const float *v, const uint16_t *lanes,
+                              int n, int head_dim, const float *ahead, int ahead_slots);
 }  // namespace attention_detail
 
 }  // namespace bh07

@@ -237,5 +237,105 @@ void weighted_sum_quad_avx512(float *const *out, const float *const *p, const fl
     weighted_rows<4, 4>(out, p, v, vs, keys, n, 0, head_dim);
 }
 
+// The lane kernels: up to 16 queries of one kv head (its query heads of several rows) as the 16
+// lanes of a zmm, over 16 consecutive slots at a time, each key element broadcast to every lane.
+// The pair and quad kernels above feed each 64-byte K or V load to two or four FMAs and sum 16
+// lanes per score; here each 4-byte broadcast feeds an FMA of 16 queries and a score needs no
+// lane sum (a microbenchmark of scores from L1, one Zen 5 core: 41 G multiply-adds a second for
+// the pair kernel, 77 here). A lane's every result is its own chain, in dim order for a score and
+// in slot order for a softmax sum and a weighted sum, so it depends on neither the other lanes nor
+// the slots computed beside its keys (a slot not among them adds exact zeros).
+
+namespace {
+template <int D>
+void lane_scores_block(float *s, const float *qt, const float *k, float scale, const char *ahead) {
+    __m512 a[16];
+#pragma GCC unroll 16
+    for (int t = 0; t < 16; ++t) a[t] = _mm512_setzero_ps();
+    for (int d = 0; d < D; ++d) {
+        if (ahead) _mm_prefetch(ahead + 64 * d, _MM_HINT_T0);
+        const __m512 q = _mm512_loadu_ps(qt + 16 * d);
+#pragma GCC unroll 16
+        for (int t = 0; t < 16; ++t) a[t] = _mm512_fmadd_ps(_mm512_set1_ps(k[t * D + d]), q, a[t]);
+    }
+    const __m512 sc = _mm512_set1_ps(scale);
+#pragma GCC unroll 16
+    for (int t = 0; t < 16; ++t) _mm512_storeu_ps(s + 16 * t, _mm512_mul_ps(a[t], sc));
+}
+}  // namespace
+
+bool lane_scores_compiled(int head_dim) {
+    return head_dim == 16 || head_dim == 32 || head_dim == 64 || head_dim == 128 || head_dim == 256;
+}
+
+void lane_scores_avx512(float *s, const float *qt, const float *k, int head_dim, float scale,
+                        const float *ahead) {
+    const char *pf = reinterpret_cast<const char *>(ahead);
+    switch (head_dim) {  // the key rows' stride as a constant: one pointer for all 16 rows
+        case 16:
+            return lane_scores_block<16>(s, qt, k, scale, pf);
+        case 32:
+            return lane_scores_block<32>(s, qt, k, scale, pf);
+        case 64:
+            return lane_scores_block<64>(s, qt, k, scale, pf);
+        case 128:
+            return lane_scores_block<128>(s, qt, k, scale, pf);
+        case 256:
+            return lane_scores_block<256>(s, qt, k, scale, pf);
+        default:
+            break;
+    }
+    // Any other head_dim (the dispatch does not send one: lane_scores_compiled), the same chains.
+    for (int t = 0; t < 16; ++t) {
+        __m512 a = _mm512_setzero_ps();
+        for (int d = 0; d < head_dim; ++d)
+            a = _mm512_fmadd_ps(_mm512_set1_ps(k[size_t(t) * head_dim + d]),
+                                _mm512_loadu_ps(qt + 16 * d), a);
+        _mm512_storeu_ps(s + 16 * t, _mm512_mul_ps(a, _mm512_set1_ps(scale)));
+    }
+}
+
+void lane_softmax_avx512(float *s, const uint16_t *lanes, int n) {
+    __m512 mx = _mm512_set1_ps(-INFINITY);
+    for (int j = 0; j < n; ++j)
+        if (lanes[j]) mx = _mm512_mask_max_ps(mx, lanes[j], mx, _mm512_loadu_ps(s + 16 * j));
+    __m512 sum = _mm512_setzero_ps();
+    for (int j = 0; j < n; ++j) {
+        if (!lanes[j]) continue;
+        const __m512 e = _mm512_maskz_mov_ps(
+            lanes[j], exp_nonpositive_avx512(_mm512_sub_ps(_mm512_loadu_ps(s + 16 * j), mx)));
+        _mm512_storeu_ps(s + 16 * j, e);
+        sum = _mm512_add_ps(sum, e);
+    }
+    // 1 / sum, 0 for a lane without keys, NaN for a NaN sum (a NaN score makes its row NaN).
+    const __m512 inv = _mm512_maskz_div_ps(
+        _mm512_cmp_ps_mask(sum, _mm512_setzero_ps(), _CMP_NEQ_UQ), _mm512_set1_ps(1.0f), sum);
+    for (int j = 0; j < n; ++j)
+        if (lanes[j]) _mm512_storeu_ps(s + 16 * j, _mm512_mul_ps(_mm512_loadu_ps(s + 16 * j), inv));
+}
+
+void lane_weighted_sum_avx512(float *out_t, const float *p, const float *v, const uint16_t *lanes,
+                              int n, int head_dim, const float *ahead, int ahead_slots) {
+    // The n rows' lines, one per (dim pass, slot); ahead's, ahead_slots rows, spread over them.
+    const char *pf = reinterpret_cast<const char *>(ahead);
+    const int pf_lines = ahead ? ahead_slots * head_dim / 16 : 0;
+    int line = 0;
+    for (int d0 = 0; d0 < head_dim; d0 += 16) {
+        __m512 a[16];
+#pragma GCC unroll 16
+        for (int t = 0; t < 16; ++t) a[t] = _mm512_loadu_ps(out_t + 16 * (d0 + t));
+        for (int j = 0; j < n; ++j) {
+            if (line < pf_lines) _mm_prefetch(pf + 64 * size_t(line++), _MM_HINT_T0);
+            if (!lanes[j]) continue;
+            const __m512 pj = _mm512_loadu_ps(p + 16 * j);
+            const float *vr = v + size_t(j) * head_dim + d0;
+#pragma GCC unroll 16
+            for (int t = 0; t < 16; ++t) a[t] = _mm512_fmadd_ps(_mm512_set1_ps(vr[t]), pj, a[t]);
+        }
+#pragma GCC unroll 16
+        for (int t = 0; t < 16; ++t) _mm512_storeu_ps(out_t + 16 * (d0 + t), a[t]);
+    }
+}
+
 }  // namespace bh07::attention_detail
 #endif  // BH07_HAVE_AVX512_TU (kernels_absent.cpp stands in without it)

@@ -91,6 +91,20 @@ void attention_detail::weighted_sum_quad_avx512(float *const *, const float *con
                                                 size_t, const int32_t *, int, int) {
     std::abort();
 }
+bool attention_detail::lane_scores_compiled(int) {
+    return false;
+}
+void attention_detail::lane_scores_avx512(float *, const float *, const float *, int, float,
+                                          const float *) {
+    std::abort();
+}
+void attention_detail::lane_softmax_avx512(float *, const uint16_t *, int) {
+    std::abort();
+}
+void attention_detail::lane_weighted_sum_avx512(float *, const float *, const float *,
+                                                const uint16_t *, int, int, const float *, int) {
+    std::abort();
+}
 void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {
     std::abort();
 }

@@ -80,8 +80,8 @@ void MotScratch::plan(Arena &arena, const HParams &hp, int max_und_rows, int max
                 first + kMotUndOut, first + kMotUndMlp);
     plan_expert(arena, act, max_act_rows, int(p.act_dim), int(p.act_mlp), qd, kvd, first,
                 first + kMotActOut, first + kMotActMlp);
-    attn_scratch_per_thread =
-        masked_attention_scratch_floats(n_slots, int(p.n_heads), int(p.n_kv_heads));
+    attn_scratch_per_thread = masked_attention_scratch_floats(n_slots, int(p.n_heads),
+                                                              int(p.n_kv_heads), int(p.head_dim));
     attn_scratch = arena.take_scratch<float>(attn_scratch_per_thread * size_t(n_threads),
                                              first + kMotAttend, first + kMotAttend);
 }

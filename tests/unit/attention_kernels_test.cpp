@@ -326,3 +326,90 @@ TEST(Attention, SoftmaxKernelsMatchADoubleReference) {
     }
     EXPECT_GE(checked, 41);
 }
+
+// The lane kernels (16 queries of a kv head as a zmm's lanes) against double sums: scores of 16
+// key rows for every compiled head size and one other (48: the generic loop); a softmax over 70
+// slots where each lane has its own slots (one lane none, one all), scores spread over +-40; the
+// weighted sum over those slots, added to what out held, slots no lane has skipped. The fetch-ahead
+// pointers change no bit, and a NaN score makes its lane NaN and no other.
+TEST(Attention, Avx512LaneKernelsMatchADoubleReference) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    using namespace attention_detail;
+    for (int D : {16, 32, 48, 64, 128, 256}) {
+        EXPECT_EQ(lane_scores_compiled(D), D != 48);
+        auto qt = randn(size_t(16 * D), 110 + D), k = randn(size_t(40) * D, 111);
+        std::vector<float> s(256), again(256);
+        lane_scores_avx512(s.data(), qt.data(), k.data() + D, D, 0.25f, nullptr);
+        lane_scores_avx512(again.data(), qt.data(), k.data() + D, D, 0.25f, k.data() + 17 * D);
+        ASSERT_EQ(std::memcmp(s.data(), again.data(), s.size() * 4), 0) << "D " << D;
+        for (int t = 0; t < 16; ++t)
+            for (int l = 0; l < 16; ++l) {
+                double ref = 0, mag = 0;
+                for (int d = 0; d < D; ++d) {
+                    const double x = double(qt[size_t(16 * d + l)]) * k[size_t((1 + t) * D + d)];
+                    ref += x;
+                    mag += std::fabs(x);
+                }
+                ASSERT_NEAR(s[size_t(16 * t + l)], 0.25 * ref, 1e-6 * (1 + mag))
+                    << "D " << D << " key " << t << " lane " << l;
+            }
+    }
+    const int n = 70, D = 32;
+    std::vector<uint16_t> lanes(n);
+    for (int j = 0; j < n; ++j)  // lane l has slot j when (j * 7 + l) % 5 < 3, lane 3 none, 9 all
+        for (int l = 0; l < 16; ++l)
+            if (l == 9 || (l != 3 && (j * 7 + l) % 5 < 3)) lanes[size_t(j)] |= uint16_t(1u << l);
+    lanes[20] = 0;  // a slot no lane has
+    auto s = randn(size_t(16 * n), 120);
+    for (auto &x : s) x *= 13.0f;
+    const std::vector<float> s0 = s;
+    lane_softmax_avx512(s.data(), lanes.data(), n);
+    std::vector<std::vector<double>> want(16, std::vector<double>(n, 0.0));
+    for (int l = 0; l < 16; ++l) {
+        double mx = -INFINITY, sum = 0;
+        for (int j = 0; j < n; ++j)
+            if (lanes[size_t(j)] >> l & 1) mx = std::max(mx, double(s0[size_t(16 * j + l)]));
+        for (int j = 0; j < n; ++j)
+            if (lanes[size_t(j)] >> l & 1)
+                sum += want[size_t(l)][size_t(j)] = std::exp(double(s0[size_t(16 * j + l)]) - mx);
+        for (int j = 0; j < n; ++j) {
+            if (sum > 0) want[size_t(l)][size_t(j)] /= sum;
+            if (!(lanes[size_t(j)] >> l & 1) && lanes[size_t(j)]) {
+                ASSERT_EQ(s[size_t(16 * j + l)], 0.0f) << "lane " << l << " slot " << j;
+                continue;
+            }
+            if (!lanes[size_t(j)]) continue;  // never read
+            const double w = want[size_t(l)][size_t(j)];
+            ASSERT_NEAR(s[size_t(16 * j + l)], w, w * 1e-5 + 1e-37)
+                << "lane " << l << " slot " << j;
+        }
+    }
+    auto v = randn(size_t(n + 40) * D, 121);
+    const auto start = randn(size_t(16 * D), 122);
+    std::vector<float> o = start, o2 = start;
+    lane_weighted_sum_avx512(o.data(), s.data(), v.data(), lanes.data(), n, D, nullptr, 0);
+    lane_weighted_sum_avx512(o2.data(), s.data(), v.data(), lanes.data(), 30, D, v.data() + 30 * D,
+                             40);  // in two pieces, fetching the second ahead: the same bits
+    lane_weighted_sum_avx512(o2.data(), s.data() + 16 * 30, v.data() + 30 * D, lanes.data() + 30,
+                             n - 30, D, v.data() + n * D, 40);
+    ASSERT_EQ(std::memcmp(o.data(), o2.data(), o.size() * 4), 0);
+    for (int l = 0; l < 16; ++l)
+        for (int d = 0; d < D; ++d) {
+            double ref = start[size_t(16 * d + l)], mag = std::fabs(ref);
+            for (int j = 0; j < n; ++j) {
+                if (!lanes[size_t(j)]) continue;
+                const double x = double(s[size_t(16 * j + l)]) * v[size_t(j * D + d)];
+                ref += x;
+                mag += std::fabs(x);
+            }
+            ASSERT_NEAR(o[size_t(16 * d + l)], ref, 1e-6 * (1 + mag)) << "lane " << l << " d " << d;
+        }
+    s = s0;
+    s[16 * 5 + 9] = NAN;  // lane 9 has slot 5
+    lane_softmax_avx512(s.data(), lanes.data(), n);
+    for (int j = 0; j < n; ++j) {
+        if (!lanes[size_t(j)]) continue;
+        ASSERT_TRUE(std::isnan(s[size_t(16 * j + 9)])) << j;
+        ASSERT_FALSE(std::isnan(s[size_t(16 * j + 8)])) << j;
+    }
+}

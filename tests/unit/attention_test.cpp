@@ -61,7 +61,7 @@ TEST(BlockMask, BlocksMatchTheElementRule) {
 }
 
 namespace {
-void masked_matches_dense_reference(int Hq, int Hkv, int D);
+void masked_matches_dense_reference(int Hq, int Hkv, int D, const std::vector<int32_t> &slots);
 }
 
 // D 8 takes the portable row kernels, 32 the widest the CPU has (on AVX-512 with heads in pairs:
@@ -99,14 +99,21 @@ TEST(Attention, ChunksShareTheRowsEvenlyAmongThreads) {
     EXPECT_EQ(attention_chunks(20, 8, 2).per, 10);
 }
 
+// 37 query rows (many lane chunks: the rows come from cache) and 8 (few: the rows are fetched
+// ahead), on every path (D 8 and 132 go a row at a time on any CPU; 16-lane groups of 2 and 3).
 TEST(Attention, MaskedMatchesDenseReference) {
+    std::vector<int32_t> slots = {0, 5, 10, 31, 59, 60, 65, 69};
+    const std::vector<int32_t> few = slots;
+    for (int s = 11; slots.size() < 37; s += 2) slots.push_back(s);
     for (auto [Hq, Hkv, D] : std::vector<std::tuple<int, int, int>>{
-             {4, 2, 8}, {4, 2, 32}, {6, 2, 32}, {4, 2, 128}, {2, 1, 132}, {3, 1, 256}})
-        masked_matches_dense_reference(Hq, Hkv, D);
+             {4, 2, 8}, {4, 2, 32}, {6, 2, 32}, {4, 2, 128}, {2, 1, 132}, {3, 1, 256}}) {
+        masked_matches_dense_reference(Hq, Hkv, D, slots);
+        masked_matches_dense_reference(Hq, Hkv, D, few);
+    }
 }
 
 namespace {
-void masked_matches_dense_reference(int Hq, int Hkv, int D) {
+void masked_matches_dense_reference(int Hq, int Hkv, int D, const std::vector<int32_t> &slots) {
     const int S = 70;
     MaskLayout l;
     l.n_slots = S;
@@ -120,12 +127,9 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
     std::vector<uint8_t> present(S, 1);
     for (int i = 6; i < 10; ++i) present[i] = 0;
     auto kc = randn(size_t(S) * Hkv * D, 12), vc = randn(size_t(S) * Hkv * D, 13);
-    // 37 query rows: three tasks' worth of rows per kv head (16, 16, 5), out of slot order.
-    std::vector<int32_t> slots = {0, 5, 10, 31, 59, 60, 65, 69};
-    for (int s = 11; slots.size() < 37; s += 2) slots.push_back(s);
     auto q = randn(slots.size() * Hq * D, 14);
     std::vector<float> out(q.size()), again(q.size());
-    size_t per = masked_attention_scratch_floats(S, Hq, Hkv);
+    size_t per = masked_attention_scratch_floats(S, Hq, Hkv, D);
     for (int threads : {2, 1, 3, 8}) {  // the same bits for any thread count (and rows per task)
         ThreadPool pool(threads);
         std::vector<float> scratch(per * size_t(threads));
@@ -135,6 +139,17 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D) {
                          scratch.data(), per, pool);
         if (threads != 2) {
             ASSERT_EQ(std::memcmp(out.data(), again.data(), out.size() * 4), 0) << threads;
+        }
+    }
+    {  // each row alone: its bits whatever rows share its task
+        ThreadPool pool(2);
+        std::vector<float> scratch(per * 2), alone(size_t(Hq) * D);
+        const size_t row = size_t(Hq) * D;
+        for (size_t r = 0; r < slots.size(); ++r) {
+            masked_attention(alone.data(), q.data() + r * row, 1, &slots[r], kc.data(), vc.data(),
+                             Hq, Hkv, D, m, present.data(), scratch.data(), per, pool);
+            ASSERT_EQ(std::memcmp(alone.data(), out.data() + r * row, row * 4), 0)
+                << "row " << r << " of " << slots.size() << ", D " << D;
         }
     }
     for (size_t r = 0; r < slots.size(); ++r)
