@@ -253,19 +253,16 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
                       float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
     const int group = n_heads / n_kv_heads;
-    {
-        const RowKernels rk = row_kernels(head_dim);
-        if (rk.lane_scores && group <= 16 && mask.layout().n_slots >= 16)
-            return masked_attention_lanes(out, q, n_q, q_slots, k_cache, v_cache, n_heads,
-                                          n_kv_heads, head_dim, mask, key_present, scratch,
-                                          scratch_per_thread, pool, rk);
-    }
+    const RowKernels rk = row_kernels(head_dim);
+    if (rk.lane_scores && group <= 16 && mask.layout().n_slots >= 16)
+        return masked_attention_lanes(out, q, n_q, q_slots, k_cache, v_cache, n_heads, n_kv_heads,
+                                      head_dim, mask, key_present, scratch, scratch_per_thread,
+                                      pool, rk);
     const size_t qd = size_t(n_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     const int n_slots = mask.layout().n_slots;
     const size_t ks = size_t(head_dim);  // a head's keys are consecutive rows of the cache
     const size_t head_block = size_t(n_slots) * head_dim;
-    const RowKernels rk = row_kernels(head_dim);
     const AttentionChunks split = attention_chunks(n_q, n_kv_heads, pool.size());
     const int chunks = split.chunks, per = split.per, span = span_slots(head_dim);
     // Task t: kv head t / chunks, rows [r0, r0 + rows) of chunk t % chunks. Every (row, head)

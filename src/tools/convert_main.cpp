@@ -17,7 +17,11 @@
 // others of a q4_k model, as llama.cpp does with rows it cannot split, take q4_0): embeddings
 // (tokens, positions, CLS), the latent queries, the patch convolution and the small heads
 // (proprio_encoder_robot, action_encoder, action_decoder) stay f32, as does every tensor whose
-// (official) name contains a --keep-f32 PATTERN (repeatable).
+// (official) name contains a --keep-f32 PATTERN (repeatable). --quantize-heads quantises the action
+// heads too: they are small in parameters but not in bytes a denoising step reads (on `wide` with
+// 4 layers, 17.6 MB of f32 against the action expert's 65 MB of q8_0), at a small cost in accuracy
+// (there, seed 1: q8_0 action cosine 0.999970 -> 0.999958). The proprio head runs once per forward
+// and stays f32.
 //
 // Image preprocessing (--image-resize): an official checkpoint gets the official policy's
 // shorter_bicubic_crop; a random preset gets crop_bilinear. Either may be asked for explicitly.
@@ -74,12 +78,14 @@ struct Collect : TensorVisitor {
 void usage() {
     std::fprintf(
         stderr,
-        "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]... [--quiet]\n"
+        "usage: bh07-convert CHECKPOINT_DIR OUT.gguf [--type T] [--keep-f32 PATTERN]...\n"
+        "                    [--quantize-heads] [--quiet]\n"
         "       bh07-convert --random micro|tiny|toy|wide|full[_vjepa] OUT.gguf [--seed N] [--type "
         "T]\n"
         "                    [--layers N] [--llm-layers N] [--latents K] [--keep-f32 PATTERN]...\n"
-        "                    [--quiet]\n"
+        "                    [--quantize-heads] [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0, q4_k\n"
+        "  --quantize-heads: the action encoder and decoder take T too (default: f32)\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
         "                 the second for random presets)\n"
         "  --views N, --frames H: cameras and frames per view (the official config.json has\n"
@@ -237,6 +243,13 @@ int main(int argc, char **argv) {
             cameras = next();
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
+        else if (a == "--quantize-heads")
+            keep_f32.erase(std::remove_if(keep_f32.begin(), keep_f32.end(),
+                                          [](const std::string &k) {
+                                              return k == "action_encoder." ||
+                                                     k == "action_decoder.";
+                                          }),
+                           keep_f32.end());
         else if (a == "--embodiment")
             embodiment_files.push_back(next());
         else if (a == "-h" || a == "--help") {

@@ -11,6 +11,7 @@
 #include <set>
 #include <string>
 
+#include "format/gguf.h"
 #include "model/model.h"
 #include "session/session.h"
 #include "test_util.h"
@@ -94,4 +95,28 @@ TEST(TensorNames, QuantisedFilesMustStateTheirQuantizationVersion) {
     Status st = Model::load_borrowed(b.data(), b.size(), &m);
     EXPECT_EQ(st.code, BH07_ERR_FORMAT) << st.message;
     EXPECT_NE(std::strstr(st.message, "quantization_version"), nullptr) << st.message;
+}
+
+// bh07-convert --quantize-heads: the action encoder's and decoder's matrices take the model's type
+// (q8_0 here), where by default they stay f32; the proprio head stays f32 either way.
+TEST(TensorNames, QuantizeHeadsQuantisesTheActionHeads) {
+    std::unique_ptr<gguf::File> plain, heads;
+    ASSERT_TRUE(gguf::File::open(model_path("tiny_q8_0.gguf").c_str(), true, &plain).ok());
+    ASSERT_TRUE(gguf::File::open(model_path("tiny_q8_0_heads.gguf").c_str(), true, &heads).ok());
+    int quantised = 0;
+    for (const gguf::TensorInfo &t : heads->tensors()) {
+        const gguf::TensorInfo *p = plain->tensor(t.name);
+        ASSERT_NE(p, nullptr) << t.name;
+        const bool action = t.name.rfind("act_enc.", 0) == 0 || t.name.rfind("act_dec.", 0) == 0;
+        if (action && t.type == gguf::GGML_Q8_0) {
+            EXPECT_EQ(p->type, uint32_t(gguf::GGML_F32)) << t.name;
+            ++quantised;
+        } else {
+            EXPECT_EQ(t.type, p->type) << t.name;  // everything else as in the plain file
+        }
+        if (t.name.rfind("state_enc.", 0) == 0) {
+            EXPECT_EQ(t.type, uint32_t(gguf::GGML_F32)) << t.name;
+        }
+    }
+    EXPECT_GE(quantised, 2);
 }
