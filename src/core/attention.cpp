@@ -180,6 +180,9 @@ AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads) {
     return c;
 }
 
+namespace {
+// The split where masked_attention runs in lanes: as many rows as fill 16 lanes with their group
+// query heads (of one kv head), spread evenly.
 AttentionChunks lane_chunks(int n_q, int group) {
     const int most = std::max(1, 16 / std::max(1, group));
     AttentionChunks c;  // spread evenly, as attention_chunks does
@@ -188,7 +191,6 @@ AttentionChunks lane_chunks(int n_q, int group) {
     return c;
 }
 
-namespace {
 // masked_attention through the lane kernels. Task t: kv head t / chunks and the rows of chunk
 // t % chunks, whose query heads fill up to 16 lanes (lane i * group + j: row i, head j). The task
 // computes the scores of every 16-slot block in which one of its lanes has a key (the last block

@@ -43,9 +43,6 @@ struct AttentionChunks {
     int chunks = 0, per = 0;
 };
 AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads);
-// The split where masked_attention runs in lanes (AVX-512): as many rows as fill 16 lanes with
-// their group query heads (of one kv head), spread evenly.
-AttentionChunks lane_chunks(int n_q, int group);
 
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,

@@ -178,8 +178,9 @@ int main(int argc, char **argv) {
     AssembleOptions parts;
     long chunk = -1;
     std::vector<std::string> pos, embodiment_files;
-    std::vector<std::string> keep_f32 = {"proprio_encoder_robot.", "action_encoder.",
-                                         "action_decoder."};
+    // The action heads stay f32 unless --quantize-heads (added after the options, below).
+    std::vector<std::string> keep_f32 = {"proprio_encoder_robot."};
+    bool quantize_heads = false;
     for (int i = assembling ? 2 : 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> const char * {
@@ -244,12 +245,7 @@ int main(int argc, char **argv) {
         else if (a == "--keep-f32")
             keep_f32.push_back(next());
         else if (a == "--quantize-heads")
-            keep_f32.erase(std::remove_if(keep_f32.begin(), keep_f32.end(),
-                                          [](const std::string &k) {
-                                              return k == "action_encoder." ||
-                                                     k == "action_decoder.";
-                                          }),
-                           keep_f32.end());
+            quantize_heads = true;
         else if (a == "--embodiment")
             embodiment_files.push_back(next());
         else if (a == "-h" || a == "--help") {
@@ -261,6 +257,7 @@ int main(int argc, char **argv) {
         } else
             pos.push_back(a);
     }
+    if (!quantize_heads) keep_f32.insert(keep_f32.end(), {"action_encoder.", "action_decoder."});
     if (assembling ? pos.size() != 1 || !preset.empty()
                    : (preset.empty() && pos.size() != 2) || (!preset.empty() && pos.size() != 1)) {
         usage();

@@ -190,7 +190,30 @@ double probe(double (*loop)(int64_t), double ops_per_round, int threads) {
     return best;
 }
 
-// The machine's ceilings: the best f32 FMA, int8 dot and bf16 dot rates it sustains.
+// Each vector instruction's rate on `threads` cores at once (0: not on this CPU, or a family not
+// asked for), and the best of each family: the machine's f32 FMA, int8 dot and bf16 dot ceilings.
+struct Rates {
+    double fma256 = 0, fma512 = 0, maddubs = 0, vnni256 = 0, vnni512 = 0, dot16 = 0;
+    double f32() const { return std::max(fma256, fma512); }
+    double int8() const { return std::max(maddubs, std::max(vnni256, vnni512)); }
+};
+Rates probe_rates(int threads, bool f32, bool int8, bool bf16) {
+    Rates r;
+    if (!cpu_has_avx2_fma()) return r;
+    const bool avx512 = cpu_has_avx512_vnni();
+    if (f32) {
+        r.fma256 = probe(bh07_bench::fma256_loop, 12 * 16, threads);
+        if (avx512) r.fma512 = probe(bh07_bench::fma512_loop, 12 * 32, threads);
+    }
+    if (int8) {
+        r.maddubs = probe(bh07_bench::maddubs_loop, 12 * 64, threads);
+        if (cpu_has_avx_vnni()) r.vnni256 = probe(bh07_bench::vnni256_loop, 12 * 64, threads);
+        if (avx512) r.vnni512 = probe(bh07_bench::vnni512_loop, 12 * 128, threads);
+    }
+    if (bf16 && cpu_has_avx512_bf16()) r.dot16 = probe(bh07_bench::bf16_512_loop, 12 * 64, threads);
+    return r;
+}
+
 struct Ceilings {
     double f32 = 0, int8 = 0, bf16 = 0;
     double int8_one = 0;  // int8 on one core
@@ -200,23 +223,16 @@ struct Ceilings {
 Ceilings probe_ceilings(int threads) {
     Ceilings c;
     if (!cpu_has_avx2_fma()) return c;
-    const bool vnni = cpu_has_avx_vnni(), avx512 = cpu_has_avx512_vnni(),
-               bf16 = cpu_has_avx512_bf16();
     for (int n : {1, threads}) {
-        const double fma256 = probe(bh07_bench::fma256_loop, 12 * 16, n);
-        const double maddubs = probe(bh07_bench::maddubs_loop, 12 * 64, n);
-        const double vnni256 = vnni ? probe(bh07_bench::vnni256_loop, 12 * 64, n) : 0;
-        const double fma512 = avx512 ? probe(bh07_bench::fma512_loop, 12 * 32, n) : 0;
-        const double vnni512 = avx512 ? probe(bh07_bench::vnni512_loop, 12 * 128, n) : 0;
-        const double dot16 = bf16 ? probe(bh07_bench::bf16_512_loop, 12 * 64, n) : 0;
+        const Rates r = probe_rates(n, true, true, true);
         std::printf(
             "ceiling probe, %d core%s at once, best of 5 (G op/s): FMA ymm %.1f, FMA zmm %.1f; "
             "int8 maddubs %.1f, vpdpbusd ymm %.1f, vpdpbusd zmm %.1f; bf16 vdpbf16ps zmm %.1f (0: "
             "not on this CPU)\n",
-            n, n > 1 ? "s" : "", fma256, fma512, maddubs, vnni256, vnni512, dot16);
-        c.f32 = std::max(fma256, fma512);
-        c.int8 = std::max(maddubs, std::max(vnni256, vnni512));
-        c.bf16 = dot16;
+            n, n > 1 ? "s" : "", r.fma256, r.fma512, r.maddubs, r.vnni256, r.vnni512, r.dot16);
+        c.f32 = r.f32();
+        c.int8 = r.int8();
+        c.bf16 = r.dot16;
         if (n == 1) c.int8_one = c.int8;
         if (threads == 1) break;
     }
@@ -224,20 +240,10 @@ Ceilings probe_ceilings(int threads) {
 }
 
 double f32_ceiling(int threads) {
-    if (!cpu_has_avx2_fma()) return 0;
-    const double fma256 = probe(bh07_bench::fma256_loop, 12 * 16, threads);
-    return cpu_has_avx512_vnni()
-               ? std::max(fma256, probe(bh07_bench::fma512_loop, 12 * 32, threads))
-               : fma256;
+    return probe_rates(threads, true, false, false).f32();
 }
 double int8_ceiling(int threads) {
-    if (!cpu_has_avx2_fma()) return 0;
-    double best = probe(bh07_bench::maddubs_loop, 12 * 64, threads);
-    if (cpu_has_avx_vnni())
-        best = std::max(best, probe(bh07_bench::vnni256_loop, 12 * 64, threads));
-    if (cpu_has_avx512_vnni())
-        best = std::max(best, probe(bh07_bench::vnni512_loop, 12 * 128, threads));
-    return best;
+    return probe_rates(threads, false, true, false).int8();
 }
 
 }  // namespace
