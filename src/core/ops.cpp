@@ -57,15 +57,27 @@ void layer_norm(float *y, const float *x, const float *w, const float *b, int ro
     });
 }
 
+void rms_norm_row(float *y, const float *x, const float *w, int dim, float eps) {
+    const double ss = sum8(x, dim, [](float v) { return double(v) * v; });
+    const float inv = float(1.0 / std::sqrt(ss / dim + double(eps)));
+    for (int i = 0; i < dim; ++i) y[i] = x[i] * inv * w[i];
+}
+
 void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float eps,
               ThreadPool &pool) {
     pool.parallel_for(row_tasks(rows), [&](int t, int) {
+        for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r)
+            rms_norm_row(y + size_t(r) * dim, x + size_t(r) * dim, w, dim, eps);
+    });
+}
+
+void add_rms_norm(float *x, float *y, const float *w, int rows, int dim, float eps,
+                  ThreadPool &pool) {
+    pool.parallel_for(row_tasks(rows), [&](int t, int) {
         for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r) {
-            const float *xr = x + size_t(r) * dim;
-            float *yr = y + size_t(r) * dim;
-            const double ss = sum8(xr, dim, [](float v) { return double(v) * v; });
-            float inv = float(1.0 / std::sqrt(ss / dim + double(eps)));
-            for (int i = 0; i < dim; ++i) yr[i] = xr[i] * inv * w[i];
+            float *xr = x + size_t(r) * dim, *yr = y + size_t(r) * dim;
+            for (int i = 0; i < dim; ++i) xr[i] += yr[i];
+            rms_norm_row(yr, xr, w, dim, eps);
         }
     });
 }

@@ -15,6 +15,12 @@ void layer_norm(float *y, const float *x, const float *w, const float *b, int ro
 // y = x / sqrt(mean(x^2) + eps) * w               (Qwen3 RMSNorm; also used per head for QK-norm)
 void rms_norm(float *y, const float *x, const float *w, int rows, int dim, float eps,
               ThreadPool &pool);
+// The same on one row, for passes that fuse it with other per-row work (the same bits).
+void rms_norm_row(float *y, const float *x, const float *w, int dim, float eps);
+// x += y, then y = rms_norm(x) * w: a residual add and the next norm in one pass over the rows
+// (the bits of add_inplace followed by rms_norm).
+void add_rms_norm(float *x, float *y, const float *w, int rows, int dim, float eps,
+                  ThreadPool &pool);
 
 // Element-wise activations, split over the pool in fixed chunks (a value never depends on the
 // chunking, so results are the same for any thread count).

@@ -42,30 +42,31 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
     const MatmulOut qkv[] = {
         {e.q, &l.q.w, nullptr}, {e.k, &l.k.w, nullptr}, {e.v, &l.v.w, nullptr}};
     matmul_shared_x(qkv, 3, e.h, rows, ex);  // h quantised once, one region for the three
-    rms_norm(e.q, e.q, l.q_norm, rows * Hq, Dh, p.rms_eps, ex.pool);
-    rms_norm(e.k, e.k, l.k_norm, rows * Hkv, Dh, p.rms_eps, ex.pool);
+    // Per row, in one pass while the row is in L1: QK-norm per head, RoPE, K and V into the cache.
     float *kc = kv.k_layer(layer), *vc = kv.v_layer(layer);
     const int half = Dh / 2;
     const size_t head = size_t(kv.n_slots) * Dh;  // one kv head's block of the layer's cache
-    for (int r = 0; r < rows; ++r) {
+    ex.pool.parallel_for(rows, [&](int r, int) {
+        float *q = e.q + size_t(r) * qd, *k = e.k + size_t(r) * kvd;
+        for (int h = 0; h < Hq; ++h) rms_norm_row(q + h * Dh, q + h * Dh, l.q_norm, Dh, p.rms_eps);
+        for (int g = 0; g < Hkv; ++g) rms_norm_row(k + g * Dh, k + g * Dh, l.k_norm, Dh, p.rms_eps);
         const int pos = ctx.positions[slots[r]];
         const float *c = ctx.rope_cos + size_t(pos) * half, *s = ctx.rope_sin + size_t(pos) * half;
-        rope_apply(e.q + size_t(r) * qd, Hq, Dh, c, s);
-        rope_apply(e.k + size_t(r) * kvd, Hkv, Dh, c, s);
+        rope_apply(q, Hq, Dh, c, s);
+        rope_apply(k, Hkv, Dh, c, s);
         for (int g = 0; g < Hkv; ++g) {
             const size_t at = size_t(g) * head + size_t(slots[r]) * Dh;
-            std::memcpy(kc + at, e.k + size_t(r) * kvd + size_t(g) * Dh, sizeof(float) * Dh);
+            std::memcpy(kc + at, k + size_t(g) * Dh, sizeof(float) * Dh);
             std::memcpy(vc + at, e.v + size_t(r) * kvd + size_t(g) * Dh, sizeof(float) * Dh);
         }
-    }
+    });
 }
 
 // Everything after attention for one expert's rows: output projection, MLP, residuals.
 void finish_layer(const ExpertLayer &l, ExpertScratch &e, float *x, int rows, int dim,
                   const LlmParams &p, Exec &ex) {
     matmul(e.h, e.att, l.o.w, nullptr, rows, ex);
-    add_inplace(x, e.h, size_t(rows) * dim);
-    rms_norm(e.h, x, l.post_norm, rows, dim, p.rms_eps, ex.pool);
+    add_rms_norm(x, e.h, l.post_norm, rows, dim, p.rms_eps, ex.pool);
     matmul_swiglu(e.gate, e.up, e.h, l.gate.w, l.up.w, rows, ex);
     matmul(e.h, e.gate, l.down.w, nullptr, rows, ex);
     add_inplace(x, e.h, size_t(rows) * dim);

@@ -307,6 +307,28 @@ TEST(Ops, Norms) {
     }
 }
 
+// The fused residual add and norm must leave the bits of add_inplace then rms_norm, in both
+// buffers, for any thread count (rows not a multiple of a task's).
+TEST(Ops, AddRmsNormIsTheAddThenTheNorm) {
+    const int R = 19, D = 53;
+    const auto x0 = randn(size_t(R) * D, 21), y0 = randn(size_t(R) * D, 22),
+               w = randn(size_t(D), 23);
+    ThreadPool one(1);
+    std::vector<float> x_ref = x0, y_ref(y0.size());
+    add_inplace(x_ref.data(), y0.data(), x_ref.size());
+    rms_norm(y_ref.data(), x_ref.data(), w.data(), R, D, 1e-6f, one);
+    for (int t = 1; t <= 3; ++t) {
+        ThreadPool pool(t);
+        std::vector<float> x = x0, y = y0;
+        add_rms_norm(x.data(), y.data(), w.data(), R, D, 1e-6f, pool);
+        EXPECT_EQ(std::memcmp(x.data(), x_ref.data(), x.size() * 4), 0) << t << " threads";
+        EXPECT_EQ(std::memcmp(y.data(), y_ref.data(), y.size() * 4), 0) << t << " threads";
+    }
+    std::vector<float> row(static_cast<size_t>(D));
+    rms_norm_row(row.data(), x_ref.data() + size_t(7) * D, w.data(), D, 1e-6f);
+    EXPECT_EQ(std::memcmp(row.data(), y_ref.data() + size_t(7) * D, row.size() * 4), 0);
+}
+
 TEST(Ops, RopeRotatesPairsByPositionAngle) {
     const int hd = 8, pos = 5;
     std::vector<float> c(size_t(10) * hd / 2), s(c.size());
