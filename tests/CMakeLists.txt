@@ -23,11 +23,17 @@ foreach(q q8_0 q4_0 q4_k bf16)
   set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
 endforeach()
 # The paper's V-JEPA 2.1 vision encoder in the tiny model (tubelets of 2 frames, H = 4).
-# q8_0 with the action heads quantised too (bh07-convert --quantize-heads).
-add_test(NAME make_tiny_q8_0_heads_model
-  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_q8_0_heads.gguf --seed 7 --type q8_0
+# The action heads' other forms: f32 in a q8_0 model (--keep-f32), q4_0 in a q4_0 one
+# (--quantize-heads); by default q8_0 quantises them and q4_0 keeps them f32.
+add_test(NAME make_tiny_q8_0_f32_heads_model
+  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_q8_0_f32_heads.gguf --seed 7
+          --type q8_0 --keep-f32 action_encoder. --keep-f32 action_decoder. --quiet)
+set_tests_properties(make_tiny_q8_0_f32_heads_model PROPERTIES FIXTURES_SETUP tiny_model
+  LABELS "unit;c99")
+add_test(NAME make_tiny_q4_0_heads_model
+  COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_q4_0_heads.gguf --seed 7 --type q4_0
           --quantize-heads --quiet)
-set_tests_properties(make_tiny_q8_0_heads_model PROPERTIES FIXTURES_SETUP tiny_model
+set_tests_properties(make_tiny_q4_0_heads_model PROPERTIES FIXTURES_SETUP tiny_model
   LABELS "unit;c99")
 add_test(NAME make_tiny_vjepa_model
   COMMAND bh07-convert --random tiny_vjepa ${BH07_TEST_MODELS}/tiny_vjepa.gguf --seed 7 --quiet)
@@ -168,9 +174,10 @@ gtest_discover_tests(bh07_unit_tests
 add_test(NAME quant_accuracy_tiny
   COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
           ${BH07_TEST_MODELS}/tiny_q4_0.gguf ${BH07_TEST_MODELS}/tiny_bf16.gguf
-          ${BH07_TEST_MODELS}/tiny_q4_k.gguf ${BH07_TEST_MODELS}/tiny_q8_0_heads.gguf
+          ${BH07_TEST_MODELS}/tiny_q4_k.gguf ${BH07_TEST_MODELS}/tiny_q8_0_f32_heads.gguf
+          ${BH07_TEST_MODELS}/tiny_q4_0_heads.gguf
           --min-cos-actions 0.999 --min-cos-actions 0.99 --min-cos-actions 0.9999
-          --min-cos-actions 0.99 --min-cos-actions 0.999)
+          --min-cos-actions 0.99 --min-cos-actions 0.999 --min-cos-actions 0.99)
 set_tests_properties(quant_accuracy_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
 # q4_k on wide, where every Linear weight is q4_k, against the wide fixture (bf16, the same seed:
 # bf16 is within 1e-5 of f32 in action cosine, far inside the 0.99 bar).

@@ -16,12 +16,13 @@
 // are a multiple of 32, q4_k to those whose rows are a multiple of its 256-value super-block (the
 // others of a q4_k model, as llama.cpp does with rows it cannot split, take q4_0): embeddings
 // (tokens, positions, CLS), the latent queries, the patch convolution and the small heads
-// (proprio_encoder_robot, action_encoder, action_decoder) stay f32, as does every tensor whose
-// (official) name contains a --keep-f32 PATTERN (repeatable). --quantize-heads quantises the action
-// heads too: they are small in parameters but not in bytes a denoising step reads (on `wide` with
-// 4 layers, 17.6 MB of f32 against the action expert's 65 MB of q8_0), at a small cost in accuracy
-// (there, seed 1: q8_0 action cosine 0.999970 -> 0.999958). The proprio head runs once per forward
-// and stays f32.
+// (proprio_encoder_robot, and in q4_0/q4_k models action_encoder and action_decoder) stay f32, as
+// does every tensor whose (official) name contains a --keep-f32 PATTERN (repeatable). The action
+// heads are small in parameters but not in bytes a denoising step reads (on `wide` with 4 layers,
+// 17.6 MB of f32 against the action expert's 65 MB of q8_0), so a q8_0 model quantises them too,
+// for a step about 10 % faster at a cost in accuracy far inside q8_0's (there, seed 1: action
+// cosine 0.999970 -> 0.999958); --quantize-heads does the same in q4_0/q4_k models, where the cost
+// is larger and the default keeps them f32. The proprio head runs once per forward and stays f32.
 //
 // Image preprocessing (--image-resize): an official checkpoint gets the official policy's
 // shorter_bicubic_crop; a random preset gets crop_bilinear. Either may be asked for explicitly.
@@ -85,7 +86,8 @@ void usage() {
         "                    [--layers N] [--llm-layers N] [--latents K] [--keep-f32 PATTERN]...\n"
         "                    [--quantize-heads] [--quiet]\n"
         "  T: f32 (default), f16, bf16, q8_0, q4_0, q4_k\n"
-        "  --quantize-heads: the action encoder and decoder take T too (default: f32)\n"
+        "  --quantize-heads: the action encoder and decoder take T too (the default for q8_0;\n"
+        "                 --keep-f32 action_encoder. --keep-f32 action_decoder. keeps them f32)\n"
         "  --image-resize shorter_bicubic_crop|crop_bilinear (default: the first for checkpoints,\n"
         "                 the second for random presets)\n"
         "  --views N, --frames H: cameras and frames per view (the official config.json has\n"
@@ -178,7 +180,8 @@ int main(int argc, char **argv) {
     AssembleOptions parts;
     long chunk = -1;
     std::vector<std::string> pos, embodiment_files;
-    // The action heads stay f32 unless --quantize-heads (added after the options, below).
+    // The action heads stay f32 in q4_0/q4_k models unless --quantize-heads (added after the
+    // options, below).
     std::vector<std::string> keep_f32 = {"proprio_encoder_robot."};
     bool quantize_heads = false;
     for (int i = assembling ? 2 : 1; i < argc; ++i) {
@@ -257,7 +260,6 @@ int main(int argc, char **argv) {
         } else
             pos.push_back(a);
     }
-    if (!quantize_heads) keep_f32.insert(keep_f32.end(), {"action_encoder.", "action_decoder."});
     if (assembling ? pos.size() != 1 || !preset.empty()
                    : (preset.empty() && pos.size() != 2) || (!preset.empty() && pos.size() != 1)) {
         usage();
@@ -288,6 +290,8 @@ int main(int argc, char **argv) {
                      type.c_str());
         return 2;
     }
+    if (!quantize_heads && gtype != gguf::GGML_Q8_0)
+        keep_f32.insert(keep_f32.end(), {"action_encoder.", "action_decoder."});
 
     HParams hp;
     Checkpoint ckpt;

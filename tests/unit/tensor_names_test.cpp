@@ -97,26 +97,36 @@ TEST(TensorNames, QuantisedFilesMustStateTheirQuantizationVersion) {
     EXPECT_NE(std::strstr(st.message, "quantization_version"), nullptr) << st.message;
 }
 
-// bh07-convert --quantize-heads: the action encoder's and decoder's matrices take the model's type
-// (q8_0 here), where by default they stay f32; the proprio head stays f32 either way.
-TEST(TensorNames, QuantizeHeadsQuantisesTheActionHeads) {
-    std::unique_ptr<gguf::File> plain, heads;
-    ASSERT_TRUE(gguf::File::open(model_path("tiny_q8_0.gguf").c_str(), true, &plain).ok());
-    ASSERT_TRUE(gguf::File::open(model_path("tiny_q8_0_heads.gguf").c_str(), true, &heads).ok());
-    int quantised = 0;
-    for (const gguf::TensorInfo &t : heads->tensors()) {
-        const gguf::TensorInfo *p = plain->tensor(t.name);
-        ASSERT_NE(p, nullptr) << t.name;
-        const bool action = t.name.rfind("act_enc.", 0) == 0 || t.name.rfind("act_dec.", 0) == 0;
-        if (action && t.type == gguf::GGML_Q8_0) {
-            EXPECT_EQ(p->type, uint32_t(gguf::GGML_F32)) << t.name;
-            ++quantised;
-        } else {
-            EXPECT_EQ(t.type, p->type) << t.name;  // everything else as in the plain file
+// The action heads' types: a q8_0 model quantises the action encoder's and decoder's matrices
+// by default (--keep-f32 keeps them f32), a q4_0 model keeps them f32 unless --quantize-heads.
+// In each pair the files differ in those matrices alone; the proprio head stays f32 in all.
+TEST(TensorNames, ActionHeadsAreQuantisedInQ8_0AndOnRequestInQ4_0) {
+    struct Pair {
+        const char *quantised, *f32;
+        uint32_t type;
+    };
+    const Pair pairs[] = {{"tiny_q8_0.gguf", "tiny_q8_0_f32_heads.gguf", gguf::GGML_Q8_0},
+                          {"tiny_q4_0_heads.gguf", "tiny_q4_0.gguf", gguf::GGML_Q4_0}};
+    for (const Pair &pr : pairs) {
+        std::unique_ptr<gguf::File> f32, heads;
+        ASSERT_TRUE(gguf::File::open(model_path(pr.f32).c_str(), true, &f32).ok()) << pr.f32;
+        ASSERT_TRUE(gguf::File::open(model_path(pr.quantised).c_str(), true, &heads).ok());
+        int quantised = 0;
+        for (const gguf::TensorInfo &t : heads->tensors()) {
+            const gguf::TensorInfo *p = f32->tensor(t.name);
+            ASSERT_NE(p, nullptr) << t.name;
+            const bool action =
+                t.name.rfind("act_enc.", 0) == 0 || t.name.rfind("act_dec.", 0) == 0;
+            if (action && t.type == pr.type) {
+                EXPECT_EQ(p->type, uint32_t(gguf::GGML_F32)) << pr.f32 << " " << t.name;
+                ++quantised;
+            } else {
+                EXPECT_EQ(t.type, p->type) << pr.quantised << " " << t.name;  // all else alike
+            }
+            if (t.name.rfind("state_enc.", 0) == 0) {
+                EXPECT_EQ(t.type, uint32_t(gguf::GGML_F32)) << pr.quantised << " " << t.name;
+            }
         }
-        if (t.name.rfind("state_enc.", 0) == 0) {
-            EXPECT_EQ(t.type, uint32_t(gguf::GGML_F32)) << t.name;
-        }
+        EXPECT_GE(quantised, 2) << pr.quantised;
     }
-    EXPECT_GE(quantised, 2);
 }
