@@ -39,7 +39,12 @@ void encode_actions(const Model &m, HeadsScratch &s, const float *x, const int32
     for (int r = 0; r < rows; ++r) {
         float *c = s.cat + size_t(r) * 2 * Ha;
         std::memcpy(c, s.a + size_t(r) * Ha, sizeof(float) * Ha);
-        timestep_sinusoid(bucket[r], Ha, c + Ha);
+        // A step's rows share one bucket (prefix rows another): its Ha sines and cosines are made
+        // once, not per row (per row they were about 1 % of a q8_0 step, on the calling thread).
+        if (r > 0 && bucket[r] == bucket[r - 1])
+            std::memcpy(c + Ha, c - Ha, sizeof(float) * Ha);  // the row before's
+        else
+            timestep_sinusoid(bucket[r], Ha, c + Ha);
     }
     matmul(s.a, s.cat, w.act2.w, w.act2.b, rows, ex);
     silu_inplace(s.a, size_t(rows) * Ha, ex.pool);
