@@ -22,7 +22,6 @@ foreach(q q8_0 q4_0 q4_k bf16)
     COMMAND bh07-convert --random tiny ${BH07_TEST_MODELS}/tiny_${q}.gguf --seed 7 --type ${q} --quiet)
   set_tests_properties(make_tiny_${q}_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
 endforeach()
-# The paper's V-JEPA 2.1 vision encoder in the tiny model (tubelets of 2 frames, H = 4).
 # The action heads' other forms: f32 in a q8_0 model (--keep-f32), q4_0 in a q4_0 one
 # (--quantize-heads); by default q8_0 quantises them and q4_0 keeps them f32.
 add_test(NAME make_tiny_q8_0_f32_heads_model
@@ -35,6 +34,7 @@ add_test(NAME make_tiny_q4_0_heads_model
           --quantize-heads --quiet)
 set_tests_properties(make_tiny_q4_0_heads_model PROPERTIES FIXTURES_SETUP tiny_model
   LABELS "unit;c99")
+# The paper's V-JEPA 2.1 vision encoder in the tiny model (tubelets of 2 frames, H = 4).
 add_test(NAME make_tiny_vjepa_model
   COMMAND bh07-convert --random tiny_vjepa ${BH07_TEST_MODELS}/tiny_vjepa.gguf --seed 7 --quiet)
 set_tests_properties(make_tiny_vjepa_model PROPERTIES FIXTURES_SETUP tiny_model LABELS "unit;c99")
