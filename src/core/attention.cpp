@@ -169,26 +169,28 @@ size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads,
     return std::max(rows, lanes);
 }
 
-AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads) {
-    const int want_tasks = 2 * std::max(1, threads);
-    const int most = std::max(1, std::min(kRowsPerTask, n_q * n_kv_heads / want_tasks));
-    // Spread evenly: 20 rows in chunks of at most 16 are two of 10, not 16 and 4 (with two
-    // threads the tasks of the 16-row chunks all fell to one thread: 80 % of the work).
+namespace {
+// n_q rows in chunks of at most `most`, spread evenly: 20 rows in chunks of at most 16 are two of
+// 10, not 16 and 4 (with two threads the tasks of the 16-row chunks all fell to one thread: 80 %
+// of the work).
+AttentionChunks spread(int n_q, int most) {
     AttentionChunks c;
     c.chunks = (n_q + most - 1) / most;
     c.per = c.chunks > 0 ? (n_q + c.chunks - 1) / c.chunks : 0;  // no rows: no chunks
     return c;
+}
+}  // namespace
+
+AttentionChunks attention_chunks(int n_q, int n_kv_heads, int threads) {
+    const int want_tasks = 2 * std::max(1, threads);
+    return spread(n_q, std::max(1, std::min(kRowsPerTask, n_q * n_kv_heads / want_tasks)));
 }
 
 namespace {
 // The split where masked_attention runs in lanes: as many rows as fill 16 lanes with their group
 // query heads (of one kv head), spread evenly.
 AttentionChunks lane_chunks(int n_q, int group) {
-    const int most = std::max(1, 16 / std::max(1, group));
-    AttentionChunks c;  // spread evenly, as attention_chunks does
-    c.chunks = (n_q + most - 1) / most;
-    c.per = c.chunks > 0 ? (n_q + c.chunks - 1) / c.chunks : 0;
-    return c;
+    return spread(n_q, std::max(1, 16 / std::max(1, group)));
 }
 
 // masked_attention through the lane kernels. Task t: kv head t / chunks and the rows of chunk

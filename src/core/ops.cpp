@@ -76,7 +76,7 @@ void add_rms_norm(float *x, float *y, const float *w, int rows, int dim, float e
     pool.parallel_for(row_tasks(rows), [&](int t, int) {
         for (int r = t * kRowsPerTask; r < rows && r < (t + 1) * kRowsPerTask; ++r) {
             float *xr = x + size_t(r) * dim, *yr = y + size_t(r) * dim;
-            for (int i = 0; i < dim; ++i) xr[i] += yr[i];
+            add_inplace(xr, yr, size_t(dim));
             rms_norm_row(yr, xr, w, dim, eps);
         }
     });
