@@ -18,6 +18,7 @@ set(BH07_KERNEL_SOURCES
   src/core/attention.cpp
   src/core/attention_avx2.cpp
   src/core/attention_avx512.cpp
+  src/core/attention_bf16.cpp
   src/core/attention_neon.cpp
   src/core/kernels_absent.cpp
   src/core/ops.cpp
@@ -45,7 +46,7 @@ function(bh07_kernel_flags target prefix x86)
       COMPILE_OPTIONS "${avx2};-mavxvnni")
     set_source_files_properties(${prefix}src/core/quant_avx512.cpp ${prefix}src/core/gemm_bf16.cpp
       ${prefix}src/core/gemm_avx512.cpp ${prefix}src/core/attention_avx512.cpp
-      ${prefix}src/core/ops_avx512.cpp PROPERTIES
+      ${prefix}src/core/attention_bf16.cpp ${prefix}src/core/ops_avx512.cpp PROPERTIES
       COMPILE_OPTIONS "${avx2};-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mavx512vnni;-mavx512bf16")
     target_compile_definitions(${target} PRIVATE BH07_HAVE_AVX2_TU BH07_HAVE_VNNI_TU
       BH07_HAVE_AVX512_TU)

@@ -143,11 +143,13 @@ int span_slots(int head_dim) {
 // denoising step reads the K/V cache from memory (the layers' weights push it out of L3): on one
 // layer of a 20-row step over 557 keys, with the cache in memory, 2 threads, a Zen 5 EPYC, that
 // took masked_attention from 804-833 to 730-741 us (in cache: 654 to 640 us).
+void prefetch_bytes(const void *begin, const void *end) {
+    for (const char *at = static_cast<const char *>(begin); at < end; at += 64)
+        __builtin_prefetch(at);
+}
 void prefetch_rows(const float *rows, size_t stride, int s0, int s1) {
     if (s0 >= s1) return;  // past the last span: no pointer past the cache is made
-    const char *at = reinterpret_cast<const char *>(rows + size_t(s0) * stride),
-               *end = reinterpret_cast<const char *>(rows + size_t(s1) * stride);
-    for (; at < end; at += 64) __builtin_prefetch(at);
+    prefetch_bytes(rows + size_t(s0) * stride, rows + size_t(s1) * stride);
 }
 // Lane chunks per kv head at most for masked attention to fetch the head's key and value rows
 // ahead. With few (a denoising step: 20 rows, 3), each row is read once or twice per call, from
@@ -162,10 +164,12 @@ constexpr int kFewChunks = 4;
 size_t masked_attention_scratch_floats(int n_slots, int n_heads, int n_kv_heads, int head_dim) {
     const size_t group = size_t(n_heads / (n_kv_heads > 0 ? n_kv_heads : 1));
     // A row at a time: per row of a task, its key list (int32) and the scores of the kv head's
-    // query heads. In lanes: the scores [n_slots][16], the queries and the outputs [head_dim][16],
-    // and each slot's lane bits (uint16).
+    // query heads. In lanes: the scores [n_slots + 1][16], the queries and the outputs
+    // [head_dim][16], and each slot's lane bits (uint16).
     const size_t rows = size_t(kRowsPerTask) * size_t(n_slots) * (1 + group) + 16;
-    const size_t lanes = 16 * size_t(n_slots) + 32 * size_t(head_dim) + size_t(n_slots) / 2 + 16;
+    // (In bf16 the queries and the probabilities are laid out in place over their f32 forms.)
+    const size_t lanes =
+        16 * size_t(n_slots + 1) + 32 * size_t(head_dim) + size_t(n_slots) / 2 + 16;
     return std::max(rows, lanes);
 }
 
@@ -193,28 +197,41 @@ AttentionChunks lane_chunks(int n_q, int group) {
     return spread(n_q, std::max(1, 16 / std::max(1, group)));
 }
 
+// A head's keys and values as the lane path reads them: f32 rows, or (bf16) key rows and value
+// rows in slot pairs (mot.h's KvCache), each kv head's block `head_block` elements apart.
+struct LaneCache {
+    const float *k = nullptr, *v = nullptr;
+    const uint16_t *k16 = nullptr, *v16 = nullptr;
+    size_t k_block = 0, v_block = 0;
+};
+
 // masked_attention through the lane kernels. Task t: kv head t / chunks and the rows of chunk
 // t % chunks, whose query heads fill up to 16 lanes (lane i * group + j: row i, head j). The task
 // computes the scores of every 16-slot block in which one of its lanes has a key (the last block
 // ends at the last slot), and a lane keeps only its own keys' (lane bits per slot): its results
-// do not depend on the rows beside it, so the grouping and the threads change no value.
+// do not depend on the rows beside it, so the grouping and the threads change no value. In bf16
+// the queries and the probabilities are rounded to bf16 as they are laid out in lanes, and the
+// weighted sums go over slot pairs (a slot past n_slots, or without lanes, adds nothing).
+template <bool kBf16>
 void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *q_slots,
-                            const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
-                            int head_dim, const BlockMask &mask, const uint8_t *key_present,
-                            float *scratch, size_t scratch_per_thread, ThreadPool &pool,
-                            const RowKernels &rk) {
+                            const LaneCache &c, int n_heads, int n_kv_heads, int head_dim,
+                            const BlockMask &mask, const uint8_t *key_present, float *scratch,
+                            size_t scratch_per_thread, ThreadPool &pool, const RowKernels &rk) {
+    using namespace attention_detail;
     const int group = n_heads / n_kv_heads, n_slots = mask.layout().n_slots;
-    const size_t qd = size_t(n_heads) * head_dim, head_block = size_t(n_slots) * head_dim;
+    const size_t qd = size_t(n_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     const AttentionChunks split = lane_chunks(n_q, group);
-    const int chunks = split.chunks, per = split.per, span = span_slots(head_dim);
+    const int chunks = split.chunks, per = split.per;
+    // A span of value rows fills kSpanBytes (of 2-byte elements in bf16: twice the slots).
+    const int span = kBf16 ? 2 * span_slots(head_dim) : span_slots(head_dim);
     const bool ahead = chunks <= kFewChunks;
     pool.parallel_for(chunks * n_kv_heads, [&](int t, int thread) {
         const int g = t / chunks, r0 = t % chunks * per, rows = std::min(per, n_q - r0);
         float *scores = scratch + size_t(thread) * scratch_per_thread;  // [n_slots][16]
-        float *qt = scores + 16 * size_t(n_slots), *out_t = qt + 16 * size_t(head_dim);
+        float *qt = scores + 16 * size_t(n_slots + 1), *out_t = qt + 16 * size_t(head_dim);
         uint16_t *lanes = reinterpret_cast<uint16_t *>(out_t + 16 * size_t(head_dim));
-        std::fill(lanes, lanes + n_slots, uint16_t(0));
+        std::fill(lanes, lanes + n_slots + 1, uint16_t(0));  // + 1: a bf16 pair's last slot
         std::fill(qt, qt + 16 * size_t(head_dim), 0.0f);
         for (int i = 0; i < rows; ++i) {
             const auto bits = uint16_t(((1u << group) - 1u) << (i * group));
@@ -224,24 +241,58 @@ void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *
                 for (int d = 0; d < head_dim; ++d) qt[16 * d + i * group + j] = qr[d];
             }
         }
-        const float *kg = k_cache + size_t(g) * head_block, *vg = v_cache + size_t(g) * head_block;
-        if (ahead) prefetch_rows(kg, size_t(head_dim), 0, std::min(n_slots, 32));
+        // In place: qt's pair i is read from bytes [128 i, +128) and written at [64 i, +64).
+        uint16_t *qt2 = reinterpret_cast<uint16_t *>(qt);
+        if constexpr (kBf16) lane_queries_bf16(qt2, qt, head_dim);
+        // Only the cache this path has (the other's pointers are null: no offset is applied).
+        const float *kg = kBf16 ? nullptr : c.k + size_t(g) * c.k_block;
+        const uint16_t *kg16 = kBf16 ? c.k16 + size_t(g) * c.k_block : nullptr;
+        if (ahead) {
+            if constexpr (kBf16)
+                prefetch_bytes(kg16, kg16 + size_t(std::min(n_slots, 32)) * head_dim);
+            else
+                prefetch_bytes(kg, kg + size_t(std::min(n_slots, 32)) * head_dim);
+        }
         for (int b0 = 0; b0 < n_slots; b0 += 16) {
             const int b1 = std::min(n_slots, b0 + 16);
             if (std::all_of(lanes + b0, lanes + b1, [](uint16_t b) { return b == 0; })) continue;
             const int s0 = std::min(b0, n_slots - 16);       // n_slots >= 16 (masked_attention)
             const bool whole = ahead && b0 + 48 <= n_slots;  // the block two on, inside the cache
-            rk.lane_scores(scores + 16 * size_t(s0), qt, kg + size_t(s0) * head_dim, head_dim,
-                           scale, whole ? kg + size_t(b0 + 32) * head_dim : nullptr);
+            const size_t at = size_t(s0) * head_dim, next = size_t(b0 + 32) * head_dim;
+            if constexpr (kBf16)
+                lane_scores_bf16(scores + 16 * size_t(s0), qt2, kg16 + at, head_dim, scale,
+                                 whole ? kg16 + next : nullptr);
+            else
+                rk.lane_scores(scores + 16 * size_t(s0), qt, kg + at, head_dim, scale,
+                               whole ? kg + next : nullptr);
         }
         rk.lane_softmax(scores, lanes, n_slots);
         std::fill(out_t, out_t + 16 * size_t(head_dim), 0.0f);
-        if (ahead) prefetch_rows(vg, size_t(head_dim), 0, std::min(n_slots, span));
-        for (int s0 = 0; s0 < n_slots; s0 += span) {  // a span of value rows stays in L1
-            const int n = std::min(span, n_slots - s0), a0 = std::min(n_slots, s0 + span);
-            const int a1 = ahead ? std::min(n_slots, s0 + 2 * span) : a0;
-            rk.lane_weighted_sum(out_t, scores + 16 * size_t(s0), vg + size_t(s0) * head_dim,
-                                 lanes + s0, n, head_dim, vg + size_t(a0) * head_dim, a1 - a0);
+        if constexpr (kBf16) {
+            // Slot pairs: pair i holds slots 2i, 2i + 1 (the last pair's second may be the pad).
+            const int pairs = (n_slots + 1) / 2, span_pairs = span / 2;
+            uint16_t *p2 = reinterpret_cast<uint16_t *>(scores);
+            lane_pairs_bf16(p2, scores, lanes, pairs);
+            const uint16_t *vg = c.v16 + size_t(g) * c.v_block;  // [pairs][head_dim][2]
+            const size_t pair_elems = 2 * size_t(head_dim);
+            if (ahead) prefetch_bytes(vg, vg + size_t(std::min(pairs, span_pairs)) * pair_elems);
+            for (int i0 = 0; i0 < pairs; i0 += span_pairs) {
+                const int n = std::min(span_pairs, pairs - i0),
+                          a0 = std::min(pairs, i0 + span_pairs);
+                const int a1 = ahead ? std::min(pairs, i0 + 2 * span_pairs) : a0;
+                lane_weighted_sum_bf16(out_t, p2 + 32 * size_t(i0), vg + size_t(i0) * pair_elems,
+                                       lanes + 2 * i0, n, head_dim, vg + size_t(a0) * pair_elems,
+                                       a1 - a0);
+            }
+        } else {
+            const float *vg = c.v + size_t(g) * c.v_block;
+            if (ahead) prefetch_bytes(vg, vg + size_t(std::min(n_slots, span)) * head_dim);
+            for (int s0 = 0; s0 < n_slots; s0 += span) {  // a span of value rows stays in L1
+                const int n = std::min(span, n_slots - s0), a0 = std::min(n_slots, s0 + span);
+                const int a1 = ahead ? std::min(n_slots, s0 + 2 * span) : a0;
+                rk.lane_weighted_sum(out_t, scores + 16 * size_t(s0), vg + size_t(s0) * head_dim,
+                                     lanes + s0, n, head_dim, vg + size_t(a0) * head_dim, a1 - a0);
+            }
         }
         for (int i = 0; i < rows; ++i)
             for (int j = 0; j < group; ++j) {
@@ -252,16 +303,44 @@ void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *
 }
 }  // namespace
 
+bool lane_attention_fits(int n_heads, int n_kv_heads, int head_dim, int n_slots) {
+    return row_kernels(head_dim).lane_scores && n_kv_heads > 0 && n_heads / n_kv_heads <= 16 &&
+           n_slots >= 16;
+}
+
+bool bf16_attention_available(int n_heads, int n_kv_heads, int head_dim, int n_slots) {
+    return attention_bf16_lanes() && lane_attention_fits(n_heads, n_kv_heads, head_dim, n_slots);
+}
+
+void masked_attention_bf16(float *out, const float *q, int n_q, const int32_t *q_slots,
+                           const uint16_t *k_cache, const uint16_t *v_pairs, int n_heads,
+                           int n_kv_heads, int head_dim, const BlockMask &mask,
+                           const uint8_t *key_present, float *scratch, size_t scratch_per_thread,
+                           ThreadPool &pool) {
+    const int n_slots = mask.layout().n_slots;
+    LaneCache c;
+    c.k16 = k_cache, c.v16 = v_pairs;
+    c.k_block = size_t(n_slots) * head_dim;
+    c.v_block = size_t((n_slots + 1) / 2) * 2 * head_dim;
+    masked_attention_lanes<true>(out, q, n_q, q_slots, c, n_heads, n_kv_heads, head_dim, mask,
+                                 key_present, scratch, scratch_per_thread, pool,
+                                 row_kernels(head_dim));
+}
+
 void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slots,
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
                       float *scratch, size_t scratch_per_thread, ThreadPool &pool) {
     const int group = n_heads / n_kv_heads;
     const RowKernels rk = row_kernels(head_dim);
-    if (rk.lane_scores && group <= 16 && mask.layout().n_slots >= 16)
-        return masked_attention_lanes(out, q, n_q, q_slots, k_cache, v_cache, n_heads, n_kv_heads,
-                                      head_dim, mask, key_present, scratch, scratch_per_thread,
-                                      pool, rk);
+    if (lane_attention_fits(n_heads, n_kv_heads, head_dim, mask.layout().n_slots)) {
+        LaneCache c;
+        c.k = k_cache, c.v = v_cache;
+        c.k_block = c.v_block = size_t(mask.layout().n_slots) * head_dim;
+        return masked_attention_lanes<false>(out, q, n_q, q_slots, c, n_heads, n_kv_heads, head_dim,
+                                             mask, key_present, scratch, scratch_per_thread, pool,
+                                             rk);
+    }
     const size_t qd = size_t(n_heads) * head_dim;
     const float scale = 1.0f / std::sqrt(float(head_dim));
     const int n_slots = mask.layout().n_slots;

@@ -25,6 +25,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
 
 namespace bh07 {
 
@@ -48,6 +49,22 @@ void masked_attention(float *out, const float *q, int n_q, const int32_t *q_slot
                       const float *k_cache, const float *v_cache, int n_heads, int n_kv_heads,
                       int head_dim, const BlockMask &mask, const uint8_t *key_present,
                       float *scratch, size_t scratch_per_thread, ThreadPool &pool);
+
+// Whether masked attention runs in lanes for these sizes (every call of a session with this many
+// slots), and whether it can do so on bf16 operands on this CPU.
+bool lane_attention_fits(int n_heads, int n_kv_heads, int head_dim, int n_slots);
+bool bf16_attention_available(int n_heads, int n_kv_heads, int head_dim, int n_slots);
+
+// masked_attention on bf16 operands (only where bf16_attention_available): keys k_cache
+// [Hkv, n_slots, D] bf16, values v_pairs [Hkv, (n_slots + 1) / 2, D, 2] bf16 (the value rows of
+// slots 2i and 2i + 1 side by side, dim by dim). The queries and the probabilities are rounded to
+// bf16 on the way in; every sum is f32. The same split into tasks as the lane path, so a row's
+// outputs depend neither on the rows beside it nor on the threads.
+void masked_attention_bf16(float *out, const float *q, int n_q, const int32_t *q_slots,
+                           const uint16_t *k_cache, const uint16_t *v_pairs, int n_heads,
+                           int n_kv_heads, int head_dim, const BlockMask &mask,
+                           const uint8_t *key_present, float *scratch, size_t scratch_per_thread,
+                           ThreadPool &pool);
 
 void dense_attention(float *out, const float *qkv, int n, int n_heads, int head_dim, float *scratch,
                      size_t scratch_per_thread, ThreadPool &pool);
@@ -122,11 +139,44 @@ void weighted_sum_quad_avx512(float *const *out, const float *const *p, const fl
 // result is one chain in dim order (scores) or slot order (sums): it depends on no other lane and
 // on no slot outside its own set. Which head_dims have their own compiled loops:
 bool lane_scores_compiled(int head_dim);
+// Runs f(std::integral_constant<int, D>{}) for those head sizes (D 16, 32, 64, 128, 256: the key
+// rows' stride a constant, one pointer for all 16 rows) and returns true; false for any other.
+template <class F>
+bool with_lane_dim(int head_dim, F &&f) {
+    switch (head_dim) {
+        case 16:
+            return f(std::integral_constant<int, 16>{}), true;
+        case 32:
+            return f(std::integral_constant<int, 32>{}), true;
+        case 64:
+            return f(std::integral_constant<int, 64>{}), true;
+        case 128:
+            return f(std::integral_constant<int, 128>{}), true;
+        case 256:
+            return f(std::integral_constant<int, 256>{}), true;
+        default:
+            return false;
+    }
+}
 void lane_scores_avx512(float *s, const float *qt, const float *k, int head_dim, float scale,
                         const float *ahead);
 void lane_softmax_avx512(float *s, const uint16_t *lanes, int n);
 void lane_weighted_sum_avx512(float *out_t, const float *p, const float *v, const uint16_t *lanes,
                               int n, int head_dim, const float *ahead, int ahead_slots);
+// The lane kernels on bf16 operands (attention_bf16.cpp: AVX-512 BF16; call only if
+// use_avx512_bf16()), f32 sums. lane_queries_bf16: qt [head_dim][16] f32 -> qt2 [head_dim/2][16][2]
+// bf16 (lane l's dims 2i, 2i + 1 at qt2[32 i + 2 l + 0 / 1]). lane_scores_bf16: lane_scores with k
+// rows of bf16. lane_pairs_bf16: s [2 n_pairs][16] -> p2 [n_pairs][16][2] bf16, each slot's lanes
+// outside lanes[j] zeroed (in place allowed: p2 == s). lane_weighted_sum_bf16: out_t += sum over
+// the pairs of p2 times v2 [n_pairs][head_dim][2] (value rows of slots 2i, 2i + 1 side by side),
+// pairs without lanes skipped and a slot without lanes adding nothing whatever its row holds.
+void lane_queries_bf16(uint16_t *qt2, const float *qt, int head_dim);
+void lane_scores_bf16(float *s, const uint16_t *qt2, const uint16_t *k, int head_dim, float scale,
+                      const uint16_t *ahead);
+void lane_pairs_bf16(uint16_t *p2, const float *s, const uint16_t *lanes, int n_pairs);
+void lane_weighted_sum_bf16(float *out_t, const uint16_t *p2, const uint16_t *v2,
+                            const uint16_t *lanes, int n_pairs, int head_dim, const uint16_t *ahead,
+                            int ahead_pairs);
 }  // namespace attention_detail
 
 }  // namespace bh07

@@ -265,26 +265,15 @@ void lane_scores_block(float *s, const float *qt, const float *k, float scale, c
 }  // namespace
 
 bool lane_scores_compiled(int head_dim) {
-    return head_dim == 16 || head_dim == 32 || head_dim == 64 || head_dim == 128 || head_dim == 256;
+    return with_lane_dim(head_dim, [](auto) {});
 }
 
 void lane_scores_avx512(float *s, const float *qt, const float *k, int head_dim, float scale,
                         const float *ahead) {
     const char *pf = reinterpret_cast<const char *>(ahead);
-    switch (head_dim) {  // the key rows' stride as a constant: one pointer for all 16 rows
-        case 16:
-            return lane_scores_block<16>(s, qt, k, scale, pf);
-        case 32:
-            return lane_scores_block<32>(s, qt, k, scale, pf);
-        case 64:
-            return lane_scores_block<64>(s, qt, k, scale, pf);
-        case 128:
-            return lane_scores_block<128>(s, qt, k, scale, pf);
-        case 256:
-            return lane_scores_block<256>(s, qt, k, scale, pf);
-        default:
-            break;
-    }
+    if (with_lane_dim(head_dim,
+                      [&](auto D) { lane_scores_block<decltype(D)::value>(s, qt, k, scale, pf); }))
+        return;
     // Any other head_dim (the dispatch does not send one: lane_scores_compiled), the same chains.
     for (int t = 0; t < 16; ++t) {
         __m512 a = _mm512_setzero_ps();

@@ -362,6 +362,7 @@ struct Table {
     WeightKernels f32, f16, bf16, q8_0, q4_0, q4_k;
     Chosen k;
     int attention_width;
+    bool attention_bf16;
     SiluMulFn silu_mul;
 };
 const Table &table() {
@@ -404,6 +405,7 @@ const Table &table() {
         const Product bf16_pairs = {bf16_convert, bf16_split, bf16_run};
         const Product tiles = {rows_convert, tile_split, tile_run};
         r.attention_width = avx512 ? 16 : avx2 ? 8 : neon ? 4 : 1;
+        r.attention_bf16 = bf16_dot;
         r.f32 = row("f32", false, nullptr, nullptr, true, false, f32);
         // f16/bf16: 16-bit panels where a kernel reads them (AVX2, NEON), else widened to f32.
         const bool half = avx2 || neon;
@@ -439,6 +441,10 @@ const Chosen &chosen() {
 
 int attention_row_width() {
     return table().attention_width;
+}
+
+bool attention_bf16_lanes() {
+    return table().attention_bf16;
 }
 
 const WeightKernels *weight_kernels(WeightType type) {

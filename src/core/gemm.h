@@ -98,6 +98,9 @@ const WeightKernels *weight_kernels(WeightType type);
 // 8 (AVX2), 4 (NEON) or 1 (the portable loops); a head takes the widest that divides its
 // dimension.
 int attention_row_width();
+// Whether masked attention's lane kernels can run on bf16 operands (AVX-512 BF16:
+// attention_bf16.cpp); a session chooses them (core/attention.h: bf16_attention_available).
+bool attention_bf16_lanes();
 
 size_t activation_scratch_bytes(int max_rows, int max_cols);
 

@@ -105,6 +105,20 @@ void attention_detail::lane_weighted_sum_avx512(float *, const float *, const fl
                                                 const uint16_t *, int, int, const float *, int) {
     std::abort();
 }
+void attention_detail::lane_queries_bf16(uint16_t *, const float *, int) {
+    std::abort();
+}
+void attention_detail::lane_scores_bf16(float *, const uint16_t *, const uint16_t *, int, float,
+                                        const uint16_t *) {
+    std::abort();
+}
+void attention_detail::lane_pairs_bf16(uint16_t *, const float *, const uint16_t *, int) {
+    std::abort();
+}
+void attention_detail::lane_weighted_sum_bf16(float *, const uint16_t *, const uint16_t *,
+                                              const uint16_t *, int, int, const uint16_t *, int) {
+    std::abort();
+}
 void gemm_detail::convert_row_bf16(const float *, int, uint16_t *) {
     std::abort();
 }

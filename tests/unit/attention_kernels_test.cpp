@@ -8,6 +8,7 @@
 #include <cstring>
 #include <vector>
 
+#include "base/half.h"
 #include "core/attention.h"
 #include "core/cpu.h"
 #include "random.h"
@@ -412,4 +413,96 @@ TEST(Attention, Avx512LaneKernelsMatchADoubleReference) {
         ASSERT_TRUE(std::isnan(s[size_t(16 * j + 9)])) << j;
         ASSERT_FALSE(std::isnan(s[size_t(16 * j + 8)])) << j;
     }
+}
+
+// The bf16 lane kernels against double sums of their bf16 operands (bf16 products are exact in
+// f32, so what is left is f32 summing): the queries laid out in pairs and rounded to nearest even;
+// scores of 16 key rows for every compiled head size and 48 (the generic loop); the probabilities
+// in slot pairs, each slot's lanes outside its bits zeroed, the same in place; the weighted sum
+// over 71 slots (an odd count: the last pair's second slot is the pad), slots no lane has holding
+// NaN in their value rows and adding nothing, in two pieces with the fetch-ahead the same bits.
+TEST(Attention, Bf16LaneKernelsMatchADoubleReference) {
+    if (!cpu_has_avx512_bf16()) GTEST_SKIP() << "no AVX-512 BF16 on this CPU";
+    using namespace attention_detail;
+    auto bf = [](float x) { return double(bf16_to_f32(f32_to_bf16(x))); };
+    for (int D : {16, 32, 48, 64, 128, 256}) {
+        const auto qt = randn(size_t(16 * D), 130 + D);
+        std::vector<uint16_t> qt2(size_t(16 * D));
+        lane_queries_bf16(qt2.data(), qt.data(), D);
+        for (int d = 0; d < D; ++d)
+            for (int l = 0; l < 16; ++l)
+                ASSERT_EQ(qt2[size_t(32 * (d / 2) + 2 * l + d % 2)],
+                          f32_to_bf16(qt[size_t(16 * d + l)]))
+                    << "D " << D << " dim " << d << " lane " << l;
+        std::vector<float> in_place = qt;  // lane_queries_bf16 may write over its input
+        lane_queries_bf16(reinterpret_cast<uint16_t *>(in_place.data()), in_place.data(), D);
+        ASSERT_EQ(std::memcmp(in_place.data(), qt2.data(), qt2.size() * 2), 0) << "D " << D;
+        const auto kf = randn(size_t(40) * D, 131);
+        std::vector<uint16_t> k(kf.size());
+        for (size_t i = 0; i < k.size(); ++i) k[i] = f32_to_bf16(kf[i]);
+        std::vector<float> s(256), again(256);
+        lane_scores_bf16(s.data(), qt2.data(), k.data() + D, D, 0.25f, nullptr);
+        lane_scores_bf16(again.data(), qt2.data(), k.data() + D, D, 0.25f, k.data() + 17 * D);
+        ASSERT_EQ(std::memcmp(s.data(), again.data(), s.size() * 4), 0) << "D " << D;
+        for (int t = 0; t < 16; ++t)
+            for (int l = 0; l < 16; ++l) {
+                double ref = 0, mag = 0;
+                for (int d = 0; d < D; ++d) {
+                    const double x =
+                        bf(qt[size_t(16 * d + l)]) * bf16_to_f32(k[size_t((1 + t) * D + d)]);
+                    ref += x;
+                    mag += std::fabs(x);
+                }
+                ASSERT_NEAR(s[size_t(16 * t + l)], 0.25 * ref, 1e-6 * (1 + mag))
+                    << "D " << D << " key " << t << " lane " << l;
+            }
+    }
+    const int n = 71, pairs = 36, D = 32;
+    std::vector<uint16_t> lanes(2 * pairs, 0);
+    for (int j = 0; j < n; ++j)  // lane l has slot j when (j * 7 + l) % 5 < 3, lane 3 none, 9 all
+        for (int l = 0; l < 16; ++l)
+            if (l == 9 || (l != 3 && (j * 7 + l) % 5 < 3)) lanes[size_t(j)] |= uint16_t(1u << l);
+    lanes[20] = lanes[21] = 0;  // a pair no lane has
+    lanes[33] = 0;              // a slot no lane has beside one some lanes have
+    auto p = randn(size_t(16 * 2 * pairs), 140);
+    for (auto &x : p) x = std::fabs(x);
+    std::vector<uint16_t> p2(size_t(32 * pairs));
+    lane_pairs_bf16(p2.data(), p.data(), lanes.data(), pairs);
+    for (int j = 0; j < 2 * pairs; ++j)
+        for (int l = 0; l < 16; ++l) {
+            const bool has = lanes[size_t(j)] >> l & 1;
+            ASSERT_EQ(p2[size_t(32 * (j / 2) + 2 * l + j % 2)],
+                      has ? f32_to_bf16(p[size_t(16 * j + l)]) : uint16_t(0))
+                << "slot " << j << " lane " << l;
+        }
+    std::vector<float> p_in_place = p;
+    lane_pairs_bf16(reinterpret_cast<uint16_t *>(p_in_place.data()), p_in_place.data(),
+                    lanes.data(), pairs);
+    ASSERT_EQ(std::memcmp(p_in_place.data(), p2.data(), p2.size() * 2), 0);
+    const auto vf = randn(size_t(2 * pairs + 40) * D, 141);
+    std::vector<uint16_t> v2(vf.size());  // slot pairs: [pair][dim][2]
+    for (int j = 0; j < 2 * pairs + 40; ++j)
+        for (int d = 0; d < D; ++d)
+            v2[size_t((j / 2) * 2 * D + 2 * d + j % 2)] = j < 2 * pairs && !lanes[size_t(j)]
+                                                              ? uint16_t(0x7fc0)  // NaN
+                                                              : f32_to_bf16(vf[size_t(j * D + d)]);
+    const auto start = randn(size_t(16 * D), 142);
+    std::vector<float> o = start, o2 = start;
+    lane_weighted_sum_bf16(o.data(), p2.data(), v2.data(), lanes.data(), pairs, D, nullptr, 0);
+    lane_weighted_sum_bf16(o2.data(), p2.data(), v2.data(), lanes.data(), 15, D,
+                           v2.data() + 15 * 2 * D, 20);  // in two pieces: the same bits
+    lane_weighted_sum_bf16(o2.data(), p2.data() + 32 * 15, v2.data() + 15 * 2 * D,
+                           lanes.data() + 30, pairs - 15, D, v2.data() + pairs * 2 * D, 20);
+    ASSERT_EQ(std::memcmp(o.data(), o2.data(), o.size() * 4), 0);
+    for (int l = 0; l < 16; ++l)
+        for (int d = 0; d < D; ++d) {
+            double ref = start[size_t(16 * d + l)], mag = std::fabs(ref);
+            for (int j = 0; j < n; ++j) {
+                if (!(lanes[size_t(j)] >> l & 1)) continue;
+                const double x = bf(p[size_t(16 * j + l)]) * bf(vf[size_t(j * D + d)]);
+                ref += x;
+                mag += std::fabs(x);
+            }
+            ASSERT_NEAR(o[size_t(16 * d + l)], ref, 1e-6 * (1 + mag)) << "lane " << l << " d " << d;
+        }
 }

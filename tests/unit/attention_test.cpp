@@ -10,6 +10,7 @@
 #include <tuple>
 #include <vector>
 
+#include "base/half.h"
 #include "core/block_mask.h"
 #include "core/cpu.h"
 #include "core/thread_pool.h"
@@ -62,7 +63,20 @@ TEST(BlockMask, BlocksMatchTheElementRule) {
 
 namespace {
 void masked_matches_dense_reference(int Hq, int Hkv, int D, const std::vector<int32_t> &slots);
+
+// The masked tests' sequence: S slots, a variable segment over slots 0..9, actions from
+// action_begin to the end (bidirectional), blocks of 16.
+Status mask_of(int S, int action_begin, BlockMask *m) {
+    MaskLayout l;
+    l.n_slots = S;
+    l.variable_begin = 0;
+    l.variable_end = 10;
+    l.action_begin = action_begin;
+    l.action_end = S;
+    l.action_bidirectional = true;
+    return m->build(l, 16);
 }
+}  // namespace
 
 // D 8 takes the portable row kernels, 32 the widest the CPU has (on AVX-512 with heads in pairs:
 // groups of 2, and of 3 where the third head goes alone). At D 128, 132 (portable on x86) and 256
@@ -115,15 +129,8 @@ TEST(Attention, MaskedMatchesDenseReference) {
 namespace {
 void masked_matches_dense_reference(int Hq, int Hkv, int D, const std::vector<int32_t> &slots) {
     const int S = 70;
-    MaskLayout l;
-    l.n_slots = S;
-    l.variable_begin = 0;
-    l.variable_end = 10;  // slots 6..9 absent
-    l.action_begin = 60;
-    l.action_end = 70;
-    l.action_bidirectional = true;
     BlockMask m;
-    ASSERT_TRUE(m.build(l, 16).ok());
+    ASSERT_TRUE(mask_of(S, 60, &m).ok());  // slots 6..9 absent
     std::vector<uint8_t> present(S, 1);
     for (int i = 6; i < 10; ++i) present[i] = 0;
     auto kc = randn(size_t(S) * Hkv * D, 12), vc = randn(size_t(S) * Hkv * D, 13);
@@ -180,6 +187,101 @@ void masked_matches_dense_reference(int Hq, int Hkv, int D, const std::vector<in
         }
 }
 }  // namespace
+
+// masked_attention_bf16 against a double softmax over the bf16-rounded queries, keys and values,
+// within the rounding of the probabilities to bf16 (relative 2^-9 each): 71 slots (an odd count:
+// the last value pair's second slot is the pad), slots 5..9 absent with NaN in their value rows
+// and the pad's (a pair half absent, a pair wholly absent), 37 rows and 8, heads in groups of 2
+// and 3, D 32 and 128; the same bits for any thread count and for each row alone.
+TEST(Attention, MaskedBf16MatchesDenseReference) {
+    if (!bf16_attention_available(4, 2, 32, 71))
+        GTEST_SKIP() << "no AVX-512 BF16 on this CPU (or this build's kernel path lacks it)";
+    const int S = 71, P = 36;
+    BlockMask m;
+    ASSERT_TRUE(mask_of(S, 61, &m).ok());
+    std::vector<uint8_t> present(S, 1);
+    for (int i = 5; i < 10; ++i) present[size_t(i)] = 0;
+    std::vector<int32_t> few = {0, 4, 10, 31, 59, 61, 65, 70}, many = few;
+    for (int s = 11; many.size() < 37; s += 2) many.push_back(s);
+    auto bf = [](float x) { return double(bf16_to_f32(f32_to_bf16(x))); };
+    for (auto [Hq, Hkv, D] :
+         std::vector<std::tuple<int, int, int>>{{4, 2, 32}, {6, 2, 32}, {4, 2, 128}}) {
+        auto kc = randn(size_t(S) * Hkv * D, 32), vc = randn(size_t(S) * Hkv * D, 33);
+        std::vector<uint16_t> k16(kc.size()), v16(size_t(Hkv) * P * 2 * D, 0x7fc0);  // NaN
+        for (int g = 0; g < Hkv; ++g)
+            for (int s = 0; s < S; ++s)
+                for (int d = 0; d < D; ++d) {
+                    const float kx = kc[(size_t(g) * S + s) * D + d];
+                    const float vx = vc[(size_t(g) * S + s) * D + d];
+                    k16[(size_t(g) * S + s) * D + d] = f32_to_bf16(kx);
+                    if (present[size_t(s)])
+                        v16[(size_t(g) * P + s / 2) * 2 * D + 2 * d + s % 2] = f32_to_bf16(vx);
+                }
+        for (const auto &slots : {many, few}) {
+            const int n = int(slots.size());
+            const size_t row = size_t(Hq) * D;
+            auto q = randn(size_t(n) * row, 34);
+            std::vector<float> out(q.size()), again(q.size());
+            const size_t per = masked_attention_scratch_floats(S, Hq, Hkv, D);
+            for (int threads : {2, 1, 3}) {
+                ThreadPool pool(threads);
+                std::vector<float> scratch(per * size_t(threads));
+                std::fill(again.begin(), again.end(), NAN);
+                masked_attention_bf16(threads == 2 ? out.data() : again.data(), q.data(), n,
+                                      slots.data(), k16.data(), v16.data(), Hq, Hkv, D, m,
+                                      present.data(), scratch.data(), per, pool);
+                if (threads != 2) {
+                    ASSERT_EQ(std::memcmp(out.data(), again.data(), out.size() * 4), 0) << threads;
+                }
+            }
+            {
+                ThreadPool pool(2);
+                std::vector<float> scratch(per * 2), alone(row);
+                for (int r = 0; r < n; ++r) {
+                    masked_attention_bf16(alone.data(), q.data() + size_t(r) * row, 1,
+                                          &slots[size_t(r)], k16.data(), v16.data(), Hq, Hkv, D, m,
+                                          present.data(), scratch.data(), per, pool);
+                    ASSERT_EQ(std::memcmp(alone.data(), out.data() + size_t(r) * row, row * 4), 0)
+                        << "row " << r << " of " << n << ", D " << D;
+                }
+            }
+            for (int r = 0; r < n; ++r)
+                for (int h = 0; h < Hq; ++h) {
+                    const int g = h / (Hq / Hkv), qs = slots[size_t(r)];
+                    std::vector<double> p(S, 0.0);
+                    double mx = -1e300, sum = 0;
+                    auto sees = [&](int k) {
+                        return present[size_t(k)] && (k <= qs || (qs >= 61 && k >= 61));
+                    };
+                    for (int k = 0; k < S; ++k) {
+                        if (!sees(k)) continue;
+                        double d = 0;
+                        for (int i = 0; i < D; ++i)
+                            d += bf(q[size_t(r) * row + size_t(h) * D + i]) *
+                                 bf(kc[(size_t(g) * S + k) * D + i]);
+                        p[size_t(k)] = d / std::sqrt(double(D));
+                        mx = std::max(mx, p[size_t(k)]);
+                    }
+                    for (int k = 0; k < S; ++k) {
+                        p[size_t(k)] = sees(k) ? std::exp(p[size_t(k)] - mx) : 0.0;
+                        sum += p[size_t(k)];
+                    }
+                    for (int i = 0; i < D; ++i) {
+                        double o = 0, mag = 0;
+                        for (int k = 0; k < S; ++k) {
+                            const double x =
+                                p[size_t(k)] / sum * bf(vc[(size_t(g) * S + k) * D + i]);
+                            o += x;
+                            mag += std::fabs(x);
+                        }
+                        EXPECT_NEAR(out[size_t(r) * row + size_t(h) * D + i], o, mag / 256 + 1e-5)
+                            << "row " << r << " head " << h << " of " << Hq << "/" << Hkv << ", D "
+                            << D;
+                    }
+                }
+        }
+    }
+}
 
 // The ViT's attention: every row over every key of a fused qkv [n, 3, H, D], rows two at a time
 // through the pair kernels (the last alone at odd n), against a double softmax; the same bits for
