@@ -188,9 +188,10 @@ BH07_API void bh07_model_params_init(bh07_model_params *params);
  * then released); f16/bf16 weight matrices stay 16-bit in panels of their own on x86 and AArch64
  * (widened to f32 on the portable path); q8_0/q4_0 are used as mapped, or repacked once for the
  * VNNI or sdot kernels on CPUs that have them; q4_k is always repacked once (into per-32 scales
- * and mins: 6 bits per weight in memory against the file's 4.5). The kernel path is chosen once per process from the
- * CPU; the environment variable BH07_KERNEL=generic|avx2|avxvnni|avx512 (AArch64: generic|neon)
- * narrows it (see README). Load therefore takes time proportional to the weights, once. */
+ * and mins: 6 bits per weight in memory against the file's 4.5). The kernel path is chosen once per
+ * process from the CPU; the environment variable BH07_KERNEL=generic|avx2|avxvnni|avx512 (AArch64:
+ * generic|neon) narrows it (see README). Load therefore takes time proportional to the weights,
+ * once. */
 BH07_API bh07_status bh07_model_load(const char *path, const bh07_model_params *params,
                                      bh07_model **out_model);
 
@@ -265,6 +266,24 @@ BH07_API bh07_status bh07_tokenize(const bh07_model *model, const char *text, si
  * Session: per-robot state (arena, thread pool, KV cache, frame window, RNG)
  * ------------------------------------------------------------------------------------------- */
 
+/* What the transformer's attention multiplies. In BF16 the queries, keys, values and softmax
+ * probabilities are rounded to bf16 (8 significant bits) and multiplied two at a time by
+ * vdpbf16ps; every sum stays f32, and the K/V cache takes half the bytes. That halves attention's
+ * instructions, a quarter of a q8_0 denoising step. A session gets BF16 only where the CPU has
+ * AVX-512 BF16 (and BH07_KERNEL allows AVX-512) and the heads fit the lane kernels (head_dim 16,
+ * 32, 64, 128 or 256, at most 16 query heads per kv head, at least 16 slots); elsewhere F32.
+ * The environment variable BH07_ATTENTION=auto|f32|bf16 (default auto; other values mean auto)
+ * sets the policy for the process, read once; bh07_plan_info.attention says what a session runs.
+ * (It is not a bh07_session_params field: a newer library's bh07_session_params_init would write
+ * past an older program's smaller struct.) */
+typedef enum bh07_attention {
+    BH07_ATTENTION_AUTO = 0, /* BF16 where the transformer's matrices are block-quantised (q8_0,
+                                q4_0, q4_k: their products already round every activation to 8
+                                bits or fewer); F32 for f32, f16 and bf16 weights */
+    BH07_ATTENTION_F32 = 1,  /* f32 operands: the bits of the f32 path */
+    BH07_ATTENTION_BF16 = 2, /* bf16 operands where the CPU and the heads allow, any weights */
+} bh07_attention;
+
 typedef struct bh07_session_params {
     uint32_t struct_size;     /* sizeof(bh07_session_params), set by _init             */
     int32_t n_threads;        /* 0: one per core the process may use (its CPU affinity);
@@ -288,6 +307,7 @@ typedef struct bh07_plan_info {
     uint64_t flops_sample;    /* one bh07_sample_actions at default_steps                      */
     uint32_t n_slots;         /* tokens of the planned sequence                                */
     uint32_t max_text_tokens; /* instruction capacity (0 in the params resolved)               */
+    uint32_t attention;       /* BH07_ATTENTION_F32 or _BF16: what the session would run (above) */
 } bh07_plan_info;
 #define BH07_PLAN_INFO_MIN_SIZE (offsetof(bh07_plan_info, max_text_tokens) + sizeof(uint32_t))
 #define BH07_ARENA_ALIGNMENT 64
@@ -327,12 +347,12 @@ typedef struct bh07_memory_info {
     uint64_t weights_bytes; /* model tensors (mapped or read)                       */
     /* Appended in ABI 1: where arena_bytes goes. The rest of it is the session's small state
      * (positions, rotary tables, the instruction, state, latents, quantised activations). */
-    uint64_t kv_cache_bytes; /* every layer's K/V for every slot of the sequence        */
-    uint64_t window_bytes;   /* the frame window: each view's cached tubelet tokens and
-                              * (V-JEPA) its previous frames                             */
-    uint64_t scratch_bytes;  /* the calls' work buffers, each placed by its lifetime: a
-                              * push_image's share memory with a forward's, a layer's MLP
-                              * with its attention (TFLite Micro's greedy planner)       */
+    uint64_t kv_cache_bytes;         /* every layer's K/V for every slot of the sequence        */
+    uint64_t window_bytes;           /* the frame window: each view's cached tubelet tokens and
+                                      * (V-JEPA) its previous frames                             */
+    uint64_t scratch_bytes;          /* the calls' work buffers, each placed by its lifetime: a
+                                      * push_image's share memory with a forward's, a layer's MLP
+                                      * with its attention (TFLite Micro's greedy planner)       */
     uint64_t scratch_unshared_bytes; /* what those buffers would take one after another   */
 } bh07_memory_info;
 #define BH07_MEMORY_INFO_MIN_SIZE (offsetof(bh07_memory_info, weights_bytes) + sizeof(uint64_t))

@@ -78,11 +78,11 @@ bh07_status create_session(const bh07_model *model, const bh07_session_params *p
         BH07_TRY(session_params(params, &p));
         std::unique_ptr<bh07_session> s(new bh07_session());
         BH07_TRY(bh07::Session::create(*model->impl, p.n_threads, p.max_text_tokens, &s->impl,
-                                       memory, memory_bytes));
+                                       memory, memory_bytes, bh07::attention_policy()));
         char msg[160];
-        std::snprintf(msg, sizeof(msg), "session: %d threads, arena %zu bytes%s",
-                      s->impl->n_threads(), s->impl->arena_bytes(),
-                      memory ? " (the caller's)" : "");
+        std::snprintf(msg, sizeof(msg), "session: %d threads, arena %zu bytes%s, %s attention",
+                      s->impl->n_threads(), s->impl->arena_bytes(), memory ? " (the caller's)" : "",
+                      s->impl->attention_bf16() ? "bf16" : "f32");
         log_to(model, BH07_LOG_INFO, msg);
         bh07_model *owner = const_cast<bh07_model *>(model);  // only its count changes
         owner->refs.fetch_add(1, std::memory_order_relaxed);
@@ -245,7 +245,8 @@ bh07_status bh07_session_plan(const bh07_model *model, const bh07_session_params
         bh07_session_params p;
         BH07_TRY(session_params(params, &p));
         bh07::SessionPlan plan;
-        BH07_TRY(bh07::Session::estimate(*model->impl, p.n_threads, p.max_text_tokens, &plan));
+        BH07_TRY(bh07::Session::estimate(*model->impl, p.n_threads, p.max_text_tokens, &plan,
+                                         bh07::attention_policy()));
         bh07_plan_info info;
         std::memset(&info, 0, sizeof(info));
         info.n_threads = uint32_t(plan.n_threads);
@@ -257,6 +258,7 @@ bh07_status bh07_session_plan(const bh07_model *model, const bh07_session_params
         info.flops_step = plan.work.flops_step;
         info.flops_sample = plan.work.flops_sample;
         info.n_slots = plan.n_slots;
+        info.attention = plan.attention_bf16 ? BH07_ATTENTION_BF16 : BH07_ATTENTION_F32;
         return write_struct(info, BH07_PLAN_INFO_MIN_SIZE, "bh07_plan_info", out_plan);
     });
 }

@@ -30,6 +30,20 @@ int allowed_level() {
     return level;
 }
 
+}  // namespace
+
+unsigned attention_policy() {
+    static const unsigned policy = [] {
+        const char *v = std::getenv("BH07_ATTENTION");
+        if (v && std::strcmp(v, "f32") == 0) return 1u;   // BH07_ATTENTION_F32
+        if (v && std::strcmp(v, "bf16") == 0) return 2u;  // BH07_ATTENTION_BF16
+        return 0u;                                        // BH07_ATTENTION_AUTO
+    }();
+    return policy;
+}
+
+namespace {
+
 #if defined(__x86_64__) || defined(__i386__)
 // One CPUID bit, for the features not every compiler's __builtin_cpu_supports names (clang 14
 // knows neither "f16c" nor "avxvnni"). reg: 0 eax, 1 ebx, 2 ecx, 3 edx.

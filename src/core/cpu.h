@@ -32,6 +32,9 @@ bool use_avx512();
 bool use_avx512_bf16();
 // "generic", "avx2", "avx2+avxvnni", "avx2+avx512vnni+avx512bf16", "neon", "neon+dotprod", ...
 const char *kernel_path_name();
+// The attention policy of the C API's sessions (a bh07_attention): BH07_ATTENTION=auto|f32|bf16,
+// read once; unset or anything else is auto.
+unsigned attention_policy();
 
 // What the CPU (and this build) can do, whatever BH07_KERNEL says: for tests that run every path.
 bool cpu_has_avx2_fma();

@@ -2,6 +2,7 @@
 
 #include <cstring>
 
+#include "base/half.h"
 #include "core/attention.h"
 #include "core/block_mask.h"
 #include "core/gemm.h"
@@ -10,11 +11,18 @@
 
 namespace bh07 {
 
-void KvCache::plan(Arena &arena, const HParams &hp, int slots) {
+void KvCache::plan(Arena &arena, const HParams &hp, int slots, bool bf16) {
     n_slots = slots;
+    pair_slots = (slots + 1) / 2 * 2;
     kvd = size_t(hp.llm.n_kv_heads) * hp.llm.head_dim;
-    k = arena.take<float>(size_t(hp.llm.n_layers) * slots * kvd);
-    v = arena.take<float>(size_t(hp.llm.n_layers) * slots * kvd);
+    const size_t layers = hp.llm.n_layers;
+    if (bf16) {
+        k16 = arena.take<uint16_t>(layers * slots * kvd);
+        v16 = arena.take<uint16_t>(layers * pair_slots * kvd);
+    } else {
+        k = arena.take<float>(layers * slots * kvd);
+        v = arena.take<float>(layers * slots * kvd);
+    }
 }
 
 namespace {
@@ -43,9 +51,11 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
         {e.q, &l.q.w, nullptr}, {e.k, &l.k.w, nullptr}, {e.v, &l.v.w, nullptr}};
     matmul_shared_x(qkv, 3, e.h, rows, ex);  // h quantised once, one region for the three
     // Per row, in one pass while the row is in L1: QK-norm per head, RoPE, K and V into the cache.
-    float *kc = kv.k_layer(layer), *vc = kv.v_layer(layer);
+    float *kc = kv.bf16() ? nullptr : kv.k_layer(layer),
+          *vc = kv.bf16() ? nullptr : kv.v_layer(layer);
     const int half = Dh / 2;
     const size_t head = size_t(kv.n_slots) * Dh;  // one kv head's block of the layer's cache
+    const size_t pair_head = size_t(kv.pair_slots) * Dh;  // the same of the bf16 value pairs
     ex.pool.parallel_for(rows, [&](int r, int) {
         float *q = e.q + size_t(r) * qd, *k = e.k + size_t(r) * kvd;
         for (int h = 0; h < Hq; ++h) rms_norm_row(q + h * Dh, q + h * Dh, l.q_norm, Dh, p.rms_eps);
@@ -54,10 +64,22 @@ void project_qkv(const ExpertLayer &l, ExpertScratch &e, const float *x, int row
         const float *c = ctx.rope_cos + size_t(pos) * half, *s = ctx.rope_sin + size_t(pos) * half;
         rope_apply(q, Hq, Dh, c, s);
         rope_apply(k, Hkv, Dh, c, s);
+        const float *v = e.v + size_t(r) * kvd;
+        const int slot = slots[r];
         for (int g = 0; g < Hkv; ++g) {
-            const size_t at = size_t(g) * head + size_t(slots[r]) * Dh;
+            if (kv.bf16()) {  // rounded once here; the value goes into its slot pair's lanes
+                uint16_t *kr = kv.k16_layer(layer) + size_t(g) * head + size_t(slot) * Dh;
+                uint16_t *vp = kv.v16_layer(layer) + size_t(g) * pair_head +
+                               size_t(slot / 2) * 2 * Dh + size_t(slot % 2);
+                for (int d = 0; d < Dh; ++d) {
+                    kr[d] = f32_to_bf16(k[size_t(g) * Dh + d]);
+                    vp[2 * d] = f32_to_bf16(v[size_t(g) * Dh + d]);
+                }
+                continue;
+            }
+            const size_t at = size_t(g) * head + size_t(slot) * Dh;
             std::memcpy(kc + at, k + size_t(g) * Dh, sizeof(float) * Dh);
-            std::memcpy(vc + at, e.v + size_t(r) * kvd + size_t(g) * Dh, sizeof(float) * Dh);
+            std::memcpy(vc + at, v + size_t(g) * Dh, sizeof(float) * Dh);
         }
     });
 }
@@ -102,14 +124,18 @@ void mot_forward(const Model &m, MotScratch &s, KvCache &kv, const MotContext &c
         if (pass.n_act)
             project_qkv(L.act, s.act, pass.x_act, pass.n_act, Ha, pass.act_slots, p, ctx, kv, l,
                         ex);
-        if (pass.n_und)
-            masked_attention(s.und.att, s.und.q, pass.n_und, pass.und_slots, kv.k_layer(l),
-                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
-                             s.attn_scratch_per_thread, ex.pool);
-        if (pass.n_act)
-            masked_attention(s.act.att, s.act.q, pass.n_act, pass.act_slots, kv.k_layer(l),
-                             kv.v_layer(l), Hq, Hkv, Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
-                             s.attn_scratch_per_thread, ex.pool);
+        auto attend = [&](float *out, const float *q, int n, const int32_t *slots) {
+            if (kv.bf16())
+                masked_attention_bf16(out, q, n, slots, kv.k16_layer(l), kv.v16_layer(l), Hq, Hkv,
+                                      Dh, *ctx.mask, ctx.key_present, s.attn_scratch,
+                                      s.attn_scratch_per_thread, ex.pool);
+            else
+                masked_attention(out, q, n, slots, kv.k_layer(l), kv.v_layer(l), Hq, Hkv, Dh,
+                                 *ctx.mask, ctx.key_present, s.attn_scratch,
+                                 s.attn_scratch_per_thread, ex.pool);
+        };
+        if (pass.n_und) attend(s.und.att, s.und.q, pass.n_und, pass.und_slots);
+        if (pass.n_act) attend(s.act.att, s.act.q, pass.n_act, pass.act_slots);
         if (pass.n_und) finish_layer(L.und, s.und, pass.x_und, pass.n_und, Hu, p, ex);
         if (pass.n_act) finish_layer(L.act, s.act, pass.x_act, pass.n_act, Ha, p, ex);
     }

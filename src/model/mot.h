@@ -26,11 +26,18 @@ struct KvCache {
     // so attention streams through them; slot-major rows (kvd floats apart) map every key of a
     // head to the same few cache sets, and a head's 640 KB on `wide` did not stay in L2.
     float *k = nullptr, *v = nullptr;
-    int n_slots = 0;
+    // Or, where the session runs attention on bf16 operands (k and v then nullptr), the same keys
+    // in bf16 and the values in slot pairs, [n_layers, n_kv_heads, pair_slots / 2, head_dim, 2]
+    // (core/attention.h: masked_attention_bf16): half the bytes.
+    uint16_t *k16 = nullptr, *v16 = nullptr;
+    int n_slots = 0, pair_slots = 0;  // pair_slots: n_slots rounded up to even
     size_t kvd = 0;
-    void plan(Arena &arena, const HParams &hp, int slots);
+    void plan(Arena &arena, const HParams &hp, int slots, bool bf16);
+    bool bf16() const { return k16 != nullptr; }
     float *k_layer(int l) const { return k + size_t(l) * n_slots * kvd; }
     float *v_layer(int l) const { return v + size_t(l) * n_slots * kvd; }
+    uint16_t *k16_layer(int l) const { return k16 + size_t(l) * n_slots * kvd; }
+    uint16_t *v16_layer(int l) const { return v16 + size_t(l) * pair_slots * kvd; }
 };
 
 struct ExpertScratch {

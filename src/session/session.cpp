@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "core/attention.h"
 #include "core/cpu.h"
 #include "core/finite.h"
 #include "core/gemm.h"
@@ -38,8 +39,11 @@ Status check_prefix(const float *prefix, uint32_t prefix_len, size_t T) {
 }
 }  // namespace
 
-Status Session::layout(int n_threads, uint32_t max_text_tokens) {
+Status Session::layout(int n_threads, uint32_t max_text_tokens, uint32_t attention) {
     const HParams &hp = model_.hp();
+    if (attention > BH07_ATTENTION_BF16)
+        return make_error(BH07_ERR_INVALID_ARGUMENT, "attention %u (0 auto, 1 f32, 2 bf16)",
+                          attention);
     if (n_threads < 0 || n_threads > BH07_MAX_THREADS)
         return make_error(BH07_ERR_INVALID_ARGUMENT, "n_threads %d (0 .. %d)", n_threads,
                           BH07_MAX_THREADS);
@@ -99,6 +103,14 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
         if (!dynamic_seen) static_end_ = at;
     }
     n_slots_ = at;
+    // AUTO: bf16 operands where the transformer's matrices are block-quantised, whose products
+    // already round every activation to 8 bits; f32 for f32, f16 and bf16 weights.
+    const WeightKernels *wk = weight_kernels(
+        model_.w().layers.empty() ? WeightType::kF32 : model_.w().layers[0].und.q.w.type);
+    const bool want = attention == BH07_ATTENTION_BF16 ||
+                      (attention == BH07_ATTENTION_AUTO && wk && wk->quantised);
+    attention_bf16_ = want && bf16_attention_available(int(hp.llm.n_heads), int(hp.llm.n_kv_heads),
+                                                       int(hp.llm.head_dim), n_slots_);
     max_und_rows_ = int(max_text_) + int(hp.window_tubelets() * hp.n_views) * tpf +
                     int(hp.n_latents) + fixed_tokens;
     max_act_rows_ = int(hp.chunk_len) > 1 ? int(hp.chunk_len) : 1;
@@ -108,9 +120,9 @@ Status Session::layout(int n_threads, uint32_t max_text_tokens) {
 }
 
 Status Session::estimate(const Model &model, int n_threads, uint32_t max_text_tokens,
-                         SessionPlan *out) {
+                         SessionPlan *out, uint32_t attention) {
     Session s(model);  // on the stack: planning takes no memory
-    BH07_TRY(s.layout(n_threads, max_text_tokens));
+    BH07_TRY(s.layout(n_threads, max_text_tokens, attention));
     Arena counting;
     s.plan(counting);
     counting.plan_scratch();
@@ -119,19 +131,21 @@ Status Session::estimate(const Model &model, int n_threads, uint32_t max_text_to
     p.n_threads = s.n_threads_;
     p.max_text_tokens = s.max_text_;
     p.n_slots = uint32_t(s.n_slots_);
+    p.attention_bf16 = s.attention_bf16_;
     estimate_work(model.hp(), s.max_text_, &p.work);
     *out = p;
     return Status::Ok();
 }
 
 Status Session::create(const Model &model, int n_threads, uint32_t max_text_tokens,
-                       std::unique_ptr<Session> *out, void *memory, size_t memory_bytes) {
+                       std::unique_ptr<Session> *out, void *memory, size_t memory_bytes,
+                       uint32_t attention) {
     const HParams &hp = model.hp();
     if (memory && reinterpret_cast<uintptr_t>(memory) % Arena::kAlign != 0)
         return make_error(BH07_ERR_INVALID_ARGUMENT,
                           "the caller's arena must be aligned to %zu bytes", Arena::kAlign);
     std::unique_ptr<Session> s(new Session(model));
-    BH07_TRY(s->layout(n_threads, max_text_tokens));
+    BH07_TRY(s->layout(n_threads, max_text_tokens, attention));
     Arena counting;  // same carving code, no memory: gives the exact size
     s->plan(counting);
     counting.plan_scratch();
@@ -180,7 +194,7 @@ void Session::plan(Arena &a) {
     heads_.plan(a, hp, max_act_rows_);
     mpg_.plan(a, hp);
     size_t at = a.used();
-    kv_.plan(a, hp, n_slots_);
+    kv_.plan(a, hp, n_slots_, attention_bf16_);
     breakdown_.kv_cache = a.used() - at;
     at = a.used();
     frames_ = a.take<float>(size_t(hp.n_views) * hp.n_frames * hp.vit.tokens_per_frame() * Hu);

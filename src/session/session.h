@@ -39,19 +39,21 @@ struct SessionPlan {
     int n_threads = 0;
     uint32_t max_text_tokens = 0;
     uint32_t n_slots = 0;
+    bool attention_bf16 = false;  // masked attention on bf16 operands (bh07_session_params)
     WorkEstimate work;
 };
 
 class Session {
   public:
     // Computes the plan without allocating anything.
+    // attention: a bh07_attention (bh07_session_params.attention).
     static Status estimate(const Model &model, int n_threads, uint32_t max_text_tokens,
-                           SessionPlan *out);
+                           SessionPlan *out, uint32_t attention = BH07_ATTENTION_AUTO);
     // memory == nullptr: the session allocates its arena. Otherwise the arena is the caller's
     // memory_bytes at memory (aligned to Arena::kAlign; CAPACITY if smaller than the plan).
     static Status create(const Model &model, int n_threads, uint32_t max_text_tokens,
                          std::unique_ptr<Session> *out, void *memory = nullptr,
-                         size_t memory_bytes = 0);
+                         size_t memory_bytes = 0, uint32_t attention = BH07_ATTENTION_AUTO);
 
     Status reset();
     Status push_tokens(const int32_t *ids, size_t n);
@@ -88,6 +90,7 @@ class Session {
     const MemoryBreakdown &memory_breakdown() const { return breakdown_; }
     int n_threads() const { return n_threads_; }
     uint32_t max_text_tokens() const { return max_text_; }
+    bool attention_bf16() const { return attention_bf16_; }
 
     // For tests: the connector tokens of the tubelet at window position `age` (0 = oldest, up to
     // window_tubelets() - 1) of a view, [tokens_per_frame, und_dim]; nullptr if the view has no
@@ -99,7 +102,8 @@ class Session {
 
   private:
     explicit Session(const Model &m) : model_(m) {}
-    Status layout(int n_threads, uint32_t max_text_tokens);  // sizes only, no memory
+    // Sizes only, no memory.
+    Status layout(int n_threads, uint32_t max_text_tokens, uint32_t attention);
     void plan(Arena &arena);
     void update_positions();
     int window_ring_index(uint32_t view, uint32_t age) const;
@@ -125,6 +129,7 @@ class Session {
     int text_begin_ = 0, text_len_ = 0, action_begin_ = 0;
     int static_end_ = 0;  // slots before this are the reusable instruction prefix
     int max_und_rows_ = 0, max_act_rows_ = 0;
+    bool attention_bf16_ = false;  // the K/V cache in bf16 and attention on bf16 operands
 
     // arena-backed buffers
     VisionScratch vision_;

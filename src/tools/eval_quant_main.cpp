@@ -1,11 +1,13 @@
 // bh07-eval-quant: how far quantised models drift from their f32 original.
 //
 //   bh07-eval-quant REFERENCE.gguf MODEL.gguf... [--min-cos-actions X] [--threads N]
+//                   [--attention auto|f32|bf16]
 //
 // Runs one fixed scenario (synthetic frames for every view, a state, an instruction, fixed noise)
 // on every model and prints, against the reference, the cosine similarity and max abs error of
 // the sampled actions and of the latents. With --min-cos-actions, exits 1 if any model's action
-// cosine falls below X (given once per model, in order, or once for all).
+// cosine falls below X (given once per model, in order, or once for all). --attention chooses the
+// models' attention operands (bh07_attention; default auto); the reference always runs f32.
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -24,13 +26,15 @@ namespace {
 
 struct Outputs {
     std::vector<float> actions, latents;
+    bool bf16 = false;  // attention ran on bf16 operands
 };
 
-Status run(const std::string &path, int threads, Outputs *out) {
+Status run(const std::string &path, int threads, uint32_t attention, Outputs *out) {
     std::unique_ptr<Model> m;
     BH07_TRY(Model::load(path.c_str(), true, &m));
     std::unique_ptr<Session> s;
-    BH07_TRY(Session::create(*m, threads, 0, &s));
+    BH07_TRY(Session::create(*m, threads, 0, &s, nullptr, 0, attention));
+    out->bf16 = s->attention_bf16();
     const HParams &hp = m->hp();
     std::vector<int32_t> ids = {11, 22, 33, 44, 55, 66};
     for (auto &i : ids) i %= int32_t(hp.llm.vocab_size);
@@ -77,9 +81,19 @@ int main(int argc, char **argv) {
     std::vector<std::string> models;
     std::vector<double> min_cos;
     int threads = 2;
+    uint32_t attention = BH07_ATTENTION_AUTO;
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
-        if (a == "--min-cos-actions" && i + 1 < argc)
+        if (a == "--attention" && i + 1 < argc) {
+            const std::string v = argv[++i];
+            if (v != "auto" && v != "f32" && v != "bf16") {
+                std::fprintf(stderr, "--attention %s: auto, f32 or bf16\n", v.c_str());
+                return 2;
+            }
+            attention = v == "f32"    ? BH07_ATTENTION_F32
+                        : v == "bf16" ? BH07_ATTENTION_BF16
+                                      : BH07_ATTENTION_AUTO;
+        } else if (a == "--min-cos-actions" && i + 1 < argc)
             min_cos.push_back(std::atof(argv[++i]));
         else if (a == "--threads" && i + 1 < argc)
             threads = std::atoi(argv[++i]);
@@ -89,23 +103,21 @@ int main(int argc, char **argv) {
     if (models.size() < 2) {
         std::fprintf(stderr,
                      "usage: bh07-eval-quant REFERENCE.gguf MODEL.gguf... [--min-cos-actions X]... "
-                     "[--threads N]\n");
+                     "[--threads N] [--attention auto|f32|bf16]\n");
         return 2;
     }
     Outputs ref;
-    Status st = run(models[0], threads, &ref);
+    Status st = run(models[0], threads, BH07_ATTENTION_F32, &ref);
     if (!st.ok()) {
         std::fprintf(stderr, "%s: %s\n", models[0].c_str(), st.message);
         return 2;
     }
-    std::printf("%-40s %14s %14s %14s %14s\n",
-                "model (vs "
-                "reference)",
-                "action cos", "action max|e|", "latent cos", "latent max|e|");
+    std::printf("%-40s %14s %14s %14s %14s %10s\n", "model (vs reference)", "action cos",
+                "action max|e|", "latent cos", "latent max|e|", "attention");
     int failures = 0;
     for (size_t k = 1; k < models.size(); ++k) {
         Outputs o;
-        st = run(models[k], threads, &o);
+        st = run(models[k], threads, attention, &o);
         if (!st.ok()) {
             std::fprintf(stderr, "%s: %s\n", models[k].c_str(), st.message);
             return 2;
@@ -116,7 +128,8 @@ int main(int argc, char **argv) {
         double bar = min_cos.empty() ? -1 : min_cos[std::min(k - 1, min_cos.size() - 1)];
         bool ok = ac >= bar;
         failures += ok ? 0 : 1;
-        std::printf("%-40s %14.6f %14.4e %14.6f %14.4e%s\n", models[k].c_str(), ac, ae, lc, le,
+        std::printf("%-40s %14.6f %14.4e %14.6f %14.4e %10s%s\n", models[k].c_str(), ac, ae, lc, le,
+                    o.bf16 ? "bf16" : "f32",
                     bar < 0 ? ""
                     : ok    ? "  ok"
                             : "  BELOW BAR");

@@ -358,6 +358,8 @@ static void test_plan_and_caller_arena(const float *ref, float *act, size_t n_ac
           "plan flops");
     CHECK(plan.max_text_tokens == g_info.max_text_tokens && plan.n_slots > plan.max_text_tokens,
           "plan sizes");
+    CHECK(plan.attention == BH07_ATTENTION_F32 || plan.attention == BH07_ATTENTION_BF16,
+          "plan attention %u", plan.attention);
     printf("plan: arena %llu bytes, image %.3g, forward %.3g, step %.3g, sample %.3g flop\n",
            (unsigned long long)plan.arena_bytes, (double)plan.flops_image,
            (double)plan.flops_forward, (double)plan.flops_step, (double)plan.flops_sample);

@@ -15,6 +15,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/attention.h"
 #include "core/thread_pool.h"
 #include "model/image_preprocess.h"
 #include "model/model.h"
@@ -324,4 +325,62 @@ TEST(Session, Q4KModelRunsNearItsF32Original) {
     }
     std::remove((base + "_f32.gguf").c_str());
     std::remove((base + "_q4k.gguf").c_str());
+}
+
+// bh07_session_params.attention: AUTO runs bf16 operands for a block-quantised model where the CPU
+// and the heads allow and f32 for an f32 model; F32 and BF16 override; other values are refused.
+// In bf16 the K/V cache takes half the bytes, the actions stay within bf16's rounding of the f32
+// attention's (cosine over 0.9999) without being its bits, and any thread count gives one answer.
+TEST(Session, AttentionRunsInBf16WhereThePolicyAndTheCpuAllow) {
+    auto f32 = load(model_path("tiny.gguf")), q8 = load(model_path("tiny_q8_0.gguf"));
+    ASSERT_TRUE(f32 && q8);
+    std::unique_ptr<Session> s;
+    SessionPlan plan;
+    EXPECT_EQ(Session::create(*q8, 1, 0, &s, nullptr, 0, 3).code, BH07_ERR_INVALID_ARGUMENT);
+    EXPECT_EQ(Session::estimate(*q8, 1, 0, &plan, 3).code, BH07_ERR_INVALID_ARGUMENT);
+    auto make = [&](const Model &m, uint32_t attention, int threads) {
+        std::unique_ptr<Session> made;
+        EXPECT_TRUE(Session::create(m, threads, 0, &made, nullptr, 0, attention).ok());
+        SessionPlan p;
+        EXPECT_TRUE(Session::estimate(m, threads, 0, &p, attention).ok());
+        EXPECT_EQ(p.attention_bf16, made->attention_bf16());
+        EXPECT_EQ(p.arena_bytes, made->arena_bytes());
+        return made;
+    };
+    EXPECT_FALSE(make(*f32, BH07_ATTENTION_AUTO, 1)->attention_bf16());
+    EXPECT_FALSE(make(*q8, BH07_ATTENTION_F32, 1)->attention_bf16());
+    const LlmParams &p = q8->hp().llm;
+    ASSERT_TRUE(Session::estimate(*q8, 1, 0, &plan, BH07_ATTENTION_F32).ok());
+    if (!bf16_attention_available(int(p.n_heads), int(p.n_kv_heads), int(p.head_dim),
+                                  int(plan.n_slots)))
+        GTEST_SKIP() << "no AVX-512 BF16 on this CPU, or tiny's heads do not fit the lane kernels";
+    EXPECT_TRUE(make(*q8, BH07_ATTENTION_AUTO, 1)->attention_bf16());
+    EXPECT_TRUE(make(*f32, BH07_ATTENTION_BF16, 1)->attention_bf16());
+    const size_t kv32 = make(*q8, BH07_ATTENTION_F32, 1)->memory_breakdown().kv_cache;
+    const size_t kv16 = make(*q8, BH07_ATTENTION_AUTO, 1)->memory_breakdown().kv_cache;
+    const size_t pad = size_t(p.n_layers) * p.n_kv_heads * p.head_dim * 2 + 2 * Arena::kAlign;
+    EXPECT_LE(kv16, kv32 / 2 + pad);
+    EXPECT_GE(kv16, kv32 / 2);
+    auto run = [&](const Model &m, uint32_t attention, int threads) {
+        auto ses = make(m, attention, threads);
+        const int32_t ids[] = {5, 9, 200, 3};
+        EXPECT_TRUE(ses->push_tokens(ids, 4).ok());
+        observe(*ses, m, 1);
+        EXPECT_TRUE(ses->forward_latents().ok());
+        return actions(*ses, m, 7);
+    };
+    for (const Model *m : {q8.get(), f32.get()}) {
+        const auto exact = run(*m, BH07_ATTENTION_F32, 2), bf = run(*m, BH07_ATTENTION_BF16, 2);
+        EXPECT_EQ(bf, run(*m, BH07_ATTENTION_BF16, 1));
+        EXPECT_EQ(bf, run(*m, BH07_ATTENTION_BF16, 3));
+        EXPECT_NE(bf, exact);  // it did run in bf16
+        double fb = 0, ff = 0, bb = 0;
+        for (size_t i = 0; i < bf.size(); ++i)
+            fb += double(exact[i]) * bf[i], ff += double(exact[i]) * exact[i],
+                bb += double(bf[i]) * bf[i];
+        const double cosine = fb / std::sqrt(ff * bb);
+        std::printf("%s: bf16 against f32 attention, action cosine %.7f, max |diff| %.3g\n",
+                    m == q8.get() ? "tiny_q8_0" : "tiny", cosine, max_diff(bf, exact));
+        EXPECT_GT(cosine, 0.9999);
+    }
 }

@@ -107,7 +107,8 @@ class _PlanInfo(ctypes.Structure):
                 ("arena_bytes", ctypes.c_uint64), ("arena_alignment", ctypes.c_uint64),
                 ("flops_image", ctypes.c_uint64), ("flops_forward", ctypes.c_uint64),
                 ("flops_step", ctypes.c_uint64), ("flops_sample", ctypes.c_uint64),
-                ("n_slots", ctypes.c_uint32), ("max_text_tokens", ctypes.c_uint32)]
+                ("n_slots", ctypes.c_uint32), ("max_text_tokens", ctypes.c_uint32),
+                ("attention", ctypes.c_uint32)]  # 1 f32, 2 bf16 (BH07_ATTENTION, bh07.h)
 
 
 class _Image(ctypes.Structure):

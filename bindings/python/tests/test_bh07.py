@@ -221,6 +221,7 @@ def test_plan_matches_the_session(model):
     assert plan["arena_bytes"] == s.memory()["arena_bytes"]
     assert plan["flops_sample"] == plan["flops_step"] * model.info.default_steps
     assert plan["n_threads"] == 1 and plan["max_text_tokens"] == model.info.max_text_tokens
+    assert plan["attention"] in (1, 2)  # BH07_ATTENTION_F32, _BF16
 
 
 def test_text_through_the_models_tokenizer(model):
