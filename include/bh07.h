@@ -347,7 +347,8 @@ typedef struct bh07_memory_info {
     uint64_t weights_bytes; /* model tensors (mapped or read)                       */
     /* Appended in ABI 1: where arena_bytes goes. The rest of it is the session's small state
      * (positions, rotary tables, the instruction, state, latents, quantised activations). */
-    uint64_t kv_cache_bytes;         /* every layer's K/V for every slot of the sequence        */
+    uint64_t kv_cache_bytes;         /* every layer's K/V for every slot of the sequence (f32,
+                                      * or bf16 where attention runs on bf16: bh07_attention)   */
     uint64_t window_bytes;           /* the frame window: each view's cached tubelet tokens and
                                       * (V-JEPA) its previous frames                             */
     uint64_t scratch_bytes;          /* the calls' work buffers, each placed by its lifetime: a
