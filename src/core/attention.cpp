@@ -67,6 +67,8 @@ struct RowKernels {
     decltype(&attention_detail::lane_scores_avx512) lane_scores = nullptr;
     decltype(&attention_detail::lane_softmax_avx512) lane_softmax = nullptr;
     decltype(&attention_detail::lane_weighted_sum_avx512) lane_weighted_sum = nullptr;
+    decltype(&attention_detail::lane_gather_avx512) lane_gather = nullptr;
+    decltype(&attention_detail::lane_scatter_avx512) lane_scatter = nullptr;
 };
 // The widest kernels the table's width (core/gemm.h) allows for this head size.
 RowKernels row_kernels(int head_dim) {
@@ -87,6 +89,8 @@ RowKernels row_kernels(int head_dim) {
             rk.lane_scores = lane_scores_avx512;
             rk.lane_softmax = lane_softmax_avx512;
             rk.lane_weighted_sum = lane_weighted_sum_avx512;
+            rk.lane_gather = lane_gather_avx512;
+            rk.lane_scatter = lane_scatter_avx512;
         }
         return rk;
     }
@@ -232,15 +236,18 @@ void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *
         float *qt = scores + 16 * size_t(n_slots + 1), *out_t = qt + 16 * size_t(head_dim);
         uint16_t *lanes = reinterpret_cast<uint16_t *>(out_t + 16 * size_t(head_dim));
         std::fill(lanes, lanes + n_slots + 1, uint16_t(0));  // + 1: a bf16 pair's last slot
-        std::fill(qt, qt + 16 * size_t(head_dim), 0.0f);
+        const float *q_rows[16];  // lane i * group + j: row r0 + i, query head g * group + j
+        float *out_rows[16];
         for (int i = 0; i < rows; ++i) {
             const auto bits = uint16_t(((1u << group) - 1u) << (i * group));
             each_key(mask, key_present, q_slots[r0 + i], [&](int k) { lanes[k] |= bits; });
             for (int j = 0; j < group; ++j) {
-                const float *qr = q + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
-                for (int d = 0; d < head_dim; ++d) qt[16 * d + i * group + j] = qr[d];
+                const size_t at = size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
+                q_rows[i * group + j] = q + at;
+                out_rows[i * group + j] = out + at;
             }
         }
+        rk.lane_gather(qt, q_rows, rows * group, head_dim);
         // In place: qt's pair i is read from bytes [128 i, +128) and written at [64 i, +64).
         uint16_t *qt2 = reinterpret_cast<uint16_t *>(qt);
         if constexpr (kBf16) lane_queries_bf16(qt2, qt, head_dim);
@@ -294,11 +301,7 @@ void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *
                                      lanes + s0, n, head_dim, vg + size_t(a0) * head_dim, a1 - a0);
             }
         }
-        for (int i = 0; i < rows; ++i)
-            for (int j = 0; j < group; ++j) {
-                float *o = out + size_t(r0 + i) * qd + size_t(g * group + j) * head_dim;
-                for (int d = 0; d < head_dim; ++d) o[d] = out_t[16 * d + i * group + j];
-            }
+        rk.lane_scatter(out_rows, rows * group, out_t, head_dim);
     });
 }
 }  // namespace

@@ -161,6 +161,10 @@ bool with_lane_dim(int head_dim, F &&f) {
 void lane_scores_avx512(float *s, const float *qt, const float *k, int head_dim, float scale,
                         const float *ahead);
 void lane_softmax_avx512(float *s, const uint16_t *lanes, int n);
+// The lanes' queries in and outputs out (head_dim a multiple of 16): lane_gather: qt[16 d + l] =
+// rows[l][d] for l < n, 0 for the other lanes; lane_scatter: rows[l][d] = out_t[16 d + l], l < n.
+void lane_gather_avx512(float *qt, const float *const *rows, int n, int head_dim);
+void lane_scatter_avx512(float *const *rows, int n, const float *out_t, int head_dim);
 void lane_weighted_sum_avx512(float *out_t, const float *p, const float *v, const uint16_t *lanes,
                               int n, int head_dim, const float *ahead, int ahead_slots);
 // The lane kernels on bf16 operands (attention_bf16.cpp: AVX-512 BF16; call only if

@@ -284,6 +284,54 @@ void lane_scores_avx512(float *s, const float *qt, const float *k, int head_dim,
     }
 }
 
+namespace {
+// x[0 .. 16) as rows of a 16 x 16 matrix, transposed in place: 64 shuffles where 256 scalar moves
+// with a 64-byte stride went before (the lane path's query and output transposes were half its
+// task code, 2 % of a q8_0 denoising step).
+inline void transpose16(__m512 *x) {
+    __m512 t[16], u[16];
+    for (int i = 0; i < 8; ++i) {  // pairs of rows: a0 b0 a1 b1 | a4 b4 ... and a2 b2 a3 b3 | ...
+        t[2 * i] = _mm512_unpacklo_ps(x[2 * i], x[2 * i + 1]);
+        t[2 * i + 1] = _mm512_unpackhi_ps(x[2 * i], x[2 * i + 1]);
+    }
+    for (int i = 0; i < 4; ++i) {  // fours of rows: a0 b0 c0 d0 | a4 b4 c4 d4 | ...
+        u[4 * i] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0x44);
+        u[4 * i + 1] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0xee);
+        u[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0x44);
+        u[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0xee);
+    }
+    for (int i = 0; i < 4; ++i) {  // eights: the 128-bit chunks 0, 2 and 1, 3 of two fours
+        t[i] = _mm512_shuffle_f32x4(u[i], u[i + 4], 0x88);
+        t[i + 4] = _mm512_shuffle_f32x4(u[i], u[i + 4], 0xdd);
+        t[i + 8] = _mm512_shuffle_f32x4(u[i + 8], u[i + 12], 0x88);
+        t[i + 12] = _mm512_shuffle_f32x4(u[i + 8], u[i + 12], 0xdd);
+    }
+    for (int i = 0; i < 8; ++i) {  // all sixteen
+        x[i] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0x88);
+        x[i + 8] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0xdd);
+    }
+}
+}  // namespace
+
+void lane_gather_avx512(float *qt, const float *const *rows, int n, int head_dim) {
+    for (int d0 = 0; d0 < head_dim; d0 += 16) {
+        __m512 x[16];
+        for (int l = 0; l < 16; ++l)
+            x[l] = l < n ? _mm512_loadu_ps(rows[l] + d0) : _mm512_setzero_ps();
+        transpose16(x);
+        for (int t = 0; t < 16; ++t) _mm512_storeu_ps(qt + 16 * (d0 + t), x[t]);
+    }
+}
+
+void lane_scatter_avx512(float *const *rows, int n, const float *out_t, int head_dim) {
+    for (int d0 = 0; d0 < head_dim; d0 += 16) {
+        __m512 x[16];
+        for (int t = 0; t < 16; ++t) x[t] = _mm512_loadu_ps(out_t + 16 * (d0 + t));
+        transpose16(x);
+        for (int l = 0; l < n; ++l) _mm512_storeu_ps(rows[l] + d0, x[l]);
+    }
+}
+
 void lane_softmax_avx512(float *s, const uint16_t *lanes, int n) {
     __m512 mx = _mm512_set1_ps(-INFINITY);
     for (int j = 0; j < n; ++j)

@@ -101,6 +101,12 @@ void attention_detail::lane_scores_avx512(float *, const float *, const float *,
 void attention_detail::lane_softmax_avx512(float *, const uint16_t *, int) {
     std::abort();
 }
+void attention_detail::lane_gather_avx512(float *, const float *const *, int, int) {
+    std::abort();
+}
+void attention_detail::lane_scatter_avx512(float *const *, int, const float *, int) {
+    std::abort();
+}
 void attention_detail::lane_weighted_sum_avx512(float *, const float *, const float *,
                                                 const uint16_t *, int, int, const float *, int) {
     std::abort();

@@ -415,6 +415,34 @@ TEST(Attention, Avx512LaneKernelsMatchADoubleReference) {
     }
 }
 
+// The lane path's transposes: every query value to its lane and dim (lanes past n zero), and
+// every output back to its row, rows past n untouched, for n 1 .. 16 and several head sizes.
+TEST(Attention, Avx512LaneTransposesMoveEveryValue) {
+    if (!cpu_has_avx512()) GTEST_SKIP() << "no AVX-512 F/BW/VL/DQ on this CPU";
+    using namespace attention_detail;
+    for (int D : {16, 32, 128, 256})
+        for (int n : {1, 5, 15, 16}) {
+            const auto src = randn(size_t(16) * D, 150 + D + n);
+            const float *rows[16];
+            for (int l = 0; l < 16; ++l) rows[l] = src.data() + size_t(15 - l) * D;  // any order
+            std::vector<float> qt(size_t(16) * D, NAN);
+            lane_gather_avx512(qt.data(), rows, n, D);
+            for (int d = 0; d < D; ++d)
+                for (int l = 0; l < 16; ++l)
+                    ASSERT_EQ(qt[size_t(16 * d + l)], l < n ? rows[l][d] : 0.0f)
+                        << "D " << D << " n " << n << " dim " << d << " lane " << l;
+            const auto out_t = randn(size_t(16) * D, 160 + D + n);
+            std::vector<float> dst(size_t(16) * D, -7.0f);
+            float *out[16];
+            for (int l = 0; l < 16; ++l) out[l] = dst.data() + size_t((l * 5) % 16) * D;
+            lane_scatter_avx512(out, n, out_t.data(), D);
+            for (int l = 0; l < 16; ++l)
+                for (int d = 0; d < D; ++d)
+                    ASSERT_EQ(out[l][d], l < n ? out_t[size_t(16 * d + l)] : -7.0f)
+                        << "D " << D << " n " << n << " dim " << d << " lane " << l;
+        }
+}
+
 // The bf16 lane kernels against double sums of their bf16 operands (bf16 products are exact in
 // f32, so what is left is f32 summing): the queries laid out in pairs and rounded to nearest even;
 // scores of 16 key rows for every compiled head size and 48 (the generic loop); the probabilities
