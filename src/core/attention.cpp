@@ -202,7 +202,8 @@ AttentionChunks lane_chunks(int n_q, int group) {
 }
 
 // A head's keys and values as the lane path reads them: f32 rows, or (bf16) key rows and value
-// rows in slot pairs (mot.h's KvCache), each kv head's block `head_block` elements apart.
+// rows in slot pairs (mot.h's KvCache); one kv head's keys are k_block elements after the last's,
+// its values v_block.
 struct LaneCache {
     const float *k = nullptr, *v = nullptr;
     const uint16_t *k16 = nullptr, *v16 = nullptr;
@@ -232,7 +233,7 @@ void masked_attention_lanes(float *out, const float *q, int n_q, const int32_t *
     const bool ahead = chunks <= kFewChunks;
     pool.parallel_for(chunks * n_kv_heads, [&](int t, int thread) {
         const int g = t / chunks, r0 = t % chunks * per, rows = std::min(per, n_q - r0);
-        float *scores = scratch + size_t(thread) * scratch_per_thread;  // [n_slots][16]
+        float *scores = scratch + size_t(thread) * scratch_per_thread;  // [n_slots + 1][16]
         float *qt = scores + 16 * size_t(n_slots + 1), *out_t = qt + 16 * size_t(head_dim);
         uint16_t *lanes = reinterpret_cast<uint16_t *>(out_t + 16 * size_t(head_dim));
         std::fill(lanes, lanes + n_slots + 1, uint16_t(0));  // + 1: a bf16 pair's last slot

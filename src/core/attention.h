@@ -4,6 +4,8 @@
 // masked_attention: queries q [n_q, Hq*D] at slots q_slots[n_q]; keys/values in a slot-indexed
 //   cache k_cache, v_cache [Hkv, n_slots, D] (head-major); only the blocks the BlockMask stores are
 //   visited, PARTIAL blocks check the rule and key_present[slot]. out [n_q, Hq*D].
+// masked_attention_bf16: the same over a bf16 cache (keys [Hkv, n_slots, D], values in slot pairs
+//   [Hkv, (n_slots + 1) / 2, D, 2]), through the lane kernels on bf16 operands (AVX-512 BF16).
 // dense_attention: the ViT's full attention over a fused qkv [n, 3, Hq, D] (InternViT layout),
 //   out [n, Hq*D]; a task is two query rows through the pair kernels where the path has them.
 // scratch: per thread, `attention_scratch_floats(n_keys)` floats (dense) or
