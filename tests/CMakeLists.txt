@@ -179,6 +179,18 @@ add_test(NAME quant_accuracy_tiny
           --min-cos-actions 0.999 --min-cos-actions 0.99 --min-cos-actions 0.9999
           --min-cos-actions 0.99 --min-cos-actions 0.999 --min-cos-actions 0.99)
 set_tests_properties(quant_accuracy_tiny PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit")
+# --attention: f32 is taken (the table's last column says which attention ran), and a value
+# outside auto, f32 and bf16 is refused by name.
+add_test(NAME eval_quant_attention_f32
+  COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
+          --attention f32)
+set_tests_properties(eval_quant_attention_f32 PROPERTIES FIXTURES_REQUIRED tiny_model LABELS "unit"
+  PASS_REGULAR_EXPRESSION "tiny_q8_0.gguf +[0-9.]+ +[0-9.e+-]+ +[0-9.]+ +[0-9.e+-]+ +f32")
+add_test(NAME eval_quant_attention_refused
+  COMMAND bh07-eval-quant ${BH07_TEST_MODELS}/tiny.gguf ${BH07_TEST_MODELS}/tiny_q8_0.gguf
+          --attention F32)
+set_tests_properties(eval_quant_attention_refused PROPERTIES FIXTURES_REQUIRED tiny_model
+  LABELS "unit" PASS_REGULAR_EXPRESSION "--attention F32: auto, f32 or bf16")
 # q4_k on wide, where every Linear weight is q4_k, against the wide fixture (bf16, the same seed:
 # bf16 is within 1e-5 of f32 in action cosine, far inside the 0.99 bar).
 add_test(NAME make_wide_q4_k_model

@@ -32,13 +32,14 @@ int allowed_level() {
 
 }  // namespace
 
+unsigned parse_attention_policy(const char *v) {
+    if (v && std::strcmp(v, "f32") == 0) return 1u;   // BH07_ATTENTION_F32
+    if (v && std::strcmp(v, "bf16") == 0) return 2u;  // BH07_ATTENTION_BF16
+    return 0u;                                        // BH07_ATTENTION_AUTO
+}
+
 unsigned attention_policy() {
-    static const unsigned policy = [] {
-        const char *v = std::getenv("BH07_ATTENTION");
-        if (v && std::strcmp(v, "f32") == 0) return 1u;   // BH07_ATTENTION_F32
-        if (v && std::strcmp(v, "bf16") == 0) return 2u;  // BH07_ATTENTION_BF16
-        return 0u;                                        // BH07_ATTENTION_AUTO
-    }();
+    static const unsigned policy = parse_attention_policy(std::getenv("BH07_ATTENTION"));
     return policy;
 }
 

@@ -35,6 +35,8 @@ const char *kernel_path_name();
 // The attention policy of the C API's sessions (a bh07_attention): BH07_ATTENTION=auto|f32|bf16,
 // read once; unset or anything else is auto.
 unsigned attention_policy();
+// The same rule on one value (nullptr: unset): "f32" 1, "bf16" 2, anything else 0 (auto).
+unsigned parse_attention_policy(const char *value);
 
 // What the CPU (and this build) can do, whatever BH07_KERNEL says: for tests that run every path.
 bool cpu_has_avx2_fma();

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/attention.h"
+#include "core/cpu.h"
 #include "core/thread_pool.h"
 #include "model/image_preprocess.h"
 #include "model/model.h"
@@ -383,4 +384,19 @@ TEST(Session, AttentionRunsInBf16WhereThePolicyAndTheCpuAllow) {
                     m == q8.get() ? "tiny_q8_0" : "tiny", cosine, max_diff(bf, exact));
         EXPECT_GT(cosine, 0.9999);
     }
+}
+
+// BH07_ATTENTION's values: only the exact names f32 and bf16 choose; unset, empty, other case,
+// prefixes, trailing bytes and any other text are auto, which a session then resolves by the
+// model and the CPU (the policy is read once per process, so the rule is tested on its values).
+TEST(Session, AttentionPolicyTakesOnlyItsExactNames) {
+    EXPECT_EQ(parse_attention_policy("f32"), unsigned(BH07_ATTENTION_F32));
+    EXPECT_EQ(parse_attention_policy("bf16"), unsigned(BH07_ATTENTION_BF16));
+    const std::string long_value(100000, 'b');
+    for (const char *v : {static_cast<const char *>(nullptr), "", "auto", "BF16", "F32", "bf1",
+                          "bf16 ", "f32\n", "2", "-1", long_value.c_str()})
+        EXPECT_EQ(parse_attention_policy(v), unsigned(BH07_ATTENTION_AUTO)) << (v ? v : "(unset)");
+    const unsigned now = attention_policy();  // whatever this process was started with
+    EXPECT_LE(now, unsigned(BH07_ATTENTION_BF16));
+    EXPECT_EQ(now, parse_attention_policy(std::getenv("BH07_ATTENTION")));
 }
