@@ -134,7 +134,7 @@ Int8Path int8_path() {
         if (kernel_path() != KernelPath::kAvx2) return Int8Path::kTile;
         if (allowed_level() >= 3 && cpu_has_avx512_vnni()) return Int8Path::kAvx512Vnni;
         if (allowed_level() >= 2 && cpu_has_avx_vnni()) return Int8Path::kAvxVnni;
-        return Int8Path::kTile;
+        return Int8Path::kAvx2;
     }();
     return path;
 }
@@ -160,6 +160,7 @@ const char *kernel_path_name() {
             return bf16 ? "avx2+avx512vnni+avx512bf16" : "avx2+avx512vnni";
         case Int8Path::kAvxVnni:
             return bf16 ? "avx2+avxvnni+avx512bf16" : "avx2+avxvnni";
+        case Int8Path::kAvx2:
         case Int8Path::kTile:
         case Int8Path::kNeonDot:
             break;

@@ -1,7 +1,7 @@
 // Which kernel paths this process uses, decided once from the CPU features (the binary itself is
 // portable). BH07_KERNEL narrows the choice, for tests and bug reports:
 //   generic   the portable C++ loops everywhere
-//   avx2      AVX2+FMA, int8 products by the maddubs tile (no VNNI, no AVX-512)
+//   avx2      AVX2+FMA, int8 products by the maddubs panel kernel (no VNNI, no AVX-512)
 //   avxvnni   as avx2, with the 256-bit AVX-VNNI int8 kernels
 //   avx512    the best the CPU has (the default): AVX-512 attention, AVX-512 VNNI int8 and
 //             AVX-512 BF16 products
@@ -18,7 +18,8 @@ enum class KernelPath { kGeneric, kAvx2, kNeon };
 
 // How q8_0/q4_0 products are computed (all read the same repacked panels, except kTile).
 enum class Int8Path {
-    kTile,        // block dot products on the ggml layout (portable, or AVX2 maddubs)
+    kTile,        // block dot products on the ggml layout (portable)
+    kAvx2,        // AVX2 maddubs, 3 rows x 16 columns (the sdot kernel's signed q8_0 panels)
     kAvxVnni,     // 256-bit vpdpbusd, 3 rows x 16 columns
     kAvx512Vnni,  // 512-bit vpdpbusd, 6 rows x 32 columns (ActGroups)
     kNeonDot,     // AArch64 sdot, 4 rows x 8 columns (its own signed q8_0 panels)

@@ -93,7 +93,6 @@ struct Chosen {
     decltype(&gemm_detail::panel_half_avx2) half_panel;
     int f32_panels;  // panels per task of the two above (gemm.h, PanelFn)
     decltype(&quantize_activation_row) quantize;
-    decltype(&quant_detail::qgemm_tile_generic) tile;
 };
 const Chosen &chosen();
 
@@ -177,9 +176,9 @@ void bf16_run(float *y, const float *, const WeightMatrix &w, const float *bias,
 
 // ------------------------------------------------------------------------- int8
 
-// q8_0/q4_0/q4_k: x quantised to q8_0 rows first (ActRows), then the stored blocks (tiles) or the
-// repacked panels of the 256-bit VNNI or sdot kernels. A matrix without panels (some tests build
-// them) takes the tiles on every path.
+// q8_0/q4_0/q4_k: x quantised to q8_0 rows first (ActRows), then the stored blocks (the portable
+// tiles) or the repacked panels of the 256-bit VNNI, AVX2 or sdot kernels. A matrix without panels
+// (some tests build them) takes the portable tiles on every path.
 // x's converted rows (ActRows or ActGroups) for w's products, where convert put them.
 template <class Act = ActRows>
 Act converted(const WeightMatrix &w, Exec &ex) {
@@ -206,17 +205,27 @@ void tile_run(float *y, const float *, const WeightMatrix &w, const float *bias,
     const bool q4_k = w.type == WeightType::kQ4_K;
     if (q4_k && !w.packed_q) __builtin_trap();
     const int N = w.rows, n0 = t.p * kTileCols, n1 = std::min(N, n0 + kTileCols);
-    chosen().tile(y, converted(w, ex), q4_k ? w.packed_q : w.data, w.type, bias, M, N, n0, n1);
+    quant_detail::qgemm_tile_generic(y, converted(w, ex), q4_k ? w.packed_q : w.data, w.type, bias,
+                                     M, N, n0, n1);
 }
 
 // The panel kernels of one instruction set that read ActRows a panel at a time, by weight type:
-// the 256-bit VNNI ones and AArch64's sdot ones. S8 is the panel type of their q8_0 copy.
+// the 256-bit VNNI ones, AVX2's maddubs ones and AArch64's sdot ones. S8 is the panel type of
+// their q8_0 copy.
 struct VnniPanels {
     using S8 = PanelBlockQ8;
     template <class Block>
     static void run(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N,
                     int p) {
         quant_detail::qgemm_panel_avxvnni(y, x, w, bias, M, N, p);
+    }
+};
+struct Avx2Panels {
+    using S8 = PanelBlockS8;
+    template <class Block>
+    static void run(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N,
+                    int p) {
+        quant_detail::qgemm_panel_avx2(y, x, w, bias, M, N, p);
     }
 };
 struct NeonDotPanels {
@@ -380,7 +389,6 @@ const Table &table() {
                                 : gemm_detail::panel_half_avx2;
         r.k.f32_panels = avx512 ? 2 : 1;
         r.k.quantize = avx2 ? quant_detail::quantize_activation_row_avx2 : quantize_activation_row;
-        r.k.tile = avx2 ? quant_detail::qgemm_tile_avx2 : quant_detail::qgemm_tile_generic;
         // The int8 kernel that reads panels, and the panels it reads for q8_0 (none: tiles).
         Product int8_panels{};
         size_t (*q8_bytes)(int, int) = q8_panel_bytes;
@@ -391,6 +399,10 @@ const Table &table() {
                 break;
             case Int8Path::kAvxVnni:
                 int8_panels = {rows_convert, row_panel_split, row_panel_run<VnniPanels>};
+                break;
+            case Int8Path::kAvx2:
+                int8_panels = {rows_convert, row_panel_split, row_panel_run<Avx2Panels>};
+                q8_bytes = s8_panel_bytes, q8_copy = make_s8_panels;
                 break;
             case Int8Path::kNeonDot:
                 int8_panels = {rows_convert, row_panel_split, row_panel_run<NeonDotPanels>};

@@ -23,6 +23,18 @@ void gemm_detail::panel_half_avx2(float *, const float *, const uint16_t *, bool
 void ops_detail::silu_mul_avx2(float *, const float *, size_t) {
     std::abort();
 }
+void quant_detail::qgemm_panel_avx2(float *, const ActRows &, const PanelBlockS8 *, const float *,
+                                    int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_avx2(float *, const ActRows &, const PanelBlockQ4 *, const float *,
+                                    int, int, int) {
+    std::abort();
+}
+void quant_detail::qgemm_panel_avx2(float *, const ActRows &, const PanelBlockQ4K *, const float *,
+                                    int, int, int) {
+    std::abort();
+}
 #endif
 
 #if !defined(BH07_HAVE_VNNI_TU)

@@ -126,8 +126,9 @@ static_assert(sizeof(PanelBlockQ8) == 576, "panel block layout");
 size_t panel_q8_blocks(int N, int K);
 void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
 
-// q8_0 for the AArch64 sdot kernel, which multiplies signed by signed bytes: the same layout with
-// the int8 weights as they are (no offset to remove).
+// q8_0 for the AArch64 sdot kernel, which multiplies signed by signed bytes, and the AVX2 kernel,
+// which gives the weights the activations' signs: the same layout with the int8 weights as they
+// are (no offset to remove).
 struct PanelBlockS8 {
     float d[16];
     int8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
@@ -184,8 +185,6 @@ void repack_q4_k_rows(const BlockQ4K *w, int N, int K, BlockQ4KSub *out);
 namespace quant_detail {
 void qgemm_tile_generic(float *y, const ActRows &x, const void *w, WeightType type,
                         const float *bias, int M, int N, int n0, int n1);
-void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
-                     int M, int N, int n0, int n1);
 // Panel p (16 columns) of y, all M rows, from repacked weights. Call only if the CPU has the
 // instructions (cpu_has_avx_vnni / cpu_has_avx512_vnni).
 void qgemm_panel_avxvnni(float *y, const ActRows &x, const PanelBlockQ8 *w, const float *bias,
@@ -201,6 +200,14 @@ void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4 *w,
                             int M, int N, int p, int np = 1);
 void qgemm_panel_avx512vnni(float *y, const ActGroups &x, const PanelBlockQ4K *w, const float *bias,
                             int M, int N, int p, int np = 1);
+// Panel p, all M rows, by AVX2 maddubs (call only if cpu_has_avx2_fma()): the same sums and the
+// same bits as the VNNI and sdot kernels.
+void qgemm_panel_avx2(float *y, const ActRows &x, const PanelBlockS8 *w, const float *bias, int M,
+                      int N, int p);
+void qgemm_panel_avx2(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias, int M,
+                      int N, int p);
+void qgemm_panel_avx2(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias, int M,
+                      int N, int p);
 // Panel p, all M rows, by AArch64 sdot (call only if cpu_has_neon_dotprod()). Each block's int32
 // sum is exact; it is added to its output as fma(float(sum), d_w * d_x, acc), blocks in order.
 void qgemm_panel_neon_dot(float *y, const ActRows &x, const PanelBlockS8 *w, const float *bias,

@@ -1,13 +1,15 @@
-// AVX2 int8 GEMM tile for q8_0 / q4_0 weights against activations quantised per row, and the
-// activations' quantisation itself. Compiled with
-// -mavx2 -mfma -mf16c (this file only) and called only when the CPU has AVX2 and FMA (every such
-// x86-64 also has F16C).
+// AVX2 int8 GEMM panel kernels for q8_0 / q4_0 / q4_k weights repacked at load (the signed q8_0
+// panels PanelBlockS8, PanelBlockQ4, PanelBlockQ4K) against activations quantised per row, and
+// the activations' quantisation itself. Compiled with -mavx2 -mfma -mf16c (this file only) and
+// called only when the CPU has AVX2 and FMA (every such x86-64 also has F16C), and no VNNI.
 //
-// Register block: 2 activation rows x 4 weight rows. Per 32-value block: |x| and sign(w, x) feed
-// maddubs (unsigned x signed bytes -> int16 pairs, exact since |x|, |w| <= 127), madd sums pairs to
-// 8 int32 lanes, and one FMA adds them, scaled by d_w * d_x, to a float accumulator. The 8 lanes
-// are summed in a fixed order at the end. q4_k (BlockQ4KSub rows) adds its min term per block to
-// a scalar accumulator beside them.
+// Register block: 3 activation rows x 16 columns (two ymm halves), as the AVX-VNNI kernel's. Per
+// group of 4 k, per row, one 4-byte broadcast of its activations against the panel's 64 bytes;
+// maddubs (unsigned x signed bytes, pairs added into int16) stands in for vpdpbusd. Each block's
+// int32 sums are exact; they are converted once and added with the 16 column scales times the
+// row's scale. Exact int32 inside a block, float across blocks in k order: the VNNI and sdot
+// kernels' bits, whatever the threads.
+#include <cstring>
 #include <type_traits>
 
 #include "core/quant.h"
@@ -19,129 +21,119 @@ namespace bh07::quant_detail {
 
 namespace {
 
-inline float hsum(__m256 v) {
-    __m128 lo = _mm256_castps256_ps128(v), hi = _mm256_extractf128_ps(v, 1);
-    lo = _mm_add_ps(lo, hi);
-    lo = _mm_add_ps(lo, _mm_movehl_ps(lo, lo));
-    lo = _mm_add_ss(lo, _mm_movehdup_ps(lo));
-    return _mm_cvtss_f32(lo);
+// ------------------------------------------------------------------------- panels
+
+// The panel kernels: MR activation rows x one panel of 16 columns (two ymm halves), the panels
+// the VNNI and sdot kernels read, and those kernels' arithmetic: each block's exact int32 sum,
+// added as fma(float(sum), d_w * d_x, acc), blocks in k order. So all of them give the same bits.
+// maddubs multiplies unsigned by signed bytes and adds pairs into int16, saturating; how each
+// panel type stays clear of the saturation is its own (block_sums below).
+constexpr int kPanelRows = 3;
+
+// One row's four activation bytes of k group g, in every 32-bit lane.
+inline __m256i four(const int8_t *q) {
+    int32_t v;
+    std::memcpy(&v, q, 4);
+    return _mm256_set1_epi32(v);
 }
 
-inline __m256i load_q(const BlockQ8_0 &b) {
-    return _mm256_loadu_si256(reinterpret_cast<const __m256i *>(b.q));
-}
-inline __m256i load_q(const BlockQ4_0 &b) {
-    const __m128i packed = _mm_loadu_si128(reinterpret_cast<const __m128i *>(b.qs));
-    // bytes 0..15: low nibbles (elements 0..15); bytes 16..31: high nibbles (elements 16..31)
-    const __m256i both = _mm256_set_m128i(_mm_srli_epi16(packed, 4), packed);
-    return _mm256_sub_epi8(_mm256_and_si256(both, _mm256_set1_epi8(0x0f)), _mm256_set1_epi8(8));
-}
-inline __m256i load_q(const BlockQ4KSub &b) {  // q4_0's nibble order, without the offset
-    const __m128i packed = _mm_loadu_si128(reinterpret_cast<const __m128i *>(b.qs));
-    const __m256i both = _mm256_set_m128i(_mm_srli_epi16(packed, 4), packed);
-    return _mm256_and_si256(both, _mm256_set1_epi8(0x0f));
-}
-template <class Block>
-inline float scale(const Block &b) {
-    return _cvtsh_ss(b.d);
-}
-inline float scale(const BlockQ4KSub &b) {
-    return b.d;
-}
-// q4_k's min term of one block, - m * sum(x) = m * neg_sum (none for q8_0/q4_0), added to the
-// scalar accumulator acc.
-template <class Block>
-inline void add_min(float &acc, const Block &b, int32_t neg_sum, float dx) {
-    if constexpr (std::is_same_v<Block, BlockQ4KSub>) acc += float(neg_sum) * (b.m * dx);
+// q8_0 (signed panels): |x| is the unsigned operand and w takes x's sign, so each pair is at most
+// 2 * 127 * 127 = 32258 and never saturates; madd widens every group's pairs to int32.
+template <int MR>
+inline void block_sums(const PanelBlockS8 &pb, const ActRows &x, int m, int b,
+                       __m256i (&s)[MR][2]) {
+    const __m256i ones = _mm256_set1_epi16(1);
+    for (int r = 0; r < MR; ++r) s[r][0] = s[r][1] = _mm256_setzero_si256();
+    for (int g = 0; g < 8; ++g) {
+        const __m256i w0 = _mm256_loadu_si256(reinterpret_cast<const __m256i *>(pb.q[g][0]));
+        const __m256i w1 = _mm256_loadu_si256(reinterpret_cast<const __m256i *>(pb.q[g][8]));
+        for (int r = 0; r < MR; ++r) {
+            const __m256i xs = four(x.q(m + r) + b * kQBlock + 4 * g), xa = _mm256_abs_epi8(xs);
+            const __m256i p0 = _mm256_maddubs_epi16(xa, _mm256_sign_epi8(w0, xs));
+            const __m256i p1 = _mm256_maddubs_epi16(xa, _mm256_sign_epi8(w1, xs));
+            s[r][0] = _mm256_add_epi32(s[r][0], _mm256_madd_epi16(p0, ones));
+            s[r][1] = _mm256_add_epi32(s[r][1], _mm256_madd_epi16(p1, ones));
+        }
+    }
 }
 
-// 8 int32 lanes of sum(x * w) over one block, x given as |x| and its sign source.
-inline __m256 block_dot(__m256i ax, __m256i x, __m256i w) {
-    const __m256i p = _mm256_maddubs_epi16(ax, _mm256_sign_epi8(w, x));
-    return _mm256_cvtepi32_ps(_mm256_madd_epi16(p, _mm256_set1_epi16(1)));
+// q4_0 and q4_k panels: the nibbles (0..15) are the unsigned operand as they are, so a pair is at
+// most 2 * 15 * 127 = 3810 and the 8 groups' pairs, 30480 at most, add up in int16; one madd per
+// block widens them. q4_0's nibbles carry +8: its sums start at -8 * (the row's block sum).
+template <int MR, class Block>
+inline void block_sums(const Block &blk, const ActRows &x, int m, int b, __m256i (&s)[MR][2]) {
+    const PanelBlockQ4 &pb = [&]() -> const PanelBlockQ4 & {
+        if constexpr (kPanelHasMins<Block>)
+            return blk.q;
+        else
+            return blk;
+    }();
+    const __m256i low4 = _mm256_set1_epi8(0x0f), ones = _mm256_set1_epi16(1);
+    __m256i h[MR][2];
+    for (int r = 0; r < MR; ++r) h[r][0] = h[r][1] = _mm256_setzero_si256();
+    for (int g = 0; g < 8; ++g) {
+        const __m256i r0 = _mm256_loadu_si256(reinterpret_cast<const __m256i *>(pb.qs[g & 3][0]));
+        const __m256i r1 = _mm256_loadu_si256(reinterpret_cast<const __m256i *>(pb.qs[g & 3][8]));
+        const __m256i w0 = _mm256_and_si256(g < 4 ? r0 : _mm256_srli_epi16(r0, 4), low4);
+        const __m256i w1 = _mm256_and_si256(g < 4 ? r1 : _mm256_srli_epi16(r1, 4), low4);
+        for (int r = 0; r < MR; ++r) {
+            const __m256i xs = four(x.q(m + r) + b * kQBlock + 4 * g);
+            h[r][0] = _mm256_add_epi16(h[r][0], _mm256_maddubs_epi16(w0, xs));
+            h[r][1] = _mm256_add_epi16(h[r][1], _mm256_maddubs_epi16(w1, xs));
+        }
+    }
+    for (int r = 0; r < MR; ++r) {
+        __m256i start = _mm256_setzero_si256();
+        if constexpr (!kPanelHasMins<Block>)
+            start = _mm256_slli_epi32(_mm256_set1_epi32(x.neg_sums(m + r)[b]), Block::kOffsetShift);
+        s[r][0] = _mm256_add_epi32(start, _mm256_madd_epi16(h[r][0], ones));
+        s[r][1] = _mm256_add_epi32(start, _mm256_madd_epi16(h[r][1], ones));
+    }
 }
 
-template <class Block>
-void tile(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N, int n0,
-          int n1) {
+// MR rows starting at row m, the 16 columns of one panel.
+template <int MR, class Block>
+void panel_rows(float *y, const ActRows &x, int m, const Block *panel, const float *bias, int N,
+                int n0, int ncols) {
     const int nb = x.K / kQBlock;
+    __m256 f[MR][2];
+    for (int r = 0; r < MR; ++r) f[r][0] = f[r][1] = _mm256_setzero_ps();
+    for (int b = 0; b < nb; ++b) {
+        const Block &pb = panel[b];
+        __m256i s[MR][2];
+        block_sums<MR>(pb, x, m, b, s);
+        const float *d = panel_scales(pb);
+        const __m256 dw0 = _mm256_loadu_ps(d), dw1 = _mm256_loadu_ps(d + 8);
+        for (int r = 0; r < MR; ++r) {
+            const __m256 dx = _mm256_set1_ps(x.d(m + r)[b]);
+            f[r][0] = _mm256_fmadd_ps(_mm256_cvtepi32_ps(s[r][0]), _mm256_mul_ps(dw0, dx), f[r][0]);
+            f[r][1] = _mm256_fmadd_ps(_mm256_cvtepi32_ps(s[r][1]), _mm256_mul_ps(dw1, dx), f[r][1]);
+            if constexpr (kPanelHasMins<Block>) {  // - m * sum(x): m * d_x * neg_sum
+                const __m256 ns = _mm256_set1_ps(float(x.neg_sums(m + r)[b]));
+                f[r][0] = _mm256_fmadd_ps(ns, _mm256_mul_ps(_mm256_loadu_ps(pb.m), dx), f[r][0]);
+                f[r][1] =
+                    _mm256_fmadd_ps(ns, _mm256_mul_ps(_mm256_loadu_ps(pb.m + 8), dx), f[r][1]);
+            }
+        }
+    }
+    for (int r = 0; r < MR; ++r) {
+        alignas(32) float out[16];
+        _mm256_store_ps(out, f[r][0]);
+        _mm256_store_ps(out + 8, f[r][1]);
+        float *yr = y + size_t(m + r) * N + n0;
+        for (int j = 0; j < ncols; ++j) yr[j] = out[j] + (bias ? bias[n0 + j] : 0.0f);
+    }
+}
+
+template <class Block>
+void panel(float *y, const ActRows &x, const Block *w, const float *bias, int M, int N, int p) {
+    const int nb = x.K / kQBlock, n0 = p * 16, ncols = N - n0 < 16 ? N - n0 : 16;
+    const Block *blocks = w + size_t(p) * nb;
     int m = 0;
-    for (; m + 2 <= M; m += 2) {
-        const float *d0 = x.d(m), *d1 = x.d(m + 1);
-        const int32_t *s0 = x.neg_sums(m), *s1 = x.neg_sums(m + 1);
-        const int8_t *q0 = x.q(m), *q1 = x.q(m + 1);
-        int n = n0;
-        for (; n + 4 <= n1; n += 4) {
-            const Block *wr[4] = {w + size_t(n) * nb, w + size_t(n + 1) * nb,
-                                  w + size_t(n + 2) * nb, w + size_t(n + 3) * nb};
-            __m256 acc[2][4];
-            float mins[2][4] = {};
-            for (int c = 0; c < 4; ++c) acc[0][c] = acc[1][c] = _mm256_setzero_ps();
-            for (int b = 0; b < nb; ++b) {
-                const __m256i x0 =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q0 + b * kQBlock));
-                const __m256i x1 =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q1 + b * kQBlock));
-                const __m256i a0 = _mm256_sign_epi8(x0, x0), a1 = _mm256_sign_epi8(x1, x1);
-                for (int c = 0; c < 4; ++c) {
-                    const __m256i wq = load_q(wr[c][b]);
-                    const float dw = scale(wr[c][b]);
-                    acc[0][c] = _mm256_fmadd_ps(block_dot(a0, x0, wq), _mm256_set1_ps(dw * d0[b]),
-                                                acc[0][c]);
-                    acc[1][c] = _mm256_fmadd_ps(block_dot(a1, x1, wq), _mm256_set1_ps(dw * d1[b]),
-                                                acc[1][c]);
-                    add_min(mins[0][c], wr[c][b], s0[b], d0[b]);
-                    add_min(mins[1][c], wr[c][b], s1[b], d1[b]);
-                }
-            }
-            for (int c = 0; c < 4; ++c) {
-                const float bb = bias ? bias[n + c] : 0.0f;
-                y[size_t(m) * N + n + c] = hsum(acc[0][c]) + mins[0][c] + bb;
-                y[size_t(m + 1) * N + n + c] = hsum(acc[1][c]) + mins[1][c] + bb;
-            }
-        }
-        for (; n < n1; ++n) {
-            const Block *wr = w + size_t(n) * nb;
-            __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
-            float min0 = 0.0f, min1 = 0.0f;
-            for (int b = 0; b < nb; ++b) {
-                const __m256i x0 =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q0 + b * kQBlock));
-                const __m256i x1 =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q1 + b * kQBlock));
-                const __m256i wq = load_q(wr[b]);
-                const float dw = scale(wr[b]);
-                acc0 = _mm256_fmadd_ps(block_dot(_mm256_sign_epi8(x0, x0), x0, wq),
-                                       _mm256_set1_ps(dw * d0[b]), acc0);
-                acc1 = _mm256_fmadd_ps(block_dot(_mm256_sign_epi8(x1, x1), x1, wq),
-                                       _mm256_set1_ps(dw * d1[b]), acc1);
-                add_min(min0, wr[b], s0[b], d0[b]);
-                add_min(min1, wr[b], s1[b], d1[b]);
-            }
-            const float bb = bias ? bias[n] : 0.0f;
-            y[size_t(m) * N + n] = hsum(acc0) + min0 + bb;
-            y[size_t(m + 1) * N + n] = hsum(acc1) + min1 + bb;
-        }
-    }
-    for (; m < M; ++m) {  // last odd row: 1 x 4 block
-        const float *d0 = x.d(m);
-        const int32_t *s0 = x.neg_sums(m);
-        const int8_t *q0 = x.q(m);
-        int n = n0;
-        for (; n < n1; ++n) {
-            const Block *wr = w + size_t(n) * nb;
-            __m256 acc = _mm256_setzero_ps();
-            float min0 = 0.0f;
-            for (int b = 0; b < nb; ++b) {
-                const __m256i x0 =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i *>(q0 + b * kQBlock));
-                acc = _mm256_fmadd_ps(block_dot(_mm256_sign_epi8(x0, x0), x0, load_q(wr[b])),
-                                      _mm256_set1_ps(scale(wr[b]) * d0[b]), acc);
-                add_min(min0, wr[b], s0[b], d0[b]);
-            }
-            y[size_t(m) * N + n] = hsum(acc) + min0 + (bias ? bias[n] : 0.0f);
-        }
-    }
+    for (; m + kPanelRows <= M; m += kPanelRows)
+        panel_rows<kPanelRows>(y, x, m, blocks, bias, N, n0, ncols);
+    if (M - m == 2) panel_rows<2>(y, x, m, blocks, bias, N, n0, ncols);
+    if (M - m == 1) panel_rows<1>(y, x, m, blocks, bias, N, n0, ncols);
 }
 
 }  // namespace
@@ -180,14 +172,17 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *neg_
     }
 }
 
-void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
-                     int M, int N, int n0, int n1) {
-    if (type == WeightType::kQ8_0)
-        tile(y, x, static_cast<const BlockQ8_0 *>(w), bias, M, N, n0, n1);
-    else if (type == WeightType::kQ4_K)
-        tile(y, x, static_cast<const BlockQ4KSub *>(w), bias, M, N, n0, n1);
-    else
-        tile(y, x, static_cast<const BlockQ4_0 *>(w), bias, M, N, n0, n1);
+void qgemm_panel_avx2(float *y, const ActRows &x, const PanelBlockS8 *w, const float *bias, int M,
+                      int N, int p) {
+    panel(y, x, w, bias, M, N, p);
+}
+void qgemm_panel_avx2(float *y, const ActRows &x, const PanelBlockQ4 *w, const float *bias, int M,
+                      int N, int p) {
+    panel(y, x, w, bias, M, N, p);
+}
+void qgemm_panel_avx2(float *y, const ActRows &x, const PanelBlockQ4K *w, const float *bias, int M,
+                      int N, int p) {
+    panel(y, x, w, bias, M, N, p);
 }
 
 }  // namespace bh07::quant_detail
@@ -197,9 +192,5 @@ void quantize_activation_row_avx2(const float *x, int K, float *d, int32_t *sums
                                   int step, int q_step) {
     quantize_activation_row(x, K, d, sums, q, step, q_step);
 }
-void qgemm_tile_avx2(float *y, const ActRows &x, const void *w, WeightType type, const float *bias,
-                     int M, int N, int n0, int n1) {
-    qgemm_tile_generic(y, x, w, type, bias, M, N, n0, n1);
-}
 }  // namespace bh07::quant_detail
-#endif
+#endif  // the panel kernels' stand-ins are in kernels_absent.cpp

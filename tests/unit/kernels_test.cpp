@@ -626,6 +626,8 @@ TEST(Quant, RoundTripErrorIsWithinHalfAStep) {
     for (float v : back) EXPECT_EQ(v, 0.0f);
 }
 
+// The portable tiles against a double product of the dequantised values, and this process's
+// kernels (its table's row for the type: panels where it makes them) against the tiles.
 TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
     const int M = 7, N = 37, K = 96;
     auto x = randn(size_t(M) * K, 22), wf = randn(size_t(N) * K, 23), bias = randn(size_t(N), 24);
@@ -644,7 +646,18 @@ TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
         }
         std::vector<float> g(size_t(M) * N), v(size_t(M) * N);
         quant_detail::qgemm_tile_generic(g.data(), a, w, WeightType(type), bias.data(), M, N, 0, N);
-        quant_detail::qgemm_tile_avx2(v.data(), a, w, WeightType(type), bias.data(), M, N, 0, N);
+        // The matrix as the table leaves it (the kernels' own copy where it makes one).
+        WeightMatrix wm{w, WeightType(type), N, K};
+        const WeightKernels *k = weight_kernels(WeightType(type));
+        std::vector<uint8_t> copy(k->copy_bytes ? k->copy_bytes(N, K) : 0);
+        if (k->make_copy) {
+            k->make_copy(w, N, K, copy.data());
+            wm.packed_q = copy.data();
+        }
+        ThreadPool pool(1);
+        std::vector<uint8_t> scratch(activation_scratch_bytes(M, K));
+        Exec ex{pool, scratch.data(), scratch.size()};
+        matmul(v.data(), x.data(), wm, bias.data(), M, ex);
         for (int m = 0; m < M; ++m)
             for (int n = 0; n < N; ++n) {
                 double r = bias[n];
@@ -810,64 +823,87 @@ TEST(Quant, VnniPanelsMatchThePortablePath) {
     }
 }
 
-// AArch64's sdot kernel (4 rows x 8 columns, its own signed q8_0 panels and q4_0's) against its
-// documented arithmetic: each block's exact int32 sum added as fma(float(sum), d_w * d_x, acc),
-// blocks in order, then + bias; bit for bit, at every row remainder of the 4-row block, ragged
-// halves and panels; and near the portable tiles, which round the product before the add.
-TEST(Quant, NeonDotPanelsAreTheFusedBlockSums) {
-    if (!cpu_has_neon_dotprod()) GTEST_SKIP() << "no AArch64 dot product (sdot) on this CPU";
+// The kernels that read the signed q8_0 panels and q4_0's: AVX2's maddubs kernel (3 rows x 16
+// columns) and AArch64's sdot kernel (4 rows x 8 columns), each against the documented arithmetic:
+// each block's exact int32 sum added as fma(float(sum), d_w * d_x, acc), blocks in order, then
+// + bias; bit for bit, at every row remainder of either block, ragged halves and panels; and near
+// the portable tiles, which round the product before the add. The extreme codes (q8_0's -127 and
+// 127 against activations of -127 and 127, q4_0's 0 and 15) sit where maddubs would saturate.
+TEST(Quant, SignedPanelKernelsAreTheFusedBlockSums) {
+    using PanelS8 =
+        void (*)(float *, const ActRows &, const PanelBlockS8 *, const float *, int, int, int);
+    using PanelQ4 =
+        void (*)(float *, const ActRows &, const PanelBlockQ4 *, const float *, int, int, int);
+    struct Kernel {
+        const char *name;
+        PanelS8 s8;
+        PanelQ4 q4;
+    };
+    std::vector<Kernel> kernels;
+    if (cpu_has_avx2_fma())
+        kernels.push_back({"avx2", quant_detail::qgemm_panel_avx2, quant_detail::qgemm_panel_avx2});
+    if (cpu_has_neon_dotprod())
+        kernels.push_back(
+            {"neon_dot", quant_detail::qgemm_panel_neon_dot, quant_detail::qgemm_panel_neon_dot});
+    if (kernels.empty()) GTEST_SKIP() << "neither AVX2 nor AArch64's dot product on this CPU";
     std::vector<std::tuple<int, int, int>> shapes{{1, 16, 32},  {2, 37, 96},  {7, 45, 256},
                                                   {64, 33, 64}, {13, 8, 128}, {5, 3, 32}};
     for (int M = 1; M <= 13; ++M) shapes.emplace_back(M, 20, 64);
-    for (auto [M, N, K] : shapes) {
-        auto x = randn(size_t(M) * K, 331 + M), wf = randn(size_t(N) * K, 332),
-             bias = randn(size_t(N), 333);
-        std::vector<uint8_t> act;
-        ActRows a = quantize_activations(x, M, K, act);
-        auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
-        auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
-        std::vector<PanelBlockS8> s8(panel_q8_blocks(N, K));
-        std::vector<PanelBlockQ4> p4(panel_q4_blocks(N, K));
-        repack_q8_0_panels_signed(q8.data(), N, K, s8.data());
-        repack_q4_0_panels(q4.data(), N, K, p4.data());
-        for (int type : {8, 2}) {
-            const void *w = type == 8 ? static_cast<const void *>(q8.data()) : q4.data();
-            std::vector<float> g(size_t(M) * N), v(size_t(M) * N, NAN);
-            quant_detail::qgemm_tile_generic(g.data(), a, w, WeightType(type), bias.data(), M, N, 0,
-                                             N);
-            for (int p = 0; p < (N + 15) / 16; ++p) {
-                if (type == 8)
-                    quant_detail::qgemm_panel_neon_dot(v.data(), a, s8.data(), bias.data(), M, N,
-                                                       p);
-                else
-                    quant_detail::qgemm_panel_neon_dot(v.data(), a, p4.data(), bias.data(), M, N,
-                                                       p);
-            }
-            const int nb = K / 32;
-            // Weight (n, block b, element i) as its integer code, read from the ggml blocks.
-            auto code = [&](int n, int b, int i) {
-                if (type == 8) return int32_t(q8[size_t(n) * nb + b].q[i]);
-                const uint8_t byte = q4[size_t(n) * nb + b].qs[i % 16];
-                return int32_t(i < 16 ? byte & 0x0f : byte >> 4) - 8;
-            };
+    for (const Kernel &kernel : kernels)
+        for (auto [M, N, K] : shapes) {
+            auto x = randn(size_t(M) * K, 331 + M), wf = randn(size_t(N) * K, 332),
+                 bias = randn(size_t(N), 333);
+            // The first block of every row and column at the extremes: x = +-127 where w = +-127
+            // (q8_0: each maddubs pair 2 * 127 * 127), and w's q4_0 codes 0 and 15.
             for (int m = 0; m < M; ++m)
-                for (int n = 0; n < N; ++n) {
-                    float acc = 0.0f;
-                    for (int b = 0; b < nb; ++b) {
-                        const float dw = type == 8 ? f16_to_f32(q8[size_t(n) * nb + b].d)
-                                                   : f16_to_f32(q4[size_t(n) * nb + b].d);
-                        int32_t sum = 0;
-                        for (int i = 0; i < 32; ++i) sum += code(n, b, i) * a.q(m)[b * 32 + i];
-                        acc = std::fma(float(sum), dw * a.d(m)[b], acc);
-                    }
-                    const float want = acc + bias[n], got = v[size_t(m) * N + n];
-                    ASSERT_EQ(std::memcmp(&want, &got, 4), 0)
-                        << (type == 8 ? "q8_0 " : "q4_0 ") << M << "x" << N << "x" << K << " at "
-                        << m << "," << n << ": " << got << " != " << want;
-                    ASSERT_NEAR(got, g[size_t(m) * N + n], 1e-5 * (1 + std::fabs(want)));
+                for (int i = 0; i < 32; ++i) x[size_t(m) * K + i] = (i + m) % 3 == 0 ? -1.0f : 1.0f;
+            for (int n = 0; n < N; ++n)
+                for (int i = 0; i < 32; ++i)
+                    wf[size_t(n) * K + i] = (i + n) % 3 == 0 ? -1.0f : 1.0f;
+            std::vector<uint8_t> act;
+            ActRows a = quantize_activations(x, M, K, act);
+            auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
+            auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
+            std::vector<PanelBlockS8> s8(panel_q8_blocks(N, K));
+            std::vector<PanelBlockQ4> p4(panel_q4_blocks(N, K));
+            repack_q8_0_panels_signed(q8.data(), N, K, s8.data());
+            repack_q4_0_panels(q4.data(), N, K, p4.data());
+            for (int type : {8, 2}) {
+                const void *w = type == 8 ? static_cast<const void *>(q8.data()) : q4.data();
+                std::vector<float> g(size_t(M) * N), v(size_t(M) * N, NAN);
+                quant_detail::qgemm_tile_generic(g.data(), a, w, WeightType(type), bias.data(), M,
+                                                 N, 0, N);
+                for (int p = 0; p < (N + 15) / 16; ++p) {
+                    if (type == 8)
+                        kernel.s8(v.data(), a, s8.data(), bias.data(), M, N, p);
+                    else
+                        kernel.q4(v.data(), a, p4.data(), bias.data(), M, N, p);
                 }
+                const int nb = K / 32;
+                // Weight (n, block b, element i) as its integer code, read from the ggml blocks.
+                auto code = [&](int n, int b, int i) {
+                    if (type == 8) return int32_t(q8[size_t(n) * nb + b].q[i]);
+                    const uint8_t byte = q4[size_t(n) * nb + b].qs[i % 16];
+                    return int32_t(i < 16 ? byte & 0x0f : byte >> 4) - 8;
+                };
+                for (int m = 0; m < M; ++m)
+                    for (int n = 0; n < N; ++n) {
+                        float acc = 0.0f;
+                        for (int b = 0; b < nb; ++b) {
+                            const float dw = type == 8 ? f16_to_f32(q8[size_t(n) * nb + b].d)
+                                                       : f16_to_f32(q4[size_t(n) * nb + b].d);
+                            int32_t sum = 0;
+                            for (int i = 0; i < 32; ++i) sum += code(n, b, i) * a.q(m)[b * 32 + i];
+                            acc = std::fma(float(sum), dw * a.d(m)[b], acc);
+                        }
+                        const float want = acc + bias[n], got = v[size_t(m) * N + n];
+                        ASSERT_EQ(std::memcmp(&want, &got, 4), 0)
+                            << kernel.name << (type == 8 ? " q8_0 " : " q4_0 ") << M << "x" << N
+                            << "x" << K << " at " << m << "," << n << ": " << got << " != " << want;
+                        ASSERT_NEAR(got, g[size_t(m) * N + n], 1e-5 * (1 + std::fabs(want)));
+                    }
+            }
         }
-    }
 }
 
 // ------------------------------------------------------------------------------------- q4_k
@@ -1021,13 +1057,13 @@ TEST(Quant, Q4KKernelsAreTheFusedBlockSums) {
         quant_detail::qgemm_tile_generic(v.data(), a, rows.data(), WeightType::kQ4_K, bias.data(),
                                          M, N, 0, N);
         expect_near(v, "tile_generic");
+        const int np = (N + 15) / 16;
         if (cpu_has_avx2_fma()) {
             std::fill(v.begin(), v.end(), NAN);
-            quant_detail::qgemm_tile_avx2(v.data(), a, rows.data(), WeightType::kQ4_K, bias.data(),
-                                          M, N, 0, N);
-            expect_near(v, "tile_avx2");
+            for (int p = 0; p < np; ++p)
+                quant_detail::qgemm_panel_avx2(v.data(), a, panels.data(), bias.data(), M, N, p);
+            expect_exact(v, "avx2");
         }
-        const int np = (N + 15) / 16;
         if (cpu_has_avx_vnni()) {
             std::fill(v.begin(), v.end(), NAN);
             for (int p = 0; p < np; ++p)
