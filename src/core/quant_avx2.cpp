@@ -37,8 +37,11 @@ inline __m256i four(const int8_t *q) {
     return _mm256_set1_epi32(v);
 }
 
-// q8_0 (signed panels): |x| is the unsigned operand and w takes x's sign, so each pair is at most
-// 2 * 127 * 127 = 32258 and never saturates; madd widens every group's pairs to int32.
+// q8_0 (signed panels): |w| is the unsigned operand and x takes w's sign. |w| is at most 128 (abs
+// of -128 is 0x80, 128 unsigned) and |x| at most 127, so each pair is at most 2 * 128 * 127 =
+// 32512 and never saturates, for every int8 code a file may hold; madd widens every group's pairs
+// to int32. (The sign on w instead would turn -128 into -128 again.) |w| is made once per group
+// for all MR rows.
 template <int MR>
 inline void block_sums(const PanelBlockS8 &pb, const ActRows &x, int m, int b,
                        __m256i (&s)[MR][2]) {
@@ -47,10 +50,11 @@ inline void block_sums(const PanelBlockS8 &pb, const ActRows &x, int m, int b,
     for (int g = 0; g < 8; ++g) {
         const __m256i w0 = _mm256_loadu_si256(reinterpret_cast<const __m256i *>(pb.q[g][0]));
         const __m256i w1 = _mm256_loadu_si256(reinterpret_cast<const __m256i *>(pb.q[g][8]));
+        const __m256i a0 = _mm256_abs_epi8(w0), a1 = _mm256_abs_epi8(w1);
         for (int r = 0; r < MR; ++r) {
-            const __m256i xs = four(x.q(m + r) + b * kQBlock + 4 * g), xa = _mm256_abs_epi8(xs);
-            const __m256i p0 = _mm256_maddubs_epi16(xa, _mm256_sign_epi8(w0, xs));
-            const __m256i p1 = _mm256_maddubs_epi16(xa, _mm256_sign_epi8(w1, xs));
+            const __m256i xs = four(x.q(m + r) + b * kQBlock + 4 * g);
+            const __m256i p0 = _mm256_maddubs_epi16(a0, _mm256_sign_epi8(xs, w0));
+            const __m256i p1 = _mm256_maddubs_epi16(a1, _mm256_sign_epi8(xs, w1));
             s[r][0] = _mm256_add_epi32(s[r][0], _mm256_madd_epi16(p0, ones));
             s[r][1] = _mm256_add_epi32(s[r][1], _mm256_madd_epi16(p1, ones));
         }

@@ -853,8 +853,9 @@ TEST(Quant, SignedPanelKernelsAreTheFusedBlockSums) {
         for (auto [M, N, K] : shapes) {
             auto x = randn(size_t(M) * K, 331 + M), wf = randn(size_t(N) * K, 332),
                  bias = randn(size_t(N), 333);
-            // The first block of every row and column at the extremes: x = +-127 where w = +-127
-            // (q8_0: each maddubs pair 2 * 127 * 127), and w's q4_0 codes 0 and 15.
+            // The first block of every row and column at the extremes: x = +-127 where w = +-127,
+            // then q8_0's -127 codes made -128, which no quantiser writes but a file may hold
+            // (each maddubs pair up to 2 * 128 * 127); and w's q4_0 codes 0 and 15.
             for (int m = 0; m < M; ++m)
                 for (int i = 0; i < 32; ++i) x[size_t(m) * K + i] = (i + m) % 3 == 0 ? -1.0f : 1.0f;
             for (int n = 0; n < N; ++n)
@@ -863,6 +864,8 @@ TEST(Quant, SignedPanelKernelsAreTheFusedBlockSums) {
             std::vector<uint8_t> act;
             ActRows a = quantize_activations(x, M, K, act);
             auto q8 = quantize_matrix<BlockQ8_0>(wf, N, K);
+            for (int n = 0; n < N; ++n)
+                for (int8_t &c : q8[size_t(n) * (K / 32)].q) c = c == -127 ? int8_t(-128) : c;
             auto q4 = quantize_matrix<BlockQ4_0>(wf, N, K);
             std::vector<PanelBlockS8> s8(panel_q8_blocks(N, K));
             std::vector<PanelBlockQ4> p4(panel_q4_blocks(N, K));
