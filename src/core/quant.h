@@ -127,8 +127,8 @@ size_t panel_q8_blocks(int N, int K);
 void repack_q8_0_panels(const BlockQ8_0 *w, int N, int K, PanelBlockQ8 *out);
 
 // q8_0 for the AArch64 sdot kernel, which multiplies signed by signed bytes, and the AVX2 kernel,
-// which gives the weights the activations' signs: the same layout with the int8 weights as they
-// are (no offset to remove).
+// which multiplies |w| by the activations with w's signs: the same layout with the int8 weights
+// as they are (no offset to remove).
 struct PanelBlockS8 {
     float d[16];
     int8_t q[8][16][4];  // [k / 4 within the block][column][k % 4]
