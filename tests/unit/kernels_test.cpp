@@ -626,6 +626,22 @@ TEST(Quant, RoundTripErrorIsWithinHalfAStep) {
     for (float v : back) EXPECT_EQ(v, 0.0f);
 }
 
+namespace {
+// A quantised matrix as the loader leaves it: data as stored, plus the kernels' own copy where
+// this process's table makes one (into copy, which must outlive the matrix).
+WeightMatrix as_loaded(const void *data, WeightType type, int N, int K,
+                       std::vector<uint8_t> &copy) {
+    WeightMatrix w{data, type, N, K};
+    const WeightKernels *k = weight_kernels(type);
+    if (k && k->make_copy) {
+        copy.resize(k->copy_bytes(N, K));
+        k->make_copy(data, N, K, copy.data());
+        w.packed_q = copy.data();
+    }
+    return w;
+}
+}  // namespace
+
 // The portable tiles against a double product of the dequantised values, and this process's
 // kernels (its table's row for the type: panels where it makes them) against the tiles.
 TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
@@ -646,14 +662,8 @@ TEST(Quant, EveryPathMatchesTheDequantisedProduct) {
         }
         std::vector<float> g(size_t(M) * N), v(size_t(M) * N);
         quant_detail::qgemm_tile_generic(g.data(), a, w, WeightType(type), bias.data(), M, N, 0, N);
-        // The matrix as the table leaves it (the kernels' own copy where it makes one).
-        WeightMatrix wm{w, WeightType(type), N, K};
-        const WeightKernels *k = weight_kernels(WeightType(type));
-        std::vector<uint8_t> copy(k->copy_bytes ? k->copy_bytes(N, K) : 0);
-        if (k->make_copy) {
-            k->make_copy(w, N, K, copy.data());
-            wm.packed_q = copy.data();
-        }
+        std::vector<uint8_t> copy;
+        const WeightMatrix wm = as_loaded(w, WeightType(type), N, K, copy);
         ThreadPool pool(1);
         std::vector<uint8_t> scratch(activation_scratch_bytes(M, K));
         Exec ex{pool, scratch.data(), scratch.size()};
@@ -703,15 +713,11 @@ void matmul_thread_invariance(int N) {
         const void *data = type == WeightType::kQ8_0   ? static_cast<const void *>(q8.data())
                            : type == WeightType::kQ4_0 ? static_cast<const void *>(q4.data())
                                                        : static_cast<const void *>(qk.data());
-        WeightMatrix w{data, type, N, K};
         const WeightKernels *k = weight_kernels(type);
         ASSERT_NE(k, nullptr);
         ASSERT_TRUE(type != WeightType::kQ4_K || k->make_copy) << "q4_k is never read as stored";
-        std::vector<uint8_t> copy(k->copy_bytes ? k->copy_bytes(N, K) : 0);
-        if (k->make_copy) {
-            k->make_copy(data, N, K, copy.data());
-            w.packed_q = copy.data();
-        }
+        std::vector<uint8_t> copy;
+        const WeightMatrix w = as_loaded(data, type, N, K, copy);
         std::vector<float> tiles(size_t(M) * N), ref(size_t(M) * N), y(ref.size());
         quant_detail::qgemm_tile_generic(tiles.data(), a,
                                          type == WeightType::kQ4_K ? qk_rows.data() : data, type,
@@ -1159,13 +1165,8 @@ struct LoadedWeights {
                 type = WeightType::kQ4_K;
                 break;
         }
-        m = WeightMatrix{data, type, N, K};
-        const WeightKernels *k = weight_kernels(type);
-        if (k->make_copy && form != Form::kQ8_0Tiles) {
-            copy.resize(k->copy_bytes(N, K));
-            k->make_copy(data, N, K, copy.data());
-            m.packed_q = copy.data();
-        }
+        m = form == Form::kQ8_0Tiles ? WeightMatrix{data, type, N, K}
+                                     : as_loaded(data, type, N, K, copy);
     }
     LoadedWeights(const LoadedWeights &) = delete;
 };
